@@ -1,0 +1,1 @@
+"""body_models: part of asymmark."""

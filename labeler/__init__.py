@@ -1,0 +1,1 @@
+"""labeler: part of asymmark."""

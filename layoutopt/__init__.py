@@ -1,0 +1,1 @@
+"""layoutopt: part of asymmark."""

@@ -28,13 +28,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="load a body, print its segment groups, render it",
         description="Load the default body (or a mesh of yours), print its segment groups and skeleton, optionally load a motion and render the body.",
     )
-    parser.add_argument("--height-mm", type=float, metavar="H", help="scale the body to this standing height (mm)")
-    parser.add_argument("--mesh", type=Path, metavar="PATH", help="a body mesh (OBJ, PLY, STL, GLB) instead of the default body; needs --joints (or --rig and --weights)")
-    parser.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file for --mesh (units, joints: {name: [x, y, z]})")
-    parser.add_argument("--rig", type=Path, metavar="RIG.json", help="instead of --joints: an MPFB2 rig JSON for a MakeHuman-topology --mesh (with --weights)")
-    parser.add_argument("--weights", type=Path, metavar="WEIGHTS.json", help="the MPFB2 skin weights JSON that goes with --rig")
-    parser.add_argument("--units", choices=["mm", "cm", "dm", "m"], help="units of --mesh (default mm)")
-    parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
+    add_body_arguments(parser)
     parser.add_argument("--motion", metavar="NAME|FILE.bvh", help="a synthetic motion name or a BVH file")
     parser.add_argument("--render", type=Path, metavar="OUT.png", help="draw the body coloured by group (with --motion: a strip of poses)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
@@ -43,7 +37,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def _load_body(args):
+def add_body_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that choose a body, shared by every command that works on one."""
+    parser.add_argument("--height-mm", type=float, metavar="H", help="scale the body to this standing height (mm)")
+    parser.add_argument("--mesh", type=Path, metavar="PATH", help="a body mesh (OBJ, PLY, STL, GLB) instead of the default body; needs --joints (or --rig and --weights)")
+    parser.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file for --mesh (units, joints: {name: [x, y, z]})")
+    parser.add_argument("--rig", type=Path, metavar="RIG.json", help="instead of --joints: an MPFB2 rig JSON for a MakeHuman-topology --mesh (with --weights)")
+    parser.add_argument("--weights", type=Path, metavar="WEIGHTS.json", help="the MPFB2 skin weights JSON that goes with --rig")
+    parser.add_argument("--units", choices=["mm", "cm", "dm", "m"], help="units of --mesh (default mm)")
+    parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
+
+
+def load_body(args):
+    """The body that :func:`add_body_arguments`'s options name: the default one, scaled, or a mesh."""
     from body_models.mesh import load_body_mesh, load_default_body, scale_body
 
     if args.mesh is None:
@@ -63,7 +69,7 @@ def _load_body(args):
     return body
 
 
-def _load_motion(name: str, body, seed: int):
+def load_motion(name: str, body, seed: int):
     from body_models.motion import SYNTHETIC_MOTIONS, synthetic_motion
 
     if name.lower().endswith(".bvh"):
@@ -119,8 +125,8 @@ def _text(summary: dict) -> str:
 
 def run(args) -> int:
     """Run ``layoutopt body``; returns the exit status."""
-    body = _load_body(args)
-    motion = _load_motion(args.motion, body, args.seed) if args.motion else None
+    body = load_body(args)
+    motion = load_motion(args.motion, body, args.seed) if args.motion else None
     summary = summarise(body, motion)
     if args.render is not None:
         from body_models import viz

@@ -1,0 +1,361 @@
+"""Placing markers by the learned distance ranges to their neighbours.
+
+The triangle search finds rigid groups by their own shape. What it cannot
+settle is settled here, with the distances a fitted marker set learned
+between markers of different groups (``distance_mean``, ``distance_std``,
+``distance_min``, ``distance_max``): a self-symmetric group or two
+mirror-image groups are told apart by their distances to the markers located
+elsewhere (the left forehead marker is nearer the left shoulder), groups of
+fewer than 3 markers are found from their located parent, triangle-only
+groups that break the learned ranges are dropped, and rigid groups with fewer
+than 3 markers seen are looked for like small groups.
+
+:class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
+it reads the labeler's precomputed tables (``_range_lo``, ``_range_hi``,
+``_mean``, ``_zden``, ``_range_known``, ``_member_table``, ...).
+"""
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+__all__ = ["NeighbourPlacement"]
+
+# the status codes of labeler.search (which imports this module); a test keeps them equal
+STATUS_OBSERVED = 0
+STATUS_AMBIGUOUS = 3
+
+
+class NeighbourPlacement:
+    """Range-based placement steps of the labeler (a mixin; no state of its own)."""
+
+    def _resolve_pending(self, table, pending, used, assigned, ambiguous, child_result, *, final=True):
+        """Settle components with several near-best answers by the learned ranges to located markers.
+
+        Each answer costs ``tolerance_scale**2`` times its residual sum plus
+        the squared z-scores of its distances to every marker located outside
+        the component; the cheapest wins when it beats the others by
+        ``neighbour_margin``. Otherwise, when ``final``, each group of the
+        component whose assignment differs between answers is ambiguous;
+        when not, the component is returned undecided (its points stay reserved).
+        """
+        none = tuple([-1] * self._slots)
+        chi = max(self.tolerance_scale, 1.0) ** 2
+        undecided = []
+        for comp in pending:
+            groups = sorted({g for sol in comp for g, *_ in sol})
+            presence = [frozenset(g for g, *_ in sol) for sol in comp]
+            lm, lp = (self._located({k: v for k, v in assigned.items() if k not in groups}, child_result)
+                      if self._any_ranges else ([], []))
+            pick = None
+            if self._any_ranges and all(p == presence[0] for p in presence) and len(lm):
+                costs = []
+                for sol in comp:
+                    total = 0.0
+                    for g, a, n, pe, rs in sol:
+                        c = self._option_cost(table, g, a, lm, lp)
+                        if c is None:
+                            total = None
+                            break
+                        total += chi * rs + c
+                    if total is None:
+                        costs = None
+                        break
+                    costs.append(total)
+                if costs:
+                    order = sorted(range(len(comp)), key=lambda j: costs[j])
+                    if costs[order[1]] - costs[order[0]] > self.neighbour_margin:
+                        pick = order[0]
+            if pick is None and not final:
+                undecided.append(comp)
+                continue
+            for sol in comp:
+                for _, a, _, _, _ in sol:
+                    for p in a:
+                        if p >= 0:
+                            used[p] = False
+            if pick is not None:
+                for g, a, n, pe, _ in comp[pick]:
+                    assigned[g] = (a, n, pe)
+                    for p in a:
+                        if p >= 0:
+                            used[p] = True
+                continue
+            for g in groups:
+                opts, info = [], None
+                for sol in comp:
+                    mine = [x for x in sol if x[0] == g]
+                    opt = mine[0][1] if mine else none
+                    info = mine[0] if mine else info
+                    if opt not in opts:
+                        opts.append(opt)
+                if len(opts) == 1:
+                    assigned[g] = (opts[0], info[2], info[3])
+                else:
+                    ambiguous[g] = opts
+                for opt in opts:
+                    for p in opt:
+                        if p >= 0:
+                            used[p] = True
+        return undecided
+
+    def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
+        """Drop triangle-only groups whose distances to located markers break the learned ranges."""
+        if not self._any_ranges:
+            return
+        for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
+            a = assigned[g][0]
+            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
+            if len(lm) == 0:
+                continue
+            slots = [s for s, p in enumerate(a) if p >= 0]
+            mk = self._member_table[g, slots]
+            known = self._range_known[np.ix_(mk, lm)]
+            if known.sum() < 3:
+                continue
+            dd = table.d[np.ix_([a[s] for s in slots], lp)]
+            bad = known & ((dd < self._range_lo[np.ix_(mk, lm)]) | (dd > self._range_hi[np.ix_(mk, lm)]))
+            if bad.sum() > max_violation * known.sum():
+                del assigned[g]
+                for p in a:
+                    if p >= 0:
+                        used[p] = False
+
+    def _located(self, assigned, child_result=None):
+        """Marker and point index arrays of everything placed so far."""
+        lm, lp = [], []
+        for g, (a, _, _) in assigned.items():
+            for s, p in enumerate(a):
+                if p >= 0:
+                    lm.append(int(self._member_table[g, s]))
+                    lp.append(p)
+        for mk, (p, st, _) in (child_result or {}).items():
+            if p >= 0 and st == STATUS_OBSERVED:
+                lm.append(mk)
+                lp.append(p)
+        return np.asarray(lm, dtype=np.int64), np.asarray(lp, dtype=np.int64)
+
+    def _option_cost(self, table, g, a, lm, lp):
+        """Sum of squared z-scores of an option's distances to located markers of other groups."""
+        slots = [s for s, p in enumerate(a) if p >= 0]
+        if not slots or len(lm) == 0:
+            return None
+        mk = self._member_table[g, slots]
+        known = self._range_known[np.ix_(mk, lm)]
+        if not known.any():
+            return None
+        dd = table.d[np.ix_([a[s] for s in slots], lp)]
+        z = (dd - self._mean[np.ix_(mk, lm)]) / self._zden[np.ix_(mk, lm)]
+        return float(np.sum(np.where(known, z * z, 0.0)))
+
+    def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
+        """Settle each rigid group among its equally complete candidates with its neighbours.
+
+        For a group with several candidates of the same size on its own or free
+        points (a self-symmetric group: the same points relabeled), the cost of
+        each is ``tolerance_scale**2`` times its residual sum (a chi-square of
+        its own distances) plus the squared z-scores of its distances to the
+        markers located in other groups (learned means and spreads). The
+        cheapest wins when it beats every other by ``neighbour_margin``;
+        otherwise the group is ambiguous.
+        """
+        if not self._any_ranges:
+            return
+        if cands is None:
+            return
+        grp, assign, n_conf, pen, res, _ = cands
+        by_g: dict[int, list] = {}
+        for i, g in enumerate(grp.tolist()):
+            by_g.setdefault(g, []).append(i)
+        chi = max(self.tolerance_scale, 1.0) ** 2
+        for g in sorted(set(assigned) | set(ambiguous)):
+            idx = by_g.get(g, [])
+            if len(idx) < 2:
+                continue
+            if g in assigned:
+                current = [assigned[g][0]]
+            else:
+                current = ambiguous[g]
+                if any(all(p < 0 for p in o) for o in current):
+                    continue  # contested with another group: the group may be absent
+            own = set(p for o in current for p in o if p >= 0)
+            n_cur = max(sum(p >= 0 for p in o) for o in current)
+            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
+            options = []
+            for i in idx:
+                a = tuple(assign[i].tolist())
+                pts = set(p for p in a if p >= 0)
+                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in [o[0] for o in options]:
+                    continue
+                c = self._option_cost(table, g, a, lm, lp)
+                if c is None:
+                    options = []
+                    break
+                options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
+            if len(options) < 2 or not any(o[0] in current for o in options):
+                continue
+            options.sort(key=lambda o: o[1])
+            best = options[0]
+            tied = [o for o in options if o[1] - best[1] <= self.neighbour_margin]
+            for p in own:
+                used[p] = False
+            if len(tied) == 1:
+                ambiguous.pop(g, None)
+                assigned[g] = (best[0], best[2], best[3])
+                for p in best[0]:
+                    if p >= 0:
+                        used[p] = True
+            else:
+                assigned.pop(g, None)
+                ambiguous[g] = [o[0] for o in tied]
+                for o in tied:
+                    for p in o[0]:
+                        if p >= 0:
+                            used[p] = True
+
+    def _find_children(self, table, used, assigned, child_result):
+        """Markers of groups of fewer than 3 markers, from the learned ranges to located markers.
+
+        Level by level down the parent tree (a group whose parent is itself
+        such a group comes after it), the groups whose parent has a located
+        marker (and, with the grandparent, at least 2) are placed all at
+        once: a point is a candidate for a marker when its distances to every
+        located marker with a known range lie in the range widened by the
+        tolerance, at a cost of the mean squared z-score of those distances;
+        the assignment of least total cost (scipy's ``linear_sum_assignment``,
+        each point used once) is taken. A marker whose next best free point
+        costs within ``neighbour_margin`` (in total squared z) is ambiguous.
+        """
+        if not self._any_ranges:
+            return
+        for level in self._child_levels:
+            lm, lp = self._located(assigned, child_result)
+            located_groups = np.bincount(self.markerset.marker_group[lm], minlength=self.markerset.n_groups)
+            ready = []
+            for g in level:
+                p = self.markerset.parent_index(g)
+                gp = self.markerset.parent_index(p) if p >= 0 else -1
+                near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
+                if p >= 0 and located_groups[p] >= 1 and near >= 2:
+                    ready.append(g)
+            if ready:
+                self._assign_children(table, used, ready, lm, lp, child_result)
+
+    def _find_leftovers(self, table, used, assigned, ambiguous, child_result):
+        """Rigid groups the triangle search could not place (fewer than 3 of their markers seen).
+
+        Their markers are looked for like those of small groups, from the learned
+        ranges to located markers, when the group's parent, grandparent and
+        children hold at least 2 located markers between them.
+        """
+        if not self._any_ranges:
+            return
+        ms = self.markerset
+        todo = [int(g) for g in self._rigid if int(g) not in assigned and int(g) not in ambiguous]
+        todo += [g for g in self._child_order if any(int(m) not in child_result for m in self._members[g])]
+        if not todo:
+            return
+        lm, lp = self._located(assigned, child_result)
+        if len(lm) < 2:
+            return
+        located_groups = np.bincount(ms.marker_group[lm], minlength=ms.n_groups)
+        ready = []
+        for g in todo:
+            near = [ms.parent_index(g)]
+            if near[0] >= 0:
+                near.append(ms.parent_index(near[0]))
+            near += [c for c in range(ms.n_groups) if ms.parent_index(c) == g]
+            if sum(located_groups[x] for x in near if x >= 0) >= 2:
+                ready.append(g)
+        if ready:
+            # the groups not ready take part too, so that a point that fits one of their markers
+            # as well is seen as ambiguous, but they are given no point
+            self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready))
+
+    def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None):
+        free = np.flatnonzero(~used)
+        if len(free) == 0 or len(lm) < 2:
+            return
+        child = np.concatenate([self._members[g] for g in groups])
+        child = child[[int(m) not in child_result for m in child]]
+        if len(child) == 0:
+            return
+        known = self._range_known[np.ix_(child, lm)]  # (C, L)
+        n_known = known.sum(axis=1)
+        dd = table.d[np.ix_(free, lp)]  # (F, L)
+        lo = self._range_lo[np.ix_(child, lm)]
+        hi = self._range_hi[np.ix_(child, lm)]
+        z = (dd[None, :, :] - self._mean[np.ix_(child, lm)][:, None, :]) / self._zden[np.ix_(child, lm)][:, None, :]
+        with np.errstate(invalid="ignore"):
+            inside = (dd[None] >= lo[:, None]) & (dd[None] <= hi[:, None])
+        ok = np.all(inside | ~known[:, None, :], axis=2) & (n_known >= 2)[:, None]
+        cost = np.where(known[:, None, :], z * z, 0.0).sum(axis=2) / np.maximum(n_known, 1)[:, None]
+        if not ok.any():
+            return
+        rows = np.flatnonzero(ok.any(axis=1))
+        cols = np.flatnonzero(ok[rows].any(axis=0))
+        sub_ok = ok[np.ix_(rows, cols)]
+        sub = np.where(sub_ok, cost[np.ix_(rows, cols)], 1e9)
+        big = 1e6
+        full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
+        r_, c_ = linear_sum_assignment(full)
+        taken = {}
+        for r, c in zip(r_.tolist(), c_.tolist()):
+            if c < len(cols) and sub_ok[r, c]:
+                taken[r] = c
+        assigned_cols = set(taken.values())
+        margin = self.neighbour_margin
+        results = {}
+        for r, c in taken.items():
+            mk = int(child[rows[r]])
+            alt = [c2 for c2 in np.flatnonzero(sub_ok[r]).tolist() if c2 != c and c2 not in assigned_cols]
+            n_c = int(n_known[rows[r]])
+            # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
+            if any(sub[r, c2] - sub[r, c] <= margin / n_c for c2 in alt):
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [int(free[cols[c]])] + [int(free[cols[c2]]) for c2 in alt])
+            else:
+                results[mk] = (int(free[cols[c]]), STATUS_OBSERVED, float(np.exp(-0.5 * sub[r, c])), None)
+        # a point that another marker would take about as well: ambiguous
+        for r, c in taken.items():
+            mk = int(child[rows[r]])
+            if mk not in results or results[mk][0] < 0:
+                continue
+            n_r = int(n_known[rows[r]])
+            for r2 in np.flatnonzero(sub_ok[:, c]).tolist():
+                if r2 != r and sub[r2, c] * int(n_known[rows[r2]]) - sub[r, c] * n_r <= margin:
+                    results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [results[mk][0]])
+                    break
+        # two markers of one group that could trade points about as well: both ambiguous
+        row_of = {int(child[rows[r]]): r for r in range(len(rows))}
+        col_of = {int(free[cols[c]]): c for c in range(len(cols))}
+        for g in groups:
+            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            for i, j in combinations(mem, 2):
+                ri, rj = row_of[i], row_of[j]
+                ci, cj = col_of[results[i][0]], col_of[results[j][0]]
+                if sub_ok[ri, cj] and sub_ok[rj, ci]:
+                    ni, nj = int(n_known[rows[ri]]), int(n_known[rows[rj]])
+                    keep_cost = sub[ri, ci] * ni + sub[rj, cj] * nj
+                    swap_cost = sub[ri, cj] * ni + sub[rj, ci] * nj
+                    if swap_cost - keep_cost <= margin:
+                        pts_ij = [results[i][0], results[j][0]]
+                        results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
+                        results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
+        # markers of one group must keep their learned distances to each other
+        for g in groups:
+            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            for i, j in combinations(mem, 2):
+                if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
+                    if abs(table.d[results[i][0], results[j][0]] - self._mean[i, j]) > self._tol[i, j]:
+                        worse = i if results[i][2] < results[j][2] else j
+                        results.pop(worse)
+        for mk, (p, st, conf, alts) in results.items():
+            if accept is not None and int(self.markerset.marker_group[mk]) not in accept:
+                continue
+            child_result[mk] = (p, st, conf)
+            if p >= 0:
+                used[p] = True
+            for q in alts or ():
+                used[q] = True

@@ -1,0 +1,658 @@
+"""Polyhedron-search labeling of unordered 3D points, one frame at a time.
+
+The method of the seed paper (``docs/seed-method.md`` of the shared docs), in
+full and beyond where the paper is silent:
+
+1. the distance table of the frame's finite, de-duplicated points
+   (:func:`labeler.distances.frame_table`);
+2. per rigid group (3 or more markers) a side-side-side triangle search within
+   tolerance over the group's triangles, most distinctive first (up to
+   ``max_triangles``, so any 3 visible markers find the group), vectorised
+   over all groups (:func:`labeler.distances.triangle_candidates`): in one
+   pass when the frame has at most 80 points, otherwise the best triangle of
+   every group first and the others only for the groups it did not find
+   with a confirmed 4th marker;
+3. further vertices predicted from (s, t, u) in the found triangle's frame,
+   confirmed when the observed point nearest the prediction has the right
+   distances, estimated otherwise; a point at the mirror image of the
+   prediction (opposite sign of u) marks the triple as a mirror image;
+4. one consistent answer for the whole frame: the compatible set of
+   candidates (each point used at most once, one per group) of largest total
+   weight (confirmed vertices, then residual), solved exactly per conflict
+   component (:mod:`labeler.selection`);
+5. where several answers fit equally (a self-symmetric group, a triangle
+   that fits two groups, the mirror-image feet seen by 3 markers each) the
+   learned distance ranges to the markers located elsewhere in the frame
+   decide (``distance_mean``/``distance_std`` as z-scores, before and again
+   after the small groups are placed), and what stays tied is reported as
+   ambiguous, not guessed; a triangle-only group whose distances to located
+   markers break the learned ranges is dropped;
+6. groups of fewer than 3 markers are found from their located parent (and
+   every other located marker) with the learned cross-group ranges, all at
+   once by ``scipy.optimize.linear_sum_assignment``, level by level down the
+   parent tree; rigid groups with fewer than 3 markers seen are then looked
+   for the same way;
+7. an optional tracking mode verifies the previous frame's labels first
+   (:mod:`labeler.tracking`) and falls back to the full search for every group
+   that fails.
+
+Steps 5 and 6 need cross-group ranges, i.e. a marker set fitted from
+trajectories (:func:`labeler.markerset.markerset_from_trajectories`); a set
+built from positions alone has none, and they are skipped.
+
+The labeler never raises because of a frame's content (empty, NaN rows,
+duplicated points, many ghosts).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from labeler.distances import FrameTable, build_triangle_table, frame_table, triangle_candidates
+from labeler.neighbours import NeighbourPlacement
+from labeler.markerset import MarkerSet, concatenate_markersets
+from labeler.selection import near_optimal_packings
+
+__all__ = [
+    "Labeler",
+    "FrameLabels",
+    "TrialLabels",
+    "LabelerError",
+    "STATUS_OBSERVED",
+    "STATUS_ESTIMATED",
+    "STATUS_MISSING",
+    "STATUS_AMBIGUOUS",
+    "STATUS_NAMES",
+]
+
+_log = logging.getLogger(__name__)
+
+STATUS_OBSERVED = 0
+"""The marker was matched to an observed point."""
+STATUS_ESTIMATED = 1
+"""Not observed; position estimated from its group's located markers."""
+STATUS_MISSING = 2
+"""Not observed and not estimable (position NaN)."""
+STATUS_AMBIGUOUS = 3
+"""Its group fits the points in several ways that nothing tells apart (position NaN, no point labeled)."""
+STATUS_NAMES = ("observed", "estimated", "missing", "ambiguous")
+
+
+class LabelerError(ValueError):
+    """Bad arguments to the labeler (never raised for a frame's content)."""
+
+
+@dataclass(frozen=True, eq=False)
+class FrameLabels:
+    """Labels of one frame.
+
+    Attributes
+    ----------
+    labels : (K,) int64
+        Marker index of each input point; -1 for ghosts, unusable rows and
+        points of ambiguous markers.
+    positions : (M, 3) float64, mm
+        Observed or estimated marker positions; NaN when missing or ambiguous.
+    status : (M,) int8
+        ``STATUS_OBSERVED``, ``STATUS_ESTIMATED``, ``STATUS_MISSING`` or ``STATUS_AMBIGUOUS``.
+    confidence : (M,) float64
+        0..1 (0 for missing markers).
+    names : (M,) tuple of str
+        Marker names.
+    """
+
+    labels: np.ndarray
+    positions: np.ndarray
+    status: np.ndarray
+    confidence: np.ndarray
+    names: tuple
+
+
+@dataclass(frozen=True, eq=False)
+class TrialLabels:
+    """Labels of a trial, the :class:`FrameLabels` of each frame stacked.
+
+    Attributes
+    ----------
+    labels : (T, K) int64
+    positions : (T, M, 3) float64, mm
+    status : (T, M) int8
+    confidence : (T, M) float64
+    names : (M,) tuple of str
+    elapsed_ms : (T,) float64
+        Wall time of each frame's labeling.
+    """
+
+    labels: np.ndarray
+    positions: np.ndarray
+    status: np.ndarray
+    confidence: np.ndarray
+    names: tuple
+    elapsed_ms: np.ndarray
+
+
+def _check_positive(name, value, *, allow_zero=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise LabelerError(f"Labeler({name}=...): expected a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise LabelerError(f"Labeler({name}=...): expected a {'non-negative' if allow_zero else 'positive'} finite number, got {value!r}")
+    return v
+
+
+def _first_unique_rows(group: np.ndarray, assign: np.ndarray, n_points: int) -> np.ndarray:
+    """Indices (ascending) of the first occurrence of each distinct (group, assignment) row."""
+    base = n_points + 2
+    s = assign.shape[1]
+    if base ** s * (int(group.max(initial=0)) + 1) < 2**62:
+        key = group.astype(np.int64)
+        for c in range(s):
+            key = key * base + (assign[:, c] + 1)
+        _, first = np.unique(key, return_index=True)
+    else:
+        _, first = np.unique(np.concatenate([group[:, None], assign], axis=1), axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _combine_markersets(markersets) -> MarkerSet:
+    if isinstance(markersets, MarkerSet):
+        return markersets
+    try:
+        sets = list(markersets)
+    except TypeError:
+        raise LabelerError(f"Labeler(markersets): expected a MarkerSet or a sequence of them, got {type(markersets).__name__}") from None
+    if not sets or not all(isinstance(s, MarkerSet) for s in sets):
+        raise LabelerError("Labeler(markersets): expected a MarkerSet or a non-empty sequence of MarkerSet objects, "
+                           f"got {[type(s).__name__ for s in sets]}")
+    if len(sets) == 1:
+        return sets[0]
+    names = [n for s in sets for n in s.names]
+    groups = [n for s in sets for n in s.group_names]
+    clash = len(set(names)) < len(names) or len(set(groups)) < len(groups)
+    return concatenate_markersets(sets, None if clash else [""] * len(sets))
+
+
+class Labeler(NeighbourPlacement):
+    """Frame-by-frame polyhedron-search labeler for one or several marker sets.
+
+    Parameters
+    ----------
+    markersets : MarkerSet or sequence of MarkerSet
+        Several sets (several actors) are joined; their names are kept when
+        unique, otherwise prefixed ``a0_``, ``a1_``, ...
+    tolerance_scale : float
+        Distance tolerance in standard deviations of the learned distances
+        (default 3).
+    tolerance_floor_mm : float
+        Smallest distance tolerance, mm (default 5: real skin markers move
+        more between trials than within the frames a set was fitted on).
+    gate_scale : float
+        A predicted vertex is confirmed within ``gate_scale`` times its
+        largest distance tolerance of the prediction (or half-way to the
+        prediction's mirror image, when that is farther).
+    tracking : bool
+        Verify the previous frame's labels first; full search only for the
+        groups that fail.
+    tracking_gate_mm : float
+        Largest motion of a marker between frames accepted by tracking.
+    max_candidates : int
+        Candidates kept per group for the global selection.
+    max_triangles : int
+        Triangles of a group tried per frame.
+    tie_margin : float
+        Two candidates of a group with the same number of confirmed markers
+        tie when the sums of their squared normalised distance residuals
+        (error / tolerance) differ by at most this.
+    neighbour_margin : float
+        A tie is broken by neighbours only when the loser's sum of squared
+        z-scores of the distances to located markers exceeds the winner's by this.
+    duplicate_mm : float
+        Points closer than this are the same point.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from labeler.markerset import markerset_from_positions
+    >>> pos = [[0, 0, 0], [120, 0, 0], [0, 70, 0], [30, 20, 90]]
+    >>> ms = markerset_from_positions(list("abcd"), {"g": list("abcd")}, pos)
+    >>> lab = Labeler(ms)
+    >>> pts = np.array(pos, float)[[2, 0, 3, 1]] + [500.0, 0, 0]
+    >>> lab.label_frame(pts).labels.tolist()
+    [2, 0, 3, 1]
+    """
+
+    def __init__(
+        self,
+        markersets,
+        *,
+        tolerance_scale: float = 3.0,
+        tolerance_floor_mm: float = 5.0,
+        gate_scale: float = 2.0,
+        tracking: bool = False,
+        tracking_gate_mm: float = 30.0,
+        max_candidates: int = 8,
+        max_triangles: int = 10,
+        tie_margin: float = 1.0,
+        neighbour_margin: float = 4.0,
+        duplicate_mm: float = 0.5,
+    ):
+        ms = _combine_markersets(markersets)
+        self.markerset = ms
+        self.tolerance_scale = _check_positive("tolerance_scale", tolerance_scale, allow_zero=True)
+        self.tolerance_floor_mm = _check_positive("tolerance_floor_mm", tolerance_floor_mm)
+        self.gate_scale = _check_positive("gate_scale", gate_scale)
+        self.tracking = bool(tracking)
+        self.tracking_gate_mm = _check_positive("tracking_gate_mm", tracking_gate_mm)
+        for name, v in (("max_candidates", max_candidates), ("max_triangles", max_triangles)):
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise LabelerError(f"Labeler({name}=...): expected a positive integer, got {v!r}")
+        self.max_candidates = int(max_candidates)
+        self.max_triangles = int(max_triangles)
+        self.tie_margin = _check_positive("tie_margin", tie_margin, allow_zero=True)
+        self.neighbour_margin = _check_positive("neighbour_margin", neighbour_margin, allow_zero=True)
+        self.duplicate_mm = _check_positive("duplicate_mm", duplicate_mm, allow_zero=True)
+        self._precompute()
+        self._previous = None
+
+    # ------------------------------------------------------------------ setup
+    def _precompute(self):
+        ms = self.markerset
+        m, g = ms.n_markers, ms.n_groups
+        tol = ms.tolerance_mm(scale=self.tolerance_scale, floor_mm=self.tolerance_floor_mm)
+        self._tol = tol
+        self._range_lo = ms.distance_min - tol
+        self._range_hi = ms.distance_max + tol
+        self._mean = ms.distance_mean
+        self._zden = np.maximum(ms.distance_std, self.tolerance_floor_mm)
+        self._range_known = np.isfinite(self._range_lo) & (ms.marker_group[:, None] != ms.marker_group[None, :])
+        self._any_ranges = bool(self._range_known.any())
+        members = [ms.group_members(i) for i in range(g)]
+        self._members = members
+        self._n_g = np.array([len(x) for x in members], dtype=np.int64)
+        s = int(self._n_g.max())
+        self._slots = s
+        table = np.full((g, s), -1, dtype=np.int64)
+        slot = np.zeros(m, dtype=np.int64)
+        for i, mem in enumerate(members):
+            table[i, : len(mem)] = mem
+            slot[mem] = np.arange(len(mem))
+        self._member_table = table
+        self._slot = slot
+        self._rigid = np.flatnonzero(self._n_g >= 3)
+        self._need = np.minimum(self._n_g, 4)
+        pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
+        self._model = pos  # (G, S, 3)
+        self._tris = build_triangle_table(ms, tol, gate_scale=self.gate_scale)
+        order = self._tris.group_order
+        self._first_task = np.array([order[i][0] for i in self._rigid], dtype=np.int64)
+        self._rest_tasks = [order[i][1 : self.max_triangles] for i in range(g)]
+        self._all_tasks = [order[i][: self.max_triangles] for i in range(g)]
+        # few points: every triangle at once (fewer numpy calls); many points: the best triangle of
+        # each group first, the others only for the groups it did not find with a 4th marker
+        self._single_pass_max_points = 80
+        # child groups in parent-first order
+        child = [i for i in range(g) if self._n_g[i] < 3]
+        done = set(int(i) for i in self._rigid)
+        ordered = []
+        while child:
+            progress = False
+            for c in list(child):
+                p = ms.parent_index(c)
+                if p in done or p < 0:
+                    ordered.append(c)
+                    done.add(c)
+                    child.remove(c)
+                    progress = True
+            if not progress:  # parents among children only through cycles, refused by MarkerSet
+                ordered += child
+                break
+        self._child_order = ordered
+        level = {}
+        for c in ordered:
+            p = ms.parent_index(c)
+            level[c] = level.get(p, 0) + 1 if p >= 0 and self._n_g[p] < 3 else 1
+        self._child_levels = [[c for c in ordered if level[c] == k] for k in sorted(set(level.values()))]
+        self._gate_pos = self.gate_scale * np.array(
+            [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
+        )
+
+    def reset(self) -> None:
+        """Forget the previous frame (tracking mode)."""
+        self._previous = None
+
+    @property
+    def names(self) -> tuple:
+        """Marker names (M,)."""
+        return self.markerset.names
+
+    # --------------------------------------------------------------- helpers
+    def _search_candidates(self, table: FrameTable, groups: np.ndarray):
+        """Candidate assignments (C, S) of point indices for the given rigid groups.
+
+        Returns None or ``(group (C,), assign (C, S), n_confirmed (C,), penalty (C,),
+        residual (C,), score (C,))``, sorted by group then best score first.
+        """
+        tris = self._tris
+        if len(groups) == 0 or len(table.x) < 3:
+            return None
+        if len(table.x) <= self._single_pass_max_points:
+            parts = [triangle_candidates(table, tris, np.concatenate([self._all_tasks[i] for i in groups]))]
+        else:
+            first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
+            c1 = triangle_candidates(table, tris, first)
+            best = np.zeros(self.markerset.n_groups, dtype=np.int64)
+            if len(c1.triangle):
+                np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
+            pending = [i for i in groups if best[i] < self._need[i] and len(self._rest_tasks[i])]
+            parts = [c1]
+            if pending:
+                rest = np.concatenate([self._rest_tasks[i] for i in pending])
+                parts.append(triangle_candidates(table, tris, rest))
+        tri = np.concatenate([p.triangle for p in parts])
+        if len(tri) == 0:
+            return None
+        pts = np.concatenate([p.points for p in parts])
+        opts = np.concatenate([p.other_points for p in parts])
+        pen = np.concatenate([p.penalty for p in parts])
+        res = np.concatenate([p.residual for p in parts])
+        n = len(tri)
+        assign = np.full((n, self._slots), -1, dtype=np.int64)
+        rows = np.arange(n)
+        for v in range(3):
+            assign[rows, self._slot[tris.markers[tri, v]]] = pts[:, v]
+        oth = tris.other[tri]
+        r_, o_ = np.nonzero((oth >= 0) & (opts >= 0))
+        assign[r_, self._slot[oth[r_, o_]]] = opts[r_, o_]
+        grp = tris.group[tri]
+        n_conf = (assign >= 0).sum(axis=1)
+        score = n_conf - 0.5 * pen
+        # dedupe identical assignments (best first), prune per group
+        order = np.lexsort((-score, grp))
+        first_idx = _first_unique_rows(grp[order], assign[order], len(table.x))
+        sel = order[first_idx]
+        gbest = np.zeros(self.markerset.n_groups, dtype=np.int64)
+        np.maximum.at(gbest, grp[sel], n_conf[sel])
+        sel = sel[n_conf[sel] >= gbest[grp[sel]] - 1]
+        sel = sel[np.lexsort((-score[sel], grp[sel]))]
+        gs = grp[sel]
+        rank = np.arange(len(sel)) - np.searchsorted(gs, gs, side="left")
+        sel = sel[rank < self.max_candidates]
+        return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
+
+    def _select(self, table, cands, used, assigned, loc_m, loc_p):
+        """One consistent answer over all groups' candidates.
+
+        The candidates (plus, for two candidates of different groups sharing
+        one point, copies of each without it) are packed by
+        :func:`labeler.selection.near_optimal_packings`: compatible candidates
+        of largest total weight (1 for the triangle, 5 per further confirmed
+        marker, minus ``0.05`` per unit of residual), every solution within
+        ``0.05 * tie_margin`` of the best kept. A component with one solution is accepted. Several solutions
+        (a self-symmetric group, a triangle fitting two groups) are settled
+        by the learned ranges to the markers located elsewhere in the frame,
+        when those tell one solution from the others; what stays tied is
+        returned as ambiguous ``{g: [assignment, ...]}`` (an all -1
+        assignment: the group absent in that solution).
+        """
+        ambiguous: dict = {}
+        if cands is None:
+            return ambiguous, []
+        grp, assign, n_conf, pen, res, score = cands
+        keep = np.array([g not in assigned for g in grp.tolist()], dtype=bool)
+        if used.any():
+            assign = np.where((assign >= 0) & used[np.maximum(assign, 0)], -1, assign)
+            n_conf = (assign >= 0).sum(axis=1)
+        keep &= n_conf >= 3
+        grp, assign, n_conf, pen, res = grp[keep], assign[keep], n_conf[keep], pen[keep], res[keep]
+        if len(grp) == 0:
+            return ambiguous, []
+        # copies without a single shared point, for candidates of different groups
+        rows, cols = np.nonzero(assign >= 0)
+        pts = assign[rows, cols]
+        o = np.argsort(pts, kind="stable")
+        ps, rs_, cs = pts[o], rows[o], cols[o]
+        dup = np.flatnonzero(ps[1:] == ps[:-1])
+        extra = []
+        for t in dup.tolist():
+            for r, c in ((rs_[t], cs[t]), (rs_[t + 1], cs[t + 1])):
+                if grp[rs_[t]] != grp[rs_[t + 1]] and n_conf[r] > 3:
+                    v = assign[r].copy()
+                    v[c] = -1
+                    extra.append((r, v))
+        if extra:
+            src = np.array([r for r, _ in extra])
+            grp = np.concatenate([grp, grp[src]])
+            assign = np.concatenate([assign, np.array([v for _, v in extra])])
+            pen = np.concatenate([pen, pen[src]])
+            res = np.concatenate([res, res[src]])
+            n_conf = (assign >= 0).sum(axis=1)
+            first = _first_unique_rows(grp, assign, len(table.x))
+            grp, assign, pen, res, n_conf = grp[first], assign[first], pen[first], res[first], n_conf[first]
+        lam = 0.05
+        # a triangle alone is weak evidence (among K points many triples match some triangle); every
+        # further vertex confirmed at its predicted place is strong evidence
+        weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
+        comps = near_optimal_packings(grp, assign, weight, margin=lam * self.tie_margin)
+        multi = []
+        for sols in comps:
+            if len(sols) == 1:
+                for i in sols[0]:
+                    self._accept(int(grp[i]), tuple(assign[i].tolist()), int(n_conf[i]), float(pen[i]), used,
+                                 assigned, loc_m, loc_p)
+            else:
+                multi.append(sols)
+        # several equally good answers: decided later, with every located marker (children too)
+        pending = []
+        for sols in multi:
+            comp = [[(int(grp[i]), tuple(assign[i].tolist()), int(n_conf[i]), float(pen[i]), float(res[i]))
+                     for i in sol] for sol in sols]
+            pending.append(comp)
+            for sol in comp:
+                for _, a, _, _, _ in sol:
+                    for p in a:
+                        if p >= 0:
+                            used[p] = True
+        return ambiguous, pending
+
+    def _accept(self, g, a, n, pe, used, assigned, loc_m, loc_p):
+        assigned[g] = (a, n, pe)
+        for s, p in enumerate(a):
+            if p >= 0:
+                used[p] = True
+                loc_m.append(int(self._member_table[g, s]))
+                loc_p.append(p)
+
+    # ------------------------------------------------------------------ API
+    def label_frame(self, points) -> FrameLabels:
+        """Label one frame of unordered points.
+
+        Parameters
+        ----------
+        points : (K, 3) float, mm
+            Observed points in any order; NaN rows are ignored.
+
+        Returns
+        -------
+        FrameLabels
+        """
+        try:
+            pts = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise LabelerError(f"label_frame(points): expected a (K, 3) float array, got {type(points).__name__}") from None
+        if pts.size == 0:
+            pts = pts.reshape(0, 3)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise LabelerError(f"label_frame(points): expected shape (K, 3), got {pts.shape}")
+        try:
+            result = self._label(pts)
+        except Exception:  # never raise because of a frame's content
+            _log.exception("labeling failed for a frame of %d points; returning it unlabeled", len(pts))
+            result = self._empty_result(len(pts))
+        if self.tracking:
+            obs = result.status == STATUS_OBSERVED
+            prev = np.where(obs[:, None], result.positions, np.nan)
+            self._previous = prev if obs.any() else None
+        return result
+
+    def _empty_result(self, k):
+        m = self.markerset.n_markers
+        return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
+                           np.zeros(m), self.markerset.names)
+
+    def _label(self, pts: np.ndarray) -> FrameLabels:
+        table = frame_table(pts, duplicate_mm=self.duplicate_mm)
+        kk = len(table.x)
+        used = np.zeros(kk, dtype=bool)
+        assigned: dict = {}
+        loc_m: list = []
+        loc_p: list = []
+        search_groups = self._rigid
+        if self.tracking and self._previous is not None and kk:
+            from labeler.tracking import track_groups
+
+            tracked = track_groups(self, table, self._previous)
+            for g, (a, n, pe) in tracked.items():
+                self._accept(g, a, n, pe, used, assigned, loc_m, loc_p)
+            search_groups = np.array([g for g in self._rigid if g not in assigned], dtype=np.int64)
+        cands = self._search_candidates(table, search_groups)
+        ambiguous, pending = self._select(table, cands, used, assigned, loc_m, loc_p)
+        if pending:
+            pending = self._resolve_pending(table, pending, used, assigned, ambiguous, None, final=False)
+        self._refine(table, cands, used, assigned, ambiguous)
+        child_result: dict = {}
+        self._find_children(table, used, assigned, child_result)
+        if pending:
+            self._resolve_pending(table, pending, used, assigned, ambiguous, child_result)
+        self._validate_weak(table, used, assigned, child_result)
+        if self._child_order:
+            self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
+        self._find_leftovers(table, used, assigned, ambiguous, child_result)
+        if child_result:
+            self._refine(table, cands, used, assigned, ambiguous, child_result)
+        return self._assemble(pts, table, assigned, ambiguous, child_result)
+
+    def _assemble(self, pts, table, assigned, ambiguous, child_result) -> FrameLabels:
+        ms = self.markerset
+        m = ms.n_markers
+        labels = np.full(len(pts), -1, dtype=np.int64)
+        positions = np.full((m, 3), np.nan)
+        status = np.full(m, STATUS_MISSING, dtype=np.int8)
+        confidence = np.zeros(m)
+        # rigid groups: batched weighted Kabsch of the model onto the located points, only where
+        # an estimate is needed (a group with a missing marker, or an ambiguous group)
+        ga = list(assigned)
+        a_arr = np.array([assigned[g][0] for g in ga], dtype=np.int64).reshape(len(ga), self._slots)
+        mem_a = self._member_table[ga] if ga else np.zeros((0, self._slots), np.int64)
+        need = ((a_arr < 0) & (mem_a >= 0)).any(axis=1) & (self._n_g[ga] >= 3 if ga else np.zeros(0, bool))
+        rows = [(g, assigned[g][0]) for g, nd in zip(ga, need) if nd]
+        for g, options in ambiguous.items():
+            rows += [(g, o) for o in options]
+        est = None
+        if rows:
+            gi = np.array([r[0] for r in rows])
+            a = np.array([r[1] for r in rows], dtype=np.int64)
+            w = (a >= 0) & (self._member_table[gi] >= 0)
+            q = np.where(w[..., None], table.x[np.maximum(a, 0)], 0.0)
+            p = self._model[gi]
+            wsum = np.maximum(w.sum(axis=1, keepdims=True), 1)
+            cp = (p * w[..., None]).sum(axis=1) / wsum
+            cq = (q * w[..., None]).sum(axis=1) / wsum
+            h = np.einsum("gs,gsi,gsj->gij", w, p - cp[:, None], q - cq[:, None])
+            u, _, vt = np.linalg.svd(h)
+            det = np.sign(np.linalg.det(np.einsum("gji,gkj->gik", vt, u)))
+            det[det == 0] = 1.0
+            dmat = np.zeros((len(rows), 3, 3))
+            dmat[:, 0, 0] = 1
+            dmat[:, 1, 1] = 1
+            dmat[:, 2, 2] = det
+            r = np.einsum("gji,gjk,glk->gil", vt, dmat, u)  # V D U^T
+            est = np.einsum("gij,gsj->gsi", r, p - cp[:, None]) + cq[:, None]
+        if ga:
+            n_arr = np.array([assigned[g][1] for g in ga], dtype=np.float64)
+            pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
+            base = (n_arr / self._n_g[ga]) * (1.0 - 0.5 * pe_arr)
+            obs = (a_arr >= 0) & (mem_a >= 0)
+            mk_o = mem_a[obs]
+            pt_o = a_arr[obs]
+            positions[mk_o] = table.x[pt_o]
+            status[mk_o] = STATUS_OBSERVED
+            confidence[mk_o] = np.broadcast_to(base[:, None], obs.shape)[obs]
+            labels[table.index[pt_o]] = mk_o
+            if need.any():
+                miss = (a_arr[need] < 0) & (mem_a[need] >= 0)
+                mk_e = mem_a[need][miss]
+                positions[mk_e] = est[: int(need.sum())][miss]
+                status[mk_e] = STATUS_ESTIMATED
+                confidence[mk_e] = 0.5 * np.broadcast_to(base[need][:, None], miss.shape)[miss]
+        row = int(need.sum()) if ga else 0
+        for g, options in ambiguous.items():
+            n_g = self._n_g[g]
+            k = len(options)
+            block = est[row : row + k]
+            arr = np.array(options)
+            for s in range(n_g):
+                mk = self._member_table[g, s]
+                col = arr[:, s]
+                if np.all(col == col[0]) and col[0] >= 0:
+                    positions[mk] = table.x[col[0]]
+                    status[mk] = STATUS_OBSERVED
+                    confidence[mk] = 1.0 / k
+                    labels[table.index[col[0]]] = mk
+                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self._gate_pos[g]):
+                    positions[mk] = block[0, s]
+                    status[mk] = STATUS_ESTIMATED
+                    confidence[mk] = 0.5 / k
+                else:
+                    status[mk] = STATUS_AMBIGUOUS
+                    confidence[mk] = 1.0 / k
+            row += k
+        for mk, (p, st, c) in child_result.items():
+            status[mk] = st
+            confidence[mk] = c
+            if p >= 0:
+                positions[mk] = table.x[p]
+                labels[table.index[p]] = mk
+        return FrameLabels(labels, positions, status, confidence, ms.names)
+
+    def label_trial(self, points) -> TrialLabels:
+        """Label every frame of a trial (frames independent unless ``tracking``).
+
+        Parameters
+        ----------
+        points : (T, K, 3) float, mm, or sequence of (K_t, 3) arrays
+            Ragged frames are padded with NaN rows to the largest K.
+
+        Returns
+        -------
+        TrialLabels
+        """
+        if isinstance(points, np.ndarray):
+            if points.ndim != 3 or points.shape[2] != 3:
+                if points.size == 0:
+                    points = points.reshape(0, 0, 3)
+                else:
+                    raise LabelerError(f"label_trial(points): expected shape (T, K, 3), got {points.shape}")
+            frames: Sequence = points
+            k = points.shape[1]
+        else:
+            frames = [np.asarray(f, dtype=np.float64).reshape(-1, 3) for f in points]
+            k = max([len(f) for f in frames] + [0])
+        t = len(frames)
+        m = self.markerset.n_markers
+        labels = np.full((t, k), -1, dtype=np.int64)
+        positions = np.full((t, m, 3), np.nan)
+        status = np.full((t, m), STATUS_MISSING, dtype=np.int8)
+        confidence = np.zeros((t, m))
+        elapsed = np.zeros(t)
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            r = self.label_frame(f)
+            elapsed[i] = (time.perf_counter() - t0) * 1e3
+            labels[i, : len(r.labels)] = r.labels
+            positions[i], status[i], confidence[i] = r.positions, r.status, r.confidence
+        return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)

@@ -1,0 +1,179 @@
+"""One consistent answer for a frame: weighted set packing over group candidates.
+
+Each candidate gives one group an assignment of observed points. Two
+candidates conflict when they are of the same group or share a point. The
+answer is the set of pairwise compatible candidates of largest total weight
+(weight = confirmed markers minus a small residual term), found exactly by
+branch and bound inside each connected component of the conflict graph
+(components are small: a group's own alternatives, and congruent triangles
+across groups), with every solution within ``margin`` of the best kept, so
+that ties (self-symmetric groups, triangles that fit two groups) are seen and
+never guessed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["near_optimal_packings"]
+
+
+def _components(n: int, edges_a: np.ndarray, edges_b: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the conflict graph (union-find; the graphs are small)."""
+    parent = list(range(n))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, b in zip(edges_a.tolist(), edges_b.tolist()):
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[ra] = rb
+    roots = np.array([find(i) for i in range(n)])
+    order = np.argsort(roots, kind="stable")
+    cuts = np.flatnonzero(np.diff(roots[order])) + 1
+    return np.split(order, cuts)
+
+
+def near_optimal_packings(
+    group: np.ndarray,
+    assign: np.ndarray,
+    weight: np.ndarray,
+    *,
+    margin: float,
+    max_solutions: int = 32,
+    max_nodes: int = 5000,
+) -> list[list[tuple[int, ...]]]:
+    """Best and near-best compatible sets of candidates, per conflict component.
+
+    Parameters
+    ----------
+    group : (C,) int64
+        Group of each candidate.
+    assign : (C, S) int64
+        Point index per group slot, -1 where none.
+    weight : (C,) float64
+        Positive weight of each candidate.
+    margin : float
+        Solutions whose total weight is within ``margin`` of the component's
+        best are returned too.
+    max_solutions, max_nodes : int
+        Bounds on the search per component; when ``max_nodes`` is reached the
+        best found so far (greedy order first) is returned.
+
+    Returns
+    -------
+    list of list of tuple of int
+        Per component, its solutions (best first), each a tuple of candidate
+        indices; a component whose best is unique has one solution.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.array([0, 0, 1])
+    >>> a = np.array([[0, 1, 2], [3, 4, 5], [2, 6, 7]])
+    >>> near_optimal_packings(g, a, np.array([3.0, 2.5, 3.0]), margin=0.1)
+    [[(1, 2)]]
+    """
+    c = len(group)
+    if c == 0:
+        return []
+    # conflicts: same group, or a shared point
+    rows, cols = np.nonzero(assign >= 0)
+    pts = assign[rows, cols]
+    order = np.argsort(pts, kind="stable")
+    ps, rs = pts[order], rows[order]
+    same = ps[1:] == ps[:-1]
+    ea, eb = [rs[:-1][same]], [rs[1:][same]]
+    go = np.argsort(group, kind="stable")
+    gs = group[go]
+    sg = gs[1:] == gs[:-1]
+    ea.append(go[:-1][sg])
+    eb.append(go[1:][sg])
+    # a point shared by 3 candidates gives edges only between neighbours in sort order: enough for
+    # components; the pairwise conflict sets below are built exactly
+    edges_a, edges_b = np.concatenate(ea), np.concatenate(eb)
+    comps = _components(c, edges_a, edges_b)
+    rows_list = None
+    point_sets: dict[int, frozenset] = {}
+    out = []
+    for comp in comps:
+        comp = comp[np.argsort(-weight[comp], kind="stable")]
+        if len(comp) == 1:
+            out.append([(int(comp[0]),)])
+            continue
+        if len(set(group[comp].tolist())) == 1 and weight[comp[0]] - weight[comp[1]] > margin:
+            out.append([(int(comp[0]),)])  # one group's alternatives, a clear winner
+            continue
+        idx = comp.tolist()
+        k = len(idx)
+        if rows_list is None:
+            rows_list = assign.tolist()
+        sets = []
+        for i in idx:
+            ps = point_sets.get(i)
+            if ps is None:
+                ps = point_sets[i] = frozenset(p for p in rows_list[i] if p >= 0)
+            sets.append(ps)
+        grp = group[comp].tolist()
+        w = weight[comp].tolist()
+        # bitmask of the candidates each one excludes: same group, or a shared point
+        by_key: dict = {}
+        for t in range(k):
+            bit = 1 << t
+            by_key[("g", grp[t])] = by_key.get(("g", grp[t]), 0) | bit
+            for p in sets[t]:
+                by_key[p] = by_key.get(p, 0) | bit
+        conflict = []
+        for t in range(k):
+            c = by_key[("g", grp[t])]
+            for p in sets[t]:
+                c |= by_key[p]
+            conflict.append(c & ~(1 << t))
+        # branch group by group (best groups first): each of its unblocked candidates, or none;
+        # bound: the total so far plus the best unblocked candidate of every group still open
+        order_g = sorted(set(grp), key=lambda x: -max(w[t] for t in range(k) if grp[t] == x))
+        cand_of = [[t for t in range(k) if grp[t] == x] for x in order_g]  # positions, weight-descending
+        n_g = len(order_g)
+        found: list[tuple[float, tuple]] = []
+        best = [-np.inf]
+        nodes = [0]
+
+        def bound(level, blocked):
+            total = 0.0
+            for lv in range(level, n_g):
+                for t in cand_of[lv]:
+                    if not (blocked >> t) & 1:
+                        total += w[t]
+                        break
+            return total
+
+        def dfs(level, chosen, total, blocked):
+            nodes[0] += 1
+            if level == n_g or nodes[0] > max_nodes:
+                if total >= best[0] - margin and len(found) < 8 * max_solutions:
+                    found.append((total, tuple(chosen)))
+                best[0] = max(best[0], total)
+                return
+            if total + bound(level, blocked) < best[0] - margin:
+                return
+            for t in cand_of[level]:
+                if not (blocked >> t) & 1:
+                    chosen.append(t)
+                    dfs(level + 1, chosen, total + w[t], blocked | conflict[t])
+                    chosen.pop()
+            dfs(level + 1, chosen, total, blocked)
+
+        dfs(0, [], 0.0, 0)
+        top = max(s for s, _ in found)
+        sols = sorted({sol for s, sol in found if s >= top - margin}, key=lambda sol: -sum(w[t] for t in sol))
+        # drop non-maximal duplicates of a better solution (a subset of another kept solution)
+        keep = []
+        for sol in sols:
+            ss = set(sol)
+            if not any(ss < set(o) for o in sols):
+                keep.append(tuple(sorted(idx[t] for t in sol)))
+        out.append(keep[:max_solutions])
+    return out

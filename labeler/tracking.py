@@ -1,0 +1,95 @@
+"""Tracking mode of the labeler: predict from the previous frame, verify by distances.
+
+Each marker observed in the previous frame takes the nearest point of the new
+frame within a gate (a point claimed by two markers goes to neither). A rigid
+group is accepted when at least 3 of its markers are matched, every pair of
+them keeps its learned distance within tolerance, and a proper rigid motion of
+the group's model fits them within the confirmation gate (so a mirror image
+is refused). Its unmatched markers are then looked for at the fitted pose.
+Every group that fails goes back to the full search, so a bad frame (or a bad
+previous answer) costs one full search, never a wrong streak.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from labeler.distances import FrameTable
+
+__all__ = ["track_groups"]
+
+
+def _kabsch(p: np.ndarray, q: np.ndarray):
+    cp, cq = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - cp).T @ (q - cq))
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return r, cq - cp @ r.T
+
+
+def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
+    """Rigid groups verified from the previous frame's positions.
+
+    Parameters
+    ----------
+    labeler : labeler.search.Labeler
+        Supplies the marker set, tolerances and gates.
+    table : FrameTable
+        The new frame.
+    previous : (M, 3) float64, mm
+        Positions of the markers observed in the previous frame (NaN otherwise).
+
+    Returns
+    -------
+    dict of int -> (assignment tuple (S,), n_confirmed, penalty)
+        Verified groups; the assignment gives a point index (into the frame
+        table) per group slot, -1 where not observed.
+    """
+    out: dict = {}
+    seen = np.flatnonzero(np.all(np.isfinite(previous), axis=1))
+    if len(seen) < 3 or len(table.x) < 3:
+        return out
+    dist = cdist(previous[seen], table.x)
+    nearest = np.argmin(dist, axis=1)
+    ok = dist[np.arange(len(seen)), nearest] <= labeler.tracking_gate_mm
+    claim = np.bincount(nearest[ok], minlength=len(table.x))
+    ok &= claim[nearest] == 1
+    match = np.full(labeler.markerset.n_markers, -1, dtype=np.int64)
+    match[seen[ok]] = nearest[ok]
+    used = np.zeros(len(table.x), dtype=bool)
+    tol, mean, d = labeler._tol, labeler._mean, table.d
+    for g in labeler._rigid:
+        g = int(g)
+        mem = labeler._members[g]
+        pts = match[mem]
+        have = pts >= 0
+        if have.sum() < 3:
+            continue
+        mk, pk = mem[have], pts[have]
+        if used[pk].any():
+            continue
+        err = np.abs(d[np.ix_(pk, pk)] - mean[np.ix_(mk, mk)]) / tol[np.ix_(mk, mk)]
+        if np.any(err > 1.0):
+            continue
+        model = labeler.markerset.positions[mem]
+        r, t = _kabsch(model[have], table.x[pk])
+        fitted = model @ r.T + t
+        if np.any(np.linalg.norm(fitted[have] - table.x[pk], axis=1) > labeler._gate_pos[g]):
+            continue
+        assign = np.full(labeler._slots, -1, dtype=np.int64)
+        assign[labeler._slot[mk]] = pk
+        used[pk] = True
+        # unmatched markers at the fitted pose
+        for s in np.flatnonzero(~have):
+            off = np.linalg.norm(table.x - fitted[s], axis=1)
+            off[used] = np.inf
+            p = int(np.argmin(off))
+            if off[p] <= labeler._gate_pos[g] and np.all(
+                np.abs(d[p, pk] - mean[mem[s], mk]) <= tol[mem[s], mk]
+            ):
+                assign[s] = p
+                used[p] = True
+        n = int((assign >= 0).sum())
+        pen = float(np.mean(err**2))
+        out[g] = (tuple(int(p) for p in assign), n, pen)
+    return out

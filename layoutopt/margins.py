@@ -1,0 +1,489 @@
+"""Asymmetry margins of a marker layout: the exact figures a layout is judged by.
+
+A layout is ``positions (M, 3)`` mm in each marker's group frame plus
+``marker_group (M,)``. The index structures over it (triangles, triangle pairs,
+4th-vertex combinations, group pairs, spacing pairs) are built once into a
+frozen :class:`LayoutStructure` by :func:`build_layout_structure`;
+:func:`layout_margins` then reports the exact margins (all mm):
+
+- congruence: for every pair of triangles, within a group and across groups,
+  ``max_i |a_(i) - b_(i)|`` over the sorted side lengths (the pair is confusable
+  when all three sorted sides agree within the labeler's tolerance). Distances
+  cannot tell a triangle from its mirror image, so this also covers mirrored
+  triangles, and a left group that is a mirror copy of its right group scores 0;
+- polyhedron distinctness between two groups: the smallest, over injective
+  vertex correspondences, of the largest distance difference over corresponding
+  pairs, with one marker of a group missing (``polyhedron_margin_mm``) or all
+  present (``polyhedron_full_margin_mm``). It is bounded below by the
+  cross-group triangle congruence, so the optimizer need not constrain it;
+- mirror: for groups of 4 or more markers, the distance of each further vertex
+  from the plane of each triangle of its group (a planar group equals its own
+  mirror image);
+- isosceles: the smaller of ``a_(2) - a_(1)`` and ``a_(3) - a_(2)`` per triangle;
+- degeneracy: the smallest altitude of each triangle;
+- spacing: centre-to-centre distances within a group and, in the rest pose, to
+  the markers of neighbouring groups;
+- accuracy: the RMS distance of a group's markers about their centroid.
+
+The smooth constraints with analytic gradients used by the optimizer live in
+:mod:`layoutopt.objective`.
+"""
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "LayoutStructure",
+    "LayoutStructureError",
+    "MarginWitness",
+    "Margins",
+    "build_layout_structure",
+    "layout_margins",
+    "polyhedron_distance",
+    "world_positions",
+]
+
+
+class LayoutStructureError(ValueError):
+    """A layout's groups, markers or transforms are inconsistent."""
+
+
+@dataclass(frozen=True)
+class LayoutStructure:
+    """Index structures over a layout, built once from its grouping.
+
+    Attributes
+    ----------
+    group_names : (G,) str
+    marker_names : (M,) str
+    marker_group : (M,) int64
+        Group index of each marker.
+    pair_index : (D, 2) int64
+        All within-group marker pairs ``i < j`` (the group's distances).
+    triangles : (T, 3) int64
+        All within-group marker triples, ascending.
+    triangle_group : (T,) int64
+    triangle_sides : (T, 3) int64
+        Row of ``pair_index`` for the side opposite each triangle vertex.
+    triangle_pairs : (P, 2) int64
+        All pairs of triangles ``a < b``, within and across groups.
+    mirror_combos : (Q, 4) int64
+        ``(A, B, C, D)``: a triangle of a group with 4+ markers and a further
+        vertex D of the same group.
+    group_pairs : (H, 2) int64
+        All pairs of distinct groups (polyhedron distinctness).
+    left_right_pairs : (L, 2) int64
+        ``(name_l, name_r)`` group pairs matched by the ``_l`` / ``_r`` suffix.
+    neighbour_pairs : (N, 2) int64
+        Neighbouring groups whose markers must keep the spacing in the rest pose.
+    cross_spacing_pairs : (C, 2) int64
+        Marker pairs ``(i, j)`` of neighbouring groups.
+    spread_mm : (G,) float64, mm
+        Expected spread of a group's distances (soft tissue); thigh > head.
+    group_to_world : (G, 4, 4) float64, mm
+        Rest-pose world-from-group transforms (identity when not given).
+    """
+
+    group_names: tuple
+    marker_names: tuple
+    marker_group: np.ndarray
+    pair_index: np.ndarray
+    triangles: np.ndarray
+    triangle_group: np.ndarray
+    triangle_sides: np.ndarray
+    triangle_pairs: np.ndarray
+    mirror_combos: np.ndarray
+    group_pairs: np.ndarray
+    left_right_pairs: np.ndarray
+    neighbour_pairs: np.ndarray
+    cross_spacing_pairs: np.ndarray
+    spread_mm: np.ndarray
+    group_to_world: np.ndarray
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.marker_names)
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.group_names)
+
+    def group_members(self, group: int) -> np.ndarray:
+        """Marker indices of group ``group``, ascending."""
+        return np.flatnonzero(self.marker_group == group)
+
+
+def _frozen(array, dtype) -> np.ndarray:
+    out = np.array(array, dtype=dtype)
+    out.setflags(write=False)
+    return out
+
+
+def build_layout_structure(group_names, marker_group, *, marker_names=None,
+                           neighbour_pairs=(), spread_mm=None,
+                           group_to_world=None) -> LayoutStructure:
+    """Build the index structures of a layout from its grouping.
+
+    Parameters
+    ----------
+    group_names : sequence of str, (G,)
+    marker_group : (M,) int
+        Group index of each marker; every group needs 3 or more markers.
+    marker_names : sequence of str, (M,), optional
+        Defaults to ``"<group><k>"``.
+    neighbour_pairs : sequence of (str, str)
+        Group-name pairs whose markers must keep the spacing in the rest pose.
+    spread_mm : (G,) float, mm, optional
+        Expected distance spread of each group (default 1 for all).
+    group_to_world : (G, 4, 4) float, mm, optional
+        Rest-pose world-from-group transforms; required for neighbour spacing.
+
+    Returns
+    -------
+    LayoutStructure
+
+    Examples
+    --------
+    >>> s = build_layout_structure(["a", "b"], [0, 0, 0, 1, 1, 1, 1])
+    >>> s.triangles.shape, s.triangle_pairs.shape, s.mirror_combos.shape
+    ((5, 3), (10, 2), (4, 4))
+    """
+    group_names = tuple(str(g) for g in group_names)
+    n_groups = len(group_names)
+    if len(set(group_names)) != n_groups:
+        raise LayoutStructureError(f"group_names: expected unique names, got {list(group_names)}")
+    marker_group = np.asarray(marker_group)
+    if marker_group.ndim != 1 or not np.issubdtype(marker_group.dtype, np.integer):
+        raise LayoutStructureError(
+            f"marker_group: expected a (M,) integer array, got shape {marker_group.shape} "
+            f"dtype {marker_group.dtype}")
+    if marker_group.size and (marker_group.min() < 0 or marker_group.max() >= n_groups):
+        raise LayoutStructureError(
+            f"marker_group: expected indices in [0, {n_groups}), got "
+            f"[{marker_group.min()}, {marker_group.max()}]")
+    counts = np.bincount(marker_group, minlength=n_groups)
+    if np.any(counts < 3):
+        bad = [group_names[g] for g in np.flatnonzero(counts < 3)]
+        raise LayoutStructureError(f"marker_group: expected 3 or more markers per group, got fewer in {bad}")
+    n_markers = marker_group.size
+    if marker_names is None:
+        seen = {}
+        marker_names = []
+        for g in marker_group:
+            seen[g] = seen.get(g, 0) + 1
+            marker_names.append(f"{group_names[g]}{seen[g]}")
+    marker_names = tuple(str(m) for m in marker_names)
+    if len(marker_names) != n_markers:
+        raise LayoutStructureError(
+            f"marker_names: expected {n_markers} names, got {len(marker_names)}")
+
+    pairs, triangles, tri_group, mirror = [], [], [], []
+    for g in range(n_groups):
+        members = np.flatnonzero(marker_group == g)
+        pairs.extend(itertools.combinations(members, 2))
+        for tri in itertools.combinations(members, 3):
+            triangles.append(tri)
+            tri_group.append(g)
+            if members.size >= 4:
+                mirror.extend((*tri, d) for d in members if d not in tri)
+    pair_row = {p: k for k, p in enumerate(pairs)}
+    sides = [(pair_row[(b, c)], pair_row[(a, c)], pair_row[(a, b)]) for a, b, c in triangles]
+    tri_pairs = list(itertools.combinations(range(len(triangles)), 2))
+    group_pairs = list(itertools.combinations(range(n_groups), 2))
+
+    index = {name: g for g, name in enumerate(group_names)}
+    lr = [(index[n], index[n[:-2] + "_r"]) for n in group_names
+          if n.endswith("_l") and n[:-2] + "_r" in index]
+    neighbours = []
+    for pair in neighbour_pairs:
+        try:
+            a, b = (index[str(p)] for p in pair)
+        except KeyError as exc:
+            raise LayoutStructureError(
+                f"neighbour_pairs: expected group names from {list(group_names)}, got {tuple(pair)}") from exc
+        if a != b:
+            neighbours.append((min(a, b), max(a, b)))
+    neighbours = sorted(set(neighbours))
+    cross = [(i, j) for a, b in neighbours
+             for i in np.flatnonzero(marker_group == a) for j in np.flatnonzero(marker_group == b)]
+
+    if spread_mm is None:
+        spread_mm = np.ones(n_groups)
+    spread_mm = np.asarray(spread_mm, dtype=float)
+    if spread_mm.shape != (n_groups,) or not np.all(spread_mm > 0):
+        raise LayoutStructureError(
+            f"spread_mm: expected ({n_groups},) positive values, got {spread_mm.tolist()}")
+    if group_to_world is None:
+        if neighbours:
+            raise LayoutStructureError(
+                "group_to_world: expected (G, 4, 4) rest transforms when neighbour_pairs are given, got None")
+        group_to_world = np.broadcast_to(np.eye(4), (n_groups, 4, 4))
+    group_to_world = np.asarray(group_to_world, dtype=float)
+    if group_to_world.shape != (n_groups, 4, 4):
+        raise LayoutStructureError(
+            f"group_to_world: expected shape ({n_groups}, 4, 4), got {group_to_world.shape}")
+
+    def ints(rows, width):
+        return _frozen(np.reshape(np.array(rows, dtype=np.int64), (-1, width)), np.int64)
+
+    return LayoutStructure(
+        group_names=group_names, marker_names=marker_names,
+        marker_group=_frozen(marker_group, np.int64),
+        pair_index=ints(pairs, 2), triangles=ints(triangles, 3),
+        triangle_group=_frozen(tri_group, np.int64), triangle_sides=ints(sides, 3),
+        triangle_pairs=ints(tri_pairs, 2), mirror_combos=ints(mirror, 4),
+        group_pairs=ints(group_pairs, 2), left_right_pairs=ints(lr, 2),
+        neighbour_pairs=ints(neighbours, 2), cross_spacing_pairs=ints(cross, 2),
+        spread_mm=_frozen(spread_mm, float), group_to_world=_frozen(group_to_world, float))
+
+
+def check_positions(positions, structure: LayoutStructure, name="positions") -> np.ndarray:
+    """Coerce ``positions`` to a finite ``(M, 3)`` float array or raise."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.shape != (structure.n_markers, 3):
+        raise LayoutStructureError(
+            f"{name}: expected shape ({structure.n_markers}, 3), got {positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise LayoutStructureError(f"{name}: expected finite coordinates, got NaN or inf")
+    return positions
+
+
+def world_positions(positions, structure: LayoutStructure) -> np.ndarray:
+    """Rest-pose world positions ``(M, 3)`` mm of group-frame ``positions (M, 3)`` mm."""
+    x = structure.group_to_world[structure.marker_group]
+    return np.einsum("mij,mj->mi", x[:, :3, :3], positions) + x[:, :3, 3]
+
+
+@dataclass(frozen=True)
+class MarginWitness:
+    """One of the closest cases behind a margin.
+
+    ``kind`` is the margin's name, ``value_mm`` its value, ``groups`` and
+    ``markers`` the names involved (for congruence: the two triangles' markers).
+    """
+
+    kind: str
+    value_mm: float
+    groups: tuple
+    markers: tuple
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "value_mm": float(self.value_mm),
+                "groups": list(self.groups), "markers": list(self.markers)}
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Exact asymmetry margins of a layout, all mm (NaN: nothing to measure)."""
+
+    n_markers: int
+    congruence_margin_mm: float
+    polyhedron_margin_mm: float
+    polyhedron_full_margin_mm: float
+    left_right_margin_mm: float
+    mirror_margin_mm: float
+    isosceles_margin_mm: float
+    min_altitude_mm: float
+    min_spacing_mm: float
+    min_rms_spread_mm: float
+    tolerance_margin: float
+    worst: tuple
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict (the keys of ``layoutopt check --json``)."""
+        out = {k: (float(v) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+        out["worst"] = [w.as_dict() for w in self.worst]
+        return out
+
+
+def sorted_sides(positions, structure: LayoutStructure):
+    """Sorted side lengths ``(T, 3)`` mm and the ``pair_index`` rows in that order."""
+    i, j = structure.pair_index.T
+    dist = np.linalg.norm(positions[i] - positions[j], axis=1)
+    sides = dist[structure.triangle_sides]
+    order = np.argsort(sides, axis=1, kind="stable")
+    return np.take_along_axis(sides, order, 1), np.take_along_axis(structure.triangle_sides, order, 1)
+
+
+@functools.lru_cache(maxsize=64)
+def _injections(k: int, m: int) -> np.ndarray:
+    return np.array(list(itertools.permutations(range(m), k)), dtype=np.int64).reshape(-1, k)
+
+
+def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
+    """Distance between two point sets under the best vertex correspondence.
+
+    The smaller set is mapped injectively into the larger; the distance is the
+    smallest, over such maps, of the largest ``|d_a(i, j) - d_b(s(i), s(j))|``.
+    With ``drop_one`` the smaller set (if it has 4 or more points) loses each
+    one of its points in turn and the smallest result is taken.
+
+    Parameters
+    ----------
+    dist_a : (A, A) float, mm
+    dist_b : (B, B) float, mm
+        Distance matrices of the two sets.
+    drop_one : bool
+
+    Returns
+    -------
+    distance_mm : float
+    rows_a, rows_b : tuple of int
+        The corresponding points of the best map (indices into each set).
+
+    Examples
+    --------
+    >>> d = np.array([[0., 3, 4], [3, 0, 5], [4, 5, 0]])
+    >>> polyhedron_distance(d, d[::-1, ::-1])[0]
+    0.0
+    """
+    dist_a, dist_b = np.asarray(dist_a, float), np.asarray(dist_b, float)
+    swapped = len(dist_a) > len(dist_b)
+    if swapped:
+        dist_a, dist_b = dist_b, dist_a
+    n_a, n_b = len(dist_a), len(dist_b)
+    subsets = [tuple(range(n_a))]
+    if drop_one and n_a >= 4:
+        subsets = list(itertools.combinations(range(n_a), n_a - 1))
+    best = (math.inf, (), ())
+    for sub in subsets:
+        k = len(sub)
+        maps = _injections(k, n_b)
+        pi, pj = np.triu_indices(k, 1)
+        da = dist_a[np.array(sub)[pi], np.array(sub)[pj]]
+        diff = np.abs(dist_b[maps[:, pi], maps[:, pj]] - da).max(axis=1)
+        best_map = int(np.argmin(diff))
+        if diff[best_map] < best[0]:
+            best = (float(diff[best_map]), tuple(sub), tuple(int(v) for v in maps[best_map]))
+    if swapped:
+        return best[0], best[2], best[1]
+    return best
+
+
+def layout_margins(positions, structure: LayoutStructure, *, tolerance_aware=True,
+                   n_worst=3) -> Margins:
+    """Exact asymmetry margins of a layout.
+
+    Parameters
+    ----------
+    positions : (M, 3) float, mm
+        Marker centres in their group frames.
+    structure : LayoutStructure
+    tolerance_aware : bool
+        Whether ``tolerance_margin`` divides each congruence, isosceles and
+        mirror value by the distance spread of its groups (relative to the
+        smallest spread, :func:`tolerance_weights`).
+    n_worst : int
+        How many closest cases to keep per margin in ``worst``.
+
+    Returns
+    -------
+    Margins
+
+    Examples
+    --------
+    >>> s = build_layout_structure(["a"], [0, 0, 0])
+    >>> m = layout_margins([[0, 0, 0], [30, 0, 0], [0, 40, 0]], s)
+    >>> m.isosceles_margin_mm, m.min_altitude_mm, m.min_spacing_mm
+    (10.0, 24.0, 30.0)
+    """
+    p = check_positions(positions, structure)
+    names, groups = structure.marker_names, structure.group_names
+    mg = structure.marker_group
+    worst = []
+
+    def keep(kind, values, describe):
+        for r in np.argsort(values, kind="stable")[:n_worst]:
+            g, m = describe(int(r))
+            worst.append(MarginWitness(kind, float(values[r]), tuple(groups[k] for k in g),
+                                       tuple(names[k] for k in m)))
+        return float(values.min()) if values.size else math.nan
+
+    weight = tolerance_weights(structure)
+    ratios = []
+    sides, _ = sorted_sides(p, structure)
+    tri, tg = structure.triangles, structure.triangle_group
+    ta, tb = structure.triangle_pairs.T
+    congruence = np.abs(sides[ta] - sides[tb]).max(axis=1)
+    congruence_mm = keep("congruence", congruence,
+                         lambda r: ((tg[ta[r]], tg[tb[r]]), (*tri[ta[r]], *tri[tb[r]])))
+    ratios.append(congruence / weight[tg[ta], tg[tb]])
+    iso = np.minimum(sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1])
+    isosceles_mm = keep("isosceles", iso, lambda r: ((tg[r],), tuple(tri[r])))
+    ratios.append(iso / weight[tg, tg])
+    cross = np.cross(p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 0]])
+    twice_area = np.linalg.norm(cross, axis=1)
+    altitude = twice_area / np.maximum(sides[:, 2], 1e-12)
+    altitude_mm = keep("altitude", altitude, lambda r: ((tg[r],), tuple(tri[r])))
+
+    mc = structure.mirror_combos
+    if mc.size:
+        normal = np.cross(p[mc[:, 1]] - p[mc[:, 0]], p[mc[:, 2]] - p[mc[:, 0]])
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        mirror = np.abs(np.einsum("qi,qi->q", p[mc[:, 3]] - p[mc[:, 0]], normal))
+        mirror_mm = keep("mirror", mirror, lambda r: ((mg[mc[r, 0]],), tuple(mc[r])))
+        ratios.append(mirror / weight[mg[mc[:, 0]], mg[mc[:, 0]]])
+    else:
+        mirror_mm = math.nan
+
+    pi, pj = structure.pair_index.T
+    spacing = [np.linalg.norm(p[pi] - p[pj], axis=1)]
+    spacing_pairs = [structure.pair_index]
+    if structure.cross_spacing_pairs.size:
+        w = world_positions(p, structure)
+        ci, cj = structure.cross_spacing_pairs.T
+        spacing.append(np.linalg.norm(w[ci] - w[cj], axis=1))
+        spacing_pairs.append(structure.cross_spacing_pairs)
+    spacing, spacing_pairs = np.concatenate(spacing), np.concatenate(spacing_pairs)
+    spacing_mm = keep("spacing", spacing,
+                      lambda r: ((mg[spacing_pairs[r, 0]], mg[spacing_pairs[r, 1]]), tuple(spacing_pairs[r])))
+
+    rms = np.array([np.sqrt(np.mean(np.sum((p[m] - p[m].mean(0)) ** 2, axis=1)))
+                    for m in (structure.group_members(g) for g in range(structure.n_groups))])
+    rms_mm = keep("rms_spread", rms, lambda r: ((r,), tuple(structure.group_members(r))))
+
+    dist = np.linalg.norm(p[:, None] - p[None], axis=2)
+    members = [structure.group_members(g) for g in range(structure.n_groups)]
+    poly = {True: [], False: []}
+    for drop in (True, False):
+        for a, b in structure.group_pairs:
+            ma, mb = members[a], members[b]
+            d, ra, rb = polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)], drop_one=drop)
+            poly[drop].append((d, (a, b), tuple(ma[list(ra)]) + tuple(mb[list(rb)])))
+    poly_values = np.array([v[0] for v in poly[True]] or [math.nan])
+    polyhedron_mm = keep("polyhedron", poly_values, lambda r: poly[True][r][1:]) \
+        if poly[True] else math.nan
+    polyhedron_full_mm = min((v[0] for v in poly[False]), default=math.nan)
+    lr = []
+    for a, b in structure.left_right_pairs:
+        ma, mb = members[a], members[b]
+        lr.append((polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)])[0], (a, b)))
+    lr_values = np.array([v[0] for v in lr])
+    left_right_mm = keep("left_right", lr_values, lambda r: (lr[r][1], ())) if lr else math.nan
+
+    if not tolerance_aware:
+        ratios = [congruence, iso] + ([mirror] if mc.size else [])
+    return Margins(
+        n_markers=structure.n_markers, congruence_margin_mm=congruence_mm,
+        polyhedron_margin_mm=polyhedron_mm, polyhedron_full_margin_mm=polyhedron_full_mm,
+        left_right_margin_mm=left_right_mm, mirror_margin_mm=mirror_mm,
+        isosceles_margin_mm=isosceles_mm, min_altitude_mm=altitude_mm,
+        min_spacing_mm=spacing_mm, min_rms_spread_mm=rms_mm,
+        tolerance_margin=float(min(r.min() for r in ratios if r.size)), worst=tuple(worst))
+
+
+def tolerance_weights(structure: LayoutStructure) -> np.ndarray:
+    """Pairwise tolerance weights ``(G, G)``: the spread of a difference of two distances.
+
+    ``w[g, h] = sqrt((s_g**2 + s_h**2) / 2) / min(s)``: at least 1, so a margin
+    divided by ``w`` never exceeds the margin in mm, and a thigh (large ``s``)
+    needs a larger margin than a head for the same ratio. All ones for equal
+    spreads.
+    """
+    s = structure.spread_mm
+    return np.sqrt((s[:, None] ** 2 + s[None] ** 2) / 2) / s.min()

@@ -1,0 +1,404 @@
+"""The asymmetry objective as smooth constraints with analytic gradients.
+
+The design problem is the max-min, in epigraph form::
+
+    maximize t  subject to  soft_k(x) >= t * w_k   (congruence, isosceles, mirror)
+                            hard_k(x) >= 0          (spacing, altitude, accuracy)
+
+over the parameters ``x`` of a :class:`Parameterization` (each marker moved by
+two surface coordinates); :mod:`layoutopt.optimize` solves it so, or through a
+soft minimum of the ``soft_k / w_k`` under the same hard rows. :func:`constraint_terms` gives the rows and their
+gradients with respect to marker positions; :func:`evaluate_problem` chains
+them through the parameterization's Jacobian.
+
+Rows (all mm):
+
+- congruence, one per triangle pair: a p-norm of the differences of the sorted
+  sides, ``(sum_i |a_(i) - b_(i)|**p)**(1/p)``, a smooth upper bound of the
+  exact ``max_i`` (at most ``3**(1/p)`` times it); the exact value is kept too;
+- isosceles, two per triangle: ``a_(2) - a_(1)`` and ``a_(3) - a_(2)``
+  (the min of the two is exact in the epigraph form);
+- mirror, one per triangle and further vertex of its group: ``|(D - A) . n|``;
+- hard: spacing ``d_ij - min_spacing_mm`` within groups and, in the rest pose,
+  to neighbouring groups; altitude ``h_k - min_altitude_mm``, three per
+  triangle (only the smallest binds); optionally the RMS spread about the
+  group centroid minus ``min_rms_spread_mm``.
+
+Sorting is piecewise smooth: the gradient is exact wherever the sides of each
+triangle are distinct, which the isosceles rows enforce once ``t > 0``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from layoutopt.margins import (LayoutStructure, LayoutStructureError, check_positions,
+                               sorted_sides, tolerance_weights)
+
+__all__ = [
+    "ConstraintTerms",
+    "LayoutProblem",
+    "ObjectiveSettings",
+    "Parameterization",
+    "ProblemValues",
+    "SOFT_KINDS",
+    "HARD_KINDS",
+    "POSITION_HARD_KINDS",
+    "region_rows",
+    "constraint_terms",
+    "evaluate_problem",
+]
+
+#: Row kinds of :class:`ConstraintTerms` (index = code in ``kind``).
+SOFT_KINDS = ("congruence", "isosceles", "mirror")
+#: Hard rows computed from marker positions (:func:`constraint_terms`).
+POSITION_HARD_KINDS = ("spacing", "altitude", "rms_spread")
+#: All hard row kinds; ``region`` rows come from the parameterization (:func:`region_rows`).
+HARD_KINDS = POSITION_HARD_KINDS + ("region",)
+_TINY = 1e-12
+
+
+@runtime_checkable
+class Parameterization(Protocol):
+    """Where a layout's markers may go: ``x (n_params,)`` to group-frame positions.
+
+    Each marker is moved by two parameters (surface coordinates u, v).
+
+    Attributes
+    ----------
+    n_params : int
+    bounds : tuple of (n_params,) float arrays
+        ``(lower, upper)``.
+    param_index : (M, 2) int64
+        The two entries of ``x`` that move each marker.
+    """
+
+    n_params: int
+    bounds: tuple
+    param_index: np.ndarray
+
+    def to_positions(self, x) -> np.ndarray:
+        """Marker positions ``(M, 3)`` mm in their group frames."""
+
+    def jacobian(self, x) -> np.ndarray:
+        """``(M, 3, 2)``: d position[m] / d x[param_index[m, k]]."""
+
+
+def dense_jacobian(parameterization, x) -> np.ndarray:
+    """The full Jacobian ``(M, 3, n_params)`` of a :class:`Parameterization`."""
+    local = parameterization.jacobian(x)
+    out = np.zeros(local.shape[:2] + (parameterization.n_params,))
+    rows = np.arange(local.shape[0])
+    for k in range(local.shape[2]):
+        np.add.at(out, (rows, slice(None), parameterization.param_index[:, k]), local[:, :, k])
+    return out
+
+
+@dataclass(frozen=True)
+class ObjectiveSettings:
+    """Settings of the asymmetry objective (mm).
+
+    ``family_scale`` multiplies the epigraph weight of each soft kind
+    (``soft_k >= t * w_k * family_scale[kind]``); ``tolerance_aware`` divides
+    by the groups' distance spreads (:func:`layoutopt.margins.tolerance_weights`).
+    """
+
+    min_spacing_mm: float = 40.0
+    min_altitude_mm: float = 15.0
+    min_rms_spread_mm: float | None = None
+    p_norm: float = 8.0
+    tolerance_aware: bool = True
+    family_scale: tuple = (("congruence", 1.0), ("isosceles", 1.0), ("mirror", 1.0))
+
+    def __post_init__(self):
+        if not self.p_norm >= 2:
+            raise ValueError(f"p_norm: expected >= 2 (smooth), got {self.p_norm}")
+        scale = dict(self.family_scale)
+        if set(scale) != set(SOFT_KINDS) or not all(v > 0 for v in scale.values()):
+            raise ValueError(f"family_scale: expected positive values for {SOFT_KINDS}, got {scale}")
+
+
+@dataclass(frozen=True)
+class ConstraintTerms:
+    """Constraint rows and their gradients with respect to marker positions.
+
+    Attributes
+    ----------
+    values : (R,) float, mm
+        Smooth row values (soft rows: compared with ``t * weights``; hard rows:
+        must be >= 0, thresholds already subtracted).
+    exact : (R,) float, mm
+        Exact values (differ from ``values`` for congruence only).
+    soft : (R,) bool
+    kind : (R,) int8
+        Index into ``SOFT_KINDS`` for soft rows, ``HARD_KINDS`` for hard rows.
+    weights : (R,) float
+        Epigraph weight of soft rows (1 for hard rows).
+    markers : (R, K) int64
+        Markers each row depends on (padded with 0 and zero gradient).
+    gradient : (R, K, 3) float
+        d value / d position of each of those markers (mm / mm).
+    """
+
+    values: np.ndarray
+    exact: np.ndarray
+    soft: np.ndarray
+    kind: np.ndarray
+    weights: np.ndarray
+    markers: np.ndarray
+    gradient: np.ndarray
+
+
+def _unit(v, axis=-1):
+    n = np.linalg.norm(v, axis=axis, keepdims=True)
+    return v / np.where(n > 0, n, 1.0), n[..., 0]
+
+
+def _from_distances(grad_d, rows_d, pair_index, unit):
+    """Rows with gradients w.r.t. distances ``(R, Kd)`` -> markers ``(R, 2Kd)`` and ``(R, 2Kd, 3)``."""
+    i, j = pair_index[rows_d, 0], pair_index[rows_d, 1]
+    g = grad_d[..., None] * unit[rows_d]
+    return np.concatenate([i, j], axis=1), np.concatenate([g, -g], axis=1)
+
+
+def constraint_terms(positions, structure: LayoutStructure,
+                     settings: ObjectiveSettings = ObjectiveSettings()) -> ConstraintTerms:
+    """All constraint rows at ``positions (M, 3)`` mm with analytic gradients.
+
+    Examples
+    --------
+    >>> from layoutopt.margins import build_layout_structure
+    >>> s = build_layout_structure(["a"], [0, 0, 0])
+    >>> t = constraint_terms([[0, 0, 0], [50, 0, 0], [0, 70, 0]], s)
+    >>> t.values[t.soft].round(3).tolist()  # isosceles: 70 - 50, sqrt(7400) - 70
+    [20.0, 16.023]
+    """
+    p = check_positions(positions, structure)
+    pair = structure.pair_index
+    unit, _ = _unit(p[pair[:, 0]] - p[pair[:, 1]])
+    sides, side_rows = sorted_sides(p, structure)
+    weight = tolerance_weights(structure) if settings.tolerance_aware else \
+        np.ones((structure.n_groups,) * 2)
+    scale = dict(settings.family_scale)
+    tg, mg = structure.triangle_group, structure.marker_group
+    blocks = []  # (values, exact, soft, kind, weights, markers, gradient)
+
+    # congruence: p-norm of sorted side differences
+    ta, tb = structure.triangle_pairs.T
+    if ta.size:
+        d = sides[ta] - sides[tb]
+        big = np.abs(d).max(axis=1)
+        safe = np.where(big > 0, big, 1.0)
+        r = np.abs(d) / safe[:, None]
+        norm_r = np.maximum(np.sum(r ** settings.p_norm, axis=1) ** (1 / settings.p_norm), _TINY)
+        value = safe * norm_r * (big > 0)
+        g = np.sign(d) * (r / norm_r[:, None]) ** (settings.p_norm - 1) * (big > 0)[:, None]
+        markers, grad = _from_distances(np.concatenate([g, -g], 1),
+                                        np.concatenate([side_rows[ta], side_rows[tb]], 1), pair, unit)
+        blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad))
+
+    # isosceles: consecutive sorted side differences
+    n_tri = len(sides)
+    value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
+    rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
+    markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
+    blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad))
+
+    # mirror: |u| of each further vertex from each triangle plane
+    mc = structure.mirror_combos
+    if mc.size:
+        a, b, c, dd = (p[mc[:, k]] for k in range(4))
+        pb, pc, pd = b - a, c - a, dd - a
+        cross = np.cross(pb, pc)
+        n_hat, s = _unit(cross)
+        s = np.maximum(s, _TINY)
+        num = np.einsum("qi,qi->q", pd, cross)
+        u = num / s
+        sign = np.sign(u)[:, None]
+        dn = [np.cross(pc, pd), np.cross(pd, pb), cross]          # d num / d B, C, D
+        ds = [np.cross(pc, n_hat), np.cross(n_hat, pb)]           # d s / d B, C
+        g_b = (dn[0] - u[:, None] * ds[0]) / s[:, None]
+        g_c = (dn[1] - u[:, None] * ds[1]) / s[:, None]
+        g_d = dn[2] / s[:, None]
+        grad = sign[:, None] * np.stack([-(g_b + g_c + g_d), g_b, g_c, g_d], axis=1)
+        blocks.append((np.abs(u), np.abs(u), True, 2,
+                       weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad))
+
+    # spacing within groups (group frame) and to neighbouring groups (rest pose, world)
+    dist = np.linalg.norm(p[pair[:, 0]] - p[pair[:, 1]], axis=1)
+    blocks.append((dist - settings.min_spacing_mm, dist - settings.min_spacing_mm, False, 0,
+                   np.ones(len(pair)), pair, np.stack([unit, -unit], axis=1)))
+    cp = structure.cross_spacing_pairs
+    if cp.size:
+        rot = structure.group_to_world[:, :3, :3]
+        w = np.einsum("mij,mj->mi", rot[mg], p) + structure.group_to_world[mg, :3, 3]
+        e, dw = _unit(w[cp[:, 0]] - w[cp[:, 1]])
+        g_i = np.einsum("cji,cj->ci", rot[mg[cp[:, 0]]], e)
+        g_j = -np.einsum("cji,cj->ci", rot[mg[cp[:, 1]]], e)
+        blocks.append((dw - settings.min_spacing_mm, dw - settings.min_spacing_mm, False, 0,
+                       np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1)))
+
+    # altitude onto each side: |(B - A) x (C - A)| / side
+    tri = structure.triangles
+    a, b, c = (p[tri[:, k]] for k in range(3))
+    n_hat, s = _unit(np.cross(b - a, c - a))
+    ds_b, ds_c = np.cross(c - a, n_hat), np.cross(n_hat, b - a)
+    ds = np.stack([-(ds_b + ds_c), ds_b, ds_c], axis=1)                 # (T, 3 vertices, 3)
+    side_len = np.maximum(dist[structure.triangle_sides], _TINY)        # (T, 3), side k opposite vertex k
+    value = s[:, None] / side_len - settings.min_altitude_mm
+    # side k joins vertices (k+1, k+2); d side_k / d vertex = +-unit along it
+    grad = ds[:, None] / side_len[:, :, None, None]                     # (T, side k, vertex, 3)
+    for k in range(3):
+        v1, v2 = (k + 1) % 3, (k + 2) % 3
+        e, _ = _unit(p[tri[:, v1]] - p[tri[:, v2]])
+        coef = (s / side_len[:, k] ** 2)[:, None]
+        grad[:, k, v1] -= coef * e
+        grad[:, k, v2] += coef * e
+    blocks.append((value.T.ravel(), value.T.ravel(), False, 1, np.ones(3 * n_tri),
+                   np.tile(tri, (3, 1)), grad.transpose(1, 0, 2, 3).reshape(-1, 3, 3)))
+
+    if settings.min_rms_spread_mm is not None:
+        for g in range(structure.n_groups):
+            m = structure.group_members(g)
+            centred = p[m] - p[m].mean(axis=0)
+            rms = np.sqrt(np.mean(np.sum(centred ** 2, axis=1)))
+            grad = centred / (len(m) * max(rms, 1e-12))
+            blocks.append((np.array([rms - settings.min_rms_spread_mm]),
+                           np.array([rms - settings.min_rms_spread_mm]), False, 2, np.ones(1),
+                           m[None], grad[None]))
+
+    width = max(blk[5].shape[1] for blk in blocks)
+    cols = []
+    for values, exact, soft, kind, weights, markers, grad in blocks:
+        pad = width - markers.shape[1]
+        cols.append((values, exact, np.full(len(values), soft), np.full(len(values), kind, np.int8),
+                     weights, np.pad(markers, ((0, 0), (0, pad))),
+                     np.pad(grad, ((0, 0), (0, pad), (0, 0)))))
+    return ConstraintTerms(*(np.concatenate(part) for part in zip(*cols)))
+
+
+@dataclass(frozen=True)
+class LayoutProblem:
+    """A design problem: the layout's structure, where markers may go, the settings."""
+
+    structure: LayoutStructure
+    parameterization: Parameterization
+    settings: ObjectiveSettings = field(default_factory=ObjectiveSettings)
+
+    def __post_init__(self):
+        if not isinstance(self.parameterization, Parameterization):
+            raise LayoutStructureError(
+                f"parameterization: expected a Parameterization, got {type(self.parameterization).__name__}")
+        index = np.asarray(self.parameterization.param_index)
+        if index.shape != (self.structure.n_markers, 2):
+            raise LayoutStructureError(
+                f"parameterization.param_index: expected shape ({self.structure.n_markers}, 2), "
+                f"got {index.shape}")
+
+
+@dataclass(frozen=True)
+class ProblemValues:
+    """Constraint rows at ``x`` with gradients with respect to ``x``.
+
+    Values over all rows: ``soft_* (Rs,)``, ``hard_* (Rh,)``; Jacobians over the
+    rows asked for: ``soft_jac (rs, n_params)``, ``hard_jac (rh, n_params)``; ``score`` is the
+    exact objective ``min(exact_soft / soft_weights)`` (mm at the reference
+    spread) and ``violation_mm`` the largest hard-constraint shortfall (0 when
+    feasible).
+    """
+
+    soft_values: np.ndarray
+    soft_weights: np.ndarray
+    soft_exact: np.ndarray
+    soft_kind: np.ndarray
+    soft_jac: np.ndarray
+    hard_values: np.ndarray
+    hard_kind: np.ndarray
+    hard_jac: np.ndarray
+    score: float
+    violation_mm: float
+
+
+#: A marker's allowed-region margin (about -0.5 .. 0.5) is scaled to mm-like rows by this.
+REGION_SCALE_MM = 20.0
+
+
+def region_rows(param, x, *, with_jacobian=True):
+    """Hard rows keeping each marker inside its allowed region, if the parameterization has one.
+
+    A parameterization with ``regions`` and a ``region_margin(x) -> (value (M,), grad (M, 2))``
+    method (:class:`layoutopt.surface.SurfaceParameterization`) gives one row per marker,
+    ``REGION_SCALE_MM * value >= 0``; the box bounds alone cannot exclude zones and bands.
+
+    Returns
+    -------
+    None, or (values (M,), jacobian (M, n_params)) ; the Jacobian is empty (M, 0) without it.
+    """
+    if getattr(param, "regions", None) is None or not hasattr(param, "region_margin"):
+        return None
+    value, grad = param.region_margin(x)
+    values = REGION_SCALE_MM * np.asarray(value, dtype=float)
+    if not with_jacobian:
+        return values, np.zeros((len(values), 0))
+    index = np.asarray(param.param_index)
+    jac = np.zeros((len(values), param.n_params))
+    rows = np.arange(len(values))
+    jac[rows, index[:, 0]] = REGION_SCALE_MM * grad[:, 0]
+    jac[rows, index[:, 1]] = REGION_SCALE_MM * grad[:, 1]
+    return values, jac
+
+
+def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows=None,
+                     hard_rows=None) -> ProblemValues:
+    """Rows of ``problem`` at parameters ``x (n_params,)`` and their Jacobians.
+
+    ``soft_rows`` / ``hard_rows`` (index arrays, default all) choose the rows
+    whose Jacobian is computed: ``soft_jac`` is ``(len(soft_rows), n_params)``.
+    Values and ``score`` always cover every row.
+    """
+    param = problem.parameterization
+    x = np.asarray(x, dtype=float)
+    terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings)
+    soft_index, hard_index = np.flatnonzero(terms.soft), np.flatnonzero(~terms.soft)
+    soft_rows = np.arange(len(soft_index)) if soft_rows is None else np.asarray(soft_rows, np.int64)
+    hard_rows_given = hard_rows is not None
+    hard_rows = np.arange(len(hard_index)) if hard_rows is None else np.asarray(hard_rows, np.int64)
+    position_hard_rows = hard_rows[hard_rows < len(hard_index)]
+    n = param.n_params
+    if with_jacobian:
+        rows = np.concatenate([soft_index[soft_rows], hard_index[position_hard_rows]])
+        markers = terms.markers[rows]
+        local = param.jacobian(x)                                      # (M, 3, 2)
+        g = np.einsum("rkc,rkcp->rkp", terms.gradient[rows], local[markers])
+        cols = np.asarray(param.param_index)[markers]                  # (R, K, 2)
+        flat = np.arange(len(rows))[:, None, None] * n + cols
+        jac = np.bincount(flat.ravel(), g.ravel(), minlength=len(rows) * n).reshape(-1, n)
+    else:
+        jac = np.zeros((len(soft_rows) + len(position_hard_rows), 0))
+    soft = terms.soft
+    ratio = terms.exact[soft] / terms.weights[soft]
+    hard = terms.values[~soft]
+    hard_kind = terms.kind[~soft]
+    hard_jac = jac[len(soft_rows):]
+    region = region_rows(param, x, with_jacobian=with_jacobian)
+    if region is not None:
+        # rows past the position-based ones: the allowed region of each marker's (u, v)
+        values, rjac = region
+        n_hard = len(hard)
+        hard = np.concatenate([hard, values])
+        hard_kind = np.concatenate([hard_kind, np.full(len(values), HARD_KINDS.index("region"), np.int8)])
+        if with_jacobian:
+            pick = np.asarray(hard_rows)
+            if hard_rows_given:
+                extra = pick[pick >= n_hard] - n_hard
+                hard_jac = np.concatenate([hard_jac[: np.count_nonzero(pick < n_hard)], rjac[extra]])
+            else:
+                hard_jac = np.concatenate([hard_jac, rjac])
+    return ProblemValues(
+        soft_values=terms.values[soft], soft_weights=terms.weights[soft],
+        soft_exact=terms.exact[soft], soft_kind=terms.kind[soft], soft_jac=jac[:len(soft_rows)],
+        hard_values=hard, hard_kind=hard_kind, hard_jac=hard_jac,
+        score=float(ratio.min()) if ratio.size else float("inf"),
+        violation_mm=float(max(0.0, -hard.min())) if hard.size else 0.0)

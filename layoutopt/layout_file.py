@@ -1124,8 +1124,12 @@ def _surface_problems(layout: Layout, body, tol_mm: float) -> list[tuple[int, st
     _, signed, _ = _closest_points(vertices, faces, world)
     known = layout.has_surface
     expected = np.where(known, layout.surface_offset_mm, 0.0)
+    # Floating (farther out than its offset) or buried markers are refused. A centre nearer the
+    # skin than its offset is accepted when its surface record is consistent (checked below): in
+    # a concave place (beside the ear, in a fold) other skin comes closer than the skin under it.
+    off = (signed > expected + tol_mm) | (signed < -tol_mm) | (~known & (np.abs(signed - expected) > tol_mm))
     for i in range(layout.n_markers):
-        if abs(signed[i] - expected[i]) > tol_mm:
+        if off[i]:
             where = "outside" if signed[i] >= 0 else "inside"
             problems.append((i, f"marker centre is {abs(signed[i]):.1f} mm {where} the body surface of "
                                 f"{body.source if hasattr(body, 'source') else 'the body'} (expected "

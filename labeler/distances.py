@@ -257,14 +257,11 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     index = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
     x = pts[index]
     d = cdist(x, x) if len(x) else np.zeros((0, 0))
-    if len(x) > 1:
-        near = d < duplicate_mm
-        np.fill_diagonal(near, False)
-        if near.any():
-            dup = np.triu(near, 1).any(axis=0)
-            keep = ~dup
-            index, x = index[keep], x[keep]
-            d = d[np.ix_(keep, keep)]
+    near = d < duplicate_mm
+    if len(x) > 1 and np.count_nonzero(near) > (len(x) if duplicate_mm > 0 else 0):  # beyond the zero diagonal
+        keep = ~np.triu(near, 1).any(axis=0)
+        index, x = index[keep], x[keep]
+        d = d[np.ix_(keep, keep)]
     if len(x) > ROW_SORT_MIN_POINTS:
         # many points: rows sorted instead of the pair list (which would cost a sort of K^2/2 values)
         big = 2.0 * float(d.max()) + 1.0
@@ -318,7 +315,8 @@ def triangle_candidates(
     tasks: np.ndarray,
     *,
     max_per_task: int = 64,
-    max_elements: int = 4_000_000,
+    confirm_max: float = 1.5,
+    confirm_chi2: float = 3.0,
 ) -> TriangleCandidates:
     """Every triple of points congruent (SSS within tolerance) to the given triangles.
 
@@ -327,7 +325,7 @@ def triangle_candidates(
     points k matching |ac| and |bc| (the "crossing lines"). Each further
     vertex D is predicted at ``A + s p + t q + u (p x q)``; the nearest
     observed point confirms D when it lies within the gate and its distances
-    to i, j, k match |Da|, |Db|, |Dc|. When D is not confirmed but a point
+    to i, j, k match |Da|, |Db|, |Dc| (``confirm_max``, ``confirm_chi2``). When D is not confirmed but a point
     lies at the mirror image of the prediction (``-u``, the other side of the
     triangle's plane), the triple is a mirror image and is dropped.
 
@@ -339,8 +337,13 @@ def triangle_candidates(
         Triangle rows to search.
     max_per_task : int
         Keep at most this many candidates per task (best triangle residual first).
-    max_elements : int
-        Bound on the size of the intermediate boolean arrays (memory).
+    confirm_max, confirm_chi2 : float
+        A further vertex is confirmed when each of its 3 distance errors is
+        at most ``confirm_max`` tolerances and the sum of their squares (in
+        tolerances) at most ``confirm_chi2``: one distance a little out (a
+        skin marker drifting after the fitting frames) is outweighed by the
+        others, and the point must still lie within the gate of the
+        prediction.
 
     Returns
     -------
@@ -397,29 +400,41 @@ def triangle_candidates(
         ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]
         fr, fk = rows_rep[ok], kk[ok]
     else:
-        found_r, found_k = [], []
-        step = max(1, max_elements // max(k, 1))
-        for s0 in range(0, len(ri), step):
-            sl = slice(s0, s0 + step)
-            t_ = row_task[sl]
-            m = np.abs(d[ri[sl]] - L[t_, 1, None]) <= T[t_, 1, None]
-            m &= np.abs(d[rj[sl]] - L[t_, 2, None]) <= T[t_, 2, None]
-            r_, k_ = np.nonzero(m)
-            found_r.append(r_ + s0)
-            found_k.append(k_)
-        fr = np.concatenate(found_r)
-        fk = np.concatenate(found_k).astype(np.int64)
+        # the points k at |ac| from i: the pairs at |ac| from the sorted pair list (both orientations),
+        # joined with the pairs at |ab| on (task, i) by binary search, then |bc| checked; a few calls on
+        # arrays of the size of the answer instead of a scan of every row of the table
+        lo2 = np.searchsorted(table.pair_d, L[:, 1] - T[:, 1], side="left")
+        hi2 = np.searchsorted(table.pair_d, L[:, 1] + T[:, 1], side="right")
+        c2 = hi2 - lo2
+        tot2 = int(c2.sum())
+        if tot2 == 0:
+            return _empty_candidates(o_max)
+        t2 = np.repeat(np.arange(len(tasks)), c2)
+        o2 = np.repeat(lo2 - np.cumsum(c2) + c2, c2) + np.arange(tot2)
+        qi, qk = table.pair_i[o2], table.pair_j[o2]
+        key2 = np.concatenate([t2 * k + qi, t2 * k + qk])
+        srt = np.argsort(key2, kind="stable")
+        key2s = key2[srt]
+        kk2s = np.concatenate([qk, qi])[srt]
+        key1 = row_task * k + ri
+        per_key = np.bincount(key2s, minlength=len(tasks) * k)
+        cnt = per_key[key1]
+        a0 = (np.cumsum(per_key) - per_key)[key1]
+        tot = int(cnt.sum())
+        rows_rep = np.repeat(np.arange(len(ri)), cnt)
+        pos = np.repeat(a0 - np.cumsum(cnt) + cnt, cnt) + np.arange(tot)
+        kk = kk2s[pos]
+        t_ = row_task[rows_rep]
+        ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]
+        fr, fk = rows_rep[ok], kk[ok]
     if len(fr) == 0:
         return _empty_candidates(o_max)
     ctask = row_task[fr]
     ci, cj, ck = ri[fr], rj[fr], fk
     keep = (ck != ci) & (ck != cj)
     ctask, ci, cj, ck = ctask[keep], ci[keep], cj[keep], ck[keep]
-    tri_res = (
-        ((d[ci, cj] - L[ctask, 0]) / T[ctask, 0]) ** 2
-        + ((d[ci, ck] - L[ctask, 1]) / T[ctask, 1]) ** 2
-        + ((d[cj, ck] - L[ctask, 2]) / T[ctask, 2]) ** 2
-    )
+    sides = np.stack([d[ci, cj], d[ci, ck], d[cj, ck]], axis=1)
+    tri_res = (((sides - L[ctask]) / T[ctask]) ** 2).sum(axis=1)
     # cap per task, best triangle residual first
     n_c = len(ctask)
     if n_c == 0:
@@ -460,7 +475,8 @@ def triangle_candidates(
         r3 = (d[near_p, ck[:, None]] - ol[..., 2]) / ot[..., 2]
         rr = r1 * r1 + r2 * r2 + r3 * r3
         with np.errstate(invalid="ignore"):
-            conf = valid_o & (off_p <= tris.gate[tri]) & (np.abs(r1) <= 1) & (np.abs(r2) <= 1) & (np.abs(r3) <= 1)
+            conf = valid_o & (off_p <= tris.gate[tri]) & (rr <= confirm_chi2)
+            conf &= (np.abs(r1) <= confirm_max) & (np.abs(r2) <= confirm_max) & (np.abs(r3) <= confirm_max)
             conf &= (near_p != ci[:, None]) & (near_p != cj[:, None]) & (near_p != ck[:, None])
             # a point at the mirror image of an unconfirmed vertex: the triple is a mirror image
             mirror = valid_o & ~conf & (off_m <= tris.gate_min[tri]) & (tris.mirror_gap[tri] > 2 * tris.gate_min[tri])

@@ -7,8 +7,10 @@ between markers of different groups (``distance_mean``, ``distance_std``,
 mirror-image groups are told apart by their distances to the markers located
 elsewhere (the left forehead marker is nearer the left shoulder), groups of
 fewer than 3 markers are found from their located parent, triangle-only
-groups that break the learned ranges are dropped, and rigid groups with fewer
-than 3 markers seen are looked for like small groups.
+groups that break the learned ranges, or (3-marker groups) whose points another
+group explains as well, are dropped, and rigid groups with fewer than 3
+markers seen are looked for like small groups (kept with 2 markers found or
+more).
 
 :class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
 it reads the labeler's precomputed tables (``_range_lo``, ``_range_hi``,
@@ -102,7 +104,13 @@ class NeighbourPlacement:
         return undecided
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
-        """Drop triangle-only groups whose distances to located markers break the learned ranges."""
+        """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
+
+        A group found by its triangle alone is dropped when more than
+        ``max_violation`` of its distances to located markers with known
+        ranges fall outside them, or, for a group of exactly 3 markers, when
+        :meth:`_contested` finds a second explanation of one of its points.
+        """
         if not self._any_ranges:
             return
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
@@ -117,11 +125,51 @@ class NeighbourPlacement:
                 continue
             dd = table.d[np.ix_([a[s] for s in slots], lp)]
             bad = known & ((dd < self._range_lo[np.ix_(mk, lm)]) | (dd > self._range_hi[np.ix_(mk, lm)]))
-            if bad.sum() > max_violation * known.sum():
+            if bad.sum() > max_violation * known.sum() or (self._n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
                 del assigned[g]
                 for p in a:
                     if p >= 0:
                         used[p] = False
+
+    def _contested(self, table, used, assigned, child_result, g, lm, lp):
+        """Whether a point of group ``g``'s triangle-only answer is as well explained by another group.
+
+        True when one of its points ``p`` and a free point ``q`` are at the
+        learned distance (within tolerance) of two not yet located markers of
+        another group, both inside their learned ranges to at least 2 located
+        markers each: a second, independent explanation of ``p`` (a triangle
+        made of two markers of one segment and one of the next, across a
+        joint, often fits a 3-marker group at some joint angle).
+        """
+        a = assigned[g][0]
+        mine = np.array([p for p in a if p >= 0], dtype=np.int64)
+        free = np.flatnonzero(~used)
+        if len(free) == 0 or len(lm) < 2:
+            return False
+        lm_set = set(lm.tolist())
+        pairs = self._contest_pairs
+        ok = np.array([h != g and h not in assigned and int(m1) not in lm_set and int(m2) not in lm_set
+                       and int(m1) not in (child_result or {}) and int(m2) not in (child_result or {})
+                       for h, m1, m2 in pairs.tolist()], dtype=bool) if len(pairs) else np.zeros(0, bool)
+        if not ok.any():
+            return False
+        pr = pairs[ok]
+        m1, m2 = pr[:, 1], pr[:, 2]
+        # p as m1 and q as m2 at the pair's distance
+        dpq = table.d[np.ix_(mine, free)]  # (3, F)
+        close = np.abs(dpq[None] - self._mean[m1, m2][:, None, None]) <= self._tol[m1, m2][:, None, None]  # (P, 3, F)
+        if not close.any():
+            return False
+        pi_, ri_, fi_ = np.nonzero(close)
+        mk = np.concatenate([m1[pi_], m2[pi_]])
+        pt = np.concatenate([mine[ri_], free[fi_]])
+        known = self._range_known[np.ix_(mk, lm)]
+        dd = table.d[np.ix_(pt, lp)]
+        with np.errstate(invalid="ignore"):
+            inside = (dd >= self._range_lo[np.ix_(mk, lm)]) & (dd <= self._range_hi[np.ix_(mk, lm)])
+        fits = np.all(inside | ~known, axis=1) & (known.sum(axis=1) >= 2)
+        n = len(pi_)
+        return bool(np.any(fits[:n] & fits[n:]))
 
     def _located(self, assigned, child_result=None):
         """Marker and point index arrays of everything placed so far."""
@@ -248,7 +296,9 @@ class NeighbourPlacement:
 
         Their markers are looked for like those of small groups, from the learned
         ranges to located markers, when the group's parent, grandparent and
-        children hold at least 2 located markers between them.
+        children hold at least 2 located markers between them; a group is kept
+        only when at least 2 of its markers are found (at their learned
+        distance to each other, checked by :meth:`_assign_children`).
         """
         if not self._any_ranges:
             return
@@ -272,9 +322,19 @@ class NeighbourPlacement:
         if ready:
             # the groups not ready take part too, so that a point that fits one of their markers
             # as well is seen as ambiguous, but they are given no point
-            self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready))
+            # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
+            # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
+            # their learned distance to each other
+            weak = {g for g in ready if self._n_g[g] >= 3}
+            self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready), min_pair=weak)
 
-    def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None):
+    def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None, min_pair=()):
+        """Place the markers of ``groups`` on free points by their learned ranges to ``lm`` (at ``lp``).
+
+        Results go to ``child_result`` (marker -> (point, status, confidence))
+        for the groups in ``accept`` (all when None); a group in ``min_pair``
+        keeps its results only when at least 2 of its markers are placed.
+        """
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return
@@ -351,6 +411,12 @@ class NeighbourPlacement:
                     if abs(table.d[results[i][0], results[j][0]] - self._mean[i, j]) > self._tol[i, j]:
                         worse = i if results[i][2] < results[j][2] else j
                         results.pop(worse)
+        if min_pair:
+            found = np.bincount([int(self.markerset.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
+                                minlength=self.markerset.n_groups)
+            for mk in [mk for mk, r in results.items() if r[0] >= 0]:
+                if int(self.markerset.marker_group[mk]) in min_pair and found[self.markerset.marker_group[mk]] < 2:
+                    results.pop(mk)
         for mk, (p, st, conf, alts) in results.items():
             if accept is not None and int(self.markerset.marker_group[mk]) not in accept:
                 continue

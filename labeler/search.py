@@ -13,25 +13,35 @@ full and beyond where the paper is silent:
    every group first and the others only for the groups it did not find
    with a confirmed 4th marker;
 3. further vertices predicted from (s, t, u) in the found triangle's frame,
-   confirmed when the observed point nearest the prediction has the right
-   distances, estimated otherwise; a point at the mirror image of the
-   prediction (opposite sign of u) marks the triple as a mirror image;
+   confirmed when the observed point nearest the prediction lies within the
+   gate and has the right distances (each within 1.5 tolerances, their
+   squared errors in tolerances summing to at most 3), estimated otherwise;
+   a point at the mirror image of the prediction (opposite sign of u) marks
+   the triple as a mirror image;
 4. one consistent answer for the whole frame: the compatible set of
    candidates (each point used at most once, one per group) of largest total
    weight (confirmed vertices, then residual), solved exactly per conflict
-   component (:mod:`labeler.selection`);
+   component (:mod:`labeler.selection`); a group of n markers needs
+   max(3, n - 3) of them confirmed (a 7-marker thorax seen by a triangle
+   only is more likely a chance triple of other points);
 5. where several answers fit equally (a self-symmetric group, a triangle
    that fits two groups, the mirror-image feet seen by 3 markers each) the
    learned distance ranges to the markers located elsewhere in the frame
    decide (``distance_mean``/``distance_std`` as z-scores, before and again
    after the small groups are placed), and what stays tied is reported as
    ambiguous, not guessed; a triangle-only group whose distances to located
-   markers break the learned ranges is dropped;
+   markers break the learned ranges is dropped, and so is a triangle-only
+   group of 3 markers one of whose points, with a free point, is at the
+   learned distance of two markers of another unplaced group inside their
+   ranges (two markers of one segment and one of the next often fit a
+   3-marker group at some joint angle);
 6. groups of fewer than 3 markers are found from their located parent (and
    every other located marker) with the learned cross-group ranges, all at
    once by ``scipy.optimize.linear_sum_assignment``, level by level down the
    parent tree; rigid groups with fewer than 3 markers seen are then looked
-   for the same way;
+   for the same way, and kept only when at least 2 of their markers are
+   found, at their learned distance to each other (one point inside wide
+   ranges across a joint proves nothing: a ghost fits them as well);
 7. an optional tracking mode verifies the previous frame's labels first
    (:mod:`labeler.tracking`) and falls back to the full search for every group
    that fails.
@@ -150,9 +160,8 @@ def _first_unique_rows(group: np.ndarray, assign: np.ndarray, n_points: int) -> 
     base = n_points + 2
     s = assign.shape[1]
     if base ** s * (int(group.max(initial=0)) + 1) < 2**62:
-        key = group.astype(np.int64)
-        for c in range(s):
-            key = key * base + (assign[:, c] + 1)
+        powers = base ** np.arange(s, -1, -1, dtype=np.int64)
+        key = group.astype(np.int64) * powers[0] + (assign + 1) @ powers[1:]
         _, first = np.unique(key, return_index=True)
     else:
         _, first = np.unique(np.concatenate([group[:, None], assign], axis=1), axis=0, return_index=True)
@@ -285,9 +294,15 @@ class Labeler(NeighbourPlacement):
         self._slot = slot
         self._rigid = np.flatnonzero(self._n_g >= 3)
         self._need = np.minimum(self._n_g, 4)
+        # a large group seen by its triangle only is more likely a chance triple of other points than a
+        # group with all but 3 of its markers hidden: a group of n markers needs max(3, n - 3) confirmed
+        self._min_confirmed = np.maximum(3, self._n_g - 3)
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
         self._model = pos  # (G, S, 3)
         self._tris = build_triangle_table(ms, tol, gate_scale=self.gate_scale)
+        # group slot of each triangle's vertices and further vertices (-1 padding)
+        self._tri_slot = slot[self._tris.markers]
+        self._other_slot = np.where(self._tris.other >= 0, slot[np.maximum(self._tris.other, 0)], -1)
         order = self._tris.group_order
         self._first_task = np.array([order[i][0] for i in self._rigid], dtype=np.int64)
         self._rest_tasks = [order[i][1 : self.max_triangles] for i in range(g)]
@@ -317,6 +332,9 @@ class Labeler(NeighbourPlacement):
             p = ms.parent_index(c)
             level[c] = level.get(p, 0) + 1 if p >= 0 and self._n_g[p] < 3 else 1
         self._child_levels = [[c for c in ordered if level[c] == k] for k in sorted(set(level.values()))]
+        # within-group marker pairs (both orders) of every group: (group, m1, m2), for the contest check
+        self._contest_pairs = np.array([(gi, a, b) for gi, mem in enumerate(members) for a in mem.tolist()
+                                        for b in mem.tolist() if a != b], dtype=np.int64).reshape(-1, 3)
         self._gate_pos = self.gate_scale * np.array(
             [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
         )
@@ -353,21 +371,24 @@ class Labeler(NeighbourPlacement):
             if pending:
                 rest = np.concatenate([self._rest_tasks[i] for i in pending])
                 parts.append(triangle_candidates(table, tris, rest))
-        tri = np.concatenate([p.triangle for p in parts])
+        if len(parts) == 1:
+            c0 = parts[0]
+            tri, pts, opts, pen, res = c0.triangle, c0.points, c0.other_points, c0.penalty, c0.residual
+        else:
+            tri = np.concatenate([p.triangle for p in parts])
+            pts = np.concatenate([p.points for p in parts])
+            opts = np.concatenate([p.other_points for p in parts])
+            pen = np.concatenate([p.penalty for p in parts])
+            res = np.concatenate([p.residual for p in parts])
         if len(tri) == 0:
             return None
-        pts = np.concatenate([p.points for p in parts])
-        opts = np.concatenate([p.other_points for p in parts])
-        pen = np.concatenate([p.penalty for p in parts])
-        res = np.concatenate([p.residual for p in parts])
         n = len(tri)
         assign = np.full((n, self._slots), -1, dtype=np.int64)
-        rows = np.arange(n)
-        for v in range(3):
-            assign[rows, self._slot[tris.markers[tri, v]]] = pts[:, v]
-        oth = tris.other[tri]
-        r_, o_ = np.nonzero((oth >= 0) & (opts >= 0))
-        assign[r_, self._slot[oth[r_, o_]]] = opts[r_, o_]
+        rows = np.arange(n)[:, None]
+        assign[rows, self._tri_slot[tri]] = pts
+        oslot = self._other_slot[tri]
+        r_, o_ = np.nonzero((oslot >= 0) & (opts >= 0))
+        assign[r_, oslot[r_, o_]] = opts[r_, o_]
         grp = tris.group[tri]
         n_conf = (assign >= 0).sum(axis=1)
         score = n_conf - 0.5 * pen
@@ -403,11 +424,14 @@ class Labeler(NeighbourPlacement):
         if cands is None:
             return ambiguous, []
         grp, assign, n_conf, pen, res, score = cands
-        keep = np.array([g not in assigned for g in grp.tolist()], dtype=bool)
+        if assigned:
+            keep = np.array([g not in assigned for g in grp.tolist()], dtype=bool)
+        else:
+            keep = np.ones(len(grp), dtype=bool)
         if used.any():
             assign = np.where((assign >= 0) & used[np.maximum(assign, 0)], -1, assign)
             n_conf = (assign >= 0).sum(axis=1)
-        keep &= n_conf >= 3
+        keep &= n_conf >= self._min_confirmed[grp]
         grp, assign, n_conf, pen, res = grp[keep], assign[keep], n_conf[keep], pen[keep], res[keep]
         if len(grp) == 0:
             return ambiguous, []
@@ -562,16 +586,15 @@ class Labeler(NeighbourPlacement):
             wsum = np.maximum(w.sum(axis=1, keepdims=True), 1)
             cp = (p * w[..., None]).sum(axis=1) / wsum
             cq = (q * w[..., None]).sum(axis=1) / wsum
-            h = np.einsum("gs,gsi,gsj->gij", w, p - cp[:, None], q - cq[:, None])
+            pc = p - cp[:, None]
+            h = np.matmul((pc * w[..., None]).transpose(0, 2, 1), q - cq[:, None])
             u, _, vt = np.linalg.svd(h)
-            det = np.sign(np.linalg.det(np.einsum("gji,gkj->gik", vt, u)))
+            det = np.sign(np.linalg.det(np.matmul(u, vt)))  # det(V U^T) = det(U V^T)
             det[det == 0] = 1.0
-            dmat = np.zeros((len(rows), 3, 3))
-            dmat[:, 0, 0] = 1
-            dmat[:, 1, 1] = 1
-            dmat[:, 2, 2] = det
-            r = np.einsum("gji,gjk,glk->gil", vt, dmat, u)  # V D U^T
-            est = np.einsum("gij,gsj->gsi", r, p - cp[:, None]) + cq[:, None]
+            v_d = vt.transpose(0, 2, 1).copy()
+            v_d[:, :, 2] *= det[:, None]
+            r = np.matmul(v_d, u.transpose(0, 2, 1))  # V D U^T
+            est = np.matmul(pc, r.transpose(0, 2, 1)) + cq[:, None]
         if ga:
             n_arr = np.array([assigned[g][1] for g in ga], dtype=np.float64)
             pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)

@@ -17,26 +17,6 @@ import numpy as np
 __all__ = ["near_optimal_packings"]
 
 
-def _components(n: int, edges_a: np.ndarray, edges_b: np.ndarray) -> list[np.ndarray]:
-    """Connected components of the conflict graph (union-find; the graphs are small)."""
-    parent = list(range(n))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for a, b in zip(edges_a.tolist(), edges_b.tolist()):
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[ra] = rb
-    roots = np.array([find(i) for i in range(n)])
-    order = np.argsort(roots, kind="stable")
-    cuts = np.flatnonzero(np.diff(roots[order])) + 1
-    return np.split(order, cuts)
-
-
 def near_optimal_packings(
     group: np.ndarray,
     assign: np.ndarray,
@@ -66,8 +46,9 @@ def near_optimal_packings(
     Returns
     -------
     list of list of tuple of int
-        Per component, its solutions (best first), each a tuple of candidate
-        indices; a component whose best is unique has one solution.
+        Per component (strongest first: by its best candidate's weight), its
+        solutions (best first), each a tuple of candidate indices; a
+        component whose best is unique has one solution.
 
     Examples
     --------
@@ -80,45 +61,48 @@ def near_optimal_packings(
     c = len(group)
     if c == 0:
         return []
-    # conflicts: same group, or a shared point
-    rows, cols = np.nonzero(assign >= 0)
-    pts = assign[rows, cols]
-    order = np.argsort(pts, kind="stable")
-    ps, rs = pts[order], rows[order]
-    same = ps[1:] == ps[:-1]
-    ea, eb = [rs[:-1][same]], [rs[1:][same]]
-    go = np.argsort(group, kind="stable")
-    gs = group[go]
-    sg = gs[1:] == gs[:-1]
-    ea.append(go[:-1][sg])
-    eb.append(go[1:][sg])
-    # a point shared by 3 candidates gives edges only between neighbours in sort order: enough for
-    # components; the pairwise conflict sets below are built exactly
-    edges_a, edges_b = np.concatenate(ea), np.concatenate(eb)
-    comps = _components(c, edges_a, edges_b)
-    rows_list = None
-    point_sets: dict[int, frozenset] = {}
+    # components of the conflict graph (same group, or a shared point), union-find in plain Python:
+    # the candidate lists are short, and numpy's per-call cost would dominate
+    rows_list = assign.tolist()
+    grp_all = group.tolist()
+    w_all = weight.tolist()
+    parent = list(range(c))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    owner: dict = {}
+    sets_all = []
+    for i in range(c):
+        ps = frozenset(p for p in rows_list[i] if p >= 0)
+        sets_all.append(ps)
+        for key in (("g", grp_all[i]), *ps):
+            j = owner.setdefault(key, i)
+            if j != i:
+                ri, rj = find(i), find(j)
+                if ri != rj:
+                    parent[ri] = rj
+    members: dict = {}
+    for i in range(c):
+        members.setdefault(find(i), []).append(i)
     out = []
+    # components strongest first (their best candidate's weight), each best candidate first
+    comps = sorted((sorted(m, key=lambda i: -w_all[i]) for m in members.values()), key=lambda m: (-w_all[m[0]], m[0]))
     for comp in comps:
-        comp = comp[np.argsort(-weight[comp], kind="stable")]
         if len(comp) == 1:
-            out.append([(int(comp[0]),)])
+            out.append([(comp[0],)])
             continue
-        if len(set(group[comp].tolist())) == 1 and weight[comp[0]] - weight[comp[1]] > margin:
-            out.append([(int(comp[0]),)])  # one group's alternatives, a clear winner
+        if len({grp_all[i] for i in comp}) == 1 and w_all[comp[0]] - w_all[comp[1]] > margin:
+            out.append([(comp[0],)])  # one group's alternatives, a clear winner
             continue
-        idx = comp.tolist()
+        idx = comp
         k = len(idx)
-        if rows_list is None:
-            rows_list = assign.tolist()
-        sets = []
-        for i in idx:
-            ps = point_sets.get(i)
-            if ps is None:
-                ps = point_sets[i] = frozenset(p for p in rows_list[i] if p >= 0)
-            sets.append(ps)
-        grp = group[comp].tolist()
-        w = weight[comp].tolist()
+        sets = [sets_all[i] for i in idx]
+        grp = [grp_all[i] for i in idx]
+        w = [w_all[i] for i in idx]
         # bitmask of the candidates each one excludes: same group, or a shared point
         by_key: dict = {}
         for t in range(k):

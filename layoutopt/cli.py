@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = (
     "layoutopt.check_command",
     "layoutopt.score_command",
     "layoutopt.sheet_command",
+    "layoutopt.plot_command",
 )
 """Modules providing subcommands, in the order they are listed in ``--help``.
 Modules not present yet are skipped."""

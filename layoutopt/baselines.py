@@ -1,0 +1,108 @@
+"""Baseline layouts an optimized layout is measured against.
+
+- :func:`symmetric_layout`: the classic marker set habit, left limbs carrying
+  the mirror image of the right limbs' markers (head, thorax and pelvis as in
+  the given layout);
+- :func:`best_random_params`: the best of N random layouts, judged by the same
+  exact objective, at the optimizer's number of objective evaluations.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from layoutopt.layout_file import Layout, build_layout
+
+__all__ = ["best_random_params", "symmetric_layout"]
+
+
+def _to_group_frames(body, group_names, marker_group, world):
+    segment = list(body.skeleton.segment_names)
+    rest = np.asarray(body.skeleton.rest_transforms, dtype=float)
+    X = rest[[segment.index(group_names[g]) for g in marker_group]]
+    return np.einsum("mji,mj->mi", X[:, :3, :3], world - X[:, :3, 3])
+
+
+def symmetric_layout(layout: Layout, body) -> Layout:
+    """The layout with every left limb group replaced by the mirror image of its right twin.
+
+    Each right-limb marker's rest-pose centre is reflected in the body's
+    sagittal plane (x = 0 for the default body, which stands on it), put back
+    on the skin of the left group (closest point), and lifted off the skin by
+    the same offset. The result is what classic symmetric marker sets do; the
+    labeler can then tell left from right only from the neighbouring groups.
+
+    Parameters
+    ----------
+    layout : Layout
+        With surface records (a designed layout).
+    body : body_models.mesh.Body
+
+    Returns
+    -------
+    Layout
+    """
+    from layoutopt.surface import SurfaceProjection, face_groups, project_to_surface
+
+    if not np.all(layout.has_surface):
+        raise ValueError("layout: expected surface records for every marker (a designed layout), "
+                         f"got {int((~layout.has_surface).sum())} markers without")
+    world = layout.surface_centres_world().copy()
+    point = layout.surface_point.copy()
+    normal = layout.surface_normal.copy()
+    face = layout.surface_face.copy()
+    bary = layout.surface_barycentric.copy()
+    fg = face_groups(body)
+    body_groups = [str(g) for g in body.group_names]
+    for g in layout.group_names:
+        if not g.endswith("_l") or g[:-2] + "_r" not in layout.group_names:
+            continue
+        left, right = layout.group_members(g), layout.group_members(g[:-2] + "_r")
+        if len(left) != len(right):
+            raise ValueError(f"layout: expected as many markers on {g} as on its right twin, "
+                             f"got {len(left)} and {len(right)}")
+        mirrored = world[right] * np.array([-1.0, 1.0, 1.0])
+        proj = project_to_surface(body, mirrored, faces_mask=fg == body_groups.index(g))
+        offset = layout.surface_offset_mm[right]
+        world[left] = proj.points + offset[:, None] * proj.normal
+        point[left], normal[left], face[left], bary[left] = proj.points, proj.normal, proj.face_index, proj.barycentric
+    positions = _to_group_frames(body, layout.group_names, layout.marker_group, world)
+    surface = SurfaceProjection(face, bary, normal, point)
+    settings = dict(layout.settings, baseline="symmetric: left limbs mirrored from right")
+    return build_layout(body, layout.group_names, layout.marker_group, positions, surface=surface,
+                        names=layout.names, group_parents=layout.group_parents,
+                        marker_diameter_mm=layout.marker_diameter_mm,
+                        group_tolerance_mm=layout.group_tolerance_mm,
+                        neighbour_pairs=layout.neighbour_pairs, settings=settings,
+                        body_name=layout.body.name, created=None)
+
+
+def best_random_params(problem, n_evals: int, *, rng=None):
+    """The best of ``n_evals`` random layouts by the exact objective, feasible ones first.
+
+    Parameters
+    ----------
+    problem : layoutopt.objective.LayoutProblem
+    n_evals : int
+        Objective evaluations allowed (the optimizer's count, for a fair comparison).
+    rng : Generator, int or None
+
+    Returns
+    -------
+    x : (n_params,) float
+    score : float, mm
+    violation_mm : float
+    """
+    from layoutopt.objective import evaluate_problem
+
+    rng = np.random.default_rng(rng)
+    param = problem.parameterization
+    best = (-np.inf, np.inf, None)
+    for _ in range(int(n_evals)):
+        x = param.random_params(rng) if hasattr(param, "random_params") else rng.uniform(*param.bounds)
+        v = evaluate_problem(problem, x, with_jacobian=False)
+        feasible = v.violation_mm <= 1e-2
+        key = (feasible, v.score if feasible else -v.violation_mm)
+        best_key = (best[1] <= 1e-2, best[0] if best[1] <= 1e-2 else -best[1])
+        if best[2] is None or key > best_key:
+            best = (float(v.score), float(v.violation_mm), x)
+    return best[2], best[0], best[1]

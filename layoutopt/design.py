@@ -1,0 +1,346 @@
+"""A layout designed on a body: the problem, the multi-start run and the layout file.
+
+This is the glue between the stages: :mod:`layoutopt.surface` (where a marker
+may sit on its group's skin), :mod:`layoutopt.regions` (which part of it is
+allowed), :mod:`layoutopt.objective` (the asymmetry margins),
+:mod:`layoutopt.optimize` (nlopt, multi-start) and :mod:`layoutopt.layout_file`
+(the YAML for suit-making).
+
+Examples
+--------
+>>> split_marker_count(48)["thigh_l"], sum(split_marker_count(48).values())
+(5, 48)
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from layoutopt.layout_file import Layout, build_layout
+from layoutopt.margins import build_layout_structure
+from layoutopt.objective import LayoutProblem, ObjectiveSettings
+from layoutopt.optimize import Budget, DesignResult, design_layout
+from layoutopt.regions import load_regions
+from layoutopt.surface import SurfaceParameterization, place_markers
+
+__all__ = [
+    "DEFAULT_PER_GROUP",
+    "DEFAULT_SPREAD_MM",
+    "DesignError",
+    "DesignOutcome",
+    "DesignSetup",
+    "build_design_problem",
+    "design_layout_on_body",
+    "layout_from_params",
+    "neighbour_group_pairs",
+    "read_per_group_file",
+    "split_marker_count",
+]
+
+log = logging.getLogger(__name__)
+
+#: Markers per group of the default 48-marker layout (the paper's count).
+DEFAULT_PER_GROUP = {
+    "head": 4, "thorax": 5, "pelvis": 5,
+    "upperarm_l": 4, "upperarm_r": 4, "forearm_l": 4, "forearm_r": 4,
+    "thigh_l": 5, "thigh_r": 5, "shank_l": 4, "shank_r": 4,
+}
+
+#: Expected spread (standard deviation, mm) of within-group marker distances caused by
+#: soft tissue. Skin over the skull barely moves; the thigh deforms most (cluster
+#: deformation 4 to 16 mm in Cappozzo et al. 1996 and Leardini et al. 2005), the shank and
+#: forearm less, the upper arm in between. The tolerance-aware margins are divided by
+#: these, so thigh triangles get larger margins than head triangles.
+DEFAULT_SPREAD_MM = {
+    "head": 1.0, "thorax": 3.0, "pelvis": 3.0,
+    "upperarm_l": 4.0, "upperarm_r": 4.0, "forearm_l": 3.0, "forearm_r": 3.0,
+    "thigh_l": 4.5, "thigh_r": 4.5, "shank_l": 3.5, "shank_r": 3.5,
+}
+
+#: The nlopt algorithm of the design (the epigraph max-min with analytic gradients).
+ALGORITHM = "LD_SLSQP"
+
+#: Slack (mm) on the hard limits for the final projection of the markers onto the mesh.
+_PLACEMENT_SLACK_MM = 2.0
+
+#: Reference spread (mm): a tolerance-aware margin is reported in mm at this spread.
+_REFERENCE_SPREAD_MM = 3.0
+
+
+class DesignError(ValueError):
+    """A design request that cannot be carried out (bad counts, unknown groups)."""
+
+
+def split_marker_count(n_markers: int, groups=tuple(DEFAULT_PER_GROUP)) -> dict[str, int]:
+    """Share ``n_markers`` over ``groups`` in proportion to the default 48-marker layout.
+
+    Every group keeps at least 3 markers (a rigid body needs 3 points); left and
+    right groups get the same count so the suit is balanced.
+
+    Parameters
+    ----------
+    n_markers : int
+    groups : sequence of str
+
+    Returns
+    -------
+    dict of str -> int
+    """
+    groups = tuple(groups)
+    if int(n_markers) != n_markers or n_markers < 3 * len(groups):
+        raise DesignError(f"--markers: expected an integer of at least {3 * len(groups)} "
+                          f"(3 per group for {len(groups)} groups), got {n_markers}")
+    base = np.array([DEFAULT_PER_GROUP.get(g, 4) for g in groups], dtype=float)
+    share = np.maximum(3, np.floor(base * n_markers / base.sum())).astype(int)
+    # hand out the rest to the most under-served groups, in left/right pairs where possible
+    order = np.argsort(-(base * n_markers / base.sum() - share), kind="stable")
+    left = int(n_markers) - int(share.sum())
+    index = {g: k for k, g in enumerate(groups)}
+    while left > 0:
+        for k in order:
+            g = groups[k]
+            twin = index.get(g[:-2] + ("_r" if g.endswith("_l") else "_l")) if g[-2:] in ("_l", "_r") else None
+            if twin is not None and left >= 2 and share[k] == share[twin]:
+                share[k] += 1
+                share[twin] += 1
+                left -= 2
+            elif twin is None or left == 1:
+                share[k] += 1
+                left -= 1
+            if left == 0:
+                break
+    while left < 0:  # floor of 3 per group overshot: take from the largest groups
+        k = int(np.argmax(share))
+        share[k] -= 1
+        left += 1
+    return {g: int(c) for g, c in zip(groups, share)}
+
+
+def read_per_group_file(path) -> dict[str, int]:
+    """Read a per-group marker count file: YAML ``{group: count}`` (or ``per_group: {...}``)."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DesignError(f"{path}: expected a readable YAML file of marker counts, got {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise DesignError(f"{path}{where}: expected YAML `group: count`, got a syntax error") from None
+    if isinstance(data, dict) and set(data) == {"per_group"}:
+        data = data["per_group"]
+    if not isinstance(data, dict) or not data:
+        raise DesignError(f"{path}: expected a mapping `group: count`, got {type(data).__name__}")
+    counts = {}
+    for group, count in data.items():
+        if isinstance(count, bool) or not isinstance(count, int) or count < 3:
+            raise DesignError(f"{path}: {group}: expected an integer count of at least 3, got {count!r}")
+        counts[str(group)] = count
+    return counts
+
+
+def neighbour_group_pairs(body, groups) -> tuple[tuple[str, str], ...]:
+    """Pairs of adjacent groups (parent and child segments of the skeleton) among ``groups``.
+
+    Markers of adjacent groups sit close to each other around a joint, so the
+    spacing rule applies across them too (in the rest pose).
+    """
+    names = list(body.skeleton.segment_names)
+    parents = np.asarray(body.skeleton.segment_parents)
+    groups = set(groups)
+    pairs = []
+    for k, name in enumerate(names):
+        p = int(parents[k])
+        if name in groups and p >= 0 and names[p] in groups:
+            pairs.append((names[p], name))
+    return tuple(pairs)
+
+
+@dataclass(frozen=True, eq=False)
+class DesignSetup:
+    """Everything a design needs, built once: the problem and its surface parameterization."""
+
+    body: object
+    group_names: tuple
+    marker_group: np.ndarray
+    problem: LayoutProblem
+    parameterization: SurfaceParameterization
+    neighbour_pairs: tuple
+    marker_diameter_mm: float
+    spread_mm: np.ndarray
+
+
+def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
+                         min_spacing_mm: float = 40.0, marker_diameter_mm: float = 14.0,
+                         regions=None, spread_mm: Mapping[str, float] | None = None,
+                         settings: ObjectiveSettings | None = None) -> DesignSetup:
+    """The design problem of a layout on ``body``.
+
+    Parameters
+    ----------
+    body : body_models.mesh.Body
+    per_group : mapping of str -> int, optional
+        Markers per group (default :data:`DEFAULT_PER_GROUP`); groups not named get none.
+    min_spacing_mm : float, mm
+        Least centre-to-centre distance within a group and to adjacent groups.
+    marker_diameter_mm : float, mm
+        Marker centres sit this much over the skin, halved.
+    regions : layoutopt.regions.Regions or path, optional
+        Where markers may go (default: the package's regions file).
+    spread_mm : mapping, optional
+        Expected within-group distance spread per group (default :data:`DEFAULT_SPREAD_MM`).
+    settings : ObjectiveSettings, optional
+        Default: ``ObjectiveSettings(min_spacing_mm=min_spacing_mm)``.
+
+    Returns
+    -------
+    DesignSetup
+    """
+    per_group = dict(DEFAULT_PER_GROUP if per_group is None else per_group)
+    known = [str(g) for g in body.group_names]
+    unknown = sorted(set(per_group) - set(known))
+    if unknown:
+        raise DesignError(f"per-group counts: unknown groups {unknown}, expected names among {known}")
+    if not np.isfinite(min_spacing_mm) or min_spacing_mm <= 0:
+        raise DesignError(f"min_spacing_mm: expected a positive distance in mm, got {min_spacing_mm}")
+    group_names = tuple(g for g in known if per_group.get(g, 0) > 0)
+    marker_group = np.repeat(np.arange(len(group_names)), [per_group[g] for g in group_names])
+    if regions is None or isinstance(regions, (str, Path)):
+        regions = load_regions(regions)
+    spread = dict(DEFAULT_SPREAD_MM, **(spread_mm or {}))
+    # weights relative to the reference spread, never below it: a group whose skin barely moves
+    # (the head) still needs the full margin, since noise and marker size do not shrink with it
+    spread_arr = np.maximum([spread.get(g, _REFERENCE_SPREAD_MM) for g in group_names],
+                            _REFERENCE_SPREAD_MM) / _REFERENCE_SPREAD_MM
+    neighbours = neighbour_group_pairs(body, group_names)
+    segment = list(body.skeleton.segment_names)
+    rest = np.asarray(body.skeleton.rest_transforms, dtype=float)
+    group_to_world = np.stack([rest[segment.index(g)] for g in group_names])
+    structure = build_layout_structure(group_names, marker_group, neighbour_pairs=neighbours,
+                                       spread_mm=spread_arr, group_to_world=group_to_world)
+    param = SurfaceParameterization(body, marker_group, regions=regions, group_names=group_names,
+                                    offset_mm=0.5 * marker_diameter_mm)
+    if settings is None:
+        # p = 16: the smooth congruence row is at most 3**(1/16) = 1.07 times the exact one
+        # The optimizer's chart points are put on the mesh afterwards (place_markers), which
+        # moves them by up to ~1.5 mm: the hard limits get that much slack, so the placed layout
+        # keeps the spacing and altitude asked for.
+        settings = ObjectiveSettings(min_spacing_mm=float(min_spacing_mm) + _PLACEMENT_SLACK_MM,
+                                     min_altitude_mm=15.0 + _PLACEMENT_SLACK_MM, p_norm=16.0)
+    problem = LayoutProblem(structure=structure, parameterization=param, settings=settings)
+    return DesignSetup(body=body, group_names=group_names, marker_group=marker_group, problem=problem,
+                       parameterization=param, neighbour_pairs=neighbours,
+                       marker_diameter_mm=float(marker_diameter_mm),
+                       spread_mm=spread_arr * _REFERENCE_SPREAD_MM)
+
+
+def layout_from_params(setup: DesignSetup, x, *, settings: Mapping | None = None,
+                       body_name: str = "default", body_scale: Mapping | None = None) -> Layout:
+    """The layout of parameters ``x``: markers put on the skin, margins measured, described.
+
+    Parameters
+    ----------
+    setup : DesignSetup
+    x : (n_params,) float
+    settings : mapping, optional
+        Recorded in the file (seed, time limit, algorithm...).
+
+    Returns
+    -------
+    Layout
+    """
+    from layoutopt.margins import layout_margins
+    from layoutopt.surface import SurfaceProjection
+
+    placed = place_markers(setup.body, setup.parameterization, x)
+    margins = layout_margins(placed.positions, setup.problem.structure)
+    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric,
+                                placed.surface_normal, placed.surface_point)
+    recorded = {k: float(v) for k, v in margins.as_dict().items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return build_layout(
+        setup.body, setup.group_names, setup.marker_group, placed.positions, surface=surface,
+        marker_diameter_mm=setup.marker_diameter_mm,
+        group_tolerance_mm=3.0 * setup.spread_mm, neighbour_pairs=setup.neighbour_pairs,
+        settings=dict(settings or {}), margins=recorded, body_name=body_name,
+        body_scale=body_scale, created=None)
+
+
+@dataclass(frozen=True, eq=False)
+class DesignOutcome:
+    """A finished (or interrupted) design: the layout and how the run went."""
+
+    layout: Layout
+    result: DesignResult
+    interrupted: bool
+
+
+def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
+                          min_spacing_mm: float = 40.0, marker_diameter_mm: float = 14.0,
+                          seed: int = 0, time_limit_s: float | None = 300.0,
+                          n_starts: int | None = None, max_evals_per_start: int = 1500,
+                          n_refine: int | None = None, max_total_evals: int | None = None,
+                          regions=None, callback: Callable | None = None,
+                          checkpoint_path=None, resume=None, setup: DesignSetup | None = None,
+                          body_name: str = "default", body_scale: Mapping | None = None) -> DesignOutcome:
+    """Design an asymmetric layout on ``body`` with nlopt, multi-start, within a time limit.
+
+    Parameters
+    ----------
+    body : body_models.mesh.Body
+    per_group : mapping, optional
+        Markers per group (default 48 over the 11 groups).
+    min_spacing_mm, marker_diameter_mm : float, mm
+    seed : int
+        The same seed gives the same layout when the run ends by its evaluation
+        budget rather than by the clock.
+    time_limit_s : float or None
+        Wall-clock limit of the whole run.
+    n_starts : int, optional
+        Independent starts from well-spread layouts (default 3).
+    max_evals_per_start : int
+    n_refine : int, optional
+        Further starts from the best layout so far, slightly perturbed (an iterated
+        local search; default 200, cut by the evaluation budget or the clock).
+    max_total_evals : int, optional
+        Evaluations of the whole run (default 6000, which ends well inside 5
+        minutes on a 2-core machine, so that a run ends by its budget and the same
+        seed gives the same layout).
+    callback : callable, optional
+        Receives :class:`layoutopt.optimize.Progress` after each evaluation.
+    checkpoint_path : path, optional
+        Written after each start and on interruption; ``resume`` continues from it.
+    resume : path or DesignCheckpoint, optional
+    setup : DesignSetup, optional
+        A prebuilt problem (from :func:`build_design_problem`).
+
+    Returns
+    -------
+    DesignOutcome
+    """
+    if setup is None:
+        setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
+                                     marker_diameter_mm=marker_diameter_mm, regions=regions)
+    n_starts = 3 if n_starts is None else int(n_starts)
+    n_refine = 200 if n_refine is None else int(n_refine)
+    max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
+    budget = Budget(max_evals=int(max_evals_per_start))
+    result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,
+                           max_total_evals=max_total_evals, seed=int(seed), time_limit_s=time_limit_s,
+                           algorithm=ALGORITHM, callback=callback, checkpoint_path=checkpoint_path,
+                           resume=resume)
+    settings = {"seed": int(seed), "time_limit_s": time_limit_s, "n_starts": n_starts,
+                "max_evals_per_start": int(max_evals_per_start),
+                "min_spacing_mm": float(setup.problem.settings.min_spacing_mm) - _PLACEMENT_SLACK_MM,
+                "n_refine": n_refine, "max_total_evals": max_total_evals,
+                "algorithm": f"nlopt {ALGORITHM}, epigraph form", "stopped_by": result.stopped_by,
+                "n_evals": int(result.n_evals)}
+    layout = layout_from_params(setup, result.x, settings=settings, body_name=body_name,
+                                body_scale=body_scale)
+    return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))

@@ -1,0 +1,120 @@
+"""``layoutopt score``: how well the labeler labels simulated captures of a layout.
+
+Prints the labeler's metrics (the keys of ``labeler evaluate --json``);
+``--plot curves.png`` also sweeps dropout, ghost count and soft-tissue
+amplitude and draws the robustness curves (with ``--baseline``, against the
+layout's symmetric baseline: left mirrored from right).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from layoutopt.body_command import add_body_arguments, load_body
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``score`` on ``subparsers``."""
+    p = subparsers.add_parser(
+        "score", help="label simulated captures of a layout and report the labeler's metrics",
+        description="Place the layout on the body, move it, add noise, soft-tissue motion, dropout, "
+                    "camera occlusion and ghost points, label every frame and score the labels.")
+    p.add_argument("layout", type=Path, help="layout YAML file")
+    p.add_argument("--motion", default="library", metavar="NAME|FILE.bvh",
+                   help="'library' (every synthetic motion in turn, default), a synthetic motion "
+                        "(walk, run, turn, squat, jump, arm_raise, reach, rom) or a BVH file")
+    p.add_argument("--frames", type=int, default=1000, metavar="N", help="frames to simulate (default 1000)")
+    p.add_argument("--dropout", type=float, default=0.2, metavar="R",
+                   help="random dropout rate, in bursts, on top of occlusion (default 0.2)")
+    p.add_argument("--ghosts", type=float, default=5.0, metavar="G", help="mean ghost points per frame (default 5)")
+    p.add_argument("--noise-mm", type=float, default=1.0, metavar="X", help="Gaussian noise per coordinate (default 1)")
+    p.add_argument("--sta-mm", type=float, default=5.0, metavar="Y", help="soft-tissue artifact amplitude (default 5)")
+    p.add_argument("--cameras", type=int, default=8, metavar="N",
+                   help="virtual cameras in a ring for self-occlusion, 0 for none (default 8)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--tracking", action="store_true", help="label with the tracking mode")
+    p.add_argument("--skinning", choices=("rigid", "surface"), default="rigid",
+                   help="markers move with their segment plus soft-tissue artifact (rigid, default), "
+                        "or with the body's skin weights (surface)")
+    p.add_argument("--plot", type=Path, default=None, metavar="curves.png",
+                   help="also draw robustness curves (accuracy and wrong-label rate against dropout, "
+                        "ghosts and soft-tissue amplitude)")
+    p.add_argument("--baseline", action="store_true",
+                   help="with --plot: draw the symmetric baseline (left mirrored from right) beside it")
+    p.add_argument("--curve-frames", type=int, default=300, metavar="N",
+                   help="frames per point of a curve (default 300)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_body_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+_SUMMARY = (
+    ("accuracy", "accuracy", "{:.4f}"),
+    ("precision", "precision", "{:.4f}"),
+    ("recall", "recall", "{:.4f}"),
+    ("f1", "F1", "{:.4f}"),
+    ("frames_fully_correct", "frames fully correct", "{:.4f}"),
+    ("wrong_label_rate", "wrong-label rate", "{:.5f}"),
+    ("ambiguous_rate", "ambiguous rate", "{:.5f}"),
+    ("missing_error_mm_median", "estimated missing markers, median error (mm)", "{:.2f}"),
+    ("missing_error_mm_p95", "estimated missing markers, p95 error (mm)", "{:.2f}"),
+    ("median_ms_per_frame", "labeling time, median (ms/frame)", "{:.3f}"),
+    ("p99_ms_per_frame", "labeling time, p99 (ms/frame)", "{:.3f}"),
+    ("missing_rate", "marker samples not seen", "{:.4f}"),
+)
+
+
+def format_score(path, score: dict) -> str:
+    """The human-readable summary of ``layoutopt score``."""
+    st = score["settings"]
+    lines = [f"{path}: {score['n_frames']} frames of {st['motion']}, dropout {st['dropout']:g}, "
+             f"{st['ghosts']:g} ghosts, noise {st['noise_mm']:g} mm, soft tissue {st['sta_mm']:g} mm, "
+             f"{st['cameras']} cameras, seed {st['seed']}"]
+    for key, label, fmt in _SUMMARY:
+        value = score.get(key)
+        lines.append(f"  {label:46s} {'-' if value is None else fmt.format(value)}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    """Run ``layoutopt score``; returns the exit status."""
+    from layoutopt.layout_file import read_layout
+    from layoutopt.scoring import robustness_curves, score_layout
+
+    if args.frames < 1:
+        raise ValueError(f"--frames: expected a positive number of frames, got {args.frames}")
+    if args.baseline and args.plot is None:
+        raise ValueError("--baseline: expected together with --plot, got no --plot")
+    layout = read_layout(args.layout)
+    if args.mesh is None and args.height_mm is None:
+        args.height_mm = layout.body.height_mm
+    body = load_body(args)
+    score = score_layout(layout, body, motion=args.motion, frames=args.frames, dropout=args.dropout,
+                         ghosts=args.ghosts, noise_mm=args.noise_mm, sta_mm=args.sta_mm,
+                         cameras=args.cameras, seed=args.seed, tracking=args.tracking,
+                         skinning=args.skinning)
+    if args.plot is not None:
+        from layoutopt.plots import plot_robustness
+
+        layouts = {Path(args.layout).stem: layout}
+        if args.baseline:
+            from layoutopt.baselines import symmetric_layout
+
+            layouts["symmetric baseline"] = symmetric_layout(layout, body)
+        base = {"dropout": args.dropout, "ghosts": args.ghosts, "noise_mm": args.noise_mm,
+                "sta_mm": args.sta_mm, "cameras": args.cameras}
+        curves = robustness_curves(layouts, body, frames=args.curve_frames, motion=args.motion,
+                                   base=base, seed=args.seed)
+        plot_robustness(curves, args.plot)
+        score["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(score, allow_nan=False, default=lambda v: None))
+    else:
+        print(format_score(args.layout, score))
+        if args.plot is not None:
+            print(f"plotted: {args.plot}")
+    return 0

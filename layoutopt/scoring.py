@@ -1,0 +1,279 @@
+"""Validation of a layout by the labeler: simulate captures of the layout on the body, label them.
+
+:func:`score_layout` places the layout's markers on the body, moves the body
+(the synthetic motion library, one of its motions, or a BVH file), adds what
+cameras deliver (noise, soft-tissue artifact, burst dropout, occlusion seen
+from a ring of virtual cameras, ghost points, shuffling), labels every frame
+with :class:`labeler.search.Labeler` and scores the labels against the truth
+(:func:`labeler.metrics.score_labels`).
+
+The labeler's marker model is learned the way a mocap system learns it: from
+a short simulated calibration trial of the same suit (range of motion, same
+soft-tissue amplitude, no dropout or ghosts, another seed), fitted with
+:func:`labeler.markerset.markerset_from_trajectories`, so the distance
+tolerances reflect the simulated skin motion rather than a guess.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from layoutopt.layout_file import Layout
+
+__all__ = [
+    "LIBRARY",
+    "ScoringError",
+    "layout_markerset",
+    "robustness_curves",
+    "score_layout",
+    "scoring_motion",
+]
+
+log = logging.getLogger(__name__)
+
+#: ``motion="library"``: every synthetic motion, in turn, sharing the frames.
+LIBRARY = "library"
+
+_CALIBRATION_FRAMES = 480
+
+
+class ScoringError(ValueError):
+    """A scoring request that cannot be carried out (bad motion name, bad counts)."""
+
+
+def layout_markerset(layout: Layout):
+    """The labeler's marker set of a layout (marker centres in the group frames).
+
+    The distance spread of each group is the layout's tolerance over 3 (the
+    labeler accepts 3 spreads), or 1 mm when the layout gives none.
+    """
+    from labeler.markerset import markerset_from_positions
+
+    groups = {g: [layout.names[i] for i in layout.group_members(g)] for g in layout.group_names}
+    parents = dict(zip(layout.group_names, layout.group_parents))
+    spread = 1.0
+    if layout.group_tolerance_mm is not None:
+        tol = np.asarray(layout.group_tolerance_mm, dtype=float)
+        spread = {g: float(t) / 3.0 if np.isfinite(t) else 1.0 for g, t in zip(layout.group_names, tol)}
+    return markerset_from_positions(layout.names, groups, layout.positions, parents=parents,
+                                    spread_mm=spread)
+
+
+def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: float = 120.0, rng=None):
+    """The motion a layout is scored on: ``"library"``, a synthetic motion name, or a BVH file.
+
+    ``"library"`` strings together every synthetic motion of
+    :data:`body_models.motion.SYNTHETIC_MOTIONS` (walk, run, turn, squat, jump,
+    arm raises, reaches, range of motion), ``frames`` shared between them.
+    A BVH file is used whole when ``frames`` exceeds its length, otherwise its
+    first ``frames`` frames.
+    """
+    from body_models.motion import SYNTHETIC_MOTIONS, Motion, synthetic_motion
+
+    if int(frames) != frames or frames < 1:
+        raise ScoringError(f"frames: expected a positive integer, got {frames}")
+    frames = int(frames)
+    rng = np.random.default_rng(rng)
+    if str(motion).lower().endswith(".bvh"):
+        from body_models.bvh import load_bvh
+
+        m = load_bvh(Path(motion), body.skeleton)
+        return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
+    if motion == LIBRARY:
+        names = list(SYNTHETIC_MOTIONS)
+        counts = np.full(len(names), frames // len(names))
+        counts[: frames - counts.sum()] += 1
+        parts = []
+        for name, n in zip(names, counts):
+            if n == 0:
+                continue
+            m = synthetic_motion(name, body.skeleton, duration_s=max(n, 2) / rate_hz, rate_hz=rate_hz,
+                                 rng=rng)
+            parts.append(m.q[:n])
+        return Motion("library", np.concatenate(parts), rate_hz, m.dof_names)
+    if motion not in SYNTHETIC_MOTIONS:
+        raise ScoringError(f"motion: expected {LIBRARY!r}, one of {', '.join(SYNTHETIC_MOTIONS)} "
+                           f"or a .bvh file, got {motion!r}")
+    m = synthetic_motion(motion, body.skeleton, duration_s=frames / rate_hz, rate_hz=rate_hz, rng=rng)
+    return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
+
+
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    body: object
+    layout: Layout
+    placed: object
+    model: object
+
+
+def _labeled_trajectories(obs, n_markers: int) -> np.ndarray:
+    """(T, M, 3) observed marker positions put back in marker order (NaN where unseen)."""
+    traj = np.full((obs.n_frames, n_markers, 3), np.nan)
+    t, k = np.nonzero(obs.true_labels >= 0)
+    traj[t, obs.true_labels[t, k]] = obs.points[t, k]
+    return traj
+
+
+def _scene(layout: Layout, body, *, noise_mm, sta_mm, seed, skinning="rigid") -> _Scene:
+    """Markers placed on the body and the labeler's model learned from a calibration trial."""
+    from body_models.motion import synthetic_motion
+    from labeler.markerset import markerset_from_trajectories
+    from labeler.simulation import place_markers, simulate_observations
+
+    truth = layout_markerset(layout)
+    radius = float(np.median(layout.marker_diameter_mm)) / 2.0 if layout.marker_diameter_mm is not None else 7.0
+    placed = place_markers(body, truth, marker_radius_mm=radius, skinning=skinning)
+    calibration = synthetic_motion("rom", body.skeleton, duration_s=_CALIBRATION_FRAMES / 120.0,
+                                   rate_hz=120.0, rng=seed + 7919)
+    obs = simulate_observations(body, placed, calibration, noise_mm=noise_mm, sta_mm=sta_mm,
+                                cameras=0, ghosts=0, dropout=0.0, shuffle=False, rng=seed + 104729)
+    groups = {g: [truth.names[i] for i in truth.group_members(g)] for g in truth.group_names}
+    model = markerset_from_trajectories(_labeled_trajectories(obs, truth.n_markers), truth.names, groups,
+                                        parents=dict(zip(truth.group_names, truth.group_parents)))
+    return _Scene(body=body, layout=layout, placed=placed, model=model)
+
+
+def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,
+                 dropout: float = 0.2, ghosts: float = 5.0, noise_mm: float = 1.0, sta_mm: float = 5.0,
+                 cameras: int = 8, seed: int = 0, tracking: bool = False, skinning: str = "rigid",
+                 scene=None) -> dict:
+    """Label simulated captures of ``layout`` and score them as ``labeler evaluate`` does.
+
+    Parameters
+    ----------
+    layout : Layout
+    body : body_models.mesh.Body, optional
+        Default: the embedded body at the layout's recorded height.
+    motion : str
+        ``"library"`` (default), a synthetic motion name, or a BVH file.
+    frames : int
+    dropout : float
+        Random dropout rate (bursts of several frames), on top of occlusion.
+    ghosts : float
+        Mean ghost points per frame (inside the body and stray reflections).
+    noise_mm, sta_mm : float, mm
+        Gaussian noise per coordinate; soft-tissue artifact amplitude.
+    cameras : int
+        Virtual cameras in a ring for self-occlusion (0: none); a marker is
+        seen when at least 2 see it.
+    seed : int
+    tracking : bool
+        Label with the tracking mode (previous frame first).
+    skinning : {"rigid", "surface"}
+        ``"rigid"`` (default): each marker moves with its segment, and skin motion
+        is the soft-tissue artifact model (calibrated on the literature, larger
+        near joints and on the thigh). ``"surface"``: markers are skinned with the
+        body's linear-blend weights at their skin point; the MakeHuman rig's
+        weights are made for good-looking meshes, not for skin-on-bone motion,
+        and deform the pelvis and the ends of the limbs by tens of mm in large
+        poses, so this is the harsher test.
+
+    Returns
+    -------
+    dict
+        The keys of ``labeler evaluate --json`` (``accuracy``, ``precision``,
+        ``recall``, ``f1``, ``frames_fully_correct``, ``wrong_label_rate``,
+        ``ambiguous_rate``, ``missing_error_mm_median``, ``median_ms_per_frame``,
+        ``p99_ms_per_frame``, ...) plus ``n_frames``, ``missing_rate`` (the
+        fraction of marker samples not seen) and ``settings``.
+    """
+    from labeler.metrics import score_labels
+    from labeler.search import Labeler
+    from labeler.simulation import simulate_observations
+
+    for name, value, lo, hi in (("dropout", dropout, 0.0, 0.95), ("ghosts", ghosts, 0.0, 10000.0),
+                                ("noise_mm", noise_mm, 0.0, 100.0), ("sta_mm", sta_mm, 0.0, 100.0)):
+        if not (np.isfinite(value) and lo <= value <= hi):
+            raise ScoringError(f"{name}: expected a number in [{lo:g}, {hi:g}], got {value}")
+    if int(cameras) != cameras or cameras < 0:
+        raise ScoringError(f"cameras: expected a non-negative integer, got {cameras}")
+    if body is None:
+        from body_models.mesh import load_default_body
+
+        body = load_default_body(height_mm=layout.body.height_mm)
+    if scene is None:
+        if skinning not in ("rigid", "surface"):
+            raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
+        scene = _scene(layout, body, noise_mm=noise_mm, sta_mm=sta_mm, seed=int(seed), skinning=skinning)
+    moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+    obs = simulate_observations(body, scene.placed, moving, noise_mm=noise_mm, sta_mm=sta_mm,
+                                dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
+                                rng=int(seed))
+    labeler = Labeler(scene.model, tracking=tracking)
+    result = labeler.label_trial(obs.points)
+    score = score_labels(obs.true_labels, result.labels, n_markers=scene.model.n_markers,
+                         point_mask=obs.point_mask, status=result.status, positions=result.positions,
+                         true_positions=obs.true_positions, frame_ms=result.elapsed_ms)
+    out = score.as_json_dict()
+    out["n_frames"] = int(obs.n_frames)
+    out["missing_rate"] = float(1.0 - obs.visible.mean())
+    out["settings"] = {"motion": str(motion), "frames": int(frames), "dropout": float(dropout),
+                       "ghosts": float(ghosts), "noise_mm": float(noise_mm), "sta_mm": float(sta_mm),
+                       "cameras": int(cameras), "seed": int(seed), "tracking": bool(tracking),
+                       "skinning": skinning}
+    return out
+
+
+#: Default axes of :func:`robustness_curves`.
+DEFAULT_AXES = {
+    "dropout": (0.0, 0.1, 0.2, 0.3, 0.4),
+    "ghosts": (0, 5, 10, 20, 40),
+    "sta_mm": (0.0, 2.5, 5.0, 10.0, 15.0),
+}
+
+
+def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping[str, Sequence] | None = None,
+                      frames: int = 300, motion: str = LIBRARY, base: Mapping | None = None,
+                      seed: int = 0) -> dict:
+    """Accuracy and wrong-label rate against dropout, ghost count and soft-tissue amplitude.
+
+    Parameters
+    ----------
+    layouts : mapping of str -> Layout
+        Layouts to compare (e.g. the optimized one and the symmetric baseline).
+    body : Body, optional
+    axes : mapping, optional
+        Values swept per axis (:data:`DEFAULT_AXES`), the others held at ``base``.
+    frames : int
+        Frames per point of a curve.
+    base : mapping, optional
+        Settings held while one axis is swept (default dropout 0.2, ghosts 5,
+        noise 1 mm, soft tissue 5 mm, 8 cameras).
+
+    Returns
+    -------
+    dict
+        ``{layout_name: {axis: {"x": [...], "accuracy": [...], "wrong_label_rate": [...],
+        "f1": [...], "ambiguous_rate": [...]}}}`` (the format of :mod:`layoutopt.plots`).
+    """
+    axes = dict(DEFAULT_AXES if axes is None else axes)
+    base = {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0, "cameras": 8, **(base or {})}
+    curves = {}
+    for name, layout in layouts.items():
+        if body is None:
+            from body_models.mesh import load_default_body
+
+            body = load_default_body(height_mm=layout.body.height_mm)
+        per_axis = {}
+        for axis, values in axes.items():
+            if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):
+                raise ScoringError(f"axes: expected dropout, ghosts, sta_mm or noise_mm, got {axis!r}")
+            row = {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
+            scene = None
+            for value in values:
+                settings = dict(base, **{axis: value})
+                if axis not in ("sta_mm", "noise_mm") and scene is None:
+                    scene = _scene(layout, body, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
+                                   seed=seed)
+                s = score_layout(layout, body, motion=motion, frames=frames, seed=seed,
+                                 scene=scene if axis not in ("sta_mm", "noise_mm") else None, **settings)
+                row["x"].append(float(value))
+                for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):
+                    row[key].append(float(s[key]))
+            per_axis[axis] = row
+        curves[name] = per_axis
+    return curves

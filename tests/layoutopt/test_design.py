@@ -1,0 +1,141 @@
+"""The designer on the default body: counts, the problem, a tiny design, the CLI, Ctrl-C."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from body_models.mesh import load_default_body
+from layoutopt.cli import main
+from layoutopt.design import (DEFAULT_PER_GROUP, DesignError, build_design_problem,
+                              design_layout_on_body, neighbour_group_pairs, read_per_group_file,
+                              split_marker_count)
+from layoutopt.layout_file import read_layout
+
+TINY = {"head": 3, "thigh_l": 3, "thigh_r": 3}
+
+
+@pytest.fixture(scope="module")
+def body():
+    return load_default_body()
+
+
+@pytest.mark.parametrize("n", [33, 48, 60, 96])
+def test_marker_count_is_shared_over_the_groups_in_pairs(n):
+    counts = split_marker_count(n)
+    assert sum(counts.values()) == n
+    assert min(counts.values()) >= 3
+    pairs = [(g, g[:-2] + "_r") for g in counts if g.endswith("_l")]
+    assert sum(abs(counts[a] - counts[b]) for a, b in pairs) <= 1
+
+
+def test_default_count_is_the_paper_layout():
+    assert split_marker_count(48) == DEFAULT_PER_GROUP
+
+
+def test_too_few_markers_is_refused():
+    with pytest.raises(DesignError, match=r"--markers: expected an integer of at least 33 .* got 20"):
+        split_marker_count(20)
+
+
+def test_per_group_file_errors_name_the_file_and_group(tmp_path):
+    path = tmp_path / "counts.yaml"
+    path.write_text("head: 4\nthigh_l: two\n", encoding="utf-8")
+    with pytest.raises(DesignError, match=r"counts.yaml: thigh_l: expected an integer count of at least 3, got 'two'"):
+        read_per_group_file(path)
+    path.write_text("head: [4\n", encoding="utf-8")
+    with pytest.raises(DesignError, match=r"counts.yaml line 2: expected YAML"):
+        read_per_group_file(path)
+    path.write_text("per_group: {head: 4, pelvis: 3}\n", encoding="utf-8")
+    assert read_per_group_file(path) == {"head": 4, "pelvis": 3}
+
+
+def test_unknown_group_is_refused(body):
+    with pytest.raises(DesignError, match=r"unknown groups \['tail'\]"):
+        build_design_problem(body, {"tail": 3, "head": 3})
+
+
+def test_neighbours_are_the_skeleton_parent_child_pairs(body):
+    pairs = set(neighbour_group_pairs(body, DEFAULT_PER_GROUP))
+    assert ("pelvis", "thigh_l") in pairs and ("thigh_l", "shank_l") in pairs
+    assert ("thorax", "head") in pairs and ("upperarm_r", "forearm_r") in pairs
+    assert len(pairs) == 10
+
+
+def test_tiny_design_improves_on_its_start_and_is_reproducible(body):
+    runs = [design_layout_on_body(body, per_group=TINY, seed=3, time_limit_s=None, n_starts=1,
+                                  max_evals_per_start=60) for _ in range(2)]
+    result = runs[0].result
+    assert result.stopped_by in ("budget", "converged")
+    assert result.score > result.starts[0].start_score
+    assert runs[0].layout == runs[1].layout
+    layout = runs[0].layout
+    assert layout.n_markers == 9 and layout.margins["min_spacing_mm"] > 35.0
+
+
+def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
+    out = tmp_path / "l.yaml"
+    counts = tmp_path / "counts.yaml"
+    counts.write_text("head: 3\nshank_l: 3\nshank_r: 3\n", encoding="utf-8")
+    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30",
+            "--seed", "1", "--quiet", "--out", str(out)]
+    assert main(args) == 0
+    first = out.read_bytes()
+    layout = read_layout(out)
+    assert layout.n_markers == 9 and set(layout.group_names) == {"head", "shank_l", "shank_r"}
+    assert "wrote" in capsys.readouterr().out
+    assert main(args) == 0
+    assert out.read_bytes() == first  # the same seed gives the same file
+
+
+def test_design_command_bad_input(tmp_path, capsys):
+    assert main(["design", "--markers", "12", "--out", str(tmp_path / "l.yaml")]) == 2
+    assert "error: --markers: expected an integer of at least 33" in capsys.readouterr().err
+    assert main(["design", "--resume", str(tmp_path / "none.npz"), "--out", str(tmp_path / "l.yaml")]) == 2
+    assert "expected a checkpoint file, got no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ctrl_c_writes_the_best_layout_so_far(tmp_path):
+    out = tmp_path / "l.yaml"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "layoutopt.cli", "design", "--time-limit-s", "120",
+                             "--starts", "2", "--out", str(out)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 90
+    checkpoint = tmp_path / "l.yaml.checkpoint.npz"
+    # wait until the optimizer runs (the progress bar shows evaluations), then interrupt
+    buffer = ""
+    while time.time() < deadline and "evals" not in buffer:
+        buffer += proc.stderr.read(1)
+    time.sleep(3)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-500:]
+    assert "interrupted" in stderr
+    layout = read_layout(out)
+    assert layout.n_markers == 48
+    assert checkpoint.is_file()
+
+
+def test_region_rows_keep_markers_allowed_and_their_gradient_is_exact(body):
+    from scipy.optimize import check_grad
+
+    from layoutopt.objective import HARD_KINDS, evaluate_problem, region_rows
+
+    setup = build_design_problem(body, TINY)
+    param = setup.parameterization
+    x = param.random_params(5)
+    values, jac = region_rows(param, x)
+    assert values.shape == (9,) and np.all(values >= 0)  # random_params draws allowed places
+    for m in range(3):
+        err = check_grad(lambda y: region_rows(param, y)[0][m], lambda y: region_rows(param, y)[1][m], x,
+                         epsilon=1e-6)
+        assert err < 1e-3 * max(1.0, np.abs(jac[m]).max())
+    v = evaluate_problem(setup.problem, x)
+    region = v.hard_kind == HARD_KINDS.index("region")
+    assert region.sum() == 9 and v.hard_jac.shape == (len(v.hard_values), param.n_params)
+    np.testing.assert_allclose(v.hard_values[region], values)

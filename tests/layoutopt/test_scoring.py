@@ -1,0 +1,85 @@
+"""Scoring a layout by simulated labeling, and the baselines it is measured against."""
+import json
+
+import numpy as np
+import pytest
+
+from body_models.mesh import load_default_body
+from layoutopt.baselines import best_random_params, symmetric_layout
+from layoutopt.check_command import check_layout
+from layoutopt.cli import main
+from layoutopt.design import build_design_problem, design_layout_on_body, layout_from_params
+from layoutopt.layout_file import write_layout
+from layoutopt.scoring import ScoringError, score_layout, scoring_motion
+
+PER_GROUP = {"pelvis": 4, "thigh_l": 4, "thigh_r": 4, "shank_l": 3, "shank_r": 3}
+KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_label_rate",
+        "ambiguous_rate", "missing_error_mm_median", "median_ms_per_frame", "p99_ms_per_frame")
+
+
+@pytest.fixture(scope="module")
+def body():
+    return load_default_body()
+
+
+@pytest.fixture(scope="module")
+def layout(body):
+    return design_layout_on_body(body, per_group=PER_GROUP, seed=0, time_limit_s=None, n_starts=1,
+                                 max_evals_per_start=150).layout
+
+
+def test_clean_captures_of_a_designed_layout_label_perfectly(layout, body):
+    s = score_layout(layout, body, motion="walk", frames=60, dropout=0.0, ghosts=0, noise_mm=0.0,
+                     sta_mm=0.0, cameras=0, seed=1)
+    assert set(KEYS) <= set(s)
+    assert s["accuracy"] == 1.0 and s["wrong_label_rate"] == 0.0 and s["n_frames"] == 60
+
+
+def test_dropout_and_ghosts_are_counted(layout, body):
+    s = score_layout(layout, body, motion="walk", frames=60, dropout=0.3, ghosts=4, noise_mm=1.0,
+                     sta_mm=0.0, cameras=0, seed=2)
+    assert 0.2 < s["missing_rate"] < 0.45
+    assert s["n_ghost_points"] > 100
+    assert s["wrong_label_rate"] <= 0.02
+
+
+def test_library_motion_shares_the_frames():
+    body = load_default_body()
+    m = scoring_motion(body, "library", frames=100, rng=0)
+    assert m.n_frames == 100 and m.q.shape == (100, 34)
+    with pytest.raises(ScoringError, match="motion: expected 'library', one of walk"):
+        scoring_motion(body, "moonwalk", frames=10)
+
+
+def test_bad_settings_are_refused(layout, body):
+    with pytest.raises(ScoringError, match=r"dropout: expected a number in \[0, 0.95\], got 1.5"):
+        score_layout(layout, body, dropout=1.5, frames=5)
+
+
+def test_symmetric_baseline_mirrors_left_from_right(layout, body):
+    sym = symmetric_layout(layout, body)
+    world = sym.surface_centres_world()
+    for g in ("thigh_l", "shank_l"):
+        left, right = sym.group_members(g), sym.group_members(g[:-2] + "_r")
+        mirrored = world[right] * [-1.0, 1.0, 1.0]
+        assert np.abs(world[left] - mirrored).max() < 15.0  # the body is nearly symmetric
+    assert check_layout(sym, body=body)["left_right_margin_mm"] < 3.0
+    assert check_layout(layout, body=body)["left_right_margin_mm"] > 10.0
+
+
+def test_random_baseline_is_the_best_of_its_draws(body):
+    setup = build_design_problem(body, PER_GROUP)
+    x, score, violation = best_random_params(setup.problem, 5, rng=0)
+    x1, score1, _ = best_random_params(setup.problem, 1, rng=0)
+    assert x.shape == (setup.parameterization.n_params,)
+    assert violation > 1e-2 or score >= score1 or violation <= 1e-2 < _
+
+
+def test_score_command_prints_the_evaluate_keys(layout, tmp_path, capsys):
+    path = tmp_path / "l.yaml"
+    write_layout(path, layout)
+    assert main(["score", str(path), "--frames", "30", "--motion", "walk", "--cameras", "0", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(KEYS) <= set(report) and report["n_frames"] == 30
+    assert main(["score", str(path), "--frames", "0"]) == 2
+    assert "--frames: expected a positive number of frames, got 0" in capsys.readouterr().err

@@ -1,0 +1,120 @@
+"""``layoutopt sheet layout.yaml --out sheet.pdf|sheet.png``: the placement sheet for suit makers.
+
+Examples::
+
+    layoutopt sheet l.yaml --out l_sheet.pdf
+    layoutopt sheet l.yaml --out l_sheet.png --paper letter
+    layoutopt sheet l.yaml --out page1.png --png-pages first --body-views front back
+    layoutopt sheet scan_layout.yaml --mesh scan.ply --joints scan_joints.yaml --units m --out scan.pdf
+
+The body is the one the layout was designed on: the embedded default body
+scaled as the file's ``body`` section says, or, for a layout designed on a
+mesh of yours, that mesh (``--mesh`` with ``--joints``, as for ``layoutopt
+body``). A layout whose markers are not on that body's skin is refused.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+__all__ = ["add_parser", "body_for_layout", "run"]
+
+_log = logging.getLogger(__name__)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``sheet`` on the ``layoutopt`` subparsers."""
+    from layoutopt.viz import VIEW_DIRECTIONS
+
+    parser = subparsers.add_parser(
+        "sheet", help="placement sheet of a layout (PDF pages or PNG) for suit makers",
+        description="Draw a layout's placement sheet: front, back, left and right views of the body with numbered "
+                    "markers coloured by group, a close-up per group, and the table of markers (number, name, "
+                    "group, where to put it, position mm, diameter). Landscape A4 or Letter.")
+    parser.add_argument("layout", type=Path, help="layout YAML file (asymmark-layout/1)")
+    parser.add_argument("--out", type=Path, required=True, metavar="SHEET.pdf|SHEET.png",
+                        help="output file: .pdf (all pages) or .png")
+    parser.add_argument("--paper", choices=["a4", "letter"], default="a4", help="paper size, landscape (default a4)")
+    parser.add_argument("--body-views", nargs="+", choices=list(VIEW_DIRECTIONS), default=["front", "back", "left", "right"],
+                        metavar="VIEW", help=f"whole-body views on page 1 (default front back left right; any of {', '.join(VIEW_DIRECTIONS)})")
+    parser.add_argument("--png-pages", choices=["all", "first"], default="all",
+                        help="for a PNG: all pages stacked top to bottom (default) or page 1 only")
+    parser.add_argument("--dpi", type=float, default=150.0, help="PNG resolution (default 150)")
+    parser.add_argument("--name", help="layout name in the title (default: the layout file's stem)")
+    parser.add_argument("--mesh", type=Path, metavar="PATH", help="the body mesh the layout was designed on (not the default body)")
+    parser.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file of --mesh")
+    parser.add_argument("--units", choices=["mm", "cm", "dm", "m"], help="units of --mesh (default mm)")
+    parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
+    """The body a layout was designed on, checked against the layout's markers.
+
+    Parameters
+    ----------
+    layout : Layout
+    mesh, joints : path, optional
+        A user's body mesh and its joint-centre file (required when the
+        layout's ``body.name`` is not ``default``).
+    units, up : str, optional
+        As for :func:`body_models.mesh.load_body_mesh`.
+
+    Returns
+    -------
+    body_models.mesh.Body
+        Scaled to the layout's ``body.height_mm`` (and, for the default body,
+        its segment and girth scales).
+
+    Raises
+    ------
+    LayoutError
+        No body for a layout not on the default body, or markers off the body's skin.
+    """
+    from body_models.mesh import load_body_mesh, load_default_body, scale_body
+
+    from layoutopt.cli import CommandLineError
+    from layoutopt.layout_file import LayoutError, validate_layout_on_body
+
+    if mesh is None:
+        if joints is not None or units is not None or up is not None:
+            raise CommandLineError("--joints/--units/--up: expected together with --mesh, got no --mesh")
+        if layout.body.name != "default":
+            raise LayoutError(f"body.name: the layout was designed on {layout.body.name!r}; expected --mesh and "
+                              "--joints for that body, got none (only the default body is built in)")
+        scale = layout.body.scale
+        segment = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("segment_scale.")}
+        girth = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("girth_scale.")}
+        body = load_default_body(layout.body.height_mm, segment_scale=segment or None, girth_scale=girth or None)
+    else:
+        if joints is None:
+            raise CommandLineError(f"--mesh {mesh}: expected a joint-centre file with --joints, got none")
+        body = load_body_mesh(mesh, joints=joints, units=units, up=up)
+        if abs(body.height_mm - layout.body.height_mm) > 0.5:
+            body = scale_body(body, height_mm=layout.body.height_mm)
+    try:
+        validate_layout_on_body(layout, body)
+    except LayoutError as exc:
+        raise LayoutError(f"the layout does not sit on the body {body.source!r} "
+                          f"({body.height_mm:.0f} mm): {exc}") from None
+    return body
+
+
+def run(args) -> int:
+    """Run ``layoutopt sheet``; bad input raises a ValueError subclass (printed by the CLI)."""
+    from layoutopt.cli import CommandLineError
+    from layoutopt.layout_file import read_layout
+    from layoutopt.sheet import make_sheet
+
+    if args.out.suffix.lower() not in (".pdf", ".png"):
+        raise CommandLineError(f"--out: expected a .pdf or .png file, got {str(args.out)!r}")
+    if not args.dpi > 0:
+        raise CommandLineError(f"--dpi: expected a positive number, got {args.dpi}")
+    layout = read_layout(args.layout)
+    body = body_for_layout(layout, mesh=args.mesh, joints=args.joints, units=args.units, up=args.up)
+    out = make_sheet(layout, body, args.out, paper=args.paper, name=args.name or args.layout.stem,
+                     body_views=args.body_views, png_pages=args.png_pages, dpi=args.dpi)
+    print(f"wrote {out}")
+    return 0

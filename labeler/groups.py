@@ -36,7 +36,7 @@ parent cycle, and (given a trial's labels) names the trial does not have.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType

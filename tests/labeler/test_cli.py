@@ -26,7 +26,7 @@ GROUPS = {
 def synthetic_trial(t=90, seed=0):
     """Three rigid asymmetric groups stacked along Z (a 'person' 1.6 m tall), moving smoothly, plus one stray label."""
     rng = np.random.default_rng(seed)
-    names, pts = [], []
+    names = []
     centres = {"low": 150.0, "mid": 900.0, "top": 1600.0}
     shapes = {g: rng.uniform(-90, 90, size=(len(v if isinstance(v, list) else v["markers"]), 3)) * [1.0, 0.7, 1.3]
               for g, v in GROUPS["groups"].items()}

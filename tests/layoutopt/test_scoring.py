@@ -8,7 +8,7 @@ from body_models.mesh import load_default_body
 from layoutopt.baselines import best_random_params, symmetric_layout
 from layoutopt.check_command import check_layout
 from layoutopt.cli import main
-from layoutopt.design import build_design_problem, design_layout_on_body, layout_from_params
+from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout
 from layoutopt.scoring import ScoringError, score_layout, scoring_motion
 
@@ -70,9 +70,12 @@ def test_symmetric_baseline_mirrors_left_from_right(layout, body):
 def test_random_baseline_is_the_best_of_its_draws(body):
     setup = build_design_problem(body, PER_GROUP)
     x, score, violation = best_random_params(setup.problem, 5, rng=0)
-    x1, score1, _ = best_random_params(setup.problem, 1, rng=0)
-    assert x.shape == (setup.parameterization.n_params,)
-    assert violation > 1e-2 or score >= score1 or violation <= 1e-2 < _
+    x1, score1, violation1 = best_random_params(setup.problem, 1, rng=0)  # the same first draw
+    assert x.shape == x1.shape == (setup.parameterization.n_params,)
+    if violation1 <= 1e-2:  # the first draw was feasible: the best of five is feasible and no worse
+        assert violation <= 1e-2 and score >= score1
+    else:
+        assert violation <= violation1 or violation <= 1e-2
 
 
 def test_score_command_prints_the_evaluate_keys(layout, tmp_path, capsys):

@@ -61,6 +61,9 @@ DEFAULT_SPREAD_MM = {
     "thigh_l": 4.5, "thigh_r": 4.5, "shank_l": 3.5, "shank_r": 3.5,
 }
 
+#: Objective evaluations per start of a design (each start is one nlopt run in rounds).
+DEFAULT_EVALS_PER_START = 1500
+
 #: The nlopt algorithm of the design (the epigraph max-min with analytic gradients).
 ALGORITHM = "LD_SLSQP"
 
@@ -284,7 +287,7 @@ class DesignOutcome:
 def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                           min_spacing_mm: float = 40.0, marker_diameter_mm: float = 14.0,
                           seed: int = 0, time_limit_s: float | None = 300.0,
-                          n_starts: int | None = None, max_evals_per_start: int = 1500,
+                          n_starts: int | None = None, max_evals_per_start: int | None = None,
                           n_refine: int | None = None, max_total_evals: int | None = None,
                           regions=None, callback: Callable | None = None,
                           checkpoint_path=None, resume=None, setup: DesignSetup | None = None,
@@ -304,7 +307,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         Wall-clock limit of the whole run.
     n_starts : int, optional
         Independent starts from well-spread layouts (default 3).
-    max_evals_per_start : int
+    max_evals_per_start : int, optional
+        Default :data:`DEFAULT_EVALS_PER_START`.
     n_refine : int, optional
         Further starts from the best layout so far, slightly perturbed (an iterated
         local search; default 200, cut by the evaluation budget or the clock).
@@ -328,6 +332,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
     n_starts = 3 if n_starts is None else int(n_starts)
+    max_evals_per_start = DEFAULT_EVALS_PER_START if max_evals_per_start is None else int(max_evals_per_start)
     n_refine = 200 if n_refine is None else int(n_refine)
     max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
     budget = Budget(max_evals=int(max_evals_per_start))

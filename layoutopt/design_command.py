@@ -38,9 +38,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="where markers may go (default: the package's regions.yaml)")
     p.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same layout")
     p.add_argument("--starts", type=int, default=None, metavar="N", help="independent starts (default 6)")
-    p.add_argument("--evals-per-start", type=int, default=4000, metavar="N",
-                   help="objective evaluations per start (default 4000); a run that ends by this "
-                        "budget rather than the time limit is reproducible")
+    p.add_argument("--evals-per-start", type=int, default=None, metavar="N",
+                   help="objective evaluations per start (default 1500; the whole run stops after "
+                        "6000); a run that ends by its budget rather than the time limit is "
+                        "reproducible")
     p.add_argument("--time-limit-s", type=float, default=300.0, metavar="T",
                    help="wall-clock limit of the whole run (default 300)")
     p.add_argument("--resume", type=Path, default=None, metavar="CHECKPOINT",
@@ -90,7 +91,7 @@ def run(args) -> int:
 
     if args.time_limit_s is not None and args.time_limit_s <= 0:
         raise ValueError(f"--time-limit-s: expected a positive number of seconds, got {args.time_limit_s}")
-    if args.evals_per_start < 1:
+    if args.evals_per_start is not None and args.evals_per_start < 1:
         raise ValueError(f"--evals-per-start: expected a positive integer, got {args.evals_per_start}")
     if args.resume is not None and not args.resume.is_file():
         raise ValueError(f"--resume {args.resume}: expected a checkpoint file, got no such file")

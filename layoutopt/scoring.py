@@ -104,8 +104,8 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
 
 @dataclass(frozen=True, eq=False)
 class _Scene:
-    body: object
-    layout: Layout
+    """A suit on a body: its markers placed (the truth) and the labeler's learned model."""
+
     placed: object
     model: object
 
@@ -134,7 +134,7 @@ def _scene(layout: Layout, body, *, noise_mm, sta_mm, seed, skinning="rigid") ->
     groups = {g: [truth.names[i] for i in truth.group_members(g)] for g in truth.group_names}
     model = markerset_from_trajectories(_labeled_trajectories(obs, truth.n_markers), truth.names, groups,
                                         parents=dict(zip(truth.group_names, truth.group_parents)))
-    return _Scene(body=body, layout=layout, placed=placed, model=model)
+    return _Scene(placed=placed, model=model)
 
 
 def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,

@@ -74,6 +74,15 @@ class TriangleTable:
     group_order: tuple
 
 
+def _expand_ranges(starts: np.ndarray, counts: np.ndarray, total: int) -> np.ndarray:
+    """Indices ``starts[r] .. starts[r] + counts[r] - 1`` of every range r, concatenated (total,).
+
+    >>> _expand_ranges(np.array([5, 0]), np.array([2, 3]), 5).tolist()
+    [5, 6, 0, 1, 2]
+    """
+    return np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
+
+
 def _triangle_frame(a, b, c):
     p, q = b - a, c - a
     return np.stack([p, q, np.cross(p, q)], axis=-1)  # columns p, q, n
@@ -367,7 +376,7 @@ def triangle_candidates(
         total = int(counts.sum())
         if total == 0:
             return _empty_candidates(o_max)
-        offs = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(total)
+        offs = _expand_ranges(lo, counts, total)
         row_task = np.repeat(t_all, counts)
         ri = np.repeat(i_all, counts)
         rj = table.row_order[offs]
@@ -379,7 +388,7 @@ def triangle_candidates(
         if total == 0:
             return _empty_candidates(o_max)
         task_of = np.repeat(np.arange(len(tasks)), counts)
-        offs = np.repeat(lo - np.cumsum(counts) + counts, counts) + np.arange(total)
+        offs = _expand_ranges(lo, counts, total)
         pi, pj = table.pair_i[offs], table.pair_j[offs]
         # both orientations of the pair
         row_task = np.concatenate([task_of, task_of])
@@ -394,7 +403,7 @@ def triangle_candidates(
         cnt = hi_k - lo_k
         tot = int(cnt.sum())
         rows_rep = np.repeat(np.arange(len(ri)), cnt)
-        pos = np.repeat(lo_k - np.cumsum(cnt) + cnt, cnt) + np.arange(tot)
+        pos = _expand_ranges(lo_k, cnt, tot)
         kk = table.row_order[pos]
         t_ = row_task[rows_rep]
         ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]
@@ -410,7 +419,7 @@ def triangle_candidates(
         if tot2 == 0:
             return _empty_candidates(o_max)
         t2 = np.repeat(np.arange(len(tasks)), c2)
-        o2 = np.repeat(lo2 - np.cumsum(c2) + c2, c2) + np.arange(tot2)
+        o2 = _expand_ranges(lo2, c2, tot2)
         qi, qk = table.pair_i[o2], table.pair_j[o2]
         key2 = np.concatenate([t2 * k + qi, t2 * k + qk])
         srt = np.argsort(key2, kind="stable")
@@ -422,7 +431,7 @@ def triangle_candidates(
         a0 = (np.cumsum(per_key) - per_key)[key1]
         tot = int(cnt.sum())
         rows_rep = np.repeat(np.arange(len(ri)), cnt)
-        pos = np.repeat(a0 - np.cumsum(cnt) + cnt, cnt) + np.arange(tot)
+        pos = _expand_ranges(a0, cnt, tot)
         kk = kk2s[pos]
         t_ = row_task[rows_rep]
         ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]

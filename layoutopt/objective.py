@@ -361,11 +361,13 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     param = problem.parameterization
     x = np.asarray(x, dtype=float)
     terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings)
+    region = region_rows(param, x, with_jacobian=with_jacobian)  # hard rows after the position ones
     soft_index, hard_index = np.flatnonzero(terms.soft), np.flatnonzero(~terms.soft)
+    n_position_hard = len(hard_index)
+    n_hard = n_position_hard + (0 if region is None else len(region[0]))
     soft_rows = np.arange(len(soft_index)) if soft_rows is None else np.asarray(soft_rows, np.int64)
-    hard_rows_given = hard_rows is not None
-    hard_rows = np.arange(len(hard_index)) if hard_rows is None else np.asarray(hard_rows, np.int64)
-    position_hard_rows = hard_rows[hard_rows < len(hard_index)]
+    hard_rows = np.arange(n_hard) if hard_rows is None else np.asarray(hard_rows, np.int64)
+    position_hard_rows = hard_rows[hard_rows < n_position_hard]
     n = param.n_params
     if with_jacobian:
         rows = np.concatenate([soft_index[soft_rows], hard_index[position_hard_rows]])
@@ -382,20 +384,12 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     hard = terms.values[~soft]
     hard_kind = terms.kind[~soft]
     hard_jac = jac[len(soft_rows):]
-    region = region_rows(param, x, with_jacobian=with_jacobian)
     if region is not None:
-        # rows past the position-based ones: the allowed region of each marker's (u, v)
         values, rjac = region
-        n_hard = len(hard)
         hard = np.concatenate([hard, values])
         hard_kind = np.concatenate([hard_kind, np.full(len(values), HARD_KINDS.index("region"), np.int8)])
         if with_jacobian:
-            pick = np.asarray(hard_rows)
-            if hard_rows_given:
-                extra = pick[pick >= n_hard] - n_hard
-                hard_jac = np.concatenate([hard_jac[: np.count_nonzero(pick < n_hard)], rjac[extra]])
-            else:
-                hard_jac = np.concatenate([hard_jac, rjac])
+            hard_jac = np.concatenate([hard_jac, rjac[hard_rows[hard_rows >= n_position_hard] - n_position_hard]])
     return ProblemValues(
         soft_values=terms.values[soft], soft_weights=terms.weights[soft],
         soft_exact=terms.exact[soft], soft_kind=terms.kind[soft], soft_jac=jac[:len(soft_rows)],

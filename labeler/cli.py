@@ -4,9 +4,10 @@ Subcommands::
 
     labeler fit TRIAL --groups PRESET|groups.yaml --out markerset.yaml
     labeler label INPUT --markers markerset.yaml|layout.yaml --out OUT.c3d|OUT.trc
-                  [--report report.json] [--tracking]
+                  [--report report.json] [--tracking] [--frame-independent]
     labeler evaluate TRIAL --groups PRESET|groups.yaml [--fit-frames N] [--dropout R]
-                  [--ghosts G] [--noise-mm X] [--seed S] [--tracking] [--json] [--per-group]
+                  [--ghosts G] [--noise-mm X] [--seed S] [--tracking] [--frame-independent]
+                  [--json] [--per-group]
 
 Trials are read in mm, Z up (a Y-up file is rotated, see :mod:`labeler.trials`);
 the labeled output is written so. Bad input ends with ``labeler: error: ...`` on stderr and exit status 2.
@@ -18,7 +19,6 @@ import json
 import logging
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--out", required=True, help="labeled output (.c3d or .trc)")
     lab.add_argument("--report", help="write a JSON report of the labeling")
     lab.add_argument("--tracking", action="store_true", help="use the previous frame to predict (falls back)")
+    lab.add_argument("--frame-independent", action="store_true",
+                     help="keep each frame's own labels (no agreement along trajectories)")
 
     e = sub.add_parser("evaluate", help="fit on the first part of a labeled trial, label the rest, score it")
     e.add_argument("trial", help="labeled trial (.c3d or .trc)")
@@ -62,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--noise-mm", type=float, default=0.0, help="Gaussian noise per coordinate (mm)")
     e.add_argument("--seed", type=int, default=0, help="random seed of corruption and shuffling")
     e.add_argument("--tracking", action="store_true", help="use the labeler's tracking mode")
+    e.add_argument("--frame-independent", action="store_true",
+                   help="score each frame's own labels (no agreement along trajectories)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--per-group", action="store_true",
                    help="also give, per group, what became of the marker points (correct, wrong, ambiguous, ...)")
@@ -91,7 +95,7 @@ def _cmd_fit(args) -> int:
     return 0
 
 
-def label_points(markerset, points, *, tracking: bool = False):
+def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True):
     """Label every frame of (T, K, 3) points; return labels, positions, status, times.
 
     Returns
@@ -103,21 +107,8 @@ def label_points(markerset, points, *, tracking: bool = False):
     """
     from .search import Labeler
 
-    labeler = Labeler(markerset, tracking=tracking)
-    t, k = points.shape[:2]
-    m = markerset.n_markers
-    labels = np.full((t, k), -1, dtype=np.int64)
-    positions = np.full((t, m, 3), np.nan)
-    status = np.zeros((t, m), dtype=np.int8)
-    frame_ms = np.empty(t)
-    for f in range(t):
-        t0 = time.perf_counter()
-        res = labeler.label_frame(points[f])
-        frame_ms[f] = (time.perf_counter() - t0) * 1000.0
-        labels[f] = res.labels
-        positions[f] = res.positions
-        status[f] = res.status
-    return labels, positions, status, frame_ms
+    res = Labeler(markerset, tracking=tracking).label_trial(points, trajectories=trajectories)
+    return res.labels, res.positions, res.status, res.elapsed_ms
 
 
 def _cmd_label(args) -> int:
@@ -131,7 +122,8 @@ def _cmd_label(args) -> int:
     ms = read_markerset(args.markers)
     trial = read_trial(args.input)
     pts = np.array(trial.points)
-    labels, positions, status, frame_ms = label_points(ms, pts, tracking=args.tracking)
+    labels, positions, status, frame_ms = label_points(ms, pts, tracking=args.tracking,
+                                                      trajectories=not args.frame_independent)
     finite = np.all(np.isfinite(pts), axis=2)
     ghost_mask = finite & (labels < 0)
     n_g = int(ghost_mask.sum(axis=1).max()) if trial.n_frames else 0
@@ -161,6 +153,7 @@ def _cmd_label(args) -> int:
         "median_ms_per_frame": float(np.median(frame_ms)) if trial.n_frames else None,
         "p99_ms_per_frame": float(np.percentile(frame_ms, 99)) if trial.n_frames else None,
         "tracking": bool(args.tracking),
+        "trajectories": not args.frame_independent,
     }
     if args.report:
         Path(args.report).write_text(json.dumps({k: _json_value(v) for k, v in report.items()}, indent=2) + "\n")
@@ -186,12 +179,13 @@ def _cmd_evaluate(args) -> int:
         ghosts=args.ghosts,
         noise_mm=args.noise_mm,
         tracking=args.tracking,
+        trajectories=not args.frame_independent,
         rng=args.seed,
     )
     d = {k: _json_value(v) for k, v in ev.score.as_dict().items()}
     d.update(fit_frames=ev.fit_frames, test_frames=ev.test_frames, trial=str(args.trial), groups=str(args.groups),
              dropout=args.dropout, ghosts=args.ghosts, noise_mm=args.noise_mm, seed=args.seed,
-             tracking=bool(args.tracking), notes=list(trial.notes))
+             tracking=bool(args.tracking), trajectories=not args.frame_independent, notes=list(trial.notes))
     if args.per_group:
         d["per_group"] = ev.outcomes
     if args.json:

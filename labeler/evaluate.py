@@ -23,7 +23,6 @@ is the small corruption of recorded data used here.
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,6 +222,7 @@ def evaluate_trial(
     ghosts: int = 0,
     noise_mm: float = 0.0,
     tracking: bool = False,
+    trajectories: bool = True,
     rng=0,
     labeler_options: dict | None = None,
 ) -> Evaluation:
@@ -240,6 +240,10 @@ def evaluate_trial(
         Corruption of the labeled part, see :func:`corrupt_points`.
     tracking : bool
         Label with the labeler's tracking mode.
+    trajectories : bool
+        Agree the labels along trajectories after the per-frame search
+        (:meth:`labeler.search.Labeler.label_trial`); ``False`` scores the
+        frame-independent labels.
     rng : numpy.random.Generator, int or None
         Seed of the corruption and shuffling (the CLI's ``--seed``).
     labeler_options : dict, optional
@@ -282,20 +286,13 @@ def evaluate_trial(
     test = trial.points[n_fit:]
     obs = corrupt_points(test, truth_col, dropout=dropout, ghosts=ghosts, noise_mm=noise_mm, rng=rng)
     labeler = Labeler(markerset, tracking=tracking, **dict(labeler_options or {}))
-    tt, k = obs.truth.shape
     m = markerset.n_markers
+    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    result = labeler.label_trial(frames, trajectories=trajectories)
+    tt, k = obs.truth.shape
     pred = np.full((tt, k), -1, dtype=np.int64)
-    status = np.zeros((tt, m), dtype=np.int8)
-    positions = np.full((tt, m, 3), np.nan)
-    frame_ms = np.empty(tt)
-    for f in range(tt):
-        pts = obs.points[f, obs.point_mask[f]]
-        t0 = time.perf_counter()
-        res = labeler.label_frame(pts)
-        frame_ms[f] = (time.perf_counter() - t0) * 1000.0
-        pred[f, : len(pts)] = res.labels
-        status[f] = res.status
-        positions[f] = res.positions
+    pred[:, : result.labels.shape[1]] = result.labels
+    status, positions, frame_ms = result.status, result.positions, result.elapsed_ms
     score = score_labels(
         obs.truth,
         pred,

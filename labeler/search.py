@@ -64,6 +64,7 @@ import numpy as np
 
 from labeler.distances import FrameTable, build_triangle_table, frame_table, triangle_candidates
 from labeler.neighbours import NeighbourPlacement
+from labeler.rigid import fit_rigid
 from labeler.markerset import MarkerSet, concatenate_markersets
 from labeler.selection import near_optimal_packings
 
@@ -581,20 +582,7 @@ class Labeler(NeighbourPlacement):
             gi = np.array([r[0] for r in rows])
             a = np.array([r[1] for r in rows], dtype=np.int64)
             w = (a >= 0) & (self._member_table[gi] >= 0)
-            q = np.where(w[..., None], table.x[np.maximum(a, 0)], 0.0)
-            p = self._model[gi]
-            wsum = np.maximum(w.sum(axis=1, keepdims=True), 1)
-            cp = (p * w[..., None]).sum(axis=1) / wsum
-            cq = (q * w[..., None]).sum(axis=1) / wsum
-            pc = p - cp[:, None]
-            h = np.matmul((pc * w[..., None]).transpose(0, 2, 1), q - cq[:, None])
-            u, _, vt = np.linalg.svd(h)
-            det = np.sign(np.linalg.det(np.matmul(u, vt)))  # det(V U^T) = det(U V^T)
-            det[det == 0] = 1.0
-            v_d = vt.transpose(0, 2, 1).copy()
-            v_d[:, :, 2] *= det[:, None]
-            r = np.matmul(v_d, u.transpose(0, 2, 1))  # V D U^T
-            est = np.matmul(pc, r.transpose(0, 2, 1)) + cq[:, None]
+            est = fit_rigid(self._model[gi], table.x[np.maximum(a, 0)], w)
         if ga:
             n_arr = np.array([assigned[g][1] for g in ga], dtype=np.float64)
             pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
@@ -642,13 +630,20 @@ class Labeler(NeighbourPlacement):
                 labels[table.index[p]] = mk
         return FrameLabels(labels, positions, status, confidence, ms.names)
 
-    def label_trial(self, points) -> TrialLabels:
-        """Label every frame of a trial (frames independent unless ``tracking``).
+    def label_trial(self, points, *, trajectories: bool = True) -> TrialLabels:
+        """Label every frame of a trial, then agree the labels along trajectories.
 
         Parameters
         ----------
         points : (T, K, 3) float, mm, or sequence of (K_t, 3) arrays
             Ragged frames are padded with NaN rows to the largest K.
+        trajectories : bool
+            After labeling each frame on its own (or with ``tracking``), link
+            the points into trajectories and give each trajectory the label
+            its frames agree on (:mod:`labeler.trajectories`); the markers'
+            positions and statuses follow the new labels. ``False``: the
+            frames' own answers, untouched. The time of this pass is shared
+            out equally over the frames' ``elapsed_ms``.
 
         Returns
         -------
@@ -678,4 +673,59 @@ class Labeler(NeighbourPlacement):
             elapsed[i] = (time.perf_counter() - t0) * 1e3
             labels[i, : len(r.labels)] = r.labels
             positions[i], status[i], confidence[i] = r.positions, r.status, r.confidence
+        if trajectories and t > 1 and k:
+            t0 = time.perf_counter()
+            if isinstance(frames, np.ndarray):
+                pts = np.asarray(frames, dtype=np.float64)
+            else:
+                pts = np.full((t, k, 3), np.nan)
+                for i, f in enumerate(frames):
+                    pts[i, : len(f)] = f
+            labels, positions, status, confidence = self._agree_trajectories(pts, labels, positions, status,
+                                                                             confidence)
+            elapsed += (time.perf_counter() - t0) * 1e3 / t
         return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
+
+    def _agree_trajectories(self, pts, labels, positions, status, confidence):
+        """Labels agreed along trajectories; positions, statuses and confidences to match."""
+        from labeler.trajectories import consensus_labels, link_points
+
+        bad = ~np.all(np.isfinite(pts), axis=2)
+        pts = np.where(bad[..., None], np.nan, pts)
+        traj = link_points(pts)
+        new, support = consensus_labels(traj, labels)
+        t, m = status.shape
+        obs = np.full((t, m, 3), np.nan)
+        ti, ki = np.nonzero(new >= 0)
+        obs[ti, new[ti, ki]] = pts[ti, ki]
+        seen = np.zeros((t, m), dtype=bool)
+        seen[ti, new[ti, ki]] = True
+        positions = positions.copy()
+        status = status.copy()
+        confidence = confidence.copy()
+        was = status == STATUS_OBSERVED
+        lost = was & ~seen
+        positions[lost] = np.nan
+        status[lost] = STATUS_MISSING
+        confidence[lost] = 0.0
+        gained = seen & ~(was & np.all(positions == obs, axis=2))
+        positions[seen] = obs[seen]
+        status[seen] = STATUS_OBSERVED
+        share = np.zeros((t, m))
+        share[ti, new[ti, ki]] = np.minimum(support[ti, ki] / 5.0, 1.0)
+        confidence[gained] = share[gained]
+        for g in self._rigid.tolist():
+            mem = self._members[g]
+            ob = seen[:, mem]
+            n_ob = ob.sum(axis=1)
+            rows = np.flatnonzero((n_ob >= 3) & (n_ob < len(mem)))
+            if len(rows) == 0:
+                continue
+            est = fit_rigid(np.broadcast_to(self._model[g, : len(mem)], (len(rows), len(mem), 3)),
+                            obs[rows][:, mem], ob[rows])
+            miss = ~ob[rows]
+            r_, s_ = np.nonzero(miss)
+            positions[rows[r_], mem[s_]] = est[r_, s_]
+            status[rows[r_], mem[s_]] = STATUS_ESTIMATED
+            confidence[rows[r_], mem[s_]] = 0.5 * n_ob[rows[r_]] / len(mem)
+        return new, positions, status, confidence

@@ -36,6 +36,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="virtual cameras in a ring for self-occlusion, 0 for none (default 8)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--tracking", action="store_true", help="label with the tracking mode")
+    p.add_argument("--frame-independent", action="store_true",
+                   help="score each frame's own labels (no agreement along trajectories)")
     p.add_argument("--skinning", choices=("rigid", "surface"), default="rigid",
                    help="markers move with their segment plus soft-tissue artifact (rigid, default), "
                         "or with the body's skin weights (surface)")
@@ -96,7 +98,7 @@ def run(args) -> int:
     score = score_layout(layout, body, motion=args.motion, frames=args.frames, dropout=args.dropout,
                          ghosts=args.ghosts, noise_mm=args.noise_mm, sta_mm=args.sta_mm,
                          cameras=args.cameras, seed=args.seed, tracking=args.tracking,
-                         skinning=args.skinning)
+                         trajectories=not args.frame_independent, skinning=args.skinning)
     if args.plot is not None:
         from layoutopt.plots import plot_robustness
 

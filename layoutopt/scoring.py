@@ -102,6 +102,15 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
     return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
 
 
+def _calibration_motion(body, seed: int):
+    """The calibration trial's motion: a range of motion, then the library once more (another seed)."""
+    from body_models.motion import Motion, synthetic_motion
+
+    rom = synthetic_motion("rom", body.skeleton, duration_s=_CALIBRATION_FRAMES / 120.0, rate_hz=120.0, rng=seed)
+    lib = scoring_motion(body, LIBRARY, frames=_CALIBRATION_FRAMES, rng=seed + 1)
+    return Motion("calibration", np.concatenate([rom.q, lib.q]), 120.0, rom.dof_names)
+
+
 @dataclass(frozen=True, eq=False)
 class _Scene:
     """A suit on a body: its markers placed (the truth) and the labeler's learned model."""
@@ -127,8 +136,7 @@ def _scene(layout: Layout, body, *, noise_mm, sta_mm, seed, skinning="rigid") ->
     truth = layout_markerset(layout)
     radius = float(np.median(layout.marker_diameter_mm)) / 2.0 if layout.marker_diameter_mm is not None else 7.0
     placed = place_markers(body, truth, marker_radius_mm=radius, skinning=skinning)
-    calibration = synthetic_motion("rom", body.skeleton, duration_s=_CALIBRATION_FRAMES / 120.0,
-                                   rate_hz=120.0, rng=seed + 7919)
+    calibration = _calibration_motion(body, seed + 7919)
     obs = simulate_observations(body, placed, calibration, noise_mm=noise_mm, sta_mm=sta_mm,
                                 cameras=0, ghosts=0, dropout=0.0, shuffle=False, rng=seed + 104729)
     groups = {g: [truth.names[i] for i in truth.group_members(g)] for g in truth.group_names}
@@ -139,8 +147,8 @@ def _scene(layout: Layout, body, *, noise_mm, sta_mm, seed, skinning="rigid") ->
 
 def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,
                  dropout: float = 0.2, ghosts: float = 5.0, noise_mm: float = 1.0, sta_mm: float = 5.0,
-                 cameras: int = 8, seed: int = 0, tracking: bool = False, skinning: str = "rigid",
-                 scene=None) -> dict:
+                 cameras: int = 8, seed: int = 0, tracking: bool = False, trajectories: bool = True,
+                 skinning: str = "rigid", scene=None) -> dict:
     """Label simulated captures of ``layout`` and score them as ``labeler evaluate`` does.
 
     Parameters
@@ -163,6 +171,9 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     seed : int
     tracking : bool
         Label with the tracking mode (previous frame first).
+    trajectories : bool
+        Agree the labels along trajectories after the per-frame search, as
+        ``labeler evaluate`` does (default); ``False``: each frame on its own.
     skinning : {"rigid", "surface"}
         ``"rigid"`` (default): each marker moves with its segment, and skin motion
         is the soft-tissue artifact model (calibrated on the literature, larger
@@ -204,7 +215,7 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
                                 dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
                                 rng=int(seed))
     labeler = Labeler(scene.model, tracking=tracking)
-    result = labeler.label_trial(obs.points)
+    result = labeler.label_trial(obs.points, trajectories=trajectories)
     score = score_labels(obs.true_labels, result.labels, n_markers=scene.model.n_markers,
                          point_mask=obs.point_mask, status=result.status, positions=result.positions,
                          true_positions=obs.true_positions, frame_ms=result.elapsed_ms)
@@ -214,6 +225,7 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     out["settings"] = {"motion": str(motion), "frames": int(frames), "dropout": float(dropout),
                        "ghosts": float(ghosts), "noise_mm": float(noise_mm), "sta_mm": float(sta_mm),
                        "cameras": int(cameras), "seed": int(seed), "tracking": bool(tracking),
+                       "trajectories": bool(trajectories),
                        "skinning": skinning}
     return out
 

@@ -1,0 +1,196 @@
+"""Trajectories of a whole trial: points linked frame to frame, labels agreed along them.
+
+A camera system delivers a trial, not independent frames: a marker seen in
+consecutive frames moves little between them (8 ms at 120 Hz). The batch
+labeler (:meth:`labeler.search.Labeler.label_trial`) uses that, the way
+mocap software labels trajectories rather than points:
+
+1. :func:`link_points` joins the points of consecutive frames into
+   trajectories by a constant-velocity prediction and an optimal one-to-one
+   assignment (``scipy.optimize.linear_sum_assignment``), and only where the
+   link is unmistakable: the matched point is within the gate and every other
+   point (of either frame) is clearly farther. A trajectory ends where a
+   marker is hidden or a link is in doubt; it never jumps a gap.
+2. :func:`consensus_labels` gives every point of a trajectory the label its
+   frames agree on (at least ``min_share`` of the frames that labeled it), so
+   a frame where the group was not found (too few markers visible, a tie)
+   still gets its labels, and a stray wrong label of one frame is outvoted.
+   A trajectory whose frames disagree keeps each frame's own labels. Each
+   marker is then given to at most one point per frame: the one backed by
+   the most votes, none when two are backed equally.
+
+The per-frame search stays frame-independent; this is a second pass over its
+answers, never a replacement for it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial.distance import cdist
+
+__all__ = ["TrajectoryError", "link_points", "consensus_labels"]
+
+_BIG = 1e12
+
+
+class TrajectoryError(ValueError):
+    """Bad arguments to trajectory linking or consensus (never raised for a frame's content)."""
+
+
+def _positive(name, value):
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise TrajectoryError(f"{name}: expected a positive finite number, got {value!r}")
+    return v
+
+
+def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
+                separation: float = 2.0, separation_mm: float = 6.0) -> np.ndarray:
+    """Link the points of consecutive frames into trajectories.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float, mm
+        Unordered points of each frame; NaN rows are absent points.
+    gate_mm : float
+        Largest distance of a point from the constant-velocity prediction of
+        a trajectory seen in its two previous frames.
+    start_gate_mm : float
+        Largest step of a trajectory seen in one frame only (no velocity yet).
+    separation, separation_mm : float
+        A link (distance d) is made only when every other candidate, point of
+        the new frame or prediction of another trajectory, is at least
+        ``max(separation * d, d + separation_mm)`` away.
+
+    Returns
+    -------
+    (T, K) int64
+        Trajectory number of each point (0, 1, ... in order of first
+        appearance); -1 for absent rows.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[0., 0, 0], [100, 0, 0]])
+    >>> frames = np.stack([a, a[::-1] + [2, 0, 0], a + [4, 0, 0]])
+    >>> link_points(frames).tolist()
+    [[0, 1], [1, 0], [0, 1]]
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.size == 0:
+        pts = pts.reshape(len(pts), 0, 3) if pts.ndim < 3 else pts
+    if pts.ndim != 3 or pts.shape[2] != 3:
+        raise TrajectoryError(f"points: expected shape (T, K, 3), got {pts.shape}")
+    gate_mm = _positive("gate_mm", gate_mm)
+    start_gate_mm = _positive("start_gate_mm", start_gate_mm)
+    separation = _positive("separation", separation)
+    separation_mm = _positive("separation_mm", separation_mm)
+    n_t, n_k = pts.shape[:2]
+    ids = np.full((n_t, n_k), -1, dtype=np.int64)
+    next_id = 0
+    last = np.zeros((0, 3))
+    vel = np.zeros((0, 3))
+    moving = np.zeros(0, dtype=bool)
+    last_id = np.zeros(0, dtype=np.int64)
+    for t in range(n_t):
+        idx = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
+        x = pts[t, idx]
+        new_id = np.full(len(idx), -1, dtype=np.int64)
+        new_vel = np.zeros((len(idx), 3))
+        new_moving = np.zeros(len(idx), dtype=bool)
+        if len(last) and len(idx):
+            d = cdist(last + vel, x)
+            gate = np.where(moving, gate_mm, start_gate_mm)
+            cost = np.where(d <= gate[:, None], d, _BIG)
+            r, c = linear_sum_assignment(cost)
+            keep = cost[r, c] < _BIG
+            r, c = r[keep], c[keep]
+            if len(r):
+                dd = d[r, c]
+                n = np.arange(len(r))
+                rows = d[r]
+                rows[n, c] = np.inf
+                cols = d[:, c]
+                cols[r, n] = np.inf
+                second = np.minimum(rows.min(axis=1, initial=np.inf), cols.min(axis=0, initial=np.inf))
+                good = second >= np.maximum(separation * dd, dd + separation_mm)
+                r, c = r[good], c[good]
+                new_id[c] = last_id[r]
+                new_vel[c] = x[c] - last[r]
+                new_moving[c] = True
+        fresh = new_id < 0
+        new_id[fresh] = np.arange(next_id, next_id + int(fresh.sum()))
+        next_id += int(fresh.sum())
+        ids[t, idx] = new_id
+        last, vel, moving, last_id = x, new_vel, new_moving, new_id
+    return ids
+
+
+def consensus_labels(trajectory, labels, *, min_share: float = 0.9):
+    """Labels agreed along each trajectory, one point per marker and frame.
+
+    Parameters
+    ----------
+    trajectory : (T, K) int
+        Trajectory of each point (:func:`link_points`), -1 for absent rows.
+    labels : (T, K) int
+        Each frame's own labels (marker index, -1 unlabeled).
+    min_share : float in (0.5, 1]
+        Share of a trajectory's labeled frames that must agree on one marker.
+
+    Returns
+    -------
+    labels : (T, K) int64
+        The agreed labels (-1 unlabeled).
+    support : (T, K) float64
+        Frames backing each label: the agreeing frames of its trajectory, or
+        0.5 for a frame's own label kept; 0 where unlabeled.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> traj = np.array([[0, 1], [0, 1], [0, 1]])
+    >>> own = np.array([[3, -1], [-1, -1], [3, 5]])
+    >>> consensus_labels(traj, own)[0].tolist()
+    [[3, 5], [3, 5], [3, 5]]
+    """
+    tr = np.asarray(trajectory, dtype=np.int64)
+    lab = np.asarray(labels, dtype=np.int64)
+    if tr.shape != lab.shape or tr.ndim != 2:
+        raise TrajectoryError(f"labels: expected the shape of trajectory {tr.shape}, got {lab.shape}")
+    share = float(min_share)
+    if not 0.5 < share <= 1.0:
+        raise TrajectoryError(f"min_share: expected a number in (0.5, 1], got {min_share!r}")
+    out = np.full(lab.shape, -1, dtype=np.int64)
+    support = np.zeros(lab.shape)
+    t_i, k_i = np.nonzero(tr >= 0)
+    if len(t_i) == 0:
+        return out, support
+    tid, own = tr[t_i, k_i], lab[t_i, k_i]
+    n_traj = int(tid.max()) + 1
+    m = int(max(own.max(), 0)) + 1
+    voted = own >= 0
+    key, counts = np.unique(tid[voted] * m + own[voted], return_counts=True)
+    kt, kl = key // m, key % m
+    total = np.bincount(kt, weights=counts, minlength=n_traj)
+    order = np.lexsort((-counts, kt))
+    first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
+    agreed = np.full(n_traj, -1, dtype=np.int64)
+    votes = np.zeros(n_traj)
+    ok = counts[first] >= share * total[kt[first]]
+    agreed[kt[first][ok]] = kl[first][ok]
+    votes[kt[first][ok]] = counts[first][ok]
+    lab_p = np.where(agreed[tid] >= 0, agreed[tid], own)
+    sup_p = np.where(agreed[tid] >= 0, votes[tid], np.where(own >= 0, 0.5, 0.0))
+    # one point per (frame, marker): the best supported; a tie for the best gives it to neither
+    has = lab_p >= 0
+    ti, ki, li, si = t_i[has], k_i[has], lab_p[has], sup_p[has]
+    o = np.lexsort((-si, li, ti))
+    ti, ki, li, si = ti[o], ki[o], li[o], si[o]
+    head = np.r_[True, (ti[1:] != ti[:-1]) | (li[1:] != li[:-1])]
+    nxt_same = np.r_[~head[1:], False]
+    tied = nxt_same & (np.r_[si[1:], -1.0] == si)
+    win = head & ~tied
+    out[ti[win], ki[win]] = li[win]
+    support[ti[win], ki[win]] = si[win]
+    return out, support

@@ -155,6 +155,22 @@ def _check_markerset(ms: "MarkerSet") -> dict:
             "distance_min <= distance_mean <= distance_max",
             f"{lo[i, j]:.3f}, {mu[i, j]:.3f}, {hi[i, j]:.3f}",
         )
+    for field, shape in (("joint_in_parent", (g, 3)), ("joint_in_group", (g, 3)), ("joint_spread_mm", (g,))):
+        v = getattr(ms, field)
+        v = np.full(shape, np.nan) if v is None else np.asarray(v, dtype=np.float64)
+        if v.shape != shape:
+            _fail(f"MarkerSet.{field}", f"shape {shape} (one per group)", f"shape {v.shape}")
+        out[field] = v
+    known = np.isfinite(out["joint_spread_mm"])
+    for gi in np.flatnonzero(known):
+        name = group_names[gi]
+        if parents[gi] is None or counts[gi] < 3 or counts[group_names.index(parents[gi])] < 3:
+            _fail(f"MarkerSet joint of group {name!r}", "a joint only between a group of 3 or more markers "
+                  "and its parent of 3 or more", f"parent {parents[gi]!r}")
+        if not (np.all(np.isfinite(out["joint_in_parent"][gi])) and np.all(np.isfinite(out["joint_in_group"][gi]))
+                and out["joint_spread_mm"][gi] >= 0):
+            _fail(f"MarkerSet joint of group {name!r}", "finite centres and a non-negative spread",
+                  f"{out['joint_in_parent'][gi]}, {out['joint_in_group'][gi]}, {out['joint_spread_mm'][gi]}")
     return out
 
 
@@ -179,6 +195,14 @@ class MarkerSet:
     distance_mean, distance_std, distance_min, distance_max : (M, M) float64, mm
         Learned distance of every marker pair; symmetric; NaN where unknown;
         always finite within a group.
+    joint_in_parent, joint_in_group : (G, 3) float64, mm, optional
+        The centre of the joint between each group and its parent, in the
+        parent's frame and in the group's own frame (learned by
+        :func:`markerset_from_trajectories`, the functional method); NaN
+        where unknown (default).
+    joint_spread_mm : (G,) float64, mm, optional
+        RMS distance between the two estimates of each joint centre over the
+        fitting frames (soft tissue moves them apart); NaN where unknown.
 
     Examples
     --------
@@ -199,6 +223,9 @@ class MarkerSet:
     distance_std: np.ndarray
     distance_min: np.ndarray
     distance_max: np.ndarray
+    joint_in_parent: np.ndarray | None = None
+    joint_in_group: np.ndarray | None = None
+    joint_spread_mm: np.ndarray | None = None
 
     def __post_init__(self):
         fields = _check_markerset(self)
@@ -553,7 +580,51 @@ def markerset_from_trajectories(
             "every within-group pair seen together in some frame",
             f"never for ({names[i]!r}, {names[j]!r})",
         )
-    return MarkerSet(tuple(names), group_names, par, mg, pos, mean, std, lo, hi)
+    joints = _fit_joints(x, mg, group_names, par, pos)
+    return MarkerSet(tuple(names), group_names, par, mg, pos, mean, std, lo, hi, *joints)
+
+
+def _fit_joints(x: np.ndarray, mg: np.ndarray, group_names, parents, pos: np.ndarray, min_frames: int = 30):
+    """Joint centres between rigid groups and their rigid parents, by the functional method.
+
+    In every frame where both groups show 3 markers, each group's pose is
+    fitted; the joint centre is the point fixed in both frames that best
+    satisfies ``R_p c_p + t_p = R_c c_c + t_c`` over the frames, in the
+    least-squares sense (SCoRE, Ehrig et al. 2006). Where the joint turns
+    about one axis only (a hinge) any point of the axis fits; the smallest
+    solution is taken. Joints seen in fewer than ``min_frames`` stay unknown.
+    """
+    from labeler.rigid import rigid_poses
+
+    g = len(group_names)
+    jp, jc, js = np.full((g, 3), np.nan), np.full((g, 3), np.nan), np.full(g, np.nan)
+    members = [np.flatnonzero(mg == i) for i in range(g)]
+    poses = {}
+    for i, mem in enumerate(members):
+        if len(mem) >= 3:
+            seen = np.all(np.isfinite(x[:, mem]), axis=2)
+            ok = seen.sum(axis=1) >= 3
+            r, t = rigid_poses(pos[mem], x[:, mem], seen & ok[:, None])
+            poses[i] = (r, t, ok)
+    for c, p in enumerate(parents):
+        if p is None:
+            continue
+        pi = group_names.index(p)
+        if c not in poses or pi not in poses:
+            continue
+        rp, tp, okp = poses[pi]
+        rc, tc, okc = poses[c]
+        both = okp & okc
+        if both.sum() < min_frames:
+            continue
+        a = np.concatenate([rp[both], -rc[both]], axis=2).reshape(-1, 6)
+        y = (tc[both] - tp[both]).reshape(-1)
+        # a hinge (or a joint that barely turns) leaves the centre free along an axis: the smallest
+        # solution (directions of tiny singular values dropped) is a point on it, near the frames' origins
+        sol = np.linalg.lstsq(a, y, rcond=1e-3)[0]
+        e = np.linalg.norm((a @ sol - y).reshape(-1, 3), axis=1)
+        jp[c], jc[c], js[c] = sol[:3], sol[3:], float(np.sqrt(np.mean(e * e)))
+    return jp, jc, js
 
 
 def concatenate_markersets(sets: Sequence[MarkerSet], prefixes: Sequence[str] | None = None) -> MarkerSet:
@@ -586,7 +657,7 @@ def concatenate_markersets(sets: Sequence[MarkerSet], prefixes: Sequence[str] | 
     prefixes = [str(p) for p in prefixes]
     if len(prefixes) != len(sets):
         _fail("prefixes", f"{len(sets)} prefixes (one per set)", len(prefixes))
-    names, gnames, parents, mg, pos = [], [], [], [], []
+    names, gnames, parents, mg, pos, joints = [], [], [], [], [], []
     m_total = sum(s.n_markers for s in sets)
     mats = {k: np.full((m_total, m_total), np.nan) for k in ("distance_mean", "distance_std", "distance_min", "distance_max")}
     off_m = off_g = 0
@@ -598,11 +669,14 @@ def concatenate_markersets(sets: Sequence[MarkerSet], prefixes: Sequence[str] | 
         parents += [None if q is None else p + q for q in s.group_parents]
         mg.append(s.marker_group + off_g)
         pos.append(s.positions)
+        joints.append((s.joint_in_parent, s.joint_in_group, s.joint_spread_mm))
         sl = slice(off_m, off_m + s.n_markers)
         for k in mats:
             mats[k][sl, sl] = getattr(s, k)
         off_m += s.n_markers
         off_g += s.n_groups
+    jp, jg, js = (np.concatenate([j[i] for j in joints]) for i in range(3))
     return MarkerSet(
-        tuple(names), tuple(gnames), tuple(parents), np.concatenate(mg), np.concatenate(pos), **mats
+        tuple(names), tuple(gnames), tuple(parents), np.concatenate(mg), np.concatenate(pos), **mats,
+        joint_in_parent=jp, joint_in_group=jg, joint_spread_mm=js,
     )

@@ -10,7 +10,10 @@ fewer than 3 markers are found from their located parent, triangle-only
 groups that break the learned ranges, or (3-marker groups) whose points another
 group explains as well, are dropped, and rigid groups with fewer than 3
 markers seen are looked for like small groups (kept with 2 markers found or
-more).
+more). Where the set learned the joint centres between rigid groups and
+their parents, a group whose pose puts a joint centre far from where its
+neighbour's pose puts it is dropped (the skeleton check of
+:meth:`NeighbourPlacement._check_joints`).
 
 :class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
 it reads the labeler's precomputed tables (``_range_lo``, ``_range_hi``,
@@ -22,6 +25,8 @@ from itertools import combinations
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from labeler.rigid import rigid_poses
 
 __all__ = ["NeighbourPlacement"]
 
@@ -102,6 +107,52 @@ class NeighbourPlacement:
                         if p >= 0:
                             used[p] = True
         return undecided
+
+    def _check_joints(self, table, used, assigned):
+        """Drop rigid groups whose pose disagrees with a neighbour's about their joint centre.
+
+        For every learned joint between two located rigid groups, the centre
+        is placed from each group's fitted pose; when the two places are
+        farther apart than the joint's gate (``joint_gate_mm`` plus
+        ``joint_gate_scale`` learned spreads), one of the two answers is
+        wrong. The group with fewer agreeing joints (then fewer located
+        markers) is dropped, both when they tie, until every remaining joint
+        agrees. Dropped groups free their points for the later steps.
+        """
+        if not len(self._joint_child):
+            return
+        while True:
+            posed = [g for g, (a, n, _) in assigned.items() if n >= 3 and self._n_g[g] >= 3]
+            edges = [(c, p, k) for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
+                     if c in assigned and p in assigned and c in posed and p in posed]
+            if not edges:
+                return
+            gi = np.array(posed)
+            a = np.array([assigned[g][0] for g in posed], dtype=np.int64)
+            w = (a >= 0) & (self._member_table[gi] >= 0)
+            r, t = rigid_poses(self._model[gi], table.x[np.maximum(a, 0)], w)
+            row = {g: i for i, g in enumerate(posed)}
+            ci = np.array([row[c] for c, _, _ in edges])
+            pi = np.array([row[p] for _, p, _ in edges])
+            k = np.array([k for _, _, k in edges])
+            xc = np.einsum("eij,ej->ei", r[ci], self._joint_in_group[k]) + t[ci]
+            xp = np.einsum("eij,ej->ei", r[pi], self._joint_in_parent[k]) + t[pi]
+            bad = np.linalg.norm(xc - xp, axis=1) > self._joint_gate[k]
+            if not bad.any():
+                return
+            agree = {g: 0 for g in posed}
+            for (c, p, _), b in zip(edges, bad):
+                if not b:
+                    agree[c] += 1
+                    agree[p] += 1
+            e = int(np.flatnonzero(bad)[0])
+            c, p, _ = edges[e]
+            kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
+            drop = [c] if kc < kp else [p] if kp < kc else [c, p]
+            for g in drop:
+                for q in assigned.pop(g)[0]:
+                    if q >= 0:
+                        used[q] = False
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
         """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.

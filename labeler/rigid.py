@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_rigid"]
+__all__ = ["fit_rigid", "rigid_poses"]
 
 
 def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -41,19 +41,48 @@ def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np
     True
     """
     p = np.asarray(model, dtype=np.float64)
+    r, t = rigid_poses(p, observed, weight)
+    return np.matmul(p, r.transpose(0, 2, 1)) + t[:, None]
+
+
+def rigid_poses(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
+    """Proper rigid motions (rotation, translation) that best fit the model onto the observed points.
+
+    Parameters
+    ----------
+    model, observed : (B, S, 3) float, mm
+        As in :func:`fit_rigid` (``model`` may be (S, 3), shared by every fit).
+    weight : (B, S) float or bool
+
+    Returns
+    -------
+    rotation : (B, 3, 3) float64
+        Determinant +1.
+    translation : (B, 3) float64, mm
+        ``observed ~ model @ rotation.T + translation``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[0., 0, 0], [100, 0, 0], [0, 60, 0]])
+    >>> r, t = rigid_poses(p, (p + [1.0, 2, 3])[None], np.ones((1, 3)))
+    >>> np.allclose(r[0], np.eye(3)), t[0].round(6).tolist()
+    (True, [1.0, 2.0, 3.0])
+    """
+    q = np.asarray(observed, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)
+    p = np.broadcast_to(np.asarray(model, dtype=np.float64), q.shape)
     w = np.where(np.isfinite(w), w, 0.0)
-    q = np.where(w[..., None] > 0, np.asarray(observed, dtype=np.float64), 0.0)
+    q = np.where(w[..., None] > 0, q, 0.0)
     q = np.where(np.isfinite(q), q, 0.0)
     wsum = np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
     cp = (p * w[..., None]).sum(axis=1) / wsum
     cq = (q * w[..., None]).sum(axis=1) / wsum
-    pc = p - cp[:, None]
-    h = np.matmul((pc * w[..., None]).transpose(0, 2, 1), q - cq[:, None])
+    h = np.matmul(((p - cp[:, None]) * w[..., None]).transpose(0, 2, 1), q - cq[:, None])
     u, _, vt = np.linalg.svd(h)
     det = np.sign(np.linalg.det(np.matmul(u, vt)))  # det(V U^T) = det(U V^T)
     det[det == 0] = 1.0
     v_d = vt.transpose(0, 2, 1).copy()
     v_d[:, :, 2] *= det[:, None]
     r = np.matmul(v_d, u.transpose(0, 2, 1))  # V D U^T
-    return np.matmul(pc, r.transpose(0, 2, 1)) + cq[:, None]
+    return r, cq - np.einsum("bij,bj->bi", r, cp)

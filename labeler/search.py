@@ -221,6 +221,11 @@ class Labeler(NeighbourPlacement):
     neighbour_margin : float
         A tie is broken by neighbours only when the loser's sum of squared
         z-scores of the distances to located markers exceeds the winner's by this.
+    joint_gate_mm, joint_gate_scale : float
+        Where the marker set knows the joint centre between a rigid group and
+        its parent, the two groups' poses must place it within
+        ``joint_gate_mm + joint_gate_scale * joint_spread_mm`` of each other,
+        or the weaker answer is dropped.
     duplicate_mm : float
         Points closer than this are the same point.
 
@@ -249,6 +254,8 @@ class Labeler(NeighbourPlacement):
         max_triangles: int = 10,
         tie_margin: float = 1.0,
         neighbour_margin: float = 4.0,
+        joint_gate_mm: float = 10.0,
+        joint_gate_scale: float = 4.0,
         duplicate_mm: float = 0.5,
     ):
         ms = _combine_markersets(markersets)
@@ -266,6 +273,8 @@ class Labeler(NeighbourPlacement):
         self.tie_margin = _check_positive("tie_margin", tie_margin, allow_zero=True)
         self.neighbour_margin = _check_positive("neighbour_margin", neighbour_margin, allow_zero=True)
         self.duplicate_mm = _check_positive("duplicate_mm", duplicate_mm, allow_zero=True)
+        self.joint_gate_mm = _check_positive("joint_gate_mm", joint_gate_mm, allow_zero=True)
+        self.joint_gate_scale = _check_positive("joint_gate_scale", joint_gate_scale, allow_zero=True)
         self._precompute()
         self._previous = None
 
@@ -336,6 +345,14 @@ class Labeler(NeighbourPlacement):
         # within-group marker pairs (both orders) of every group: (group, m1, m2), for the contest check
         self._contest_pairs = np.array([(gi, a, b) for gi, mem in enumerate(members) for a in mem.tolist()
                                         for b in mem.tolist() if a != b], dtype=np.int64).reshape(-1, 3)
+        # learned joints between rigid groups and their rigid parents (the skeleton check)
+        jk = [c for c in range(g) if np.isfinite(ms.joint_spread_mm[c]) and self._n_g[c] >= 3
+              and ms.parent_index(c) >= 0 and self._n_g[ms.parent_index(c)] >= 3]
+        self._joint_child = np.array(jk, dtype=np.int64)
+        self._joint_parent = np.array([ms.parent_index(c) for c in jk], dtype=np.int64)
+        self._joint_in_group = ms.joint_in_group[jk].reshape(-1, 3)
+        self._joint_in_parent = ms.joint_in_parent[jk].reshape(-1, 3)
+        self._joint_gate = self.joint_gate_mm + self.joint_gate_scale * ms.joint_spread_mm[jk]
         self._gate_pos = self.gate_scale * np.array(
             [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
         )
@@ -549,6 +566,7 @@ class Labeler(NeighbourPlacement):
         if pending:
             pending = self._resolve_pending(table, pending, used, assigned, ambiguous, None, final=False)
         self._refine(table, cands, used, assigned, ambiguous)
+        self._check_joints(table, used, assigned)
         child_result: dict = {}
         self._find_children(table, used, assigned, child_result)
         if pending:
@@ -559,6 +577,7 @@ class Labeler(NeighbourPlacement):
         self._find_leftovers(table, used, assigned, ambiguous, child_result)
         if child_result:
             self._refine(table, cands, used, assigned, ambiguous, child_result)
+        self._check_joints(table, used, assigned)
         return self._assemble(pts, table, assigned, ambiguous, child_result)
 
     def _assemble(self, pts, table, assigned, ambiguous, child_result) -> FrameLabels:

@@ -11,13 +11,14 @@ mocap software labels trajectories rather than points:
    link is unmistakable: the matched point is within the gate and every other
    point (of either frame) is clearly farther. A trajectory ends where a
    marker is hidden or a link is in doubt; it never jumps a gap.
-2. :func:`consensus_labels` gives every point of a trajectory the label its
-   frames agree on (at least ``min_share`` of the frames that labeled it), so
-   a frame where the group was not found (too few markers visible, a tie)
-   still gets its labels, and a stray wrong label of one frame is outvoted.
-   A trajectory whose frames disagree keeps each frame's own labels. Each
-   marker is then given to at most one point per frame: the one backed by
-   the most votes, none when two are backed equally.
+2. :func:`consensus_labels` gives every point of a trajectory the label most
+   of its frames agree on (more than ``min_share``, default half, of the
+   frames that labeled it), so a frame where the group was not found (too
+   few markers visible, a tie) still gets its labels, and a stray wrong label
+   is outvoted. A trajectory whose frames are split gets no label at all: its
+   frames contradict each other, so some of them are wrong. Each marker is
+   then given to at most one point per frame: the one backed by the most
+   votes, none when two are backed equally.
 
 The per-frame search stays frame-independent; this is a second pass over its
 answers, never a replacement for it.
@@ -126,7 +127,7 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
     return ids
 
 
-def consensus_labels(trajectory, labels, *, min_share: float = 0.9):
+def consensus_labels(trajectory, labels, *, min_share: float = 0.5):
     """Labels agreed along each trajectory, one point per marker and frame.
 
     Parameters
@@ -135,32 +136,33 @@ def consensus_labels(trajectory, labels, *, min_share: float = 0.9):
         Trajectory of each point (:func:`link_points`), -1 for absent rows.
     labels : (T, K) int
         Each frame's own labels (marker index, -1 unlabeled).
-    min_share : float in (0.5, 1]
-        Share of a trajectory's labeled frames that must agree on one marker.
+    min_share : float in [0.5, 1)
+        A trajectory gets a marker's label when more than this share of its
+        labeled frames gave it that label; otherwise none.
 
     Returns
     -------
     labels : (T, K) int64
         The agreed labels (-1 unlabeled).
     support : (T, K) float64
-        Frames backing each label: the agreeing frames of its trajectory, or
-        0.5 for a frame's own label kept; 0 where unlabeled.
+        Frames backing each label (the agreeing frames of its trajectory);
+        0 where unlabeled.
 
     Examples
     --------
     >>> import numpy as np
     >>> traj = np.array([[0, 1], [0, 1], [0, 1]])
-    >>> own = np.array([[3, -1], [-1, -1], [3, 5]])
+    >>> own = np.array([[3, 4], [-1, -1], [3, 5]])
     >>> consensus_labels(traj, own)[0].tolist()
-    [[3, 5], [3, 5], [3, 5]]
+    [[3, -1], [3, -1], [3, -1]]
     """
     tr = np.asarray(trajectory, dtype=np.int64)
     lab = np.asarray(labels, dtype=np.int64)
     if tr.shape != lab.shape or tr.ndim != 2:
         raise TrajectoryError(f"labels: expected the shape of trajectory {tr.shape}, got {lab.shape}")
     share = float(min_share)
-    if not 0.5 < share <= 1.0:
-        raise TrajectoryError(f"min_share: expected a number in (0.5, 1], got {min_share!r}")
+    if not 0.5 <= share < 1.0:
+        raise TrajectoryError(f"min_share: expected a number in [0.5, 1), got {min_share!r}")
     out = np.full(lab.shape, -1, dtype=np.int64)
     support = np.zeros(lab.shape)
     t_i, k_i = np.nonzero(tr >= 0)
@@ -177,11 +179,11 @@ def consensus_labels(trajectory, labels, *, min_share: float = 0.9):
     first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
     agreed = np.full(n_traj, -1, dtype=np.int64)
     votes = np.zeros(n_traj)
-    ok = counts[first] >= share * total[kt[first]]
+    ok = counts[first] > share * total[kt[first]]
     agreed[kt[first][ok]] = kl[first][ok]
     votes[kt[first][ok]] = counts[first][ok]
-    lab_p = np.where(agreed[tid] >= 0, agreed[tid], own)
-    sup_p = np.where(agreed[tid] >= 0, votes[tid], np.where(own >= 0, 0.5, 0.0))
+    lab_p = agreed[tid]
+    sup_p = votes[tid]
     # one point per (frame, marker): the best supported; a tie for the best gives it to neither
     has = lab_p >= 0
     ti, ki, li, si = t_i[has], k_i[has], lab_p[has], sup_p[has]

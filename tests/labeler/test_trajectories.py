@@ -1,0 +1,353 @@
+"""Tests of trajectory linking and label consensus (labeler.trajectories, Labeler.label_trial)."""
+from itertools import combinations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from labeler.markerset import markerset_from_positions
+from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
+from labeler.trajectories import TrajectoryError, consensus_labels, link_points
+
+seeds = st.integers(0, 2**31 - 1)
+
+
+# ----------------------------------------------------------------------------- fixtures
+def _triangles(p):
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    return np.array([np.sort([d[a, b], d[a, c], d[b, c]]) for a, b, c in combinations(range(len(p)), 3)])
+
+
+def _asymmetric(p, placed, gap=10.0):
+    """Spaced, no near-isosceles or congruent triangles (also across groups), not flat."""
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    if np.min(d[np.triu_indices(len(p), 1)]) < 40:
+        return False
+    tris = _triangles(p)
+    if np.min(np.diff(tris, axis=1)) < gap:
+        return False
+    if any(np.max(np.abs(a - b)) < gap for a, b in combinations(tris, 2)):
+        return False
+    for a, b, c in combinations(range(len(p)), 3):
+        n = np.cross(p[b] - p[a], p[c] - p[a])
+        rest = [k for k in range(len(p)) if k not in (a, b, c)]
+        if rest and np.min(np.abs((p[rest] - p[a]) @ (n / np.linalg.norm(n)))) < 15:
+            return False
+    if placed:
+        theirs = np.concatenate([_triangles(q) for q in placed])
+        if np.any(np.abs(tris[:, None] - theirs[None]).max(axis=2) < gap):
+            return False
+    return True
+
+
+def random_set(rng, sizes=(4, 5, 4), extent=150.0):
+    """Random asymmetric rigid marker set; returns (MarkerSet, group centres (G, 3) mm, 500 mm apart)."""
+    names, groups, pos = [], {}, []
+    for g, n in enumerate(sizes):
+        for _ in range(20000):
+            p = rng.uniform(-extent, extent, (n, 3))
+            if _asymmetric(p, pos):
+                break
+        else:  # pragma: no cover - the generator is generous
+            raise RuntimeError("no asymmetric group found")
+        pos.append(p)
+        mem = [f"g{g}m{i}" for i in range(n)]
+        names += mem
+        groups[f"g{g}"] = mem
+    ms = markerset_from_positions(names, groups, np.concatenate(pos), spread_mm=1.0)
+    return ms, np.array([[500.0 * g, 0, 1000] for g in range(len(sizes))])
+
+
+def smooth_trial(ms, centres, rng, n_frames=20):
+    """Every group turning and drifting smoothly: true positions (T, M, 3) in marker order."""
+    out = np.zeros((n_frames, ms.n_markers, 3))
+    for g in range(ms.n_groups):
+        mem = ms.group_members(g)
+        rot0 = Rotation.random(random_state=rng.integers(1 << 31))
+        axis = rng.normal(size=3)
+        axis *= rng.uniform(0.01, 0.03) / np.linalg.norm(axis)  # rad per frame: a few mm per frame
+        drift = rng.uniform(-3, 3, 3)
+        for t in range(n_frames):
+            out[t, mem] = (Rotation.from_rotvec(axis * t) * rot0).apply(ms.positions[mem]) + centres[g] + drift * t
+    return out
+
+
+def _no_swaps(ids, phys):
+    """Every trajectory id is one physical point (over present rows): no trajectory jumps between points."""
+    ok = ids >= 0
+    pairs = set(zip(ids[ok].tolist(), phys[ok].tolist()))
+    assert len({i for i, _ in pairs}) == len(pairs), "a trajectory jumps between physical points"
+
+
+# ----------------------------------------------------------------------------- link_points
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, k=st.integers(1, 12), n_frames=st.integers(2, 25))
+def test_shuffled_smooth_points_keep_one_trajectory_each(seed, k, n_frames):
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-300, 300, (k, 3))
+    vel = rng.uniform(-8, 8, (k, 3))
+    acc = rng.uniform(-0.5, 0.5, (k, 3))
+    t = np.arange(n_frames)[:, None, None]
+    truth = start + vel * t + 0.5 * acc * t**2  # (T, K, 3)
+    if k > 1:
+        d = np.linalg.norm(truth[:, :, None] - truth[:, None], axis=3)
+        assume(np.min(d[:, ~np.eye(k, dtype=bool)]) > 40.0)
+    plain = link_points(truth)
+    np.testing.assert_array_equal(plain, np.broadcast_to(np.arange(k), (n_frames, k)))
+    perms = np.array([rng.permutation(k) for _ in range(n_frames)])
+    shuffled = np.take_along_axis(truth, perms[..., None], axis=1)
+    ids = link_points(shuffled)
+    # the ids follow the points through the shuffles: shuffling the rows shuffles the ids the same way
+    by_point = np.empty_like(ids)
+    np.put_along_axis(by_point, perms, ids, axis=1)
+    np.testing.assert_array_equal(by_point, np.broadcast_to(by_point[0], ids.shape))
+    assert sorted(by_point[0].tolist()) == list(range(k))
+    assert ids.max() == k - 1
+
+
+def test_nan_rows_are_absent_and_gaps_are_never_jumped():
+    x = np.array([[3.0 * t, 0, 0] for t in range(8)])
+    y = x + [0, 200, 0]
+    pts = np.stack([x, y], axis=1)
+    pts[4, 0] = np.nan  # hidden for one frame
+    pts[2, 1, 2] = np.nan  # one coordinate missing is an absent row too
+    pts[6, 1, 0] = np.inf
+    ids = link_points(pts)
+    assert ids[4, 0] == -1 and ids[2, 1] == -1 and ids[6, 1] == -1
+    assert ids.dtype == np.int64
+    # x: trajectory 0 until hidden, a new one when it comes back
+    assert set(ids[:4, 0]) == {0}
+    assert len(set(ids[5:, 0])) == 1 and ids[5, 0] not in ids[:5].ravel()
+    # y ends at each absent row as well
+    assert ids[1, 1] != ids[3, 1] and ids[5, 1] != ids[7, 1]
+    assert np.all(link_points(np.full((3, 4, 3), np.nan)) == -1)
+
+
+def test_a_jump_beyond_the_gate_starts_a_new_trajectory():
+    steady = np.array([[[5.0 * t, 0, 0]] for t in range(6)])
+    ids = link_points(steady)
+    assert np.all(ids == 0)
+    jumped = steady.copy()
+    jumped[4:] += [0, 25.0, 0]  # 25 mm off the constant-velocity prediction, gate 20 mm
+    ids = link_points(jumped)
+    assert np.all(ids[:4] == 0) and np.all(ids[4:] == 1)
+    assert np.all(link_points(jumped, gate_mm=30.0) == 0)
+    # a trajectory seen once (no velocity yet) has the start gate
+    two = np.array([[[0.0, 0, 0]], [[45.0, 0, 0]]])
+    assert link_points(two).ravel().tolist() == [0, 1]
+    assert link_points(two, start_gate_mm=50.0).ravel().tolist() == [0, 0]
+
+
+def test_converging_points_end_their_trajectories_rather_than_risk_a_swap():
+    gap = np.r_[np.arange(120.0, 3.0, -10.0), [3.0, 3.0, 3.0]]  # approach to 3 mm apart and stay
+    a = np.stack([-gap / 2, np.zeros_like(gap), np.zeros_like(gap)], axis=1)
+    pts = np.stack([a, -a], axis=1)  # (T, 2, 3)
+    ids = link_points(pts)
+    far = gap >= 20.0
+    np.testing.assert_array_equal(ids[far], np.broadcast_to([0, 1], (far.sum(), 2)))
+    close = np.flatnonzero(gap <= 3.0)
+    # at 3 mm neither link is unmistakable: both trajectories end there
+    assert not set(ids[close[0]]) & set(ids[: close[0]].ravel())
+    _no_swaps(ids, np.broadcast_to([0, 1], ids.shape))
+    # the same two points swapping rows at that frame still never share a trajectory
+    swap = pts.copy()
+    swap[close[0]:] = swap[close[0]:, ::-1]
+    _no_swaps(link_points(swap), np.where(np.arange(len(gap))[:, None] >= close[0], [1, 0], [0, 1]))
+
+
+@pytest.mark.parametrize(
+    "points, kwargs, match",
+    [
+        (np.zeros((4, 3)), {}, r"points: expected shape \(T, K, 3\), got \(4, 3\)"),
+        (np.zeros((2, 4, 2)), {}, r"points: expected shape \(T, K, 3\), got \(2, 4, 2\)"),
+        (np.zeros((2, 1, 3)), dict(gate_mm=0), "gate_mm: expected a positive finite number, got 0"),
+        (np.zeros((2, 1, 3)), dict(start_gate_mm=np.inf), "start_gate_mm: expected a positive finite"),
+        (np.zeros((2, 1, 3)), dict(separation=-1), "separation: expected a positive finite"),
+        (np.zeros((2, 1, 3)), dict(separation_mm=np.nan), "separation_mm: expected a positive finite"),
+    ],
+)
+def test_link_points_bad_arguments_raise(points, kwargs, match):
+    with pytest.raises(TrajectoryError, match=match):
+        link_points(points, **kwargs)
+    assert issubclass(TrajectoryError, ValueError)
+
+
+def test_link_points_empty_trial():
+    assert link_points(np.zeros((0, 5, 3))).shape == (0, 5)
+    assert link_points(np.zeros((4, 0, 3))).shape == (4, 0)
+
+
+# ----------------------------------------------------------------------------- consensus_labels
+def test_majority_label_fills_the_whole_trajectory():
+    traj = np.zeros((10, 1), dtype=int)
+    own = np.array([[4], [4], [-1], [4], [4], [7], [4], [4], [4], [-1]])
+    # 7 of 8 labeled frames say 4 (0.875): below the default share, above 0.85
+    lab, sup = consensus_labels(traj, own)
+    np.testing.assert_array_equal(lab, own)
+    np.testing.assert_array_equal(sup, np.where(own >= 0, 0.5, 0.0))
+    lab, sup = consensus_labels(traj, own, min_share=0.85)
+    assert np.all(lab == 4)  # the unlabeled frames too, and the stray 7 is outvoted
+    assert np.all(sup == 7)
+    own[5] = 4
+    lab, sup = consensus_labels(traj, own)
+    assert np.all(lab == 4) and np.all(sup == 8)
+    # absent rows stay unlabeled whatever the frame said
+    traj[3] = -1
+    lab, _ = consensus_labels(traj, own)
+    assert lab[3, 0] == -1 and np.all(np.delete(lab[:, 0], 3) == 4)
+
+
+def test_split_votes_keep_each_frames_own_labels():
+    traj = np.array([[0, 1], [0, 1], [0, 1], [0, 1], [0, 1]])
+    own = np.array([[2, 6], [2, -1], [5, 6], [5, 6], [-1, 6]])
+    lab, sup = consensus_labels(traj, own)
+    np.testing.assert_array_equal(lab[:, 0], own[:, 0])
+    np.testing.assert_array_equal(sup[:, 0], [0.5, 0.5, 0.5, 0.5, 0.0])
+    assert np.all(lab[:, 1] == 6) and np.all(sup[:, 1] == 4)
+
+
+def test_equally_supported_claims_give_the_marker_to_neither():
+    traj = np.array([[0, 1], [0, 1], [0, 1]])
+    own = np.array([[3, -1], [-1, 3], [-1, -1]])  # each trajectory says 3 once
+    lab, sup = consensus_labels(traj, own)
+    assert np.all(lab == -1) and np.all(sup == 0)
+
+
+def test_better_supported_claim_wins():
+    traj = np.array([[0, 1], [0, 1], [0, 1], [0, 1]])
+    own = np.array([[3, -1], [3, -1], [-1, 3], [-1, -1]])  # trajectory 0: two votes, 1: one
+    lab, sup = consensus_labels(traj, own)
+    np.testing.assert_array_equal(lab, [[3, -1]] * 4)
+    np.testing.assert_array_equal(sup, [[2, 0]] * 4)
+    # a frame's own label kept (split trajectory, support 0.5) loses to an agreed one
+    traj = np.array([[0, 1], [0, 1], [0, 1]])
+    own = np.array([[3, 8], [3, -1], [-1, 3]])  # trajectory 1 split 8/3: keeps its own, 0.5 each
+    lab, _ = consensus_labels(traj, own)
+    np.testing.assert_array_equal(lab[:, 0], [3, 3, 3])
+    np.testing.assert_array_equal(lab[:, 1], [8, -1, -1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, t=st.integers(1, 8), k=st.integers(1, 8), share=st.floats(0.51, 1.0))
+def test_consensus_one_point_per_marker_and_row_order_free(seed, t, k, share):
+    rng = np.random.default_rng(seed)
+    traj = rng.integers(-1, 5, (t, k))
+    own = rng.integers(-1, 6, (t, k))
+    lab, sup = consensus_labels(traj, own, min_share=share)
+    assert lab.shape == sup.shape == (t, k) and lab.dtype == np.int64
+    for row in lab:
+        used = row[row >= 0]
+        assert len(set(used.tolist())) == len(used)
+    assert np.all((lab >= 0) == (sup > 0))
+    assert np.all(lab[traj < 0] == -1)
+    # each label is the frame's own or one its trajectory's frames voted for
+    for ti, ki in zip(*np.nonzero(lab >= 0)):
+        assert lab[ti, ki] == own[ti, ki] or lab[ti, ki] in own[traj == traj[ti, ki]]
+    perm = np.array([rng.permutation(k) for _ in range(t)])
+    lab_p, sup_p = consensus_labels(np.take_along_axis(traj, perm, 1), np.take_along_axis(own, perm, 1),
+                                    min_share=share)
+    np.testing.assert_array_equal(lab_p, np.take_along_axis(lab, perm, 1))
+    np.testing.assert_array_equal(sup_p, np.take_along_axis(sup, perm, 1))
+
+
+@pytest.mark.parametrize(
+    "traj, own, kwargs, match",
+    [
+        (np.zeros((2, 3)), np.zeros((2, 4)), {}, r"labels: expected the shape of trajectory \(2, 3\), got \(2, 4\)"),
+        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=0.5), r"min_share: expected a number in \(0.5, 1\]"),
+        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=1.5), r"min_share: expected a number in \(0.5, 1\]"),
+    ],
+)
+def test_consensus_bad_arguments_raise(traj, own, kwargs, match):
+    with pytest.raises(TrajectoryError, match=match):
+        consensus_labels(traj, own, **kwargs)
+
+
+# ----------------------------------------------------------------------------- Labeler.label_trial
+def _reflected(c, a, b):
+    """c rotated half a turn about the line ab: the triangle (a, b, result) is congruent to (a, b, c)."""
+    u = (b - a) / np.linalg.norm(b - a)
+    foot = a + ((c - a) @ u) * u
+    return 2 * foot - c
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds)
+def test_trial_labels_partial_groups_from_their_trajectories(seed):
+    rng = np.random.default_rng(seed)
+    ms, centres = random_set(rng)
+    truth = smooth_trial(ms, centres, rng)
+    g0, g1 = ms.group_members(0), ms.group_members(1)
+    two = g0[:2]  # frames where group 0 shows only two markers: no triangle to find it by
+    tri = g1[:3]  # frames where group 1 shows three and a congruent decoy of the third: a tie per frame
+    frames, rows = [], []
+    for t in range(len(truth)):
+        show = np.arange(ms.n_markers)
+        extra = np.zeros((0, 3))
+        if t >= 8 and t % 3 == 0:
+            show = np.setdiff1d(show, g0[2:])
+        if t >= 8 and t % 3 == 1:
+            show = np.setdiff1d(show, g1[3:])
+            a, b, c = truth[t, tri]
+            extra = _reflected(c, a, b)[None]
+            assume(np.min(np.linalg.norm(truth[t] - extra, axis=1)) > 40.0)
+        perm = rng.permutation(len(show) + len(extra))
+        frames.append(np.concatenate([truth[t, show], extra])[perm])
+        rows.append(np.r_[show, np.full(len(extra), -1)][perm])  # true marker of each row, -1 the decoy
+    lab = Labeler(ms)
+    cold = lab.label_trial(frames, trajectories=False)
+    out = lab.label_trial(frames)
+    for t, r in enumerate(rows):
+        k = len(r)
+        got = out.labels[t, :k]
+        np.testing.assert_array_equal(got, r, err_msg=f"frame {t}")
+        if t >= 8 and t % 3 == 0:
+            # the frame alone cannot place the two markers: only their trajectories label them
+            assert np.all(cold.labels[t, :k][np.isin(r, two)] == -1)
+        # every labeled marker observed where its point is; hidden markers of a group seen by 3 estimated
+        seen = r[r >= 0]
+        assert np.all(out.status[t, seen] == STATUS_OBSERVED)
+        np.testing.assert_allclose(out.positions[t, r[r >= 0]], frames[t][r >= 0])
+        hidden = np.setdiff1d(np.arange(ms.n_markers), seen)
+        for g in range(ms.n_groups):
+            mem = ms.group_members(g)
+            gone = np.intersect1d(mem, hidden)
+            if len(gone) and len(mem) - len(gone) >= 3:
+                assert np.all(out.status[t, gone] == STATUS_ESTIMATED), f"frame {t}"
+                assert np.all(np.linalg.norm(out.positions[t, gone] - truth[t, gone], axis=1) < 1.0)
+    # the decoy frames: alone, the frame cannot tell the third marker from its decoy
+    decoy_frames = [t for t in range(len(truth)) if t >= 8 and t % 3 == 1]
+    assert all(cold.status[t, tri[2]] != STATUS_OBSERVED for t in decoy_frames)
+    assert all(out.status[t, g1[3]] == STATUS_ESTIMATED for t in decoy_frames)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, n_ghosts=st.integers(1, 8))
+def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
+    rng = np.random.default_rng(seed)
+    ms, centres = random_set(rng)
+    truth = smooth_trial(ms, centres, rng)
+    frames, rows = [], []
+    for t in range(len(truth)):
+        show = np.flatnonzero(rng.random(ms.n_markers) >= 0.1)
+        ghosts = rng.uniform(centres.min(axis=0) - 250, centres.max(axis=0) + 250, (n_ghosts, 3))
+        # clearly ghosts: not standing where any marker (seen or hidden) is
+        near = np.linalg.norm(ghosts[:, None] - truth[t][None], axis=2).min(axis=1) < 50.0
+        ghosts = ghosts[~near]
+        perm = rng.permutation(len(show) + len(ghosts))
+        frames.append(np.concatenate([truth[t, show], ghosts])[perm])
+        rows.append(np.r_[show, np.full(len(ghosts), -1)][perm])
+    lab = Labeler(ms)
+    cold = lab.label_trial(frames, trajectories=False)
+    out = lab.label_trial(frames)
+    for t, r in enumerate(rows):
+        k = len(r)
+        ghost = r < 0
+        assert np.all(out.labels[t, :k][ghost & (cold.labels[t, :k] < 0)] == -1), f"frame {t}"
+        # nor does consensus give a real point a wrong label its own frame did not (a frame's own
+        # mistake may survive: a trajectory it splits below min_share keeps each frame's labels)
+        got = out.labels[t, :k]
+        wrong = ~ghost & (got >= 0) & (got != r)
+        np.testing.assert_array_equal(got[wrong], cold.labels[t, :k][wrong], err_msg=f"frame {t}")

@@ -226,6 +226,12 @@ class Labeler(NeighbourPlacement):
         its parent, the two groups' poses must place it within
         ``joint_gate_mm + joint_gate_scale * joint_spread_mm`` of each other,
         or the weaker answer is dropped.
+    vote_power, min_support : float
+        :meth:`label_trial` with trajectories: each frame votes for its label
+        with its confidence to the power ``vote_power`` (a frame that
+        confirmed most of the group outweighs many triangle-only answers),
+        and a trajectory needs votes of at least ``min_support`` for its
+        majority label (one frame of confidence 0.88 with the defaults).
     duplicate_mm : float
         Points closer than this are the same point.
 
@@ -256,6 +262,8 @@ class Labeler(NeighbourPlacement):
         neighbour_margin: float = 4.0,
         joint_gate_mm: float = 10.0,
         joint_gate_scale: float = 4.0,
+        vote_power: float = 4.0,
+        min_support: float = 0.6,
         duplicate_mm: float = 0.5,
     ):
         ms = _combine_markersets(markersets)
@@ -275,6 +283,8 @@ class Labeler(NeighbourPlacement):
         self.duplicate_mm = _check_positive("duplicate_mm", duplicate_mm, allow_zero=True)
         self.joint_gate_mm = _check_positive("joint_gate_mm", joint_gate_mm, allow_zero=True)
         self.joint_gate_scale = _check_positive("joint_gate_scale", joint_gate_scale, allow_zero=True)
+        self.vote_power = _check_positive("vote_power", vote_power, allow_zero=True)
+        self.min_support = _check_positive("min_support", min_support, allow_zero=True)
         self._precompute()
         self._previous = None
 
@@ -712,7 +722,10 @@ class Labeler(NeighbourPlacement):
         bad = ~np.all(np.isfinite(pts), axis=2)
         pts = np.where(bad[..., None], np.nan, pts)
         traj = link_points(pts)
-        new, support = consensus_labels(traj, labels)
+        ti, ki = np.nonzero(labels >= 0)
+        vote = np.zeros(labels.shape)
+        vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
+        new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support)
         t, m = status.shape
         obs = np.full((t, m, 3), np.nan)
         ti, ki = np.nonzero(new >= 0)
@@ -731,7 +744,7 @@ class Labeler(NeighbourPlacement):
         positions[seen] = obs[seen]
         status[seen] = STATUS_OBSERVED
         share = np.zeros((t, m))
-        share[ti, new[ti, ki]] = np.minimum(support[ti, ki] / 5.0, 1.0)
+        share[ti, new[ti, ki]] = np.minimum(support[ti, ki] / 3.0, 1.0)
         confidence[gained] = share[gained]
         for g in self._rigid.tolist():
             mem = self._members[g]

@@ -127,7 +127,7 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
     return ids
 
 
-def consensus_labels(trajectory, labels, *, min_share: float = 0.5):
+def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5, min_support: float = 0.0):
     """Labels agreed along each trajectory, one point per marker and frame.
 
     Parameters
@@ -136,16 +136,20 @@ def consensus_labels(trajectory, labels, *, min_share: float = 0.5):
         Trajectory of each point (:func:`link_points`), -1 for absent rows.
     labels : (T, K) int
         Each frame's own labels (marker index, -1 unlabeled).
+    weights : (T, K) float, optional
+        Weight of each frame's vote (e.g. the labeler's confidence); default 1.
     min_share : float in [0.5, 1)
         A trajectory gets a marker's label when more than this share of its
-        labeled frames gave it that label; otherwise none.
+        labeled frames' weight gave it that label; otherwise none.
+    min_support : float
+        ... and when those frames weigh at least this much together.
 
     Returns
     -------
     labels : (T, K) int64
         The agreed labels (-1 unlabeled).
     support : (T, K) float64
-        Frames backing each label (the agreeing frames of its trajectory);
+        Weight backing each label (of the agreeing frames of its trajectory);
         0 where unlabeled.
 
     Examples
@@ -169,17 +173,25 @@ def consensus_labels(trajectory, labels, *, min_share: float = 0.5):
     if len(t_i) == 0:
         return out, support
     tid, own = tr[t_i, k_i], lab[t_i, k_i]
+    if weights is None:
+        wt = np.ones(len(tid))
+    else:
+        wv = np.asarray(weights, dtype=np.float64)
+        if wv.shape != tr.shape:
+            raise TrajectoryError(f"weights: expected the shape of trajectory {tr.shape}, got {wv.shape}")
+        wt = np.where(np.isfinite(wv[t_i, k_i]), np.maximum(wv[t_i, k_i], 0.0), 0.0)
     n_traj = int(tid.max()) + 1
     m = int(max(own.max(), 0)) + 1
     voted = own >= 0
-    key, counts = np.unique(tid[voted] * m + own[voted], return_counts=True)
+    key, inv = np.unique(tid[voted] * m + own[voted], return_inverse=True)
+    counts = np.bincount(inv.reshape(-1), weights=wt[voted], minlength=len(key))
     kt, kl = key // m, key % m
     total = np.bincount(kt, weights=counts, minlength=n_traj)
     order = np.lexsort((-counts, kt))
     first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
     agreed = np.full(n_traj, -1, dtype=np.int64)
     votes = np.zeros(n_traj)
-    ok = counts[first] > share * total[kt[first]]
+    ok = (counts[first] > share * total[kt[first]]) & (counts[first] >= float(min_support))
     agreed[kt[first][ok]] = kl[first][ok]
     votes[kt[first][ok]] = counts[first][ok]
     lab_p = agreed[tid]

@@ -11,7 +11,13 @@ Marker-set file (schema ``asymmark-markerset/1``, written by ``labeler fit``)::
     - {name: LTHI, group: thigh_l, position_mm: null}     # frame unknown (< 3 markers)
     pairs:
     - {a: LASI, b: RASI, mean: 231.2, std: 1.9, min: 226.0, max: 236.1}
+    joints:                                              # optional
+    - {group: thorax, in_parent_mm: [0.4, 20.1, 160.2], in_group_mm: [1.0, -3.2, -95.7], spread_mm: 3.5}
 
+``joints`` (optional) gives, for a rigid group and its rigid parent, the
+centre of the joint between them in the parent's frame and in the group's
+frame, and their RMS disagreement over the fitting frames (learned by
+``labeler fit``; the labeler drops answers whose poses disagree about it).
 ``pairs`` lists every pair whose distance is known (mm); any other pair is
 unknown (NaN). A within-group pair missing from ``pairs`` is taken from the
 positions (std 0), so a hand-written file may give positions only.
@@ -62,6 +68,11 @@ def _num(v: float) -> str:
     return np.format_float_positional(round(float(v), 6), precision=6, trim="0")
 
 
+def _vec_text(v) -> str:
+    """A flow-style YAML list of numbers."""
+    return "[" + ", ".join(_num(x) for x in v) + "]"
+
+
 def _number(v):
     """A YAML value as a float (numbers, or strings such as '1e-6' that YAML 1.1 leaves as text); None if not."""
     if isinstance(v, bool):
@@ -110,7 +121,7 @@ def write_markerset(path, markerset: MarkerSet) -> None:
     out.append("markers:")
     for i, n in enumerate(ms.names):
         pos = ms.positions[i]
-        ptxt = "null" if not np.all(np.isfinite(pos)) else "[" + ", ".join(_num(v) for v in pos) + "]"
+        ptxt = "null" if not np.all(np.isfinite(pos)) else _vec_text(pos)
         out.append(f"- {{name: {_name(n)}, group: {_name(ms.group_names[ms.marker_group[i]])}, position_mm: {ptxt}}}")
     out.append("pairs:")
     m = ms.n_markers
@@ -126,6 +137,12 @@ def write_markerset(path, markerset: MarkerSet) -> None:
             )
     if out[-1] == "pairs:":
         out[-1] = "pairs: []"
+    known = np.flatnonzero(np.isfinite(ms.joint_spread_mm))
+    if len(known):
+        out.append("joints:")
+        for gi in known.tolist():
+            out.append(f"- {{group: {_name(ms.group_names[gi])}, in_parent_mm: {_vec_text(ms.joint_in_parent[gi])}, "
+                       f"in_group_mm: {_vec_text(ms.joint_in_group[gi])}, spread_mm: {_num(ms.joint_spread_mm[gi])}}}")
     try:
         Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
     except OSError as exc:
@@ -266,9 +283,26 @@ def _read_markerset_doc(doc: _Doc) -> MarkerSet:
         for k in ("mean", "min", "max"):
             mats[k][fill] = d[fill]
         mats["std"][fill] = 0.0
+    g = len(gnames)
+    jp, jc, js = np.full((g, 3), np.nan), np.full((g, 3), np.nan), np.full(g, np.nan)
+    if doc.data.get("joints") is not None:
+        for item, node in _entries(doc, "joints", ("group", "in_parent_mm", "in_group_mm", "spread_mm")):
+            name = str(item["group"])
+            if name not in gnames:
+                doc.fail(node, f"joint: group: expected one of {gnames}, got {name!r}")
+            gi = gnames.index(name)
+            jp[gi] = _vec3(doc, doc.child(node, "in_parent_mm") or node, item["in_parent_mm"],
+                           f"joint of {name!r}: in_parent_mm", False)
+            jc[gi] = _vec3(doc, doc.child(node, "in_group_mm") or node, item["in_group_mm"],
+                           f"joint of {name!r}: in_group_mm", False)
+            v = _number(item["spread_mm"])
+            if v is None or not (v >= 0 and math.isfinite(v)):
+                doc.fail(node, f"joint of {name!r}: spread_mm: expected a non-negative number in mm, "
+                               f"got {item['spread_mm']!r}")
+            js[gi] = v
     try:
         return MarkerSet(tuple(names), tuple(gnames), tuple(parents), mg, pos,
-                         mats["mean"], mats["std"], mats["min"], mats["max"])
+                         mats["mean"], mats["std"], mats["min"], mats["max"], jp, jc, js)
     except MarkerSetError as exc:
         raise MarkerSetFileError(f"{doc.path}: {exc}") from None
 

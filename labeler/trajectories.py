@@ -162,7 +162,9 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
     """
     tr = np.asarray(trajectory, dtype=np.int64)
     lab = np.asarray(labels, dtype=np.int64)
-    if tr.shape != lab.shape or tr.ndim != 2:
+    if tr.ndim != 2:
+        raise TrajectoryError(f"trajectory: expected shape (T, K), got {tr.shape}")
+    if tr.shape != lab.shape:
         raise TrajectoryError(f"labels: expected the shape of trajectory {tr.shape}, got {lab.shape}")
     share = float(min_share)
     if not 0.5 <= share < 1.0:

@@ -207,4 +207,5 @@ def test_file_format_covers_every_markerset_field():
     assert [f.name for f in dataclasses.fields(MarkerSet)] == [
         "names", "group_names", "group_parents", "marker_group", "positions",
         "distance_mean", "distance_std", "distance_min", "distance_max",
+        "joint_in_parent", "joint_in_group", "joint_spread_mm",
     ]

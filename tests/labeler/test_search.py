@@ -432,7 +432,7 @@ def test_label_trial_stacks_frames_and_ragged_input():
     ms, centres = random_set(rng)
     frames = [pose_frame(ms, centres, rng, noise_mm=0.5, dropout=0.2)[0] for _ in range(4)]
     lab = Labeler(ms)
-    out = lab.label_trial(frames)
+    out = lab.label_trial(frames, trajectories=False)  # each frame's own answer
     k = max(len(f) for f in frames)
     assert out.labels.shape == (4, k) and out.positions.shape == (4, ms.n_markers, 3)
     assert out.elapsed_ms.shape == (4,) and np.all(out.elapsed_ms > 0)

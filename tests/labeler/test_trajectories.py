@@ -183,15 +183,15 @@ def test_link_points_empty_trial():
 def test_majority_label_fills_the_whole_trajectory():
     traj = np.zeros((10, 1), dtype=int)
     own = np.array([[4], [4], [-1], [4], [4], [7], [4], [4], [4], [-1]])
-    # 7 of 8 labeled frames say 4 (0.875): below the default share, above 0.85
+    # 7 of 8 labeled frames say 4: the unlabeled frames get it too, the stray 7 is outvoted
     lab, sup = consensus_labels(traj, own)
-    np.testing.assert_array_equal(lab, own)
-    np.testing.assert_array_equal(sup, np.where(own >= 0, 0.5, 0.0))
-    lab, sup = consensus_labels(traj, own, min_share=0.85)
-    assert np.all(lab == 4)  # the unlabeled frames too, and the stray 7 is outvoted
-    assert np.all(sup == 7)
+    assert np.all(lab == 4) and np.all(sup == 7)
+    lab, sup = consensus_labels(traj, own, min_share=0.85)  # 0.875 > 0.85
+    assert np.all(lab == 4)
+    lab, sup = consensus_labels(traj, own, min_share=0.9)  # not enough agreement: no label at all
+    assert np.all(lab == -1) and np.all(sup == 0)
     own[5] = 4
-    lab, sup = consensus_labels(traj, own)
+    lab, sup = consensus_labels(traj, own, min_share=0.9)
     assert np.all(lab == 4) and np.all(sup == 8)
     # absent rows stay unlabeled whatever the frame said
     traj[3] = -1
@@ -199,12 +199,11 @@ def test_majority_label_fills_the_whole_trajectory():
     assert lab[3, 0] == -1 and np.all(np.delete(lab[:, 0], 3) == 4)
 
 
-def test_split_votes_keep_each_frames_own_labels():
+def test_split_votes_give_the_trajectory_no_label():
     traj = np.array([[0, 1], [0, 1], [0, 1], [0, 1], [0, 1]])
-    own = np.array([[2, 6], [2, -1], [5, 6], [5, 6], [-1, 6]])
+    own = np.array([[2, 6], [2, -1], [5, 6], [5, 6], [-1, 6]])  # trajectory 0: 2/5 split 50/50
     lab, sup = consensus_labels(traj, own)
-    np.testing.assert_array_equal(lab[:, 0], own[:, 0])
-    np.testing.assert_array_equal(sup[:, 0], [0.5, 0.5, 0.5, 0.5, 0.0])
+    assert np.all(lab[:, 0] == -1) and np.all(sup[:, 0] == 0)
     assert np.all(lab[:, 1] == 6) and np.all(sup[:, 1] == 4)
 
 
@@ -221,16 +220,22 @@ def test_better_supported_claim_wins():
     lab, sup = consensus_labels(traj, own)
     np.testing.assert_array_equal(lab, [[3, -1]] * 4)
     np.testing.assert_array_equal(sup, [[2, 0]] * 4)
-    # a frame's own label kept (split trajectory, support 0.5) loses to an agreed one
-    traj = np.array([[0, 1], [0, 1], [0, 1]])
-    own = np.array([[3, 8], [3, -1], [-1, 3]])  # trajectory 1 split 8/3: keeps its own, 0.5 each
-    lab, _ = consensus_labels(traj, own)
-    np.testing.assert_array_equal(lab[:, 0], [3, 3, 3])
-    np.testing.assert_array_equal(lab[:, 1], [8, -1, -1])
+
+
+def test_weights_decide_the_majority_and_min_support_the_minimum():
+    traj = np.zeros((3, 1), dtype=int)
+    own = np.array([[2], [2], [5]])
+    weak_twos = np.array([[0.1], [0.1], [1.0]])
+    lab, sup = consensus_labels(traj, own, weights=weak_twos)
+    assert np.all(lab == 5) and np.allclose(sup, 1.0)
+    lab, _ = consensus_labels(traj, own, weights=weak_twos, min_support=1.5)
+    assert np.all(lab == -1)
+    with pytest.raises(TrajectoryError, match=r"weights: expected the shape of trajectory \(3, 1\), got \(3,\)"):
+        consensus_labels(traj, own, weights=np.ones(3))
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=seeds, t=st.integers(1, 8), k=st.integers(1, 8), share=st.floats(0.51, 1.0))
+@given(seed=seeds, t=st.integers(1, 8), k=st.integers(1, 8), share=st.floats(0.5, 0.99))
 def test_consensus_one_point_per_marker_and_row_order_free(seed, t, k, share):
     rng = np.random.default_rng(seed)
     traj = rng.integers(-1, 5, (t, k))
@@ -242,9 +247,14 @@ def test_consensus_one_point_per_marker_and_row_order_free(seed, t, k, share):
         assert len(set(used.tolist())) == len(used)
     assert np.all((lab >= 0) == (sup > 0))
     assert np.all(lab[traj < 0] == -1)
-    # each label is the frame's own or one its trajectory's frames voted for
+    # each label is one that more than min_share of its trajectory's labeled frames voted for
     for ti, ki in zip(*np.nonzero(lab >= 0)):
-        assert lab[ti, ki] == own[ti, ki] or lab[ti, ki] in own[traj == traj[ti, ki]]
+        votes = own[(traj == traj[ti, ki]) & (own >= 0)]
+        assert np.sum(votes == lab[ti, ki]) > share * len(votes)
+        assert sup[ti, ki] == np.sum(votes == lab[ti, ki])
+    # the labels are the same along a trajectory wherever it is labeled
+    for tid in np.unique(traj[traj >= 0]):
+        assert len(set(lab[(traj == tid) & (lab >= 0)].tolist())) <= 1
     perm = np.array([rng.permutation(k) for _ in range(t)])
     lab_p, sup_p = consensus_labels(np.take_along_axis(traj, perm, 1), np.take_along_axis(own, perm, 1),
                                     min_share=share)
@@ -256,8 +266,8 @@ def test_consensus_one_point_per_marker_and_row_order_free(seed, t, k, share):
     "traj, own, kwargs, match",
     [
         (np.zeros((2, 3)), np.zeros((2, 4)), {}, r"labels: expected the shape of trajectory \(2, 3\), got \(2, 4\)"),
-        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=0.5), r"min_share: expected a number in \(0.5, 1\]"),
-        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=1.5), r"min_share: expected a number in \(0.5, 1\]"),
+        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=0.4), r"min_share: expected a number in \[0.5, 1\), got 0.4"),
+        (np.zeros((2, 3)), np.zeros((2, 3)), dict(min_share=1.0), r"min_share: expected a number in \[0.5, 1\), got 1.0"),
     ],
 )
 def test_consensus_bad_arguments_raise(traj, own, kwargs, match):
@@ -346,8 +356,7 @@ def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
         k = len(r)
         ghost = r < 0
         assert np.all(out.labels[t, :k][ghost & (cold.labels[t, :k] < 0)] == -1), f"frame {t}"
-        # nor does consensus give a real point a wrong label its own frame did not (a frame's own
-        # mistake may survive: a trajectory it splits below min_share keeps each frame's labels)
+        # nor does consensus give a real point a wrong label its own frame did not give it
         got = out.labels[t, :k]
         wrong = ~ghost & (got >= 0) & (got != r)
         np.testing.assert_array_equal(got[wrong], cold.labels[t, :k][wrong], err_msg=f"frame {t}")

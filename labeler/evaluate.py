@@ -11,7 +11,9 @@ The pipeline of ``labeler evaluate``:
 3. the points are corrupted by :func:`corrupt_points` (random dropout in
    bursts, ghost points near the body and a few stray ones, Gaussian noise)
    and shuffled in every frame;
-4. every frame is labeled by :class:`labeler.search.Labeler` and timed;
+4. every frame is labeled by :class:`labeler.search.Labeler` and timed, then
+   the labels are agreed along trajectories (``trajectories=False``, the CLI's
+   ``--frame-independent``, scores each frame's own answer);
 5. the result is scored by :func:`labeler.metrics.score_labels` against the
    file's own labels. A real gap of the file is missing truth, not an
    error: it is no point, and an estimate made there is not scored.

@@ -42,11 +42,22 @@ full and beyond where the paper is silent:
    for the same way, and kept only when at least 2 of their markers are
    found, at their learned distance to each other (one point inside wide
    ranges across a joint proves nothing: a ghost fits them as well);
-7. an optional tracking mode verifies the previous frame's labels first
+7. the skeleton check: where the marker set learned the joint centre
+   between a rigid group and its rigid parent, the two answers' poses must
+   place it at the same point (within ``joint_gate_mm`` plus
+   ``joint_gate_scale`` learned spreads); otherwise the answer with fewer
+   agreeing joints (then fewer markers) is dropped, both when they tie
+   (:meth:`labeler.neighbours.NeighbourPlacement._check_joints`);
+8. an optional tracking mode verifies the previous frame's labels first
    (:mod:`labeler.tracking`) and falls back to the full search for every group
    that fails.
 
-Steps 5 and 6 need cross-group ranges, i.e. a marker set fitted from
+:meth:`Labeler.label_trial` then, by default, links the points of the trial
+into trajectories and gives each the label its frames vote for, weighted by
+their confidence (:mod:`labeler.trajectories`); :meth:`Labeler.label_frame`
+stays frame-independent.
+
+Steps 5 and 6 need cross-group ranges, step 7 learned joints, i.e. a marker set fitted from
 trajectories (:func:`labeler.markerset.markerset_from_trajectories`); a set
 built from positions alone has none, and they are skipped.
 

@@ -75,6 +75,8 @@ class NeighbourPlacement:
                     order = sorted(range(len(comp)), key=lambda j: costs[j])
                     if costs[order[1]] - costs[order[0]] > self.neighbour_margin:
                         pick = order[0]
+            if pick is None and len(self._joint_child):
+                pick = self._pick_by_joints(table, comp, assigned)
             if pick is None and not final:
                 undecided.append(comp)
                 continue
@@ -118,41 +120,93 @@ class NeighbourPlacement:
         wrong. The group with fewer agreeing joints (then fewer located
         markers) is dropped, both when they tie, until every remaining joint
         agrees. Dropped groups free their points for the later steps.
+
+        Returns
+        -------
+        dict of int -> int
+            Per located group, the number of its learned joints that agree
+            with a located neighbour (evidence like a confirmed marker).
         """
-        if not len(self._joint_child):
-            return
         while True:
-            posed = [g for g, (a, n, _) in assigned.items() if n >= 3 and self._n_g[g] >= 3]
-            edges = [(c, p, k) for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
-                     if c in assigned and p in assigned and c in posed and p in posed]
-            if not edges:
-                return
-            gi = np.array(posed)
-            a = np.array([assigned[g][0] for g in posed], dtype=np.int64)
-            w = (a >= 0) & (self._member_table[gi] >= 0)
-            r, t = rigid_poses(self._model[gi], table.x[np.maximum(a, 0)], w)
-            row = {g: i for i, g in enumerate(posed)}
-            ci = np.array([row[c] for c, _, _ in edges])
-            pi = np.array([row[p] for _, p, _ in edges])
-            k = np.array([k for _, _, k in edges])
-            xc = np.einsum("eij,ej->ei", r[ci], self._joint_in_group[k]) + t[ci]
-            xp = np.einsum("eij,ej->ei", r[pi], self._joint_in_parent[k]) + t[pi]
-            bad = np.linalg.norm(xc - xp, axis=1) > self._joint_gate[k]
+            edges, bad = self._joint_edges(table, {g: a for g, (a, _, _) in assigned.items()})
+            if not len(edges):
+                return {}
+            agree: dict = {}
+            for k, b in zip(edges, bad):
+                for g in (int(self._joint_child[k]), int(self._joint_parent[k])):
+                    agree[g] = agree.get(g, 0) + (0 if b else 1)
             if not bad.any():
-                return
-            agree = {g: 0 for g in posed}
-            for (c, p, _), b in zip(edges, bad):
-                if not b:
-                    agree[c] += 1
-                    agree[p] += 1
-            e = int(np.flatnonzero(bad)[0])
-            c, p, _ = edges[e]
+                return agree
+            k = int(edges[np.flatnonzero(bad)[0]])
+            c, p = int(self._joint_child[k]), int(self._joint_parent[k])
             kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
             drop = [c] if kc < kp else [p] if kp < kc else [c, p]
             for g in drop:
                 for q in assigned.pop(g)[0]:
                     if q >= 0:
                         used[q] = False
+
+    def _pick_by_joints(self, table, comp, assigned):
+        """The answer of a component that agrees best with the learned joints, when it is clearly best.
+
+        Each answer, together with the groups located outside the component,
+        is checked joint by joint (:meth:`_joint_tally`); an answer that
+        breaks no joint and has more agreeing joints than every other answer
+        (which then break one, or explain less) is taken. None otherwise.
+        """
+        tallies = [self._joint_tally(table, [(g, a) for g, a, *_ in sol], assigned) for sol in comp]
+        if not any(n for n, _ in tallies):
+            return None
+        score = [n - 3 * b for n, b in tallies]
+        order = sorted(range(len(comp)), key=lambda i: -score[i])
+        best = order[0]
+        if tallies[best][1] == 0 and score[best] >= score[order[1]] + 1:
+            return best
+        return None
+
+    def _joint_tally(self, table, entries, assigned):
+        """(agreeing, broken) learned joints among the groups of ``entries`` and the located ones.
+
+        ``entries`` are (group, assignment) pairs, taking the place of a
+        located answer of the same group.
+        """
+        placed = {g: a for g, (a, _, _) in assigned.items()}
+        placed.update(dict(entries))
+        _, bad = self._joint_edges(table, placed)
+        return int((~bad).sum()), int(bad.sum())
+
+    def _joint_edges(self, table, placed):
+        """The learned joints between placed rigid groups, and which of them disagree.
+
+        Parameters
+        ----------
+        placed : dict of int -> assignment
+            Group -> point index per group slot (-1 unseen); groups showing
+            fewer than 3 markers take no part.
+
+        Returns
+        -------
+        edges : (E,) int64
+            Rows of the labeler's joint tables.
+        bad : (E,) bool
+            The two groups' poses put the joint centre farther apart than its gate.
+        """
+        placed = {g: a for g, a in placed.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+        edges = np.array([k for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
+                          if c in placed and p in placed], dtype=np.int64)
+        if not len(edges):
+            return edges, np.zeros(0, dtype=bool)
+        groups = sorted({int(x) for x in np.concatenate([self._joint_child[edges], self._joint_parent[edges]])})
+        row = {g: i for i, g in enumerate(groups)}
+        gi = np.array(groups)
+        aa = np.array([placed[g] for g in groups], dtype=np.int64)
+        w = (aa >= 0) & (self._member_table[gi] >= 0)
+        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], w)
+        ci = np.array([row[int(c)] for c in self._joint_child[edges]])
+        pi = np.array([row[int(p)] for p in self._joint_parent[edges]])
+        xc = np.einsum("eij,ej->ei", r[ci], self._joint_in_group[edges]) + t[ci]
+        xp = np.einsum("eij,ej->ei", r[pi], self._joint_in_parent[edges]) + t[pi]
+        return edges, np.linalg.norm(xc - xp, axis=1) > self._joint_gate[edges]
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
         """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.

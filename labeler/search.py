@@ -590,18 +590,22 @@ class Labeler(NeighbourPlacement):
         self._check_joints(table, used, assigned)
         child_result: dict = {}
         self._find_children(table, used, assigned, child_result)
-        if pending:
-            self._resolve_pending(table, pending, used, assigned, ambiguous, child_result)
+        while pending:  # each answer settled may settle the next (a located neighbour, a joint)
+            left = self._resolve_pending(table, pending, used, assigned, ambiguous, child_result, final=False)
+            if len(left) == len(pending):
+                self._resolve_pending(table, left, used, assigned, ambiguous, child_result)
+                break
+            pending = left
         self._validate_weak(table, used, assigned, child_result)
         if self._child_order:
             self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
         self._find_leftovers(table, used, assigned, ambiguous, child_result)
         if child_result:
             self._refine(table, cands, used, assigned, ambiguous, child_result)
-        self._check_joints(table, used, assigned)
-        return self._assemble(pts, table, assigned, ambiguous, child_result)
+        joints_agree = self._check_joints(table, used, assigned)
+        return self._assemble(pts, table, assigned, ambiguous, child_result, joints_agree)
 
-    def _assemble(self, pts, table, assigned, ambiguous, child_result) -> FrameLabels:
+    def _assemble(self, pts, table, assigned, ambiguous, child_result, joints_agree=None) -> FrameLabels:
         ms = self.markerset
         m = ms.n_markers
         labels = np.full(len(pts), -1, dtype=np.int64)
@@ -624,7 +628,9 @@ class Labeler(NeighbourPlacement):
             w = (a >= 0) & (self._member_table[gi] >= 0)
             est = fit_rigid(self._model[gi], table.x[np.maximum(a, 0)], w)
         if ga:
-            n_arr = np.array([assigned[g][1] for g in ga], dtype=np.float64)
+            # a learned joint that agrees with a located neighbour counts like one more confirmed marker
+            agree = joints_agree or {}
+            n_arr = np.array([min(assigned[g][1] + agree.get(g, 0), self._n_g[g]) for g in ga], dtype=np.float64)
             pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
             base = (n_arr / self._n_g[ga]) * (1.0 - 0.5 * pe_arr)
             obs = (a_arr >= 0) & (mem_a >= 0)

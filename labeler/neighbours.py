@@ -396,6 +396,69 @@ class NeighbourPlacement:
             if ready:
                 self._assign_children(table, used, ready, lm, lp, child_result)
 
+    def _find_by_joints(self, table, used, assigned, ambiguous, child_result, *, confidence=0.8):
+        """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
+
+        A located neighbour's pose puts the learned joint centre J in the
+        frame; J is fixed in the missing group's frame too, so 2 of its
+        markers and J make a triangle of known shape. Two free points at the
+        markers' distances from J (within the joint's gate) and from each
+        other (within tolerance) are taken, when they are the only such pair
+        (and fit every other located neighbour's joint as well); any doubt
+        leaves the group to the later steps.
+        """
+        if not len(self._joint_child):
+            return
+        free = np.flatnonzero(~used)
+        if len(free) < 2:
+            return
+        placed = {g: a for g, (a, _, _) in assigned.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+        if not placed:
+            return
+        groups = sorted(placed)
+        gi = np.array(groups)
+        aa = np.array([placed[g] for g in groups], dtype=np.int64)
+        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (self._member_table[gi] >= 0))
+        row = {g: i for i, g in enumerate(groups)}
+        targets: dict = {}
+        for k, (c, p) in enumerate(zip(self._joint_child.tolist(), self._joint_parent.tolist())):
+            for g, h, mine, theirs in ((c, p, self._joint_in_group[k], self._joint_in_parent[k]),
+                                       (p, c, self._joint_in_parent[k], self._joint_in_group[k])):
+                if h in row and g not in assigned and g not in ambiguous:
+                    centre = r[row[h]] @ theirs + t[row[h]]
+                    targets.setdefault(g, []).append((centre, mine, 0.5 * self._joint_gate[k]))
+        x, d = table.x, table.d
+        for g, joints in targets.items():
+            mem = self._members[g]
+            if any(int(mk) in child_result for mk in mem):
+                continue
+            model = self._model[g, : len(mem)]
+            # (markers, free points) at the right distance from every joint centre
+            fits = np.ones((len(mem), len(free)), dtype=bool)
+            for centre, mine, tol_j in joints:
+                radius = np.linalg.norm(model - mine, axis=1)
+                fits &= np.abs(np.linalg.norm(x[free] - centre, axis=1)[None] - radius[:, None]) <= tol_j
+            found = []
+            for i, j in combinations(range(len(mem)), 2):
+                pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
+                if len(pi) == 0 or len(pj) == 0:
+                    continue
+                dd = d[np.ix_(free[pi], free[pj])]
+                ok = np.abs(dd - self._mean[mem[i], mem[j]]) <= self._tol[mem[i], mem[j]]
+                for u, v in zip(*np.nonzero(ok)):
+                    if pi[u] != pj[v]:
+                        found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
+                        if len(found) > 1:
+                            break
+                if len(found) > 1:
+                    break
+            if len(found) != 1:
+                continue
+            i, p_i, j, p_j = found[0]
+            for s, q in ((i, p_i), (j, p_j)):
+                child_result[int(mem[s])] = (q, STATUS_OBSERVED, confidence)
+                used[q] = True
+
     def _find_leftovers(self, table, used, assigned, ambiguous, child_result):
         """Rigid groups the triangle search could not place (fewer than 3 of their markers seen).
 

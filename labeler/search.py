@@ -599,6 +599,7 @@ class Labeler(NeighbourPlacement):
         self._validate_weak(table, used, assigned, child_result)
         if self._child_order:
             self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
+        self._find_by_joints(table, used, assigned, ambiguous, child_result)
         self._find_leftovers(table, used, assigned, ambiguous, child_result)
         if child_result:
             self._refine(table, cands, used, assigned, ambiguous, child_result)

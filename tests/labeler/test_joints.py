@@ -113,3 +113,24 @@ def test_a_copy_of_a_group_away_from_its_joint_is_not_labeled():
     np.testing.assert_array_equal(with_joints, [-1] * 8)
     # the real child, at its joint, is kept
     np.testing.assert_array_equal(Labeler(ms).label_frame(frame).labels, np.arange(8))
+
+
+def test_a_group_seen_by_two_markers_is_placed_from_its_joint():
+    """Two child markers and the joint centre the parent gives make a triangle of known shape."""
+    rng = np.random.default_rng(6)
+    ms, x, _ = fitted(rng, noise_mm=0.5)
+    # without cross-group ranges only the joint can place a group seen by 2 markers
+    across = ms.marker_group[:, None] != ms.marker_group[None, :]
+    blind = {f: np.where(across, np.nan, getattr(ms, f)) for f in ("distance_mean", "distance_std", "distance_min",
+                                                                  "distance_max")}
+    joints_only = dataclasses.replace(ms, **blind)
+    neither = dataclasses.replace(joints_only, joint_in_parent=None, joint_in_group=None, joint_spread_mm=None)
+    hits = 0
+    for t in range(1, 30):
+        pts = np.concatenate([x[t, :4], x[t, [4, 6]]])  # the child shows markers c0 and c2 only
+        labels = Labeler(joints_only).label_frame(pts).labels
+        assert np.all((labels == -1) | (labels == [0, 1, 2, 3, 4, 6]))  # never a wrong name
+        np.testing.assert_array_equal(labels[:4], np.arange(4))
+        hits += bool(np.all(labels[4:] == [4, 6]))
+        assert np.all(Labeler(neither).label_frame(pts).labels[4:] == -1)
+    assert hits >= 25

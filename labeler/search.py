@@ -47,7 +47,11 @@ full and beyond where the paper is silent:
    place it at the same point (within ``joint_gate_mm`` plus
    ``joint_gate_scale`` learned spreads); otherwise the answer with fewer
    agreeing joints (then fewer markers) is dropped, both when they tie
-   (:meth:`labeler.neighbours.NeighbourPlacement._check_joints`);
+   (:meth:`labeler.neighbours.NeighbourPlacement._check_joints`). A joint
+   that agrees counts like one more confirmed marker in the confidence, ties
+   between answers are settled by their joints, and a rigid group seen by 2
+   markers only is placed with the joint centre a located neighbour gives,
+   when a single pair of free points fits;
 8. an optional tracking mode verifies the previous frame's labels first
    (:mod:`labeler.tracking`) and falls back to the full search for every group
    that fails.

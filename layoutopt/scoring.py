@@ -40,6 +40,9 @@ LIBRARY = "library"
 
 _CALIBRATION_FRAMES = 480
 
+#: Duration of one synthetic motion at its natural pace (``synthetic_motion``'s default), s.
+_NATURAL_S = 4.0
+
 
 class ScoringError(ValueError):
     """A scoring request that cannot be carried out (bad motion name, bad counts)."""
@@ -68,7 +71,9 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
 
     ``"library"`` strings together every synthetic motion of
     :data:`body_models.motion.SYNTHETIC_MOTIONS` (walk, run, turn, squat, jump,
-    arm raises, reaches, range of motion), ``frames`` shared between them.
+    arm raises, reaches, range of motion), ``frames`` shared between them:
+    each motion at its natural pace (4 s long), its middle part when its
+    share is shorter.
     A BVH file is used whole when ``frames`` exceeds its length, otherwise its
     first ``frames`` frames.
     """
@@ -91,9 +96,13 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
         for name, n in zip(names, counts):
             if n == 0:
                 continue
-            m = synthetic_motion(name, body.skeleton, duration_s=max(n, 2) / rate_hz, rate_hz=rate_hz,
-                                 rng=rng)
-            parts.append(m.q[:n])
+            # each motion at its natural pace (a squat, a jump or a reach takes its time), the middle of
+            # it when fewer frames are asked for: squeezing a whole motion into its share of the frames
+            # would make a jump take off at 12 m/s
+            length = max(int(n), int(round(_NATURAL_S * rate_hz)))
+            m = synthetic_motion(name, body.skeleton, duration_s=length / rate_hz, rate_hz=rate_hz, rng=rng)
+            start = (m.n_frames - int(n)) // 2
+            parts.append(m.q[start : start + int(n)])
         return Motion("library", np.concatenate(parts), rate_hz, m.dof_names)
     if motion not in SYNTHETIC_MOTIONS:
         raise ScoringError(f"motion: expected {LIBRARY!r}, one of {', '.join(SYNTHETIC_MOTIONS)} "

@@ -51,6 +51,21 @@ def test_library_motion_shares_the_frames():
         scoring_motion(body, "moonwalk", frames=10)
 
 
+def test_library_motions_keep_their_natural_pace():
+    """A short share of frames shows part of each motion at its own speed, not the whole motion squeezed."""
+    from body_models.motion import SYNTHETIC_MOTIONS, synthetic_motion
+
+    body = load_default_body()
+    lib = scoring_motion(body, "library", frames=8 * 60, rng=0)
+    n = 60
+    for k, name in enumerate(SYNTHETIC_MOTIONS):
+        part = lib.q[k * n : (k + 1) * n, 6:]
+        natural = synthetic_motion(name, body.skeleton, duration_s=4.0, rng=0).q[:, 6:]
+        speed = np.abs(np.diff(part, axis=0)).max()
+        # (the library draws its own amplitudes and targets: the same pace, not the same numbers)
+        assert speed <= 1.5 * np.abs(np.diff(natural, axis=0)).max(), name
+
+
 def test_bad_settings_are_refused(layout, body):
     with pytest.raises(ScoringError, match=r"dropout: expected a number in \[0, 0.95\], got 1.5"):
         score_layout(layout, body, dropout=1.5, frames=5)

@@ -6,9 +6,12 @@ Designs a layout on the default body (48 markers, seed 0) and compares it with
 (b) the symmetric layout (left limbs mirrored from right, as classic marker sets do),
 (c) the optimizer's own starting layout;
 
-each with its margins (``layoutopt check``) and its labeling score (``layoutopt score``).
+each with its margins (``layoutopt check``) and its labeling score (``layoutopt score``
+with dropout 0.2, 5 ghosts, 1 mm noise, 5 mm soft tissue, 8 cameras). One 1,000-frame run
+moves by about half a point of accuracy from seed to seed, so each layout is scored on
+``--score-seeds`` seeds: ``score`` holds the means, ``score_per_seed`` every run.
 
-    python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000]
+    python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000] [--score-seeds 3]
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-limit-s", type=float, default=300.0)
     parser.add_argument("--frames", type=int, default=1000, help="frames scored per layout")
+    parser.add_argument("--score-seeds", type=int, default=3, help="scoring runs per layout (seeds seed, seed+1, ...)")
     parser.add_argument("--out", default=None, help="also write the optimized layout here")
     args = parser.parse_args(argv)
 
@@ -57,14 +61,20 @@ def main(argv=None) -> int:
         "symmetric": symmetric_layout(outcome.layout, body),
         "start": layout_from_params(setup, start_x, settings={"baseline": "optimizer start"}),
     }
+    if args.score_seeds < 1:
+        parser.error(f"--score-seeds: expected a positive number of runs, got {args.score_seeds}")
+    seeds = [args.seed + i for i in range(args.score_seeds)]
     report = {"design_s": round(design_s, 1), "n_evals": int(result.n_evals), "random_s": round(random_s, 1),
-              "stopped_by": result.stopped_by, "frames": args.frames, "layouts": {}}
+              "stopped_by": result.stopped_by, "frames": args.frames, "score_seeds": seeds, "layouts": {}}
     for name, layout in layouts.items():
         margins = check_layout(layout, body=body)
-        score = score_layout(layout, body, frames=args.frames, dropout=0.2, ghosts=5, noise_mm=1.0,
-                             sta_mm=5.0, seed=args.seed)
+        runs = [score_layout(layout, body, frames=args.frames, dropout=0.2, ghosts=5, noise_mm=1.0,
+                             sta_mm=5.0, seed=s) for s in seeds]
+        per_seed = [{k: r.get(k) for k in SCORE_KEYS} for r in runs]
+        mean = {k: (sum(r[k] for r in per_seed) / len(per_seed)
+                    if all(isinstance(r[k], (int, float)) for r in per_seed) else None) for k in SCORE_KEYS}
         report["layouts"][name] = {"margins": {k: margins.get(k) for k in MARGIN_KEYS},
-                                   "score": {k: score.get(k) for k in SCORE_KEYS}}
+                                   "score": mean, "score_per_seed": per_seed}
     opt = report["layouts"]["optimized"]["margins"]
     rnd = report["layouts"]["random_best_of_n"]["margins"]
     report["targets"] = {
@@ -83,6 +93,7 @@ def main(argv=None) -> int:
     print(f"{'':28s}" + "".join(f"{c:>18s}" for c in cols))
     for k in MARGIN_KEYS:
         print(f"{k:28s}" + "".join(f"{report['layouts'][c]['margins'][k]:18.2f}" for c in cols))
+    print(f"scores: means over seeds {seeds}")
     for k in SCORE_KEYS:
         print(f"{k:28s}" + "".join(f"{report['layouts'][c]['score'][k]:18.4f}" for c in cols))
     for k, v in report["targets"].items():

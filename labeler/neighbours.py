@@ -430,7 +430,8 @@ class NeighbourPlacement:
         x, d = table.x, table.d
         for g, joints in targets.items():
             mem = self._members[g]
-            if any(int(mk) in child_result for mk in mem):
+            free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
+            if len(free) < 2 or any(int(mk) in child_result for mk in mem):
                 continue
             model = self._model[g, : len(mem)]
             # (markers, free points) at the right distance from every joint centre

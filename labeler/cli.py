@@ -201,7 +201,8 @@ def _cmd_evaluate(args) -> int:
 
     lines = [
         f"{args.trial}: fitted on {ev.fit_frames} frames, labeled {ev.test_frames} "
-        f"(dropout {args.dropout}, ghosts {args.ghosts}, noise {args.noise_mm} mm, seed {args.seed})",
+        f"(dropout {args.dropout}, ghosts {args.ghosts}, noise {args.noise_mm} mm, seed {args.seed}; "
+        f"{'each frame on its own' if args.frame_independent else 'labels agreed along trajectories'})",
         f"  accuracy              {pct(s.accuracy)}",
         f"  precision / recall    {pct(s.precision)} / {pct(s.recall)}   F1 {pct(s.f1)}",
         f"  frames fully correct  {pct(s.frames_fully_correct)}",

@@ -75,7 +75,8 @@ def format_score(path, score: dict) -> str:
     st = score["settings"]
     lines = [f"{path}: {score['n_frames']} frames of {st['motion']}, dropout {st['dropout']:g}, "
              f"{st['ghosts']:g} ghosts, noise {st['noise_mm']:g} mm, soft tissue {st['sta_mm']:g} mm, "
-             f"{st['cameras']} cameras, seed {st['seed']}"]
+             f"{st['cameras']} cameras, seed {st['seed']}; "
+             f"{'labels agreed along trajectories' if st.get('trajectories', True) else 'each frame on its own'}"]
     for key, label, fmt in _SUMMARY:
         value = score.get(key)
         lines.append(f"  {label:46s} {'-' if value is None else fmt.format(value)}")

@@ -73,6 +73,20 @@ _PLACEMENT_SLACK_MM = 2.0
 #: Reference spread (mm): a tolerance-aware margin is reported in mm at this spread.
 _REFERENCE_SPREAD_MM = 3.0
 
+#: Poses in which neighbouring segments fold onto each other (fraction of each joint's upper
+#: limit, both sides): markers of adjacent groups keep ``DEFAULT_POSED_SPACING_MM`` apart in
+#: them, so that a marker of one segment never stands where a hidden marker of the next is
+#: expected (the labeler would take it for that marker).
+FOLD_POSES = (
+    {"knee_{s}_flexion": 0.9, "hip_{s}_flexion": 0.6},
+    {"hip_{s}_flexion": 0.9, "knee_{s}_flexion": 0.6},
+    {"elbow_{s}_flexion": 0.9, "shoulder_{s}_flexion": 0.3},
+    {"shoulder_{s}_flexion": 0.8, "elbow_{s}_flexion": 0.5},
+    {"shoulder_{s}_abduction": 0.8},
+)
+#: Least distance between markers of adjacent groups in the :data:`FOLD_POSES`, mm.
+DEFAULT_POSED_SPACING_MM = 25.0
+
 
 class DesignError(ValueError):
     """A design request that cannot be carried out (bad counts, unknown groups)."""
@@ -146,6 +160,32 @@ def read_per_group_file(path) -> dict[str, int]:
             raise DesignError(f"{path}: {group}: expected an integer count of at least 3, got {count!r}")
         counts[str(group)] = count
     return counts
+
+
+def fold_transforms(body, group_names) -> np.ndarray:
+    """World-from-group transforms ``(P, G, 4, 4)`` of the :data:`FOLD_POSES`.
+
+    Examples
+    --------
+    >>> from body_models.mesh import load_default_body
+    >>> fold_transforms(load_default_body(), ["thigh_l", "shank_l"]).shape
+    (5, 2, 4, 4)
+    """
+    from body_models.skeleton import forward_kinematics
+
+    sk = body.skeleton
+    dofs = list(sk.dof_names)
+    q = np.zeros((len(FOLD_POSES), len(dofs)))
+    for k, pose in enumerate(FOLD_POSES):
+        for pattern, fraction in pose.items():
+            for side in ("l", "r"):
+                name = pattern.format(s=side)
+                if name in dofs:
+                    i = dofs.index(name)
+                    q[k, i] = fraction * float(sk.dof_limits[i, 1])
+    x = forward_kinematics(sk, q)
+    segment = list(sk.segment_names)
+    return np.stack([x[:, segment.index(g)] for g in group_names], axis=1)
 
 
 def neighbour_group_pairs(body, groups) -> tuple[tuple[str, str], ...]:
@@ -226,7 +266,8 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
     rest = np.asarray(body.skeleton.rest_transforms, dtype=float)
     group_to_world = np.stack([rest[segment.index(g)] for g in group_names])
     structure = build_layout_structure(group_names, marker_group, neighbour_pairs=neighbours,
-                                       spread_mm=spread_arr, group_to_world=group_to_world)
+                                       spread_mm=spread_arr, group_to_world=group_to_world,
+                                       pose_to_world=fold_transforms(body, group_names))
     param = SurfaceParameterization(body, marker_group, regions=regions, group_names=group_names,
                                     offset_mm=0.5 * marker_diameter_mm)
     if settings is None:
@@ -235,7 +276,8 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
         # moves them by up to ~1.5 mm: the hard limits get that much slack, so the placed layout
         # keeps the spacing and altitude asked for.
         settings = ObjectiveSettings(min_spacing_mm=float(min_spacing_mm) + _PLACEMENT_SLACK_MM,
-                                     min_altitude_mm=15.0 + _PLACEMENT_SLACK_MM, p_norm=16.0)
+                                     min_altitude_mm=15.0 + _PLACEMENT_SLACK_MM, p_norm=16.0,
+                                     min_posed_spacing_mm=DEFAULT_POSED_SPACING_MM + _PLACEMENT_SLACK_MM)
     problem = LayoutProblem(structure=structure, parameterization=param, settings=settings)
     return DesignSetup(body=body, group_names=group_names, marker_group=marker_group, problem=problem,
                        parameterization=param, neighbour_pairs=neighbours,

@@ -33,7 +33,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -87,6 +87,9 @@ class LayoutStructure:
         Expected spread of a group's distances (soft tissue); thigh > head.
     group_to_world : (G, 4, 4) float64, mm
         Rest-pose world-from-group transforms (identity when not given).
+    pose_to_world : (P, G, 4, 4) float64, mm
+        World-from-group transforms of poses in which markers of neighbouring
+        groups must keep ``min_posed_spacing_mm`` apart (P may be 0).
     """
 
     group_names: tuple
@@ -104,6 +107,7 @@ class LayoutStructure:
     cross_spacing_pairs: np.ndarray
     spread_mm: np.ndarray
     group_to_world: np.ndarray
+    pose_to_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 4, 4)))
 
     @property
     def n_markers(self) -> int:
@@ -126,7 +130,7 @@ def _frozen(array, dtype) -> np.ndarray:
 
 def build_layout_structure(group_names, marker_group, *, marker_names=None,
                            neighbour_pairs=(), spread_mm=None,
-                           group_to_world=None) -> LayoutStructure:
+                           group_to_world=None, pose_to_world=None) -> LayoutStructure:
     """Build the index structures of a layout from its grouping.
 
     Parameters
@@ -142,6 +146,8 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         Expected distance spread of each group (default 1 for all).
     group_to_world : (G, 4, 4) float, mm, optional
         Rest-pose world-from-group transforms; required for neighbour spacing.
+    pose_to_world : (P, G, 4, 4) float, mm, optional
+        Posed world-from-group transforms for the posed neighbour spacing.
 
     Returns
     -------
@@ -228,6 +234,11 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         raise LayoutStructureError(
             f"group_to_world: expected shape ({n_groups}, 4, 4), got {group_to_world.shape}")
 
+    pose_to_world = np.zeros((0, n_groups, 4, 4)) if pose_to_world is None else np.asarray(pose_to_world, float)
+    if pose_to_world.ndim != 4 or pose_to_world.shape[1:] != (n_groups, 4, 4):
+        raise LayoutStructureError(
+            f"pose_to_world: expected shape (P, {n_groups}, 4, 4), got {pose_to_world.shape}")
+
     def ints(rows, width):
         return _frozen(np.reshape(np.array(rows, dtype=np.int64), (-1, width)), np.int64)
 
@@ -239,7 +250,8 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         triangle_pairs=ints(tri_pairs, 2), mirror_combos=ints(mirror, 4),
         group_pairs=ints(group_pairs, 2), left_right_pairs=ints(lr, 2),
         neighbour_pairs=ints(neighbours, 2), cross_spacing_pairs=ints(cross, 2),
-        spread_mm=_frozen(spread_mm, float), group_to_world=_frozen(group_to_world, float))
+        spread_mm=_frozen(spread_mm, float), group_to_world=_frozen(group_to_world, float),
+        pose_to_world=_frozen(pose_to_world, float))
 
 
 def check_positions(positions, structure: LayoutStructure, name="positions") -> np.ndarray:

@@ -20,7 +20,9 @@ Rows (all mm):
   (the min of the two is exact in the epigraph form);
 - mirror, one per triangle and further vertex of its group: ``|(D - A) . n|``;
 - hard: spacing ``d_ij - min_spacing_mm`` within groups and, in the rest pose,
-  to neighbouring groups; altitude ``h_k - min_altitude_mm``, three per
+  to neighbouring groups; with ``min_posed_spacing_mm``, the same neighbour
+  pairs at least that far apart in each pose of ``structure.pose_to_world``
+  (segments folded onto each other); altitude ``h_k - min_altitude_mm``, three per
   triangle (only the smallest binds); optionally the RMS spread about the
   group centroid minus ``min_rms_spread_mm``.
 
@@ -108,6 +110,7 @@ class ObjectiveSettings:
     min_spacing_mm: float = 40.0
     min_altitude_mm: float = 15.0
     min_rms_spread_mm: float | None = None
+    min_posed_spacing_mm: float | None = None
     p_norm: float = 8.0
     tolerance_aware: bool = True
     family_scale: tuple = (("congruence", 1.0), ("isosceles", 1.0), ("mirror", 1.0))
@@ -239,6 +242,16 @@ def constraint_terms(positions, structure: LayoutStructure,
         g_j = -np.einsum("cji,cj->ci", rot[mg[cp[:, 1]]], e)
         blocks.append((dw - settings.min_spacing_mm, dw - settings.min_spacing_mm, False, 0,
                        np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1)))
+        if settings.min_posed_spacing_mm is not None:
+            # the same pairs in the poses where neighbouring segments fold onto each other
+            for pose in structure.pose_to_world:
+                rot = pose[:, :3, :3]
+                w = np.einsum("mij,mj->mi", rot[mg], p) + pose[mg, :3, 3]
+                e, dw = _unit(w[cp[:, 0]] - w[cp[:, 1]])
+                g_i = np.einsum("cji,cj->ci", rot[mg[cp[:, 0]]], e)
+                g_j = -np.einsum("cji,cj->ci", rot[mg[cp[:, 1]]], e)
+                v = dw - settings.min_posed_spacing_mm
+                blocks.append((v, v, False, 0, np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1)))
 
     # altitude onto each side: |(B - A) x (C - A)| / side
     tri = structure.triangles

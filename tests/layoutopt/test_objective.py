@@ -355,3 +355,37 @@ def test_settings_errors(structure):
         ObjectiveSettings(family_scale=(("congruence", 1.0),))
     with pytest.raises(LayoutStructureError, match="expected a Parameterization, got int"):
         LayoutProblem(structure, 3)
+
+
+def test_posed_spacing_rows_and_gradients(world_structure):
+    """Neighbouring groups' markers keep their distance in the fold poses too; gradients exact."""
+    poses = np.stack([world_structure.group_to_world] * 2)
+    poses[0, 1, :3, :3] = Rotation.from_rotvec([0, 1.2, 0]).as_matrix()   # head turned about y
+    poses[1, 2, :3, 3] += [0, -30.0, 0]                                    # thigh_r moved
+    posed = build_layout_structure(GROUPS, MARKER_GROUP, neighbour_pairs=[("thigh_l", "head"), ("head", "thigh_r")],
+                                   group_to_world=world_structure.group_to_world, pose_to_world=poses,
+                                   spread_mm=[2.0, 3.0, 1.0])
+    p = random_positions(np.random.default_rng(12))
+    plain = ObjectiveSettings()
+    with_poses = ObjectiveSettings(min_posed_spacing_mm=25.0)
+    base = constraint_terms(p, posed, plain)
+    t = constraint_terms(p, posed, with_poses)
+    cp = posed.cross_spacing_pairs
+    n = 2 * len(cp)
+    assert len(t.values) == len(base.values) + n
+    # the posed rows follow the rest-pose spacing rows; everything else is unchanged
+    i0 = int(np.flatnonzero(np.r_[t.values[: len(base.values)] != base.values, True])[0])
+    extra = t.values[i0 : i0 + n]
+    np.testing.assert_array_equal(np.r_[t.values[:i0], t.values[i0 + n:]], base.values)
+    assert np.all(~t.soft[i0 : i0 + n]) and np.all(t.kind[i0 : i0 + n] == HARD_KINDS.index("spacing"))
+    mg = MARKER_GROUP
+    for k, pose in enumerate(poses):
+        w = np.einsum("mij,mj->mi", pose[mg, :3, :3], p) + pose[mg, :3, 3]
+        expected = np.linalg.norm(w[cp[:, 0]] - w[cp[:, 1]], axis=1) - 25.0
+        np.testing.assert_allclose(extra[k * len(cp):(k + 1) * len(cp)], expected)
+    analytic = np.zeros((len(t.values), len(p), 3))
+    for k in range(t.markers.shape[1]):
+        np.add.at(analytic, (np.arange(len(t.values)), t.markers[:, k]), t.gradient[:, k])
+    numeric = numeric_position_jacobian(p, posed, with_poses)
+    rows = slice(i0, i0 + n)
+    np.testing.assert_allclose(analytic[rows], numeric[rows], atol=1e-5)

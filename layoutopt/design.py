@@ -385,6 +385,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     settings = {"seed": int(seed), "time_limit_s": time_limit_s, "n_starts": n_starts,
                 "max_evals_per_start": int(max_evals_per_start),
                 "min_spacing_mm": float(setup.problem.settings.min_spacing_mm) - _PLACEMENT_SLACK_MM,
+                "fold_spacing_mm": (None if setup.problem.settings.min_posed_spacing_mm is None else
+                                    float(setup.problem.settings.min_posed_spacing_mm) - _PLACEMENT_SLACK_MM),
                 "n_refine": n_refine, "max_total_evals": max_total_evals,
                 "algorithm": f"nlopt {ALGORITHM}, epigraph form", "stopped_by": result.stopped_by,
                 "n_evals": int(result.n_evals)}

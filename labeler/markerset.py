@@ -35,6 +35,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from labeler.rigid import rigid_align, rigid_poses
+
 __all__ = [
     "MarkerSet",
     "MarkerSetError",
@@ -397,37 +399,6 @@ def markerset_from_positions(
     return MarkerSet(names, group_names, par, mg, pos, mean, std, mean.copy(), mean.copy())
 
 
-def rigid_align(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares rotation and translation taking ``source`` onto ``target`` (Kabsch).
-
-    Parameters
-    ----------
-    source, target : (n, 3) float
-        Corresponding points, n >= 3, finite.
-
-    Returns
-    -------
-    rotation : (3, 3) float64
-        Proper rotation (det +1).
-    translation : (3,) float64
-        So that ``target ~ source @ rotation.T + translation``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> p = np.array([[0., 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]])
-    >>> r, t = rigid_align(p, p + 5)
-    >>> np.allclose(r, np.eye(3)), np.allclose(t, 5)
-    (True, True)
-    """
-    cs, ct = source.mean(axis=0), target.mean(axis=0)
-    h = (source - cs).T @ (target - ct)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return r, ct - cs @ r.T
-
-
 def _mean_shape(traj: np.ndarray, n_iter: int = 3) -> np.ndarray:
     """Generalised Procrustes mean of one group's markers, NaN-aware.
 
@@ -594,8 +565,6 @@ def _fit_joints(x: np.ndarray, mg: np.ndarray, group_names, parents, pos: np.nda
     about one axis only (a hinge) any point of the axis fits; the smallest
     solution is taken. Joints seen in fewer than ``min_frames`` stay unknown.
     """
-    from labeler.rigid import rigid_poses
-
     g = len(group_names)
     jp, jc, js = np.full((g, 3), np.nan), np.full((g, 3), np.nan), np.full(g, np.nan)
     members = [np.flatnonzero(mg == i) for i in range(g)]

@@ -191,6 +191,8 @@ class NeighbourPlacement:
         bad : (E,) bool
             The two groups' poses put the joint centre farther apart than its gate.
         """
+        if not len(self._joint_child):  # a set without learned joints: nothing to check, every frame
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
         placed = {g: a for g, a in placed.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
         edges = np.array([k for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
                           if c in placed and p in placed], dtype=np.int64)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_rigid", "rigid_poses"]
+__all__ = ["fit_rigid", "rigid_align", "rigid_poses"]
 
 
 def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -43,6 +43,34 @@ def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np
     p = np.asarray(model, dtype=np.float64)
     r, t = rigid_poses(p, observed, weight)
     return np.matmul(p, r.transpose(0, 2, 1)) + t[:, None]
+
+
+def rigid_align(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rotation and translation taking ``source`` onto ``target`` (Kabsch).
+
+    Parameters
+    ----------
+    source, target : (n, 3) float
+        Corresponding points, n >= 3, finite.
+
+    Returns
+    -------
+    rotation : (3, 3) float64
+        Proper rotation (det +1).
+    translation : (3,) float64
+        So that ``target ~ source @ rotation.T + translation``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[0., 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]])
+    >>> r, t = rigid_align(p, p + 5)
+    >>> np.allclose(r, np.eye(3)), np.allclose(t, 5)
+    (True, True)
+    """
+    source = np.asarray(source, dtype=np.float64)
+    r, t = rigid_poses(source, np.asarray(target, dtype=np.float64)[None], np.ones((1, len(source))))
+    return r[0], t[0]
 
 
 def rigid_poses(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):

@@ -15,16 +15,9 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from labeler.distances import FrameTable
+from labeler.rigid import rigid_align
 
 __all__ = ["track_groups"]
-
-
-def _kabsch(p: np.ndarray, q: np.ndarray):
-    cp, cq = p.mean(axis=0), q.mean(axis=0)
-    u, _, vt = np.linalg.svd((p - cp).T @ (q - cq))
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    return r, cq - cp @ r.T
 
 
 def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
@@ -72,7 +65,7 @@ def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
         if np.any(err > 1.0):
             continue
         model = labeler.markerset.positions[mem]
-        r, t = _kabsch(model[have], table.x[pk])
+        r, t = rigid_align(model[have], table.x[pk])
         fitted = model @ r.T + t
         if np.any(np.linalg.norm(fitted[have] - table.x[pk], axis=1) > labeler._gate_pos[g]):
             continue

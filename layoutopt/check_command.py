@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from labeler.rigid import rigid_align
 from layoutopt.layout_file import Layout, LayoutError, read_layout
 from layoutopt.margins import build_layout_structure, layout_margins
 
@@ -49,18 +50,6 @@ _SUMMARY_KEYS = (
     ("min_spacing_mm", "spacing"),
     ("min_rms_spread_mm", "smallest RMS spread"),
 )
-
-
-def _kabsch(source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """4x4 rigid transform taking ``source (n, 3)`` onto ``target (n, 3)`` (least squares)."""
-    cs, ct = source.mean(axis=0), target.mean(axis=0)
-    u, _, vt = np.linalg.svd((source - cs).T @ (target - ct))
-    d = 1.0 if np.linalg.det(vt.T @ u.T) >= 0 else -1.0
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    x = np.eye(4)
-    x[:3, :3] = r
-    x[:3, 3] = ct - r @ cs
-    return x
 
 
 def layout_rest_transforms(layout: Layout, body=None) -> tuple[np.ndarray, str]:
@@ -91,7 +80,9 @@ def layout_rest_transforms(layout: Layout, body=None) -> tuple[np.ndarray, str]:
             members = layout.group_members(g)
             p, w = layout.positions[members], centres[members]
             if len(members) >= 3 and np.linalg.matrix_rank(p - p.mean(0), tol=1e-6) >= 2:
-                x = _kabsch(p, w)
+                r, t = rigid_align(p, w)
+                x = np.eye(4)
+                x[:3, :3], x[:3, 3] = r, t
             else:  # too few markers to fix a rotation: keep the translation of the mean
                 x = np.eye(4)
                 x[:3, 3] = (w - p).mean(axis=0)

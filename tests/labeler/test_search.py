@@ -1,5 +1,5 @@
 """Tests of the polyhedron-search labeler (labeler.search, labeler.distances, labeler.selection)."""
-from itertools import combinations, permutations, product
+from itertools import combinations, product
 
 import numpy as np
 import pytest
@@ -21,63 +21,10 @@ from labeler.search import (
 )
 from labeler.selection import near_optimal_packings
 
+from asymmetric_sets import asymmetric, random_set
+
 
 # ----------------------------------------------------------------------------- fixtures
-def _sorted_triangles(p):
-    d = np.linalg.norm(p[:, None] - p[None], axis=2)
-    return np.array([np.sort([d[a, b], d[a, c], d[b, c]]) for a, b, c in combinations(range(len(p)), 3)])
-
-
-def _asymmetric(p, placed, gap=10.0):
-    """The paper's rules: spaced, no near-isosceles/congruent triangles, not flat, no self-symmetric 4 markers."""
-    n = len(p)
-    d = np.linalg.norm(p[:, None] - p[None], axis=2)
-    if np.min(d[np.triu_indices(n, 1)]) < 40:
-        return False
-    tris = _sorted_triangles(p)
-    if np.min(np.diff(tris, axis=1)) < gap:
-        return False
-    for t1, t2 in combinations(tris, 2):
-        if np.max(np.abs(t1 - t2)) < gap:
-            return False
-    for a, b, c in combinations(range(n), 3):
-        nrm = np.cross(p[b] - p[a], p[c] - p[a])
-        nrm /= np.linalg.norm(nrm)
-        rest = [k for k in range(n) if k not in (a, b, c)]
-        if rest and np.min(np.abs((p[rest] - p[a]) @ nrm)) < 15:
-            return False
-    for sub in combinations(range(n), 4):
-        ds = d[np.ix_(sub, sub)]
-        for perm in permutations(range(4)):
-            if perm != (0, 1, 2, 3) and np.max(np.abs(ds - ds[np.ix_(perm, perm)])) < gap:
-                return False
-    if placed:
-        theirs = np.concatenate([_sorted_triangles(q) for q in placed])
-        if np.any(np.abs(tris[:, None] - theirs[None]).max(axis=2) < gap):
-            return False
-    return True
-
-
-def random_set(rng, sizes=(4, 5, 4), extent=150.0, spread_mm=1.0):
-    """Random asymmetric marker set; returns (MarkerSet, group centres (G, 3) mm)."""
-    names, groups, pos, placed = [], {}, [], []
-    for g, n in enumerate(sizes):
-        for _ in range(20000):
-            p = rng.uniform(-extent, extent, (n, 3))
-            if _asymmetric(p, placed):
-                break
-        else:  # pragma: no cover - the generator is generous
-            raise RuntimeError("no asymmetric group found")
-        placed.append(p)
-        mem = [f"g{g}m{i}" for i in range(n)]
-        names += mem
-        groups[f"g{g}"] = mem
-        pos.append(p)
-    ms = markerset_from_positions(names, groups, np.concatenate(pos), spread_mm=spread_mm)
-    centres = np.array([[500.0 * g, 0, 1000] for g in range(len(sizes))])
-    return ms, centres
-
-
 def pose_frame(ms, centres, rng, *, noise_mm=0.0, dropout=0.0, jitter_mm=60.0):
     """Every group rigidly moved at random; returns points (K, 3) and truth (K,) in marker order."""
     pts, truth = [], []
@@ -256,7 +203,7 @@ def _symmetric_set(rng, with_neighbour_data=False):
     placed = []
     while True:
         thorax = rng.uniform(-120, 120, (5, 3))
-        if _asymmetric(thorax, placed):
+        if asymmetric(thorax, placed):
             break
     names = ["LF", "RF", "LB", "RB"] + [f"t{i}" for i in range(5)]
     groups = {"head": names[:4], "thorax": names[4:]}

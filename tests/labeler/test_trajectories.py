@@ -1,65 +1,19 @@
 """Tests of trajectory linking and label consensus (labeler.trajectories, Labeler.label_trial)."""
-from itertools import combinations
-
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from labeler.markerset import markerset_from_positions
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
 from labeler.trajectories import TrajectoryError, consensus_labels, link_points
+
+from asymmetric_sets import random_set
 
 seeds = st.integers(0, 2**31 - 1)
 
 
 # ----------------------------------------------------------------------------- fixtures
-def _triangles(p):
-    d = np.linalg.norm(p[:, None] - p[None], axis=2)
-    return np.array([np.sort([d[a, b], d[a, c], d[b, c]]) for a, b, c in combinations(range(len(p)), 3)])
-
-
-def _asymmetric(p, placed, gap=10.0):
-    """Spaced, no near-isosceles or congruent triangles (also across groups), not flat."""
-    d = np.linalg.norm(p[:, None] - p[None], axis=2)
-    if np.min(d[np.triu_indices(len(p), 1)]) < 40:
-        return False
-    tris = _triangles(p)
-    if np.min(np.diff(tris, axis=1)) < gap:
-        return False
-    if any(np.max(np.abs(a - b)) < gap for a, b in combinations(tris, 2)):
-        return False
-    for a, b, c in combinations(range(len(p)), 3):
-        n = np.cross(p[b] - p[a], p[c] - p[a])
-        rest = [k for k in range(len(p)) if k not in (a, b, c)]
-        if rest and np.min(np.abs((p[rest] - p[a]) @ (n / np.linalg.norm(n)))) < 15:
-            return False
-    if placed:
-        theirs = np.concatenate([_triangles(q) for q in placed])
-        if np.any(np.abs(tris[:, None] - theirs[None]).max(axis=2) < gap):
-            return False
-    return True
-
-
-def random_set(rng, sizes=(4, 5, 4), extent=150.0):
-    """Random asymmetric rigid marker set; returns (MarkerSet, group centres (G, 3) mm, 500 mm apart)."""
-    names, groups, pos = [], {}, []
-    for g, n in enumerate(sizes):
-        for _ in range(20000):
-            p = rng.uniform(-extent, extent, (n, 3))
-            if _asymmetric(p, pos):
-                break
-        else:  # pragma: no cover - the generator is generous
-            raise RuntimeError("no asymmetric group found")
-        pos.append(p)
-        mem = [f"g{g}m{i}" for i in range(n)]
-        names += mem
-        groups[f"g{g}"] = mem
-    ms = markerset_from_positions(names, groups, np.concatenate(pos), spread_mm=1.0)
-    return ms, np.array([[500.0 * g, 0, 1000] for g in range(len(sizes))])
-
-
 def smooth_trial(ms, centres, rng, n_frames=20):
     """Every group turning and drifting smoothly: true positions (T, M, 3) in marker order."""
     out = np.zeros((n_frames, ms.n_markers, 3))

@@ -27,10 +27,15 @@ Design decisions
 - ``dropout`` is the stationary rate of the random (burst) dropout alone;
   occlusion hides markers on top of it, so the total missing rate is higher
   (see ``Observations.occluded``).
-- Soft-tissue artifact model. For each marker, a random linear map (mm per
-  rad) of the rotation vectors of the joints near it (weights
-  ``exp(-d / 120 mm)`` over joint-centre distances ``d``), plus a random
-  component low-pass filtered at 0.5 Hz; displacements are in the marker's
+- Soft-tissue artifact model. For each marker, a random linear map of the
+  rotations of the joints near it (weights ``exp(-d / 120 mm)`` over
+  joint-centre distances ``d``), plus a random
+  component low-pass filtered at 0.5 Hz. A joint's rotation R relative to
+  rest enters as the 9 entries of ``R - I``: for small rotations the skew
+  matrix of the rotation vector (so the map is in mm per rad), and smooth and bounded over
+  all rotations, so the skin neither jumps (a rotation vector flips by 2 pi
+  when a shoulder passes 180 degrees) nor slides without end in large
+  poses. Displacements are in the marker's
   segment frame, so they move with it. Half of the variance is common to
   the markers of a segment (the skin envelope moving as a whole, the larger,
   "rigid" part of STA), half is each marker's own (cluster deformation).
@@ -347,17 +352,22 @@ def _skin(transforms, rest, points, skin_index, skin_weight) -> np.ndarray:
     return np.asarray(skin_points(transforms, rest, points, skin_index, skin_weight), dtype=np.float64)
 
 
-def _joint_rotvecs(transforms: np.ndarray, rest: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation vectors (rad) of every non-root joint relative to rest: (T, J, 3), and the child segments (J,)."""
+def _joint_rotations(transforms: np.ndarray, rest: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R - I`` of every non-root joint's rotation R relative to rest: (T, J, 9), and the child segments (J,).
+
+    For small rotations it is the skew matrix of the rotation vector (rad); unlike the rotation
+    vector it is smooth and bounded over all rotations (a rotation vector flips by 2 pi when a
+    shoulder passes 180 degrees, and would make the skin jump).
+    """
     child = np.flatnonzero(parents >= 0)
     if child.size == 0:
-        return np.zeros((transforms.shape[0], 0, 3)), child
+        return np.zeros((transforms.shape[0], 0, 9)), child
     par = parents[child]
     rel = np.einsum("tjki,tjkl->tjil", transforms[:, par, :3, :3], transforms[:, child, :3, :3])
     rel0 = np.einsum("jki,jkl->jil", rest[par, :3, :3], rest[child, :3, :3])
     delta = np.einsum("jki,tjkl->tjil", rel0, rel)
     t, j = delta.shape[:2]
-    return Rotation.from_matrix(delta.reshape(-1, 3, 3)).as_rotvec().reshape(t, j, 3), child
+    return (delta - np.eye(3)).reshape(t, j, 9), child
 
 
 def _soft_tissue(transforms, rest, parents, segment_names, extra_joints, placed, sta_mm, rate_hz, rng) -> np.ndarray:
@@ -369,7 +379,7 @@ def _soft_tissue(transforms, rest, parents, segment_names, extra_joints, placed,
     n_frames, m = transforms.shape[0], placed.n_markers
     if sta_mm == 0 or m == 0:
         return np.zeros((n_frames, m, 3))
-    angles, child = _joint_rotvecs(transforms, rest, parents)  # (T, J, 3)
+    angles, child = _joint_rotations(transforms, rest, parents)  # (T, J, 9)
     joint_centres = rest[child, :3, 3]  # proximal joint centre of each child segment
     pos = np.asarray(placed.rest_positions)
     dist = np.linalg.norm(pos[:, None, :] - joint_centres[None], axis=2)  # (M, J)
@@ -392,10 +402,11 @@ def _soft_tissue(transforms, rest, parents, segment_names, extra_joints, placed,
         share = _STA_POSE_SHARE if scale > 0 else 0.0
         return share * pose + np.sqrt(1 - share**2) * slow
 
-    # mm per rad maps and white noise: per marker (deformation) and per segment (shared)
-    own = field(rng.standard_normal((m, child.size, 3, 3)), rng.standard_normal((n_frames + 2 * pad, m, 3)))
+    # mm per unit of R - I (mm per rad for small rotations) and white noise: per marker (deformation)
+    # and per segment (shared)
+    own = field(rng.standard_normal((m, child.size, 3, 9)), rng.standard_normal((n_frames + 2 * pad, m, 3)))
     shared = field(
-        rng.standard_normal((n_seg, child.size, 3, 3))[seg], rng.standard_normal((n_frames + 2 * pad, n_seg, 3))[:, seg]
+        rng.standard_normal((n_seg, child.size, 3, 9))[seg], rng.standard_normal((n_frames + 2 * pad, n_seg, 3))[:, seg]
     )
     local = np.sqrt(_STA_SHARED_VARIANCE) * shared + np.sqrt(1 - _STA_SHARED_VARIANCE) * own
     seg_scale = np.array([STA_SEGMENT_SCALE.get(segment_names[s], 1.0) for s in placed.segment_index])

@@ -245,6 +245,23 @@ def test_soft_tissue_artifact_size_smoothness_and_thigh(box_body, box_placed):
     assert step.max() < 0.2 * rms.max()
 
 
+def test_soft_tissue_artifact_has_no_jump_when_a_joint_passes_180_degrees(box_body, box_placed):
+    # the thigh turns steadily about the hip through a whole circle: its rotation vector flips by
+    # 2 pi at 180 degrees, the skin must not
+    n = 400
+    x = _box_motion(n)
+    rest = box_body.skeleton.rest_transforms
+    hip_local = np.linalg.inv(rest[0]) @ rest[1]
+    for i, a in enumerate(np.linspace(0.0, 2 * np.pi, n)):
+        x[i, 1] = x[i, 0] @ hip_local @ _transform(_rot_x(a), (0, 0, 0))
+    obs = simulate_from_transforms(box_body, box_placed, x, **_quiet(sta_mm=5.0))
+    rigid = simulate_from_transforms(box_body, box_placed, x, **_quiet())
+    disp = obs.true_positions - rigid.true_positions
+    step = np.linalg.norm(np.diff(disp, axis=0), axis=2)
+    rms = np.sqrt(np.mean(np.sum(disp**2, axis=2), axis=0))
+    assert step.max() < 0.2 * rms.max()
+
+
 def test_ghosts_inside_are_inside_and_strays_in_the_volume(box_body, box_placed):
     x = _box_motion(40)
     obs = simulate_from_transforms(box_body, box_placed, x, **_quiet(ghosts=4, ghosts_inside_fraction=1.0, shuffle=True))

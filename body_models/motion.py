@@ -29,6 +29,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from body_models import skeleton as _skeleton
 
@@ -170,14 +171,26 @@ def _contact_points(skeleton):
     return [names.index(n) for n in ("ankle_l", "toe_l", "ankle_r", "toe_r")]
 
 
-def _ground(skeleton, q, *, anchor_feet: bool):
-    """Shift the root so the lowest foot point is at its rest height (and, optionally, the feet stay put)."""
+_GROUND_SMOOTH_S = 0.02  # range of motion: sigma of the smoothing of the height correction, s
+
+
+def _ground(skeleton, q, *, anchor_feet: bool, smooth_frames: float = 0.0):
+    """Shift the root so the lowest foot point is at its rest height (and, optionally, the feet stay put).
+
+    ``smooth_frames`` > 0: the height correction is smoothed (Gaussian sigma, frames). In a range of
+    motion, where the lowest point passes from one foot (or heel, toe) to another, the bare minimum
+    has a kink, and the whole body would change its vertical speed at once, by up to 3.5 m/s; the
+    feet then dip by up to about 30 mm below the floor for a few frames.
+    """
     q = q.copy()
     contacts = _contact_points(skeleton)
     points = _skeleton.joint_positions(skeleton, _skeleton.forward_kinematics(skeleton, q))[:, contacts]
     rest = skeleton.joint_centres[contacts]
     tx, ty, tz = (skeleton.dof_index(f"pelvis_t{a}") for a in "xyz")
-    q[:, tz] -= (points[:, :, 2] - rest[:, 2]).min(axis=1)
+    lowest = (points[:, :, 2] - rest[:, 2]).min(axis=1)
+    if smooth_frames > 0:
+        lowest = gaussian_filter1d(lowest, smooth_frames, mode="nearest")
+    q[:, tz] -= lowest
     if anchor_feet:
         shift = (points[:, :, :2] - rest[:, :2]).mean(axis=1)
         q[:, tx] -= shift[:, 0]
@@ -423,7 +436,8 @@ def synthetic_motion(name: str, skeleton, *, duration_s: float = 4.0, rate_hz: f
         else:
             _reach(pose, t, duration_s, rng)
         q = pose.q()
-    q = _ground(skeleton, q, anchor_feet=name not in ("walk", "run"))
+    q = _ground(skeleton, q, anchor_feet=name not in ("walk", "run"),
+                smooth_frames=_GROUND_SMOOTH_S * rate_hz if name == "rom" else 0.0)
     if name in ("walk", "run"):
         anterior = skeleton.rest_transforms[0, :2, 1]
         q = _walk_forward(skeleton, q, rate_hz, anterior / max(np.linalg.norm(anterior), 1e-12), contact)

@@ -95,6 +95,19 @@ def test_rom_visits_much_of_the_range(skeleton):
     assert np.median(span) > 0.6
 
 
+def test_rom_body_height_changes_smoothly(skeleton):
+    # where the lowest foot point passes from one foot to the other, the body must not change its
+    # vertical speed at once (the bare minimum of the foot heights has a kink there)
+    motion = synthetic_motion("rom", skeleton, duration_s=10.0, rate_hz=120.0, rng=1)
+    z = motion.q[:, skeleton.dof_index("pelvis_tz")]
+    accel = np.abs(np.diff(z, 2)) * 120.0**2 / 1000.0  # m/s^2
+    assert accel.max() < 150.0
+    # and a foot stays near the floor
+    rest = feet(skeleton, Motion("rest", np.zeros((1, skeleton.n_dofs)), 120.0, skeleton.dof_names))[0, :, 2]
+    lowest = (feet(skeleton, motion)[..., 2] - rest).min(axis=1)
+    assert np.abs(lowest).max() < 40.0
+
+
 def test_motion_properties_and_root(skeleton, library):
     motion = library["walk"]
     assert motion.n_frames == 180 and motion.duration_s == pytest.approx(3.0)

@@ -738,12 +738,13 @@ class Labeler(NeighbourPlacement):
         return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
 
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
-        """Labels agreed along trajectories; positions, statuses and confidences to match."""
-        from labeler.trajectories import consensus_labels, link_points
+        """Labels agreed along trajectories (joined across short gaps); positions, statuses and
+        confidences to match."""
+        from labeler.trajectories import bridge_gaps, consensus_labels, link_points
 
         bad = ~np.all(np.isfinite(pts), axis=2)
         pts = np.where(bad[..., None], np.nan, pts)
-        traj = link_points(pts)
+        traj = bridge_gaps(pts, link_points(pts))
         ti, ki = np.nonzero(labels >= 0)
         vote = np.zeros(labels.shape)
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power

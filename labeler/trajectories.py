@@ -10,8 +10,12 @@ mocap software labels trajectories rather than points:
    assignment (``scipy.optimize.linear_sum_assignment``), and only where the
    link is unmistakable: the matched point is within the gate and every other
    point (of either frame) is clearly farther. A trajectory ends where a
-   marker is hidden or a link is in doubt; it never jumps a gap.
-2. :func:`consensus_labels` gives every point of a trajectory the label most
+   marker is hidden or a link is in doubt; linking never jumps a gap.
+2. :func:`bridge_gaps` then joins a trajectory that ends and one that starts
+   a few frames later (3 at most, by default) when each one's
+   constant-velocity extrapolation lands on the other, and nothing else fits
+   nearly as well: a marker hidden for a moment keeps one trajectory.
+3. :func:`consensus_labels` gives every point of a trajectory the label most
    of its frames agree on (more than ``min_share``, default half, of the
    frames that labeled it), so a frame where the group was not found (too
    few markers visible, a tie) still gets its labels, and a stray wrong label
@@ -29,7 +33,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-__all__ = ["TrajectoryError", "link_points", "consensus_labels"]
+__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels"]
 
 _BIG = 1e12
 
@@ -92,6 +96,7 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
     last = np.zeros((0, 3))
     vel = np.zeros((0, 3))
     moving = np.zeros(0, dtype=bool)
+    tentative = np.zeros(0, dtype=bool)
     last_id = np.zeros(0, dtype=np.int64)
     for t in range(n_t):
         idx = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
@@ -99,9 +104,12 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
         new_id = np.full(len(idx), -1, dtype=np.int64)
         new_vel = np.zeros((len(idx), 3))
         new_moving = np.zeros(len(idx), dtype=bool)
+        new_tentative = np.zeros(len(idx), dtype=bool)
         if len(last) and len(idx):
             d = cdist(last + vel, x)
-            gate = np.where(moving, gate_mm, start_gate_mm)
+            if tentative.any():  # a guessed velocity: the prediction or the last position, whichever is nearer
+                d[tentative] = np.minimum(d[tentative], cdist(last[tentative], x))
+            gate = np.where(moving & ~tentative, gate_mm, start_gate_mm)
             cost = np.where(d <= gate[:, None], d, _BIG)
             r, c = linear_sum_assignment(cost)
             keep = cost[r, c] < _BIG
@@ -120,11 +128,140 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
                 new_vel[c] = x[c] - last[r]
                 new_moving[c] = True
         fresh = new_id < 0
+        if len(last) and fresh.any():
+            # a fresh point of a fast marker (a link in doubt: every candidate moved far) starts a new
+            # trajectory, but keeps the step from its nearest point of the previous frame (within twice
+            # the start gate: 80 mm a frame is 9.6 m/s at 120 Hz) as a tentative
+            # velocity: the next frame is matched to that prediction or to the point itself, whichever
+            # is nearer (start gate), so a fast marker does not make a chain of one-frame trajectories
+            f = np.flatnonzero(fresh)
+            d = cdist(x[f], last)
+            near = d.argmin(axis=1)
+            ok = d[np.arange(len(f)), near] <= 2.0 * start_gate_mm
+            new_vel[f[ok]] = x[f[ok]] - last[near[ok]]
+            new_moving[f[ok]] = True
+            new_tentative[f[ok]] = True
         new_id[fresh] = np.arange(next_id, next_id + int(fresh.sum()))
         next_id += int(fresh.sum())
         ids[t, idx] = new_id
-        last, vel, moving, last_id = x, new_vel, new_moving, new_id
+        last, vel, moving, tentative, last_id = x, new_vel, new_moving, new_tentative, new_id
     return ids
+
+
+def bridge_gaps(points, trajectory, *, max_gap: int = 3, gate_mm_per_frame: float = 10.0,
+                separation: float = 2.0, separation_mm: float = 6.0) -> np.ndarray:
+    """Join trajectories across short gaps (a marker hidden for a few frames).
+
+    A trajectory that ends at frame t and one that starts at frame t + g + 1
+    (1 <= g <= ``max_gap`` frames unseen), both seen in at least 2 frames, are
+    one marker when each one's constant-velocity extrapolation over the gap
+    lands on the other: the larger of the two misses is within
+    ``gate_mm_per_frame * (g + 1)``, the pair is the best for both, and every
+    other candidate of either misses by at least
+    ``max(separation * e, e + separation_mm)``. A ghost, seen in a single
+    frame, has no velocity and is never joined.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float, mm
+    trajectory : (T, K) int
+        Trajectory of each point (:func:`link_points`), -1 for absent rows.
+    max_gap : int
+        Most frames a marker may be unseen inside one trajectory.
+    gate_mm_per_frame, separation, separation_mm : float
+
+    Returns
+    -------
+    (T, K) int64
+        Trajectory numbers, joined trajectories sharing the earlier one's.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.arange(6.0)[:, None] * [5.0, 0, 0]
+    >>> pts = np.stack([x, x + [500.0, 0, 0]], axis=1)       # two markers moving along x
+    >>> pts[2, 0] = np.nan                                    # the first hidden in frame 2
+    >>> traj = link_points(pts)
+    >>> traj[:, 0].tolist(), bridge_gaps(pts, traj)[:, 0].tolist()
+    ([0, 0, -1, 2, 2, 2], [0, 0, -1, 0, 0, 0])
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    tr = np.asarray(trajectory, dtype=np.int64)
+    if pts.ndim != 3 or pts.shape[2] != 3 or pts.shape[:2] != tr.shape:
+        raise TrajectoryError(f"points: expected shape {tr.shape + (3,)} (as trajectory, with xyz), got {pts.shape}")
+    if isinstance(max_gap, bool) or not isinstance(max_gap, (int, np.integer)) or max_gap < 0:
+        raise TrajectoryError(f"max_gap: expected a non-negative integer, got {max_gap!r}")
+    gate = _positive("gate_mm_per_frame", gate_mm_per_frame)
+    separation = _positive("separation", separation)
+    separation_mm = _positive("separation_mm", separation_mm)
+    out = tr.copy()
+    t_i, k_i = np.nonzero(tr >= 0)
+    if max_gap == 0 or len(t_i) == 0:
+        return out
+    ids = tr[t_i, k_i]
+    o = np.lexsort((t_i, ids))
+    t_i, k_i, ids = t_i[o], k_i[o], ids[o]
+    n = int(ids.max()) + 1
+    length = np.bincount(ids, minlength=n)
+    first = np.r_[True, ids[1:] != ids[:-1]]
+    last = np.r_[ids[1:] != ids[:-1], True]
+    two = length[ids] >= 2
+    ends = np.flatnonzero(last & two)
+    starts = np.flatnonzero(first & two)
+    if len(ends) == 0 or len(starts) == 0:
+        return out
+    te, xe = t_i[ends], pts[t_i[ends], k_i[ends]]
+    ve = xe - pts[t_i[ends - 1], k_i[ends - 1]]
+    ts, xs = t_i[starts], pts[t_i[starts], k_i[starts]]
+    vs = pts[t_i[starts + 1], k_i[starts + 1]] - xs
+    so = np.argsort(ts, kind="stable")
+    ts_sorted = ts[so]
+    pa, pc, steps = [], [], []
+    for g in range(1, int(max_gap) + 1):
+        lo = np.searchsorted(ts_sorted, te + g + 1, side="left")
+        hi = np.searchsorted(ts_sorted, te + g + 1, side="right")
+        cnt = hi - lo
+        a = np.repeat(np.arange(len(ends)), cnt)
+        c = so[np.repeat(lo, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        pa.append(a)
+        pc.append(c)
+        steps.append(np.full(len(a), g + 1))
+    a, c, step = np.concatenate(pa), np.concatenate(pc), np.concatenate(steps)
+    if len(a) == 0:
+        return out
+    miss = np.maximum(np.linalg.norm(xe[a] + ve[a] * step[:, None] - xs[c], axis=1),
+                      np.linalg.norm(xs[c] - vs[c] * step[:, None] - xe[a], axis=1))
+
+    def best_two(owner, size):
+        """Smallest miss of each owner, the index of its pair, and the second smallest miss."""
+        o2 = np.lexsort((miss, owner))
+        head = np.r_[True, owner[o2][1:] != owner[o2][:-1]]
+        best_pair = np.full(size, -1, dtype=np.int64)
+        second = np.full(size, np.inf)
+        best_pair[owner[o2][head]] = o2[head]
+        nxt = np.flatnonzero(~head & np.r_[False, head[:-1]])
+        second[owner[o2][nxt]] = miss[o2][nxt]
+        return best_pair, second
+
+    best_e, second_e = best_two(a, len(ends))
+    best_s, second_s = best_two(c, len(starts))
+    p = np.arange(len(a))
+    e = miss
+    ok = (e <= gate * step) & (best_e[a] == p) & (best_s[c] == p)
+    need = np.maximum(separation * e, e + separation_mm)
+    ok &= (second_e[a] >= need) & (second_s[c] >= need)
+    parent = np.arange(n)
+    for pe, ps in sorted(zip(ids[ends[a[ok]]].tolist(), ids[starts[c[ok]]].tolist())):
+        parent[ps] = pe
+    # chains (a joined trajectory joined again): follow to the first piece
+    for _ in range(n):
+        nxt_parent = parent[parent]
+        if np.array_equal(nxt_parent, parent):
+            break
+        parent = nxt_parent
+    valid = tr >= 0
+    out[valid] = parent[tr[valid]]
+    return out
 
 
 def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5, min_support: float = 0.0):

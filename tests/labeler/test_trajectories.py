@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
-from labeler.trajectories import TrajectoryError, consensus_labels, link_points
+from labeler.trajectories import TrajectoryError, bridge_gaps, consensus_labels, link_points
 
 from asymmetric_sets import random_set
 
@@ -92,6 +92,62 @@ def test_a_jump_beyond_the_gate_starts_a_new_trajectory():
     two = np.array([[[0.0, 0, 0]], [[45.0, 0, 0]]])
     assert link_points(two).ravel().tolist() == [0, 1]
     assert link_points(two, start_gate_mm=50.0).ravel().tolist() == [0, 0]
+
+
+def test_a_fast_marker_keeps_one_trajectory_after_a_doubtful_link():
+    # 35 mm a frame (4.2 m/s at 120 Hz), a second marker 60 mm beside it: the first link is in
+    # doubt (the other candidate is not twice as far), the next ones follow the guessed velocity
+    t = np.arange(12.0)[:, None]
+    a = t * [35.0, 0, 0]
+    pts = np.stack([a, a + [0, 60.0, 0]], axis=1)
+    ids = link_points(pts)
+    assert len(np.unique(ids[:, 0])) <= 2 and len(np.unique(ids[:, 1])) <= 2
+    assert np.all(ids[2:, 0] == ids[2, 0]) and np.all(ids[2:, 1] == ids[2, 1])
+    assert ids[2, 0] != ids[2, 1]
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=seeds, gap=st.integers(1, 3))
+def test_bridging_joins_a_marker_across_a_short_gap_and_never_two_markers(seed, gap):
+    rng = np.random.default_rng(seed)
+    n_t = 24
+    start = rng.uniform(-500, 500, (5, 3))
+    start[:, 0] = np.arange(5) * 120.0  # 120 mm apart
+    vel = rng.uniform(-8, 8, (5, 3))  # up to 1.7 m/s
+    pts = start[None] + np.arange(n_t)[:, None, None] * vel[None]
+    hidden = rng.integers(0, 5)
+    t0 = int(rng.integers(3, n_t - gap - 3))
+    pts[t0 : t0 + gap, hidden] = np.nan
+    traj = link_points(pts)
+    assert traj[t0 - 1, hidden] != traj[t0 + gap, hidden]  # linking alone never jumps a gap
+    joined = bridge_gaps(pts, traj)
+    seen = ~np.isnan(pts[..., 0])
+    for k in range(5):
+        assert len(np.unique(joined[seen[:, k], k])) == 1  # every marker one trajectory
+    assert len(np.unique(joined[0])) == 5  # and no two markers share one
+    # a ghost seen in one frame of the gap, off the marker's path (beyond the link gate), is never
+    # joined to anything (60 mm off: beyond the start gate too), and the marker is still joined across the gap
+    ghost = np.concatenate([pts, np.full((n_t, 1, 3), np.nan)], axis=1)
+    ghost[t0, 5] = start[hidden] + t0 * vel[hidden] + [0, 0, 60.0]
+    joined = bridge_gaps(ghost, link_points(ghost))
+    assert joined[t0, 5] not in joined[:, :5]
+    assert len(np.unique(joined[seen[:, hidden], hidden])) == 1
+
+
+def test_bridging_is_refused_when_two_continuations_fit():
+    t = np.arange(10.0)[:, None]
+    a = t * [5.0, 0, 0]
+    pts = np.stack([a, np.full_like(a, np.nan)], axis=1)
+    pts[5:, 0] = np.nan  # the marker disappears after frame 4 ...
+    pts[6:, 0] = a[6:, 0:1] * [1, 0, 0] + [0, 4.0, 0]  # ... two points continue it, 8 mm apart
+    pts[6:, 1] = a[6:, 0:1] * [1, 0, 0] + [0, -4.0, 0]
+    traj = link_points(pts)
+    joined = bridge_gaps(pts, traj)
+    assert joined[4, 0] not in (joined[6, 0], joined[6, 1])
+    with pytest.raises(TrajectoryError, match="max_gap"):
+        bridge_gaps(pts, traj, max_gap=-1)
+    with pytest.raises(TrajectoryError, match="points"):
+        bridge_gaps(pts[:, :1], traj)
 
 
 def test_converging_points_end_their_trajectories_rather_than_risk_a_swap():

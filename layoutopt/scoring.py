@@ -8,10 +8,19 @@ with :class:`labeler.search.Labeler` and scores the labels against the truth
 (:func:`labeler.metrics.score_labels`).
 
 The labeler's marker model is learned the way a mocap system learns it: from
-a short simulated calibration trial of the same suit (range of motion, same
-soft-tissue amplitude, no dropout or ghosts, another seed), fitted with
+a simulated calibration trial of the same suit on the same subject (a range
+of motion and the motion library once more, with other random draws; no
+dropout or ghosts), fitted with
 :func:`labeler.markerset.markerset_from_trajectories`, so the distance
 tolerances reflect the simulated skin motion rather than a guess.
+
+The calibration and the scored trial are one capture session: they are
+simulated as one recording (calibration first) and split, so the subject's
+soft-tissue artifact is the same function of pose in both, as a person's skin
+slides the same way each time they raise an arm (Leardini et al. 2005 find
+soft-tissue artifact repeatable within a subject and task). Drawing it anew
+for the scored trial would give the subject a different skin between the
+calibration and the capture it labels.
 """
 from __future__ import annotations
 
@@ -38,7 +47,8 @@ log = logging.getLogger(__name__)
 #: ``motion="library"``: every synthetic motion, in turn, sharing the frames.
 LIBRARY = "library"
 
-_CALIBRATION_FRAMES = 480
+#: Duration of each part (range of motion, library) of the calibration trial, s.
+_CALIBRATION_S = 4.0
 
 #: Duration of one synthetic motion at its natural pace (``synthetic_motion``'s default), s.
 _NATURAL_S = 4.0
@@ -111,21 +121,25 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
     return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
 
 
-def _calibration_motion(body, seed: int):
+def _calibration_motion(body, seed: int, rate_hz: float = 120.0):
     """The calibration trial's motion: a range of motion, then the library once more (another seed)."""
     from body_models.motion import Motion, synthetic_motion
 
-    rom = synthetic_motion("rom", body.skeleton, duration_s=_CALIBRATION_FRAMES / 120.0, rate_hz=120.0, rng=seed)
-    lib = scoring_motion(body, LIBRARY, frames=_CALIBRATION_FRAMES, rng=seed + 1)
-    return Motion("calibration", np.concatenate([rom.q, lib.q]), 120.0, rom.dof_names)
+    n = int(round(_CALIBRATION_S * rate_hz))
+    rom = synthetic_motion("rom", body.skeleton, duration_s=n / rate_hz, rate_hz=rate_hz, rng=seed)
+    lib = scoring_motion(body, LIBRARY, frames=n, rate_hz=rate_hz, rng=seed + 1)
+    return Motion("calibration", np.concatenate([rom.q[:n], lib.q]), rate_hz, rom.dof_names)
 
 
 @dataclass(frozen=True, eq=False)
 class _Scene:
-    """A suit on a body: its markers placed (the truth) and the labeler's learned model."""
+    """A suit on a body in a capture session: its markers placed (the truth), the session's motion
+    (calibration frames, then the scored motion), and the labeler's model learned from the calibration."""
 
     placed: object
     model: object
+    session: object
+    n_calibration: int
 
 
 def _labeled_trajectories(obs, n_markers: int) -> np.ndarray:
@@ -136,22 +150,35 @@ def _labeled_trajectories(obs, n_markers: int) -> np.ndarray:
     return traj
 
 
-def _scene(layout: Layout, body, *, noise_mm, sta_mm, seed, skinning="rigid") -> _Scene:
-    """Markers placed on the body and the labeler's model learned from a calibration trial."""
-    from body_models.motion import synthetic_motion
+def _later_frames(obs, start: int):
+    """The frames ``start:`` of simulated observations (the scored part of a session)."""
+    from labeler.simulation import Observations
+
+    pts, lab = obs.points[start:], obs.true_labels[start:]
+    k = int((~np.isnan(pts[..., 0])).sum(axis=1).max(initial=0))
+    return Observations(pts[:, :k], lab[:, :k], obs.true_positions[start:], obs.visible[start:],
+                        obs.occluded[start:], obs.rate_hz)
+
+
+def _scene(layout: Layout, body, moving, *, noise_mm, sta_mm, seed, skinning="rigid") -> _Scene:
+    """Markers placed on the body, the session's motion, and the model learned from its calibration part."""
+    from body_models.motion import Motion
     from labeler.markerset import markerset_from_trajectories
     from labeler.simulation import place_markers, simulate_observations
 
     truth = layout_markerset(layout)
     radius = float(np.median(layout.marker_diameter_mm)) / 2.0 if layout.marker_diameter_mm is not None else 7.0
     placed = place_markers(body, truth, marker_radius_mm=radius, skinning=skinning)
-    calibration = _calibration_motion(body, seed + 7919)
-    obs = simulate_observations(body, placed, calibration, noise_mm=noise_mm, sta_mm=sta_mm,
-                                cameras=0, ghosts=0, dropout=0.0, shuffle=False, rng=seed + 104729)
+    calibration = _calibration_motion(body, seed + 7919, moving.rate_hz)
+    n_cal = calibration.q.shape[0]
+    session = Motion("session", np.concatenate([calibration.q, moving.q]), moving.rate_hz, moving.dof_names)
+    # the same rng as the scored simulation: the same skin motion (soft-tissue artifact) in every frame
+    obs = simulate_observations(body, placed, session, noise_mm=noise_mm, sta_mm=sta_mm,
+                                cameras=0, ghosts=0, dropout=0.0, shuffle=False, rng=seed)
     groups = {g: [truth.names[i] for i in truth.group_members(g)] for g in truth.group_names}
-    model = markerset_from_trajectories(_labeled_trajectories(obs, truth.n_markers), truth.names, groups,
+    model = markerset_from_trajectories(_labeled_trajectories(obs, truth.n_markers)[:n_cal], truth.names, groups,
                                         parents=dict(zip(truth.group_names, truth.group_parents)))
-    return _Scene(placed=placed, model=model)
+    return _Scene(placed=placed, model=model, session=session, n_calibration=n_cal)
 
 
 def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,
@@ -218,11 +245,12 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     if scene is None:
         if skinning not in ("rigid", "surface"):
             raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
-        scene = _scene(layout, body, noise_mm=noise_mm, sta_mm=sta_mm, seed=int(seed), skinning=skinning)
-    moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
-    obs = simulate_observations(body, scene.placed, moving, noise_mm=noise_mm, sta_mm=sta_mm,
-                                dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
-                                rng=int(seed))
+        moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+        scene = _scene(layout, body, moving, noise_mm=noise_mm, sta_mm=sta_mm, seed=int(seed), skinning=skinning)
+    # the whole session simulated (calibration frames too, for the same skin motion), the scored part kept
+    obs = _later_frames(simulate_observations(body, scene.placed, scene.session, noise_mm=noise_mm, sta_mm=sta_mm,
+                                              dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
+                                              rng=int(seed)), scene.n_calibration)
     labeler = Labeler(scene.model, tracking=tracking)
     result = labeler.label_trial(obs.points, trajectories=trajectories)
     score = score_labels(obs.true_labels, result.labels, n_markers=scene.model.n_markers,
@@ -288,7 +316,8 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
             for value in values:
                 settings = dict(base, **{axis: value})
                 if axis not in ("sta_mm", "noise_mm") and scene is None:
-                    scene = _scene(layout, body, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
+                    moving = scoring_motion(body, motion, frames=frames, rng=seed)
+                    scene = _scene(layout, body, moving, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
                                    seed=seed)
                 s = score_layout(layout, body, motion=motion, frames=frames, seed=seed,
                                  scene=scene if axis not in ("sta_mm", "noise_mm") else None, **settings)

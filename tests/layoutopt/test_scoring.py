@@ -66,6 +66,29 @@ def test_library_motions_keep_their_natural_pace():
         assert speed <= 1.5 * np.abs(np.diff(natural, axis=0)).max(), name
 
 
+def test_calibration_and_scored_trial_share_the_subjects_skin_motion(layout, body):
+    """The labeler's model is learned on the calibration part of one session: the soft-tissue artifact
+    of the scored part is the same function of pose, so its distances stay inside the learned ranges
+    (drawn anew, 4 % of them fell outside, and one pair 27 % of the time)."""
+    from labeler.simulation import simulate_observations
+    from layoutopt.scoring import _later_frames, _scene
+
+    moving = scoring_motion(body, "library", frames=400, rng=3)
+    scene = _scene(layout, body, moving, noise_mm=1.0, sta_mm=5.0, seed=3)
+    assert scene.session.n_frames == scene.n_calibration + 400
+    obs = _later_frames(simulate_observations(body, scene.placed, scene.session, noise_mm=1.0, sta_mm=5.0,
+                                              cameras=0, ghosts=0, dropout=0.0, rng=3), scene.n_calibration)
+    assert obs.n_frames == 400
+    ms = scene.model
+    for g in ms.group_names:
+        mem = ms.group_members(g)
+        i, j = np.triu_indices(len(mem), 1)
+        a, b = mem[i], mem[j]
+        d = np.linalg.norm(obs.true_positions[:, a] - obs.true_positions[:, b], axis=2)
+        inside = (d >= ms.distance_min[a, b] - 2.0) & (d <= ms.distance_max[a, b] + 2.0)
+        assert inside.mean() > 0.99, g
+
+
 def test_bad_settings_are_refused(layout, body):
     with pytest.raises(ScoringError, match=r"dropout: expected a number in \[0, 0.95\], got 1.5"):
         score_layout(layout, body, dropout=1.5, frames=5)

@@ -58,8 +58,9 @@ full and beyond where the paper is silent:
 
 :meth:`Labeler.label_trial` then, by default, links the points of the trial
 into trajectories and gives each the label its frames vote for, weighted by
-their confidence (:mod:`labeler.trajectories`); :meth:`Labeler.label_frame`
-stays frame-independent.
+their confidence (:mod:`labeler.trajectories`), then names a trajectory
+still unlabeled by its learned distances to the labeled markers of a group,
+over several frames; :meth:`Labeler.label_frame` stays frame-independent.
 
 Steps 5 and 6 need cross-group ranges, step 7 learned joints, i.e. a marker set fitted from
 trajectories (:func:`labeler.markerset.markerset_from_trajectories`); a set
@@ -247,6 +248,12 @@ class Labeler(NeighbourPlacement):
         confirmed most of the group outweighs many triangle-only answers),
         and a trajectory needs votes of at least ``min_support`` for its
         majority label (one frame of confidence 0.88 with the defaults).
+    group_fill_frames : int
+        :meth:`label_trial` with trajectories: a trajectory still unlabeled
+        is named marker m when, in at least this many of its frames (and
+        nearly all of those where it can be checked), it lies at m's learned
+        distances from 2 or more labeled markers of m's group
+        (:func:`labeler.trajectories.label_by_group_distances`); 0: never.
     duplicate_mm : float
         Points closer than this are the same point.
 
@@ -279,6 +286,7 @@ class Labeler(NeighbourPlacement):
         joint_gate_scale: float = 4.0,
         vote_power: float = 4.0,
         min_support: float = 0.6,
+        group_fill_frames: int = 3,
         duplicate_mm: float = 0.5,
     ):
         ms = _combine_markersets(markersets)
@@ -300,6 +308,10 @@ class Labeler(NeighbourPlacement):
         self.joint_gate_scale = _check_positive("joint_gate_scale", joint_gate_scale, allow_zero=True)
         self.vote_power = _check_positive("vote_power", vote_power, allow_zero=True)
         self.min_support = _check_positive("min_support", min_support, allow_zero=True)
+        if isinstance(group_fill_frames, bool) or not isinstance(group_fill_frames, (int, np.integer)) \
+                or group_fill_frames < 0:
+            raise LabelerError(f"Labeler(group_fill_frames=...): expected a non-negative integer, got {group_fill_frames!r}")
+        self.group_fill_frames = int(group_fill_frames)
         self._precompute()
         self._previous = None
 
@@ -740,7 +752,7 @@ class Labeler(NeighbourPlacement):
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
         """Labels agreed along trajectories (joined across short gaps); positions, statuses and
         confidences to match."""
-        from labeler.trajectories import bridge_gaps, consensus_labels, link_points
+        from labeler.trajectories import bridge_gaps, consensus_labels, label_by_group_distances, link_points
 
         bad = ~np.all(np.isfinite(pts), axis=2)
         pts = np.where(bad[..., None], np.nan, pts)
@@ -749,6 +761,11 @@ class Labeler(NeighbourPlacement):
         vote = np.zeros(labels.shape)
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
         new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support)
+        if self.group_fill_frames:
+            filled = label_by_group_distances(pts, traj, new, self.markerset.marker_group, self._mean, self._tol,
+                                              min_frames=self.group_fill_frames)
+            support = np.where((filled >= 0) & (new < 0), self.min_support, support)
+            new = filled
         t, m = status.shape
         obs = np.full((t, m, 3), np.nan)
         ti, ki = np.nonzero(new >= 0)

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels"]
+__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances"]
 
 _BIG = 1e12
 
@@ -261,6 +261,137 @@ def bridge_gaps(points, trajectory, *, max_gap: int = 3, gate_mm_per_frame: floa
         parent = nxt_parent
     valid = tr >= 0
     out[valid] = parent[tr[valid]]
+    return out
+
+
+def label_by_group_distances(points, trajectory, labels, marker_group, distance_mean, tolerance, *,
+                             min_frames: int = 5, min_share: float = 0.9) -> np.ndarray:
+    """Name unlabeled trajectories by their distances to the labeled markers of a group, frame after frame.
+
+    A trajectory left unlabeled (its group never found in a frame with it) is
+    given marker m when, in at least ``min_frames`` of its frames, m is
+    unlabeled while 2 or more markers of m's group are labeled, and the
+    trajectory's point is within ``tolerance`` of m's learned distance to
+    every one of them; and it so fits in more than ``min_share`` of the
+    frames where m could be checked that way (m labeled on another point
+    counts against). Two distances fit a circle of places, not one; many
+    frames of a moving segment fit only the marker itself, and a ghost, seen
+    once, never reaches ``min_frames``. A trajectory that fits two markers,
+    or a marker that two trajectories fit in one frame, is left alone.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float, mm
+    trajectory : (T, K) int
+        Trajectory of each point, -1 for absent rows.
+    labels : (T, K) int
+        Agreed labels (:func:`consensus_labels`), -1 unlabeled.
+    marker_group : (M,) int
+        Group of each marker.
+    distance_mean, tolerance : (M, M) float, mm
+        Learned pair distances and their tolerances (NaN unknown).
+    min_frames : int
+    min_share : float in [0.5, 1]
+
+    Returns
+    -------
+    (T, K) int64
+        ``labels`` with the trajectories so named.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> model = np.array([[0., 0, 0], [100, 0, 0], [0, 70, 0], [30, 20, 90]])
+    >>> d = np.linalg.norm(model[:, None] - model[None], axis=2)
+    >>> angles = np.linspace(0, 1, 6)
+    >>> rot = [np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]) for a in angles]
+    >>> pts = np.stack([model[[0, 1, 3]] @ r.T for r in rot])   # markers 0, 1 and 3 seen
+    >>> traj = np.tile([0, 1, 2], (6, 1))
+    >>> agreed = np.tile([0, 1, -1], (6, 1))                     # marker 3 never found
+    >>> out = label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, np.full((4, 4), 5.0))
+    >>> out[0].tolist()
+    [0, 1, 3]
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    tr = np.asarray(trajectory, dtype=np.int64)
+    lab = np.asarray(labels, dtype=np.int64)
+    if tr.shape != lab.shape or pts.shape != tr.shape + (3,):
+        raise TrajectoryError(f"points, trajectory, labels: expected shapes (T, K, 3), (T, K), (T, K), "
+                              f"got {pts.shape}, {tr.shape}, {lab.shape}")
+    grp = np.asarray(marker_group, dtype=np.int64)
+    m = len(grp)
+    mean = np.asarray(distance_mean, dtype=np.float64)
+    tol = np.asarray(tolerance, dtype=np.float64)
+    if mean.shape != (m, m) or tol.shape != (m, m):
+        raise TrajectoryError(f"distance_mean, tolerance: expected shape ({m}, {m}), got {mean.shape}, {tol.shape}")
+    if isinstance(min_frames, bool) or not isinstance(min_frames, (int, np.integer)) or min_frames < 1:
+        raise TrajectoryError(f"min_frames: expected a positive integer, got {min_frames!r}")
+    if not 0.5 <= float(min_share) <= 1.0:
+        raise TrajectoryError(f"min_share: expected a number in [0.5, 1], got {min_share!r}")
+    out = lab.copy()
+    open_traj = (tr >= 0) & (lab < 0)
+    if not open_traj.any() or m == 0:
+        return out
+    n_traj = int(tr.max()) + 1
+    labeled_traj = np.zeros(n_traj, dtype=bool)
+    labeled_traj[tr[(tr >= 0) & (lab >= 0)]] = True
+    same = grp[:, None] == grp[None, :]
+    fit_rows, eval_rows = [], []
+    for t in np.flatnonzero(open_traj.any(axis=1)).tolist():
+        lk = np.flatnonzero(lab[t] >= 0)
+        if len(lk) < 2:
+            continue
+        lm = lab[t, lk]
+        uk = np.flatnonzero(open_traj[t] & ~labeled_traj[np.maximum(tr[t], 0)])
+        if len(uk) == 0:
+            continue
+        # candidate markers: every marker with 2 or more labeled mates in this frame
+        mates = same[:, lm] & (np.arange(m)[:, None] != lm[None, :])  # (M, L)
+        n_mates = mates.sum(axis=1)
+        cand = np.flatnonzero(n_mates >= 2)
+        if len(cand) == 0:
+            continue
+        d = np.linalg.norm(pts[t, uk][:, None, :] - pts[t, lk][None, :, :], axis=2)  # (U, L)
+        err = np.abs(d[:, None, :] - mean[cand][:, lm][None]) <= tol[cand][:, lm][None]  # (U, C, L)
+        ok = np.all(err | ~mates[cand][None], axis=2)  # every labeled mate fits
+        taken = np.isin(cand, lm)  # the marker is on another point in this frame
+        ok &= ~taken[None]
+        u_i, c_i = np.repeat(np.arange(len(uk)), len(cand)), np.tile(np.arange(len(cand)), len(uk))
+        ids = tr[t, uk][u_i]
+        eval_rows.append(np.stack([ids, cand[c_i]], axis=1))
+        f_u, f_c = np.nonzero(ok)
+        fit_rows.append(np.stack([tr[t, uk][f_u], cand[f_c], np.full(len(f_u), t)], axis=1))
+    if not fit_rows:
+        return out
+    fits = np.concatenate(fit_rows)
+    evals = np.concatenate(eval_rows)
+    if len(fits) == 0:
+        return out
+    key_f = fits[:, 0] * m + fits[:, 1]
+    key_e = evals[:, 0] * m + evals[:, 1]
+    uf, n_fit = np.unique(key_f, return_counts=True)
+    ue, n_eval = np.unique(key_e, return_counts=True)
+    n_ev = n_eval[np.searchsorted(ue, uf)]
+    good = (n_fit >= int(min_frames)) & ((n_fit > float(min_share) * n_ev) | (n_fit == n_ev))
+    gt, gm = uf[good] // m, uf[good] % m
+    # one marker per trajectory: a trajectory that fits two is left alone
+    one = np.bincount(gt, minlength=n_traj)[gt] == 1
+    gt, gm = gt[one], gm[one]
+    if len(gt) == 0:
+        return out
+    name = np.full(n_traj, -1, dtype=np.int64)
+    name[gt] = gm
+    t_i, k_i = np.nonzero((tr >= 0) & (lab < 0))
+    new = name[tr[t_i, k_i]]
+    has = new >= 0
+    t_i, k_i, new = t_i[has], k_i[has], new[has]
+    # one point per marker and frame: not where the marker is already on a point, and neither of two
+    # trajectories that fit one marker in a frame
+    key = t_i * m + new
+    lt, lk = np.nonzero(lab >= 0)
+    uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    single = (cnt[inv.reshape(-1)] == 1) & ~np.isin(key, lt * m + lab[lt, lk])
+    out[t_i[single], k_i[single]] = new[single]
     return out
 
 

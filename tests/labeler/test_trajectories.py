@@ -6,7 +6,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
-from labeler.trajectories import TrajectoryError, bridge_gaps, consensus_labels, link_points
+from labeler.trajectories import (TrajectoryError, bridge_gaps, consensus_labels, label_by_group_distances,
+                                  link_points)
 
 from asymmetric_sets import random_set
 
@@ -370,3 +371,54 @@ def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
         got = out.labels[t, :k]
         wrong = ~ghost & (got >= 0) & (got != r)
         np.testing.assert_array_equal(got[wrong], cold.labels[t, :k][wrong], err_msg=f"frame {t}")
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds)
+def test_group_distances_name_a_trajectory_its_group_never_showed_with_it(seed):
+    rng = np.random.default_rng(seed)
+    ms, centres = random_set(rng)
+    truth = smooth_trial(ms, centres, rng, n_frames=12)
+    g = int(rng.integers(ms.n_groups))
+    mem = ms.group_members(g)
+    late = mem[-1]
+    # the group's other markers are agreed in every frame; its last marker is a trajectory of its own,
+    # and a ghost trajectory moves 60 mm beside it (a point moving with the segment, off every marker)
+    offset = np.array([0.0, 0.0, 60.0])
+    pts = np.concatenate([truth, truth[:, [late]] + offset], axis=1)
+    n_t, k = pts.shape[:2]
+    traj = np.tile(np.arange(k), (n_t, 1))
+    agreed = np.tile(np.r_[np.arange(ms.n_markers), -1], (n_t, 1))
+    agreed[:, late] = -1
+    tol = np.full((ms.n_markers, ms.n_markers), 5.0)
+    ghost_fits = np.all(np.abs(np.linalg.norm(truth[:, [late]] + offset - truth[:, mem[:-1]], axis=2)
+                               - ms.distance_mean[late, mem[:-1]]) <= 5.0)
+    assume(not ghost_fits)
+    out = label_by_group_distances(pts, traj, agreed, ms.marker_group, ms.distance_mean, tol, min_frames=3)
+    assert np.all(out[:, late] == late)
+    assert np.all(out[:, -1] == -1)
+    np.testing.assert_array_equal(np.delete(out, [late, k - 1], axis=1), np.delete(agreed, [late, k - 1], axis=1))
+    # seen in fewer frames than min_frames: left alone
+    short = label_by_group_distances(pts[:2], traj[:2], agreed[:2], ms.marker_group, ms.distance_mean, tol,
+                                     min_frames=3)
+    assert np.all(short[:, late] == -1)
+    # the marker already on another point in most frames: not given twice
+    taken = agreed.copy()
+    taken[:, -1] = late
+    both = label_by_group_distances(pts, traj, taken, ms.marker_group, ms.distance_mean, tol, min_frames=3)
+    assert np.all(both[:, late] == -1)
+
+
+def test_group_distances_leave_a_trajectory_that_fits_two_markers():
+    # markers 2 and 3 both 100 mm from markers 0 and 1: a point there fits either
+    pos = np.array([[0.0, 0, 0], [120, 0, 0], [60, 80, 0], [60, -80, 0]])
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    pts = np.repeat(pos[None, :3], 6, axis=0) + np.arange(6)[:, None, None] * [3.0, 0, 0]
+    traj = np.tile(np.arange(3), (6, 1))
+    agreed = np.tile([0, 1, -1], (6, 1))
+    out = label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, np.full((4, 4), 5.0), min_frames=3)
+    assert np.all(out[:, 2] == -1)
+    with pytest.raises(TrajectoryError, match="min_frames"):
+        label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, d, min_frames=0)
+    with pytest.raises(TrajectoryError, match="distance_mean"):
+        label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d[:3], d, min_frames=3)

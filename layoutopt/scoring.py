@@ -83,7 +83,8 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
     :data:`body_models.motion.SYNTHETIC_MOTIONS` (walk, run, turn, squat, jump,
     arm raises, reaches, range of motion), ``frames`` shared between them:
     each motion at its natural pace (4 s long), its middle part when its
-    share is shorter.
+    share is shorter, and each passing through the middle of the capture
+    volume (its middle frame's root over the origin).
     A BVH file is used whole when ``frames`` exceeds its length, otherwise its
     first ``frames`` frames.
     """
@@ -112,7 +113,14 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
             length = max(int(n), int(round(_NATURAL_S * rate_hz)))
             m = synthetic_motion(name, body.skeleton, duration_s=length / rate_hz, rate_hz=rate_hz, rng=rng)
             start = (m.n_frames - int(n)) // 2
-            parts.append(m.q[start : start + int(n)])
+            part = m.q[start : start + int(n)].copy()
+            # performed through the middle of the capture volume: a run that starts at the centre ends
+            # metres away, beside one camera and out of sight of the others
+            mid = part[len(part) // 2]
+            for axis in ("pelvis_tx", "pelvis_ty"):
+                j = m.dof_names.index(axis)
+                part[:, j] -= mid[j]
+            parts.append(part)
         return Motion("library", np.concatenate(parts), rate_hz, m.dof_names)
     if motion not in SYNTHETIC_MOTIONS:
         raise ScoringError(f"motion: expected {LIBRARY!r}, one of {', '.join(SYNTHETIC_MOTIONS)} "

@@ -64,6 +64,9 @@ def test_library_motions_keep_their_natural_pace():
         speed = np.abs(np.diff(part, axis=0)).max()
         # (the library draws its own amplitudes and targets: the same pace, not the same numbers)
         assert speed <= 1.5 * np.abs(np.diff(natural, axis=0)).max(), name
+        # through the middle of the capture volume: a run does not end metres away, out of the cameras' view
+        root = lib.q[k * n : (k + 1) * n, :2]
+        assert np.linalg.norm(root[n // 2]) < 1e-9 and np.linalg.norm(root, axis=1).max() < 1500.0, name
 
 
 def test_calibration_and_scored_trial_share_the_subjects_skin_motion(layout, body):

@@ -535,6 +535,7 @@ def simulate_from_transforms(
     ghosts: float = 0.0,
     ghosts_inside_fraction: float = 0.5,
     shuffle: bool = True,
+    deliver_from: int = 0,
     rng=None,
 ) -> Observations:
     """Simulate camera output from segment transforms (see :func:`simulate_observations`).
@@ -587,8 +588,12 @@ def simulate_from_transforms(
     if ring is not None and min_cameras > ring.n:
         _fail("min_cameras", f"at most the number of cameras ({ring.n})", min_cameras)
 
+    if isinstance(deliver_from, bool) or not isinstance(deliver_from, (int, np.integer)) \
+            or not 0 <= deliver_from < x.shape[0]:
+        _fail("deliver_from", f"a frame index in 0..{x.shape[0] - 1}", repr(deliver_from))
+
     rng_sta, rng_drop, rng_noise, rng_ghost, rng_shuffle = gen.spawn(5)
-    n_frames, m = x.shape[0], placed.n_markers
+    m = placed.n_markers
     rest_pos = np.asarray(placed.rest_positions, dtype=np.float64)
     skin_index = np.asarray(placed.skin_index, dtype=np.int64)
     skin_weight = np.asarray(placed.skin_weight, dtype=np.float64)
@@ -596,6 +601,10 @@ def simulate_from_transforms(
     joint_centres = getattr(body, "joint_centres", None) or {}
     wrists = [joint_centres[k] for k in ("wrist_l", "wrist_r") if k in joint_centres]
     true_positions = skinned + _soft_tissue(x, rest, parents, segment_names, wrists, placed, sta, rate, rng_sta)
+    # the skin moves through the whole recording; only the later frames are delivered
+    start = int(deliver_from)
+    x, skinned, true_positions = x[start:], skinned[start:], true_positions[start:]
+    n_frames = x.shape[0]
 
     if ring is not None and m:
         tip = _skin(x, rest, rest_pos + np.asarray(placed.normals), skin_index, skin_weight)
@@ -665,6 +674,7 @@ def simulate_observations(
     ghosts_inside_fraction: float = 0.5,
     shuffle: bool = True,
     frames=None,
+    deliver_from: int = 0,
     rng=None,
 ) -> Observations:
     """Simulate what the cameras deliver from markers placed on a moving body.
@@ -707,6 +717,12 @@ def simulate_observations(
     frames : int, (T,) int array or None
         The first ``frames`` frames of the motion, the given frame indices,
         or all of them.
+    deliver_from : int
+        Deliver only the frames from this one on (of those ``frames``
+        picks). The earlier ones are still part of the recording: the
+        soft-tissue artifact runs through them and is scaled over all frames,
+        so a calibration simulated at the start of a session sees the same
+        skin motion as the trial after it (same ``rng``).
     rng : numpy.random.Generator, int or None
 
     Returns
@@ -759,5 +775,6 @@ def simulate_observations(
         ghosts=ghosts,
         ghosts_inside_fraction=ghosts_inside_fraction,
         shuffle=shuffle,
+        deliver_from=deliver_from,
         rng=rng,
     )

@@ -4,7 +4,8 @@
 (the synthetic motion library, one of its motions, or a BVH file), adds what
 cameras deliver (noise, soft-tissue artifact, burst dropout, occlusion seen
 from a ring of virtual cameras, ghost points, shuffling), labels every frame
-with :class:`labeler.search.Labeler` and scores the labels against the truth
+with :class:`labeler.search.Labeler` (each motion of the library as a trial
+of its own) and scores the labels against the truth
 (:func:`labeler.metrics.score_labels`).
 
 The labeler's marker model is learned the way a mocap system learns it: from
@@ -76,6 +77,24 @@ def layout_markerset(layout: Layout):
                                     spread_mm=spread)
 
 
+def _library_counts(frames: int) -> np.ndarray:
+    """Frames of each motion of the library when ``frames`` are shared between them."""
+    from body_models.motion import SYNTHETIC_MOTIONS
+
+    counts = np.full(len(SYNTHETIC_MOTIONS), int(frames) // len(SYNTHETIC_MOTIONS))
+    counts[: int(frames) - counts.sum()] += 1
+    return counts
+
+
+def _trials(motion: str, frames: int) -> list:
+    """Frame ranges of the separate trials of a scored motion: each motion of the library is a
+    capture of its own (the body does not jump from a reach to the start of a range of motion)."""
+    if motion != LIBRARY:
+        return [(0, int(frames))]
+    ends = np.cumsum(_library_counts(frames))
+    return [(int(a), int(b)) for a, b in zip(np.r_[0, ends[:-1]], ends) if b > a]
+
+
 def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: float = 120.0, rng=None):
     """The motion a layout is scored on: ``"library"``, a synthetic motion name, or a BVH file.
 
@@ -101,8 +120,7 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
         return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
     if motion == LIBRARY:
         names = list(SYNTHETIC_MOTIONS)
-        counts = np.full(len(names), frames // len(names))
-        counts[: frames - counts.sum()] += 1
+        counts = _library_counts(frames)
         parts = []
         for name, n in zip(names, counts):
             if n == 0:
@@ -156,16 +174,6 @@ def _labeled_trajectories(obs, n_markers: int) -> np.ndarray:
     t, k = np.nonzero(obs.true_labels >= 0)
     traj[t, obs.true_labels[t, k]] = obs.points[t, k]
     return traj
-
-
-def _later_frames(obs, start: int):
-    """The frames ``start:`` of simulated observations (the scored part of a session)."""
-    from labeler.simulation import Observations
-
-    pts, lab = obs.points[start:], obs.true_labels[start:]
-    k = int((~np.isnan(pts[..., 0])).sum(axis=1).max(initial=0))
-    return Observations(pts[:, :k], lab[:, :k], obs.true_positions[start:], obs.visible[start:],
-                        obs.occluded[start:], obs.rate_hz)
 
 
 def _scene(layout: Layout, body, moving, *, noise_mm, sta_mm, seed, skinning="rigid") -> _Scene:
@@ -255,15 +263,24 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
             raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
         moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
         scene = _scene(layout, body, moving, noise_mm=noise_mm, sta_mm=sta_mm, seed=int(seed), skinning=skinning)
-    # the whole session simulated (calibration frames too, for the same skin motion), the scored part kept
-    obs = _later_frames(simulate_observations(body, scene.placed, scene.session, noise_mm=noise_mm, sta_mm=sta_mm,
-                                              dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
-                                              rng=int(seed)), scene.n_calibration)
+    # the session's skin motion runs through the calibration frames; the scored part is delivered
+    obs = simulate_observations(body, scene.placed, scene.session, noise_mm=noise_mm, sta_mm=sta_mm,
+                                dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
+                                deliver_from=scene.n_calibration, rng=int(seed))
     labeler = Labeler(scene.model, tracking=tracking)
-    result = labeler.label_trial(obs.points, trajectories=trajectories)
-    score = score_labels(obs.true_labels, result.labels, n_markers=scene.model.n_markers,
-                         point_mask=obs.point_mask, status=result.status, positions=result.positions,
-                         true_positions=obs.true_positions, frame_ms=result.elapsed_ms)
+    # each motion of the library is labeled as the separate trial it is: linking across the jump from
+    # one motion's last pose to the next one's first would join different markers' trajectories
+    parts = []
+    for a, b in _trials(motion, obs.n_frames):
+        labeler.reset()
+        parts.append(labeler.label_trial(obs.points[a:b], trajectories=trajectories))
+    labels = np.concatenate([r.labels for r in parts])
+    status = np.concatenate([r.status for r in parts])
+    positions = np.concatenate([r.positions for r in parts])
+    elapsed = np.concatenate([r.elapsed_ms for r in parts])
+    score = score_labels(obs.true_labels, labels, n_markers=scene.model.n_markers,
+                         point_mask=obs.point_mask, status=status, positions=positions,
+                         true_positions=obs.true_positions, frame_ms=elapsed)
     out = score.as_json_dict()
     out["n_frames"] = int(obs.n_frames)
     out["missing_rate"] = float(1.0 - obs.visible.mean())

@@ -262,6 +262,20 @@ def test_soft_tissue_artifact_has_no_jump_when_a_joint_passes_180_degrees(box_bo
     assert step.max() < 0.2 * rms.max()
 
 
+def test_later_frames_of_a_recording_keep_its_skin_motion(box_body, box_placed):
+    x = _box_motion(300)
+    whole = simulate_from_transforms(box_body, box_placed, x, **_quiet(sta_mm=5.0, rng=4))
+    later = simulate_from_transforms(box_body, box_placed, x, **_quiet(sta_mm=5.0, rng=4, dropout=0.3),
+                                     deliver_from=200)
+    assert later.points.shape[0] == 100
+    np.testing.assert_array_equal(later.true_positions, whole.true_positions[200:])
+    # alone, the same 100 frames get a skin motion scaled over them only
+    alone = simulate_from_transforms(box_body, box_placed, x[200:], **_quiet(sta_mm=5.0, rng=4))
+    assert not np.allclose(alone.true_positions, later.true_positions)
+    with pytest.raises(SimulationError, match="deliver_from"):
+        simulate_from_transforms(box_body, box_placed, x, **_quiet(), deliver_from=300)
+
+
 def test_ghosts_inside_are_inside_and_strays_in_the_volume(box_body, box_placed):
     x = _box_motion(40)
     obs = simulate_from_transforms(box_body, box_placed, x, **_quiet(ghosts=4, ghosts_inside_fraction=1.0, shuffle=True))

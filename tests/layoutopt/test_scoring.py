@@ -44,9 +44,18 @@ def test_dropout_and_ghosts_are_counted(layout, body):
 
 
 def test_library_motion_shares_the_frames():
+    from layoutopt.scoring import _trials
+
     body = load_default_body()
     m = scoring_motion(body, "library", frames=100, rng=0)
     assert m.n_frames == 100 and m.q.shape == (100, 34)
+    # each motion is a trial of its own (labeled apart: the body jumps between them)
+    trials = _trials("library", 100)
+    assert len(trials) == 8 and trials[0][0] == 0 and trials[-1][1] == 100
+    assert all(b == c for (_, b), (c, _) in zip(trials[:-1], trials[1:]))
+    jumps = np.linalg.norm(np.diff(m.q[:, 6:], axis=0), axis=1)
+    assert {b - 1 for _, b in trials[:-1]} == set(np.argsort(jumps)[-7:].tolist())
+    assert _trials("walk", 100) == [(0, 100)]
     with pytest.raises(ScoringError, match="motion: expected 'library', one of walk"):
         scoring_motion(body, "moonwalk", frames=10)
 
@@ -74,13 +83,13 @@ def test_calibration_and_scored_trial_share_the_subjects_skin_motion(layout, bod
     of the scored part is the same function of pose, so its distances stay inside the learned ranges
     (drawn anew, 4 % of them fell outside, and one pair 27 % of the time)."""
     from labeler.simulation import simulate_observations
-    from layoutopt.scoring import _later_frames, _scene
+    from layoutopt.scoring import _scene
 
     moving = scoring_motion(body, "library", frames=400, rng=3)
     scene = _scene(layout, body, moving, noise_mm=1.0, sta_mm=5.0, seed=3)
     assert scene.session.n_frames == scene.n_calibration + 400
-    obs = _later_frames(simulate_observations(body, scene.placed, scene.session, noise_mm=1.0, sta_mm=5.0,
-                                              cameras=0, ghosts=0, dropout=0.0, rng=3), scene.n_calibration)
+    obs = simulate_observations(body, scene.placed, scene.session, noise_mm=1.0, sta_mm=5.0, cameras=0, ghosts=0,
+                                dropout=0.0, deliver_from=scene.n_calibration, rng=3)
     assert obs.n_frames == 400
     ms = scene.model
     for g in ms.group_names:

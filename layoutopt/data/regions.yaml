@@ -92,7 +92,7 @@ groups:
 
   upperarm_l:
     along: [0.1, 0.9]
-    angle_deg: [-40, 220]       # leaves out the inner upper arm facing the thorax
+    angle_deg: [-20, 220]       # leaves out the inner upper arm facing the thorax
     joint_band_mm: [60, 40]
     exclude:
       - {name: axilla, along: [0.0, 0.35], angle_deg: [-60, 10]}
@@ -105,7 +105,7 @@ groups:
 
   forearm_l:
     along: [0.1, 0.95]
-    angle_deg: [-180, 180]
+    angle_deg: [-60, 240]       # leaves out the medial side (240..300), which faces the body
     joint_band_mm: [40, 25]
     weights:
       - {name: ulna_shaft, kind: bony, along: 0.6, angle_deg: 180, sigma_along: 0.25, sigma_deg: 25, weight: 0.8}

@@ -47,6 +47,15 @@ def test_default_file_covers_every_group():
     assert all(b.weight < 0 for g in DEFAULT.groups.values() for b in g.bumps if b.kind == "soft")
 
 
+def test_arm_markers_keep_off_the_side_that_faces_the_body():
+    # the medial side of the upper arm and forearm faces the thorax when the arms hang or swing: a
+    # marker there was hidden from the cameras in 2 of 3 frames of the scoring motions
+    for group in ("upperarm_l", "upperarm_r", "forearm_l", "forearm_r"):
+        lo, hi = np.rad2deg(DEFAULT.groups[group].v_range)
+        for medial in (-90.0, 270.0, -30.0 if group.startswith("upper") else -80.0):
+            assert not lo <= medial <= hi, (group, medial)
+
+
 def test_bounds_take_out_the_joint_bands():
     chart = tube_chart(length=400.0)
     lower, upper = bounds_for_group(DEFAULT, "thigh_l", chart)

@@ -310,7 +310,8 @@ class Labeler(NeighbourPlacement):
         self.min_support = _check_positive("min_support", min_support, allow_zero=True)
         if isinstance(group_fill_frames, bool) or not isinstance(group_fill_frames, (int, np.integer)) \
                 or group_fill_frames < 0:
-            raise LabelerError(f"Labeler(group_fill_frames=...): expected a non-negative integer, got {group_fill_frames!r}")
+            raise LabelerError("Labeler(group_fill_frames=...): expected a non-negative integer, "
+                               f"got {group_fill_frames!r}")
         self.group_fill_frames = int(group_fill_frames)
         self._precompute()
         self._previous = None

@@ -413,6 +413,7 @@ def test_several_marker_sets():
         (dict(tolerance_scale=-1), "tolerance_scale=...\\): expected a non-negative"),
         (dict(max_candidates=0), "max_candidates=...\\): expected a positive integer, got 0"),
         (dict(gate_scale="x"), "gate_scale=...\\): expected a number, got 'x'"),
+        (dict(group_fill_frames=-1), "group_fill_frames=...\\): expected a non-negative integer, got -1"),
     ],
 )
 def test_bad_arguments_raise(kwargs, match):

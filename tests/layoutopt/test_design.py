@@ -102,9 +102,11 @@ def test_design_command_bad_input(tmp_path, capsys):
 def test_ctrl_c_writes_the_best_layout_so_far(tmp_path):
     out = tmp_path / "l.yaml"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # as from a terminal: Ctrl-C delivered (a test run started in the background inherits SIGINT ignored)
     proc = subprocess.Popen([sys.executable, "-m", "layoutopt.cli", "design", "--time-limit-s", "120",
                              "--starts", "2", "--out", str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 90
     checkpoint = tmp_path / "l.yaml.checkpoint.npz"
     # wait until the optimizer runs (the progress bar shows evaluations), then interrupt

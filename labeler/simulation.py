@@ -66,7 +66,6 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 from scipy.ndimage import gaussian_filter1d
-from scipy.spatial.transform import Rotation
 
 from body_models.skeleton import forward_kinematics
 from body_models.skinning import skin_points, surface_skin_weights

@@ -180,7 +180,7 @@ def _ground(skeleton, q, *, anchor_feet: bool, smooth_frames: float = 0.0):
     ``smooth_frames`` > 0: the height correction is smoothed (Gaussian sigma, frames). In a range of
     motion, where the lowest point passes from one foot (or heel, toe) to another, the bare minimum
     has a kink, and the whole body would change its vertical speed at once, by up to 3.5 m/s; the
-    feet then dip by up to about 30 mm below the floor for a few frames.
+    feet then dip below the floor for a few frames (13 mm at most over ten 10 s ranges of motion).
     """
     q = q.copy()
     contacts = _contact_points(skeleton)

@@ -360,13 +360,11 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
         ids = tr[t, uk][u_i]
         eval_rows.append(np.stack([ids, cand[c_i]], axis=1))
         f_u, f_c = np.nonzero(ok)
-        fit_rows.append(np.stack([tr[t, uk][f_u], cand[f_c], np.full(len(f_u), t)], axis=1))
+        fit_rows.append(np.stack([tr[t, uk][f_u], cand[f_c]], axis=1))
     if not fit_rows:
         return out
     fits = np.concatenate(fit_rows)
     evals = np.concatenate(eval_rows)
-    if len(fits) == 0:
-        return out
     key_f = fits[:, 0] * m + fits[:, 1]
     key_e = evals[:, 0] * m + evals[:, 1]
     uf, n_fit = np.unique(key_f, return_counts=True)

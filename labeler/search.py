@@ -247,12 +247,16 @@ class Labeler(NeighbourPlacement):
         with its confidence to the power ``vote_power`` (a frame that
         confirmed most of the group outweighs many triangle-only answers),
         and a trajectory needs votes of at least ``min_support`` for its
-        majority label (one frame of confidence 0.88 with the defaults).
+        majority label (one frame of confidence 0.88 with the defaults). A
+        trajectory whose label a better supported trajectory holds in a frame
+        they share loses it in all its frames (a marker is one point), and
+        takes its next label if that one has the votes
+        (``consensus_labels(exclusive=True)``).
     group_fill_frames : int
         :meth:`label_trial` with trajectories: a trajectory still unlabeled
         is named marker m when, in at least this many of its frames (and
         nearly all of those where it can be checked), it lies at m's learned
-        distances from 2 or more labeled markers of m's group
+        distances from every labeled marker of m's group (1 or more)
         (:func:`labeler.trajectories.label_by_group_distances`); 0: never.
     duplicate_mm : float
         Points closer than this are the same point.
@@ -761,10 +765,11 @@ class Labeler(NeighbourPlacement):
         ti, ki = np.nonzero(labels >= 0)
         vote = np.zeros(labels.shape)
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
-        new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support)
+        new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support,
+                                        exclusive=True)
         if self.group_fill_frames:
             filled = label_by_group_distances(pts, traj, new, self.markerset.marker_group, self._mean, self._tol,
-                                              min_frames=self.group_fill_frames)
+                                              min_frames=self.group_fill_frames, min_mates=1)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
         t, m = status.shape

@@ -10,7 +10,10 @@ mocap software labels trajectories rather than points:
    assignment (``scipy.optimize.linear_sum_assignment``), and only where the
    link is unmistakable: the matched point is within the gate and every other
    point (of either frame) is clearly farther. A trajectory ends where a
-   marker is hidden or a link is in doubt; linking never jumps a gap.
+   marker is hidden or a link is in doubt; linking never jumps a gap. A
+   point that starts a trajectory next to one that just ended guesses its
+   velocity from it; when the next frame confirms the guess (a fast marker,
+   60 mm a frame in a quick range of motion), the two are one trajectory.
 2. :func:`bridge_gaps` then joins a trajectory that ends and one that starts
    a few frames later (3 at most, by default) when each one's
    constant-velocity extrapolation lands on the other, and nothing else fits
@@ -22,7 +25,10 @@ mocap software labels trajectories rather than points:
    is outvoted. A trajectory whose frames are split gets no label at all: its
    frames contradict each other, so some of them are wrong. Each marker is
    then given to at most one point per frame: the one backed by the most
-   votes, none when two are backed equally.
+   votes, none when two are backed equally; with ``exclusive`` (as the
+   labeler calls it) the weaker trajectory loses that label altogether.
+4. :func:`label_by_group_distances` names what is still unlabeled by its
+   learned distances to the labeled markers of a group, over many frames.
 
 The per-frame search stays frame-independent; this is a second pass over its
 answers, never a replacement for it.
@@ -92,11 +98,11 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
     separation_mm = _positive("separation_mm", separation_mm)
     n_t, n_k = pts.shape[:2]
     ids = np.full((n_t, n_k), -1, dtype=np.int64)
-    next_id = 0
+    parent = []  # per trajectory: the trajectory it continues (a confirmed fast start), or -1
     last = np.zeros((0, 3))
     vel = np.zeros((0, 3))
     moving = np.zeros(0, dtype=bool)
-    tentative = np.zeros(0, dtype=bool)
+    origin = np.zeros(0, dtype=np.int64)  # tentative rows: the ended trajectory the guess came from
     last_id = np.zeros(0, dtype=np.int64)
     for t in range(n_t):
         idx = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
@@ -104,9 +110,12 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
         new_id = np.full(len(idx), -1, dtype=np.int64)
         new_vel = np.zeros((len(idx), 3))
         new_moving = np.zeros(len(idx), dtype=bool)
-        new_tentative = np.zeros(len(idx), dtype=bool)
+        new_origin = np.full(len(idx), -1, dtype=np.int64)
+        continued = np.zeros(len(last), dtype=bool)
         if len(last) and len(idx):
-            d = cdist(last + vel, x)
+            tentative = origin >= 0
+            d_pred = cdist(last + vel, x)
+            d = d_pred.copy()
             if tentative.any():  # a guessed velocity: the prediction or the last position, whichever is nearer
                 d[tentative] = np.minimum(d[tentative], cdist(last[tentative], x))
             gate = np.where(moving & ~tentative, gate_mm, start_gate_mm)
@@ -123,28 +132,43 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
                 cols[r, n] = np.inf
                 second = np.minimum(rows.min(axis=1, initial=np.inf), cols.min(axis=0, initial=np.inf))
                 good = second >= np.maximum(separation * dd, dd + separation_mm)
-                r, c = r[good], c[good]
+                r, c, dd = r[good], c[good], dd[good]
                 new_id[c] = last_id[r]
                 new_vel[c] = x[c] - last[r]
                 new_moving[c] = True
-        fresh = new_id < 0
-        if len(last) and fresh.any():
-            # a fresh point of a fast marker (a link in doubt: every candidate moved far) starts a new
-            # trajectory, but keeps the step from its nearest point of the previous frame (within twice
-            # the start gate: 80 mm a frame is 9.6 m/s at 120 Hz) as a tentative
-            # velocity: the next frame is matched to that prediction or to the point itself, whichever
-            # is nearer (start gate), so a fast marker does not make a chain of one-frame trajectories
-            f = np.flatnonzero(fresh)
-            d = cdist(x[f], last)
-            near = d.argmin(axis=1)
-            ok = d[np.arange(len(f)), near] <= 2.0 * start_gate_mm
-            new_vel[f[ok]] = x[f[ok]] - last[near[ok]]
-            new_moving[f[ok]] = True
-            new_tentative[f[ok]] = True
-        new_id[fresh] = np.arange(next_id, next_id + int(fresh.sum()))
-        next_id += int(fresh.sum())
+                continued[r] = True
+                # a guessed velocity that predicted this point (within the gate) is confirmed: the
+                # trajectory it was guessed from and this one are the same marker
+                sure = tentative[r] & (d_pred[r, c] <= gate_mm) & (d_pred[r, c] <= dd)
+                for child, par in zip(last_id[r[sure]], origin[r[sure]]):
+                    parent[child] = par
+        fresh = np.flatnonzero(new_id < 0)
+        new_id[fresh] = np.arange(len(parent), len(parent) + len(fresh))
+        parent.extend([-1] * len(fresh))
+        ended = np.flatnonzero(~continued)
+        if len(fresh) and len(ended):
+            # a fresh point of a fast marker (a link in doubt, or a step beyond the start gate) starts
+            # a new trajectory, paired with a trajectory that ended in the previous frame (within
+            # twice the start gate: 80 mm a frame is 9.6 m/s at 120 Hz); the step between them is a
+            # tentative velocity: the next frame is matched to that prediction or to the point itself,
+            # whichever is nearer (start gate), and when the prediction holds the two are joined
+            dist = cdist(x[fresh], last[ended])
+            cost = np.where(dist <= 2.0 * start_gate_mm, dist, _BIG)
+            r, c = linear_sum_assignment(cost)
+            keep = cost[r, c] < _BIG
+            f, o = fresh[r[keep]], ended[c[keep]]
+            new_vel[f] = x[f] - last[o]
+            new_moving[f] = True
+            new_origin[f] = last_id[o]
         ids[t, idx] = new_id
-        last, vel, moving, tentative, last_id = x, new_vel, new_moving, new_tentative, new_id
+        last, vel, moving, origin, last_id = x, new_vel, new_moving, new_origin, new_id
+    root = np.arange(len(parent))
+    for i, par in enumerate(parent):  # a parent is older than its child: one pass finds every root
+        if par >= 0:
+            root[i] = root[par]
+    _, number = np.unique(root, return_inverse=True)  # roots numbered in order of first appearance
+    seen = ids >= 0
+    ids[seen] = number.reshape(-1)[ids[seen]]
     return ids
 
 
@@ -265,19 +289,21 @@ def bridge_gaps(points, trajectory, *, max_gap: int = 3, gate_mm_per_frame: floa
 
 
 def label_by_group_distances(points, trajectory, labels, marker_group, distance_mean, tolerance, *,
-                             min_frames: int = 5, min_share: float = 0.9) -> np.ndarray:
+                             min_frames: int = 5, min_share: float = 0.9, min_mates: int = 2) -> np.ndarray:
     """Name unlabeled trajectories by their distances to the labeled markers of a group, frame after frame.
 
     A trajectory left unlabeled (its group never found in a frame with it) is
     given marker m when, in at least ``min_frames`` of its frames, m is
-    unlabeled while 2 or more markers of m's group are labeled, and the
-    trajectory's point is within ``tolerance`` of m's learned distance to
-    every one of them; and it so fits in more than ``min_share`` of the
-    frames where m could be checked that way (m labeled on another point
-    counts against). Two distances fit a circle of places, not one; many
-    frames of a moving segment fit only the marker itself, and a ghost, seen
-    once, never reaches ``min_frames``. A trajectory that fits two markers,
-    or a marker that two trajectories fit in one frame, is left alone.
+    unlabeled while ``min_mates`` or more markers of m's group are labeled,
+    and the trajectory's point is within ``tolerance`` of m's learned
+    distance to every one of them; and it so fits in more than ``min_share``
+    of the frames where m could be checked that way (m labeled on another
+    point counts against). One distance fits a sphere of places and two a
+    circle, not one place; but many frames of a moving segment fit only the
+    marker itself, and a ghost, seen once, never reaches ``min_frames``. A
+    trajectory that fits two markers (every marker with enough labeled mates
+    in the frame is tried), or a marker that two trajectories fit in one
+    frame, is left alone.
 
     Parameters
     ----------
@@ -292,6 +318,9 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
         Learned pair distances and their tolerances (NaN unknown).
     min_frames : int
     min_share : float in [0.5, 1]
+    min_mates : int
+        Labeled markers of m's group a frame needs to be checked (default 2;
+        the labeler's trial pass uses 1, where a group shows 2 markers).
 
     Returns
     -------
@@ -328,6 +357,8 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
         raise TrajectoryError(f"min_frames: expected a positive integer, got {min_frames!r}")
     if not 0.5 <= float(min_share) <= 1.0:
         raise TrajectoryError(f"min_share: expected a number in [0.5, 1], got {min_share!r}")
+    if isinstance(min_mates, bool) or not isinstance(min_mates, (int, np.integer)) or min_mates < 1:
+        raise TrajectoryError(f"min_mates: expected a positive integer, got {min_mates!r}")
     out = lab.copy()
     open_traj = (tr >= 0) & (lab < 0)
     if not open_traj.any() or m == 0:
@@ -339,16 +370,16 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     fit_rows, eval_rows = [], []
     for t in np.flatnonzero(open_traj.any(axis=1)).tolist():
         lk = np.flatnonzero(lab[t] >= 0)
-        if len(lk) < 2:
+        if len(lk) < min_mates:
             continue
         lm = lab[t, lk]
         uk = np.flatnonzero(open_traj[t] & ~labeled_traj[np.maximum(tr[t], 0)])
         if len(uk) == 0:
             continue
-        # candidate markers: every marker with 2 or more labeled mates in this frame
+        # candidate markers: every marker with min_mates or more labeled mates in this frame
         mates = same[:, lm] & (np.arange(m)[:, None] != lm[None, :])  # (M, L)
         n_mates = mates.sum(axis=1)
-        cand = np.flatnonzero(n_mates >= 2)
+        cand = np.flatnonzero(n_mates >= min_mates)
         if len(cand) == 0:
             continue
         d = np.linalg.norm(pts[t, uk][:, None, :] - pts[t, lk][None, :, :], axis=2)  # (U, L)
@@ -393,7 +424,22 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     return out
 
 
-def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5, min_support: float = 0.0):
+def _overlapped(frame, tid, agreed, votes):
+    """Trajectories whose agreed label another, better supported trajectory holds in a frame they
+    share (both, on a tie for the best)."""
+    lab = agreed[tid]
+    has = lab >= 0
+    f, tr, la = frame[has], tid[has], lab[has]
+    o = np.lexsort((-votes[tr], la, f))
+    f, tr, la, v = f[o], tr[o], la[o], votes[tr[o]]
+    same = (f[1:] == f[:-1]) & (la[1:] == la[:-1])  # entry i+1 claims what entry i claims
+    head = np.r_[True, ~same]
+    tied_head = head & np.r_[same & (v[1:] == v[:-1]), False]
+    return np.unique(tr[~head | tied_head])
+
+
+def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5, min_support: float = 0.0,
+                     exclusive: bool = False):
     """Labels agreed along each trajectory, one point per marker and frame.
 
     Parameters
@@ -409,6 +455,13 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
         labeled frames' weight gave it that label; otherwise none.
     min_support : float
         ... and when those frames weigh at least this much together.
+    exclusive : bool
+        A marker is one point: a trajectory whose agreed label a better
+        supported trajectory also holds, in a frame where both are seen,
+        loses that label in every frame (on a tie both lose it) and takes its
+        best remaining label if that one meets ``min_share`` (of all its
+        votes) and ``min_support``; repeated until no two trajectories seen
+        together share a label. ``False``: only the frames they share lose it.
 
     Returns
     -------
@@ -455,13 +508,21 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
     counts = np.bincount(inv.reshape(-1), weights=wt[voted], minlength=len(key))
     kt, kl = key // m, key % m
     total = np.bincount(kt, weights=counts, minlength=n_traj)
-    order = np.lexsort((-counts, kt))
-    first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
-    agreed = np.full(n_traj, -1, dtype=np.int64)
-    votes = np.zeros(n_traj)
-    ok = (counts[first] > share * total[kt[first]]) & (counts[first] >= float(min_support))
-    agreed[kt[first][ok]] = kl[first][ok]
-    votes[kt[first][ok]] = counts[first][ok]
+    refuted = np.zeros(len(key), dtype=bool)
+    for _ in range(m + 1 if exclusive else 1):
+        order = np.lexsort((-counts, refuted, kt))  # per trajectory: unrefuted labels first, most votes first
+        first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
+        agreed = np.full(n_traj, -1, dtype=np.int64)
+        votes = np.zeros(n_traj)
+        ok = ~refuted[first] & (counts[first] > share * total[kt[first]]) & (counts[first] >= float(min_support))
+        agreed[kt[first][ok]] = kl[first][ok]
+        votes[kt[first][ok]] = counts[first][ok]
+        if not exclusive:
+            break
+        lost = _overlapped(t_i, tid, agreed, votes)
+        if not len(lost):
+            break
+        refuted[np.searchsorted(key, lost * m + agreed[lost])] = True
     lab_p = agreed[tid]
     sup_p = votes[tid]
     # one point per (frame, marker): the best supported; a tie for the best gives it to neither

@@ -430,6 +430,8 @@ def _overlapped(frame, tid, agreed, votes):
     lab = agreed[tid]
     has = lab >= 0
     f, tr, la = frame[has], tid[has], lab[has]
+    if len(f) < 2:
+        return np.zeros(0, dtype=np.int64)
     o = np.lexsort((-votes[tr], la, f))
     f, tr, la, v = f[o], tr[o], la[o], votes[tr[o]]
     same = (f[1:] == f[:-1]) & (la[1:] == la[:-1])  # entry i+1 claims what entry i claims
@@ -459,9 +461,9 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
         A marker is one point: a trajectory whose agreed label a better
         supported trajectory also holds, in a frame where both are seen,
         loses that label in every frame (on a tie both lose it) and takes its
-        best remaining label if that one meets ``min_share`` (of all its
-        votes) and ``min_support``; repeated until no two trajectories seen
-        together share a label. ``False``: only the frames they share lose it.
+        best remaining label if that one meets ``min_share`` (of its votes for
+        labels it can still have) and ``min_support``; repeated until no two
+        trajectories seen together share a label. ``False``: only the frames they share lose it.
 
     Returns
     -------
@@ -507,9 +509,9 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
     key, inv = np.unique(tid[voted] * m + own[voted], return_inverse=True)
     counts = np.bincount(inv.reshape(-1), weights=wt[voted], minlength=len(key))
     kt, kl = key // m, key % m
-    total = np.bincount(kt, weights=counts, minlength=n_traj)
     refuted = np.zeros(len(key), dtype=bool)
     for _ in range(m + 1 if exclusive else 1):
+        total = np.bincount(kt, weights=np.where(refuted, 0.0, counts), minlength=n_traj)
         order = np.lexsort((-counts, refuted, kt))  # per trajectory: unrefuted labels first, most votes first
         first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order
         agreed = np.full(n_traj, -1, dtype=np.int64)

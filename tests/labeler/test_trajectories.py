@@ -107,6 +107,33 @@ def test_a_fast_marker_keeps_one_trajectory_after_a_doubtful_link():
     assert ids[2, 0] != ids[2, 1]
 
 
+def test_a_fast_start_beside_another_marker_is_joined_once_the_next_frame_confirms_it():
+    # two markers 60 mm a frame (7.2 m/s at 120 Hz), b 50 mm behind a and 50 mm aside: each step is
+    # beyond the start gate, and b's nearest point of the previous frame is a's (51 mm away, its own
+    # is 60); paired with the trajectories that ended (a with a, b with b), the guessed velocities hold
+    t = np.arange(10.0)[:, None]
+    a = t * [60.0, 0, 0]
+    pts = np.stack([a, a + [-50.0, -50.0, 0]], axis=1)
+    ids = link_points(pts)
+    np.testing.assert_array_equal(ids, np.broadcast_to([0, 1], ids.shape))
+    rows = np.array([np.random.default_rng(i).permutation(2) for i in range(10)])
+    shuffled = np.take_along_axis(pts, rows[..., None], axis=1)
+    by_marker = np.empty_like(ids)
+    np.put_along_axis(by_marker, rows, link_points(shuffled), axis=1)
+    assert len(np.unique(by_marker[:, 0])) == 1 and len(np.unique(by_marker[:, 1])) == 1
+    assert by_marker[0, 0] != by_marker[0, 1]
+
+
+def test_a_guessed_start_the_next_frame_does_not_confirm_stays_a_trajectory_of_its_own():
+    # a marker still at the origin, hidden from frame 4; a point appears 50 mm away and stays there:
+    # the guessed velocity (50 mm a frame) is not confirmed, so the two are never joined
+    pts = np.full((9, 1, 3), np.nan)
+    pts[:4, 0] = 0.0
+    pts[4:, 0] = [50.0, 0, 0]
+    ids = link_points(pts)
+    assert set(ids[:4, 0]) == {0} and set(ids[4:, 0]) == {1}
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=seeds, gap=st.integers(1, 3))
 def test_bridging_joins_a_marker_across_a_short_gap_and_never_two_markers(seed, gap):
@@ -273,6 +300,53 @@ def test_consensus_one_point_per_marker_and_row_order_free(seed, t, k, share):
     np.testing.assert_array_equal(sup_p, np.take_along_axis(sup, perm, 1))
 
 
+def test_exclusive_consensus_takes_the_label_from_the_weaker_trajectory_in_all_its_frames():
+    traj = np.array([[0, -1]] * 4 + [[0, 1]] * 2 + [[-1, 1]] * 4)
+    own = np.full(traj.shape, -1)
+    own[:6, 0] = 3  # trajectory 0, frames 0-5: 3, six votes
+    own[6:9, 1] = 3  # trajectory 1, frames 4-9: 3 three times, 2 once; both seen in frames 4 and 5
+    own[9, 1] = 2
+    lab, _ = consensus_labels(traj, own)
+    assert np.all(lab[:6, 0] == 3) and np.all(lab[4:6, 1] == -1) and np.all(lab[6:, 1] == 3)
+    # a marker is one point: trajectory 1 cannot be 3 anywhere, and takes its next label
+    lab, sup = consensus_labels(traj, own, exclusive=True)
+    assert np.all(lab[:6, 0] == 3) and np.all(lab[4:, 1] == 2)
+    np.testing.assert_array_equal(sup[4:, 1], 1.0)
+    lab, _ = consensus_labels(traj, own, exclusive=True, min_support=1.5)  # one vote for 2 is too few
+    assert np.all(lab[4:, 1] == -1) and np.all(lab[:6, 0] == 3)
+    # equally backed (four votes each): neither keeps it
+    own[9, 1] = 3
+    own[:2, 0] = -1
+    lab, _ = consensus_labels(traj, own, exclusive=True)
+    assert np.all(lab == -1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, t=st.integers(1, 8), k=st.integers(1, 8))
+def test_exclusive_consensus_never_gives_one_marker_to_two_trajectories_seen_together(seed, t, k):
+    rng = np.random.default_rng(seed)
+    traj = rng.integers(-1, 5, (t, k))
+    for row in traj:  # a trajectory is one point per frame
+        seen = set()
+        for i, v in enumerate(row):
+            if v in seen:
+                row[i] = -1
+            seen.add(v)
+    own = rng.integers(-1, 6, (t, k))
+    w = rng.uniform(0, 1, (t, k))
+    lab, sup = consensus_labels(traj, own, weights=w, exclusive=True)
+    label_of = {}
+    for tid in np.unique(traj[traj >= 0]):
+        on = set(lab[traj == tid].tolist())
+        assert len(on) == 1  # labeled in every frame of the trajectory, or in none
+        label_of[int(tid)] = on.pop()
+    for row in traj:
+        ids = [int(v) for v in row if v >= 0]
+        names = [label_of[i] for i in ids if label_of[i] >= 0]
+        assert len(names) == len(set(names))
+    assert np.all((lab >= 0) == (sup > 0))
+
+
 @pytest.mark.parametrize(
     "traj, own, kwargs, match",
     [
@@ -408,6 +482,30 @@ def test_group_distances_name_a_trajectory_its_group_never_showed_with_it(seed):
     taken[:, -1] = late
     both = label_by_group_distances(pts, traj, taken, ms.marker_group, ms.distance_mean, tol, min_frames=3)
     assert np.all(both[:, late] == -1)
+
+
+def test_group_distances_with_one_labeled_mate_when_allowed():
+    # a group of 4: marker 0 labeled, marker 2 a trajectory of its own (1 and 3 hidden); 140 mm from
+    # marker 0 fits marker 2 only (1 is 100 mm away, 3 is 180 mm)
+    pos = np.array([[0.0, 0, 0], [100, 0, 0], [0, 140, 0], [0, 0, 180]])
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    angles = np.linspace(0, 0.5, 6)
+    rot = [np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]) for a in angles]
+    pts = np.stack([pos[[0, 2]] @ r.T for r in rot]) + np.arange(6)[:, None, None] * [4.0, 0, 0]
+    traj = np.tile([0, 1], (6, 1))
+    agreed = np.tile([0, -1], (6, 1))
+    tol = np.full((4, 4), 5.0)
+    two = label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, tol, min_frames=3)
+    assert np.all(two[:, 1] == -1)  # the default needs 2 labeled mates
+    one = label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, tol, min_frames=3, min_mates=1)
+    assert np.all(one[:, 1] == 2) and np.all(one[:, 0] == 0)
+    # 100 mm from marker 0 would fit marker 1 only; halfway between 1 and 2's distances fits neither
+    mid = pts.copy()
+    mid[:, 1] = pts[:, 0] + (pts[:, 1] - pts[:, 0]) * (120.0 / 140.0)
+    assert np.all(label_by_group_distances(mid, traj, agreed, np.zeros(4, int), d, tol, min_frames=3,
+                                           min_mates=1)[:, 1] == -1)
+    with pytest.raises(TrajectoryError, match=r"min_mates: expected a positive integer, got 0"):
+        label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, tol, min_mates=0)
 
 
 def test_group_distances_leave_a_trajectory_that_fits_two_markers():

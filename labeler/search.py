@@ -258,6 +258,12 @@ class Labeler(NeighbourPlacement):
         nearly all of those where it can be checked), it lies at m's learned
         distances from every labeled marker of m's group (1 or more)
         (:func:`labeler.trajectories.label_by_group_distances`); 0: never.
+    group_pose_gate_mm : float
+        :meth:`label_trial` with trajectories, last: a trajectory still
+        unlabeled is named marker m when it lies within this distance of
+        where its group's pose puts m (the pose fitted to 3 or more labeled
+        markers, or to 2 and the pose of a frame close by), clear of other
+        points (:func:`labeler.trajectories.label_by_group_pose`); 0: never.
     duplicate_mm : float
         Points closer than this are the same point.
 
@@ -291,6 +297,7 @@ class Labeler(NeighbourPlacement):
         vote_power: float = 4.0,
         min_support: float = 0.6,
         group_fill_frames: int = 3,
+        group_pose_gate_mm: float = 10.0,
         duplicate_mm: float = 0.5,
     ):
         ms = _combine_markersets(markersets)
@@ -317,6 +324,7 @@ class Labeler(NeighbourPlacement):
             raise LabelerError("Labeler(group_fill_frames=...): expected a non-negative integer, "
                                f"got {group_fill_frames!r}")
         self.group_fill_frames = int(group_fill_frames)
+        self.group_pose_gate_mm = _check_positive("group_pose_gate_mm", group_pose_gate_mm, allow_zero=True)
         self._precompute()
         self._previous = None
 
@@ -757,7 +765,8 @@ class Labeler(NeighbourPlacement):
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
         """Labels agreed along trajectories (joined across short gaps); positions, statuses and
         confidences to match."""
-        from labeler.trajectories import bridge_gaps, consensus_labels, label_by_group_distances, link_points
+        from labeler.trajectories import (bridge_gaps, consensus_labels, label_by_group_distances,
+                                          label_by_group_pose, link_points)
 
         bad = ~np.all(np.isfinite(pts), axis=2)
         pts = np.where(bad[..., None], np.nan, pts)
@@ -770,6 +779,11 @@ class Labeler(NeighbourPlacement):
         if self.group_fill_frames:
             filled = label_by_group_distances(pts, traj, new, self.markerset.marker_group, self._mean, self._tol,
                                               min_frames=self.group_fill_frames, min_mates=1)
+            support = np.where((filled >= 0) & (new < 0), self.min_support, support)
+            new = filled
+        if self.group_pose_gate_mm:
+            filled = label_by_group_pose(pts, traj, new, self.markerset.marker_group, self.markerset.positions,
+                                         gate_mm=self.group_pose_gate_mm)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
         t, m = status.shape

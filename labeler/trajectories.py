@@ -39,7 +39,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances"]
+__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
+           "label_by_group_pose"]
 
 _BIG = 1e12
 
@@ -410,18 +411,190 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
         return out
     name = np.full(n_traj, -1, dtype=np.int64)
     name[gt] = gm
+    return _named(tr, lab, name, m)
+
+
+def _named(tr, lab, name, m):
+    """``lab`` with each unlabeled point of trajectory i named ``name[i]`` (-1: left alone), but one
+    point per marker and frame: not where the marker is already on a point, and neither of two
+    trajectories named alike in a frame."""
+    out = lab.copy()
     t_i, k_i = np.nonzero((tr >= 0) & (lab < 0))
     new = name[tr[t_i, k_i]]
     has = new >= 0
     t_i, k_i, new = t_i[has], k_i[has], new[has]
-    # one point per marker and frame: not where the marker is already on a point, and neither of two
-    # trajectories that fit one marker in a frame
     key = t_i * m + new
     lt, lk = np.nonzero(lab >= 0)
     uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     single = (cnt[inv.reshape(-1)] == 1) & ~np.isin(key, lt * m + lab[lt, lk])
     out[t_i[single], k_i[single]] = new[single]
     return out
+
+
+def _turn_onto(u, v):
+    """(B, 3, 3) smallest rotations taking the directions ``u`` onto ``v`` (B, 3); NaN where they are
+    near opposite (no unique smallest rotation)."""
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    k = np.cross(u, v)
+    c = np.einsum("bi,bi->b", u, v)
+    kx = np.zeros((len(u), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    kx -= kx.transpose(0, 2, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.eye(3) + kx + kx @ kx / (1.0 + c)[:, None, None]
+    r[c < -0.9] = np.nan
+    return r
+
+
+def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, gate_mm: float = 10.0,
+                        reference_frames: int = 10, separation: float = 2.0,
+                        separation_mm: float = 5.0) -> np.ndarray:
+    """Name unlabeled trajectories that sit where their group's pose puts a hidden marker.
+
+    In each frame, a rigid group with 3 or more labeled markers has its pose
+    fitted to them (:func:`labeler.rigid.rigid_poses`); with 2, the pose of
+    the nearest frame (at most ``reference_frames`` away) that had 3 or more,
+    turned the least that brings its two markers' direction onto theirs and
+    moved onto their midpoint. That pose predicts where the group's other
+    markers are. An unlabeled point within ``gate_mm`` of a prediction, with
+    every other point at least ``max(separation * d, d + separation_mm)``
+    from it, and no other prediction that near, votes for that marker. A
+    trajectory still unlabeled everywhere whose votes all name one marker is
+    given it in all its frames (one point per marker and frame). A pose that
+    misses one of its own labeled markers by more than ``gate_mm`` predicts
+    nothing.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float, mm
+    trajectory : (T, K) int
+        Trajectory of each point, -1 for absent rows.
+    labels : (T, K) int
+        Agreed labels, -1 unlabeled.
+    marker_group : (M,) int
+    positions : (M, 3) float, mm
+        Each marker in its group's frame (NaN for groups of fewer than 3).
+    gate_mm, separation, separation_mm : float
+    reference_frames : int
+
+    Returns
+    -------
+    (T, K) int64
+        ``labels`` with the trajectories so named.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> model = np.array([[0., 0, 0], [100, 0, 0], [0, 70, 0], [30, 20, 90]])
+    >>> pts = np.stack([model + [5.0 * t, 0, 0] for t in range(4)])
+    >>> agreed = np.tile([0, 1, 2, -1], (4, 1))                  # marker 3 never found
+    >>> agreed[2:, 2] = -1                                       # marker 2 lost in frames 2 and 3
+    >>> out = label_by_group_pose(pts, np.tile(np.arange(4), (4, 1)), agreed, np.zeros(4, int), model)
+    >>> out[:, 3].tolist()
+    [3, 3, 3, 3]
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    tr = np.asarray(trajectory, dtype=np.int64)
+    lab = np.asarray(labels, dtype=np.int64)
+    if tr.shape != lab.shape or pts.shape != tr.shape + (3,):
+        raise TrajectoryError(f"points, trajectory, labels: expected shapes (T, K, 3), (T, K), (T, K), "
+                              f"got {pts.shape}, {tr.shape}, {lab.shape}")
+    grp = np.asarray(marker_group, dtype=np.int64)
+    m = len(grp)
+    model_all = np.asarray(positions, dtype=np.float64)
+    if model_all.shape != (m, 3):
+        raise TrajectoryError(f"positions: expected shape ({m}, 3), got {model_all.shape}")
+    gate_mm = _positive("gate_mm", gate_mm)
+    separation = _positive("separation", separation)
+    separation_mm = _positive("separation_mm", separation_mm)
+    if isinstance(reference_frames, bool) or not isinstance(reference_frames, (int, np.integer)) \
+            or reference_frames < 0:
+        raise TrajectoryError(f"reference_frames: expected a non-negative integer, got {reference_frames!r}")
+    from labeler.rigid import rigid_poses
+
+    n_t, n_k = tr.shape
+    if m == 0 or n_t == 0 or not ((tr >= 0) & (lab < 0)).any():
+        return lab.copy()
+    n_traj = int(tr.max()) + 1
+    labeled_traj = np.zeros(n_traj, dtype=bool)
+    labeled_traj[tr[(tr >= 0) & (lab >= 0)]] = True
+    open_pt = (tr >= 0) & (lab < 0) & ~labeled_traj[np.maximum(tr, 0)]
+    if not open_pt.any():
+        return lab.copy()
+    pred = np.full((n_t, m, 3), np.nan)  # where each hidden marker of a posed group is predicted
+    t_l, k_l = np.nonzero(lab >= 0)
+    seen = np.full((n_t, m, 3), np.nan)
+    seen[t_l, lab[t_l, k_l]] = pts[t_l, k_l]
+    for g in np.unique(grp).tolist():
+        mem = np.flatnonzero(grp == g)
+        model = model_all[mem]
+        if len(mem) < 3 or not np.all(np.isfinite(model)):
+            continue
+        x = seen[:, mem]  # (T, n, 3)
+        w = np.isfinite(x[..., 0])
+        n_seen = w.sum(axis=1)
+        rot = np.full((n_t, 3, 3), np.nan)
+        shift = np.full((n_t, 3), np.nan)
+        full = np.flatnonzero(n_seen >= 3)
+        if len(full):
+            r, s = rigid_poses(model, np.where(w[full, :, None], x[full], 0.0), w[full].astype(np.float64))
+            miss = np.linalg.norm(model @ r.transpose(0, 2, 1) + s[:, None] - x[full], axis=2)
+            good = np.all((miss <= gate_mm) | ~w[full], axis=1)
+            rot[full[good]], shift[full[good]] = r[good], s[good]
+            full = full[good]
+        pair = np.flatnonzero(n_seen == 2)
+        if len(full) and len(pair) and reference_frames > 0:
+            near = full[np.clip(np.searchsorted(full, pair), 0, len(full) - 1)]
+            before = full[np.clip(np.searchsorted(full, pair) - 1, 0, len(full) - 1)]
+            ref = np.where(np.abs(before - pair) < np.abs(near - pair), before, near)
+            ok = np.abs(ref - pair) <= reference_frames
+            pair, ref = pair[ok], ref[ok]
+            two = np.argsort(~w[pair], axis=1, kind="stable")[:, :2]  # the two labeled members
+            a = np.take_along_axis(model[None].repeat(len(pair), 0), two[..., None], axis=1)  # (P, 2, 3)
+            b = np.take_along_axis(x[pair], two[..., None], axis=1)
+            la, lb = np.linalg.norm(a[:, 1] - a[:, 0], axis=1), np.linalg.norm(b[:, 1] - b[:, 0], axis=1)
+            turn = _turn_onto(np.einsum("pij,pj->pi", rot[ref], a[:, 1] - a[:, 0]), b[:, 1] - b[:, 0])
+            r = turn @ rot[ref]
+            s = b.mean(axis=1) - np.einsum("pij,pj->pi", r, a.mean(axis=1))
+            ok = (np.abs(la - lb) <= gate_mm) & np.all(np.isfinite(r), axis=(1, 2))
+            rot[pair[ok]], shift[pair[ok]] = r[ok], s[ok]
+        posed = np.all(np.isfinite(shift), axis=1)
+        p = model @ rot[posed].transpose(0, 2, 1) + shift[posed][:, None]  # (P, n, 3)
+        p[w[posed]] = np.nan  # only the hidden markers are predicted
+        pred[np.ix_(np.flatnonzero(posed), mem)] = p
+    votes_t, votes_k, votes_m = [], [], []
+    for t in np.flatnonzero(np.isfinite(pred[:, :, 0]).any(axis=1) & open_pt.any(axis=1)).tolist():
+        pm = np.flatnonzero(np.isfinite(pred[t, :, 0]))
+        ok_k = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
+        d = cdist(pred[t, pm], pts[t, ok_k])  # (P, K')
+        best = d.argmin(axis=1)
+        dd = d[np.arange(len(pm)), best]
+        rows = d.copy()
+        rows[np.arange(len(pm)), best] = np.inf
+        second_pt = rows.min(axis=1, initial=np.inf)  # the next point from the prediction
+        cols = d[:, best]  # (P, P): every prediction to each matched point
+        cols[np.arange(len(pm)), np.arange(len(pm))] = np.inf  # not the prediction itself
+        second_pred = cols.min(axis=0, initial=np.inf)  # the next prediction from the point
+        clear = np.maximum(separation * dd, dd + separation_mm)
+        good = (dd <= gate_mm) & (second_pt >= clear) & (second_pred >= clear) & open_pt[t, ok_k[best]]
+        votes_t.append(np.full(int(good.sum()), t))
+        votes_k.append(ok_k[best[good]])
+        votes_m.append(pm[good])
+    if not votes_t:
+        return lab.copy()
+    vt, vk, vm = np.concatenate(votes_t), np.concatenate(votes_k), np.concatenate(votes_m)
+    if not len(vt):
+        return lab.copy()
+    vid = tr[vt, vk]
+    name = np.full(n_traj, -1, dtype=np.int64)
+    lo = np.full(n_traj, m, dtype=np.int64)
+    hi = np.full(n_traj, -1, dtype=np.int64)
+    np.minimum.at(lo, vid, vm)
+    np.maximum.at(hi, vid, vm)
+    one = (hi >= 0) & (lo == hi)  # every vote of the trajectory names one marker
+    name[one] = hi[one]
+    return _named(tr, lab, name, m)
 
 
 def _overlapped(frame, tid, agreed, votes):

@@ -414,6 +414,7 @@ def test_several_marker_sets():
         (dict(max_candidates=0), "max_candidates=...\\): expected a positive integer, got 0"),
         (dict(gate_scale="x"), "gate_scale=...\\): expected a number, got 'x'"),
         (dict(group_fill_frames=-1), "group_fill_frames=...\\): expected a non-negative integer, got -1"),
+        (dict(group_pose_gate_mm=-2.0), "group_pose_gate_mm=...\\): expected a non-negative finite number, got -2.0"),
     ],
 )
 def test_bad_arguments_raise(kwargs, match):

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
 from labeler.trajectories import (TrajectoryError, bridge_gaps, consensus_labels, label_by_group_distances,
-                                  link_points)
+                                  label_by_group_pose, link_points)
 
 from asymmetric_sets import random_set
 
@@ -521,3 +521,68 @@ def test_group_distances_leave_a_trajectory_that_fits_two_markers():
         label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d, d, min_frames=0)
     with pytest.raises(TrajectoryError, match="distance_mean"):
         label_by_group_distances(pts, traj, agreed, np.zeros(4, int), d[:3], d, min_frames=3)
+
+
+# ----------------------------------------------------------------------------- label_by_group_pose
+@settings(max_examples=25, deadline=None)
+@given(seed=seeds)
+def test_group_pose_names_a_hidden_markers_trajectory_where_the_pose_puts_it(seed):
+    rng = np.random.default_rng(seed)
+    ms, centres = random_set(rng)
+    truth = smooth_trial(ms, centres, rng, n_frames=12)
+    g = int(np.argmax([len(ms.group_members(i)) for i in range(ms.n_groups)]))
+    mem = ms.group_members(g)
+    assume(len(mem) >= 4)
+    late = mem[-1]
+    # the last marker of the group is a trajectory of its own, never labeled; a ghost trajectory
+    # drifts 40 mm from it; from frame 6 only two of the group's other markers are labeled
+    pts = np.concatenate([truth, truth[:, [late]] + [0.0, 40.0, 0.0]], axis=1)
+    n_t, k = pts.shape[:2]
+    traj = np.tile(np.arange(k), (n_t, 1))
+    agreed = np.tile(np.r_[np.arange(ms.n_markers), -1], (n_t, 1))
+    agreed[:, late] = -1
+    agreed[6:, mem[2:-1]] = -1
+    out = label_by_group_pose(pts, traj, agreed, ms.marker_group, ms.positions)
+    assert np.all(out[:, late] == late)
+    assert np.all(out[:, -1] == -1)
+    np.testing.assert_array_equal(np.delete(out, late, axis=1), np.delete(agreed, late, axis=1))
+    # the point's rows shuffled in each frame: the names follow the points
+    perm = np.array([rng.permutation(k) for _ in range(n_t)])
+    shuffled = label_by_group_pose(np.take_along_axis(pts, perm[..., None], 1), np.take_along_axis(traj, perm, 1),
+                                   np.take_along_axis(agreed, perm, 1), ms.marker_group, ms.positions)
+    np.testing.assert_array_equal(shuffled, np.take_along_axis(out, perm, 1))
+
+
+def test_group_pose_leaves_a_crowded_or_distant_point_and_a_pose_that_misses_its_markers():
+    model = np.array([[0.0, 0, 0], [100, 0, 0], [0, 70, 0], [30, 20, 90]])
+    n_t = 5
+    pts = np.stack([np.vstack([model + [4.0 * t, 0, 0], model[3] + [4.0 * t + 4, 0, 0]]) for t in range(n_t)])
+    traj = np.tile(np.arange(5), (n_t, 1))
+    agreed = np.tile([0, 1, 2, -1, -1], (n_t, 1))
+    # two points 4 mm apart at marker 3's place: neither is named
+    out = label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model)
+    np.testing.assert_array_equal(out, agreed)
+    alone = pts.copy()
+    alone[:, 4] += [0.0, 300.0, 0.0]  # the second point far away: marker 3's point is named, it is not
+    out = label_by_group_pose(alone, traj, agreed, np.zeros(4, int), model)
+    assert np.all(out[:, 3] == 3) and np.all(out[:, 4] == -1)
+    out = label_by_group_pose(alone, traj, agreed, np.zeros(4, int), model + [[0, 0, 0], [0, 0, 0], [0, 0, 0], [25, 0, 0]])
+    assert np.all(out[:, 3] == -1)  # 25 mm from where the pose puts marker 3: beyond the gate
+    # from frame 2 only markers 0 and 1 are labeled; marker 3 seen in frames 3 and 4 only: named from
+    # the pose of frame 1 (turned onto markers 0 and 1) when that is within reference_frames
+    two = agreed.copy()
+    two[2:, 2] = -1
+    late = traj.copy()
+    late[:3, 3] = -1
+    assert np.all(label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=1)[:, 3] == -1)
+    out = label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=2)
+    np.testing.assert_array_equal(out[:, 3], [-1, -1, -1, 3, 3])
+    bent = alone.copy()
+    bent[:, 2] += [0.0, 0.0, 30.0]  # a labeled marker 30 mm off its place: the pose predicts nothing
+    assert np.all(label_by_group_pose(bent, traj, agreed, np.zeros(4, int), model)[:, 3] == -1)
+    with pytest.raises(TrajectoryError, match=r"positions: expected shape \(4, 3\), got \(3, 3\)"):
+        label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model[:3])
+    with pytest.raises(TrajectoryError, match="reference_frames: expected a non-negative integer"):
+        label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, reference_frames=-1)
+    with pytest.raises(TrajectoryError, match="gate_mm"):
+        label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, gate_mm=0)

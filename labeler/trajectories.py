@@ -447,8 +447,45 @@ def _turn_onto(u, v):
     return r
 
 
+def _edge_votes(pts, tr, open_pt, pred, edge_frames, gate_mm, separation, separation_mm):
+    """(trajectory, marker) votes of open trajectories whose ends, extrapolated at constant velocity
+    1 to ``edge_frames`` frames beyond them, land on a hidden marker's predicted place there."""
+    t_o, k_o = np.nonzero(open_pt)
+    ids = tr[t_o, k_o]
+    o = np.lexsort((t_o, ids))
+    t_o, k_o, ids = t_o[o], k_o[o], ids[o]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    ends = np.r_[starts[1:], len(ids)] - 1
+    out_id, out_m = [], []
+    n_t = len(pts)
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        for at, nxt, step in ((a, a + 1, -1), (b, b - 1, 1)):  # the first frame looking back, the last forward
+            t0 = int(t_o[at])
+            x0 = pts[t0, k_o[at]]
+            if a != b and abs(int(t_o[nxt]) - t0) == 1:
+                v = x0 - pts[t_o[nxt], k_o[nxt]]  # per frame, outwards
+                reach = edge_frames
+            else:
+                v = np.zeros(3)
+                reach = 1
+            for j in range(1, reach + 1):
+                f = t0 + step * j
+                if not 0 <= f < n_t:
+                    break
+                pm = np.flatnonzero(np.isfinite(pred[f, :, 0]))
+                if not len(pm):
+                    continue
+                d = np.linalg.norm(pred[f, pm] - (x0 + j * v), axis=1)
+                i = int(d.argmin())
+                second = np.partition(d, 1)[1] if len(d) > 1 else np.inf
+                if d[i] <= gate_mm and second >= max(separation * d[i], d[i] + separation_mm):
+                    out_id.append(ids[at])
+                    out_m.append(pm[i])
+    return np.asarray(out_id, dtype=np.int64), np.asarray(out_m, dtype=np.int64)
+
+
 def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, gate_mm: float = 10.0,
-                        reference_frames: int = 10, separation: float = 2.0,
+                        reference_frames: int = 10, edge_frames: int = 3, separation: float = 2.0,
                         separation_mm: float = 5.0) -> np.ndarray:
     """Name unlabeled trajectories that sit where their group's pose puts a hidden marker.
 
@@ -459,11 +496,16 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     moved onto their midpoint. That pose predicts where the group's other
     markers are. An unlabeled point within ``gate_mm`` of a prediction, with
     every other point at least ``max(separation * d, d + separation_mm)``
-    from it, and no other prediction that near, votes for that marker. A
-    trajectory still unlabeled everywhere whose votes all name one marker is
-    given it in all its frames (one point per marker and frame). A pose that
-    misses one of its own labeled markers by more than ``gate_mm`` predicts
-    nothing.
+    from it, and no other prediction that near, votes for that marker. So
+    does a trajectory that starts (or ends) within ``edge_frames`` of a
+    frame where a marker is hidden and predicted, when its constant-velocity
+    extrapolation (from its first two frames; only 1 frame from a
+    trajectory seen once) lands that near the prediction, and no other
+    prediction does: a marker that reappears while the rest of its group is
+    hidden. A trajectory still unlabeled everywhere whose votes all name one
+    marker is given it in all its frames (one point per marker and frame). A
+    pose that misses one of its own labeled markers by more than ``gate_mm``
+    predicts nothing.
 
     Parameters
     ----------
@@ -476,7 +518,7 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     positions : (M, 3) float, mm
         Each marker in its group's frame (NaN for groups of fewer than 3).
     gate_mm, separation, separation_mm : float
-    reference_frames : int
+    reference_frames, edge_frames : int
 
     Returns
     -------
@@ -511,6 +553,8 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     if isinstance(reference_frames, bool) or not isinstance(reference_frames, (int, np.integer)) \
             or reference_frames < 0:
         raise TrajectoryError(f"reference_frames: expected a non-negative integer, got {reference_frames!r}")
+    if isinstance(edge_frames, bool) or not isinstance(edge_frames, (int, np.integer)) or edge_frames < 0:
+        raise TrajectoryError(f"edge_frames: expected a non-negative integer, got {edge_frames!r}")
     from labeler.rigid import rigid_poses
 
     n_t, n_k = tr.shape
@@ -581,12 +625,16 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
         votes_t.append(np.full(int(good.sum()), t))
         votes_k.append(ok_k[best[good]])
         votes_m.append(pm[good])
-    if not votes_t:
+    vid = [tr[t, k] for t, k in zip(votes_t, votes_k)]
+    vm = list(votes_m)
+    if edge_frames:
+        e_id, e_m = _edge_votes(pts, tr, open_pt, pred, int(edge_frames), gate_mm, separation, separation_mm)
+        vid.append(e_id)
+        vm.append(e_m)
+    vid = np.concatenate(vid) if vid else np.zeros(0, dtype=np.int64)
+    vm = np.concatenate(vm) if vm else np.zeros(0, dtype=np.int64)
+    if not len(vid):
         return lab.copy()
-    vt, vk, vm = np.concatenate(votes_t), np.concatenate(votes_k), np.concatenate(votes_m)
-    if not len(vt):
-        return lab.copy()
-    vid = tr[vt, vk]
     name = np.full(n_traj, -1, dtype=np.int64)
     lo = np.full(n_traj, m, dtype=np.int64)
     hi = np.full(n_traj, -1, dtype=np.int64)

@@ -574,9 +574,23 @@ def test_group_pose_leaves_a_crowded_or_distant_point_and_a_pose_that_misses_its
     two[2:, 2] = -1
     late = traj.copy()
     late[:3, 3] = -1
-    assert np.all(label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=1)[:, 3] == -1)
-    out = label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=2)
+    assert np.all(label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=1,
+                                      edge_frames=0)[:, 3] == -1)
+    out = label_by_group_pose(alone, late, two, np.zeros(4, int), model, reference_frames=2, edge_frames=0)
     np.testing.assert_array_equal(out[:, 3], [-1, -1, -1, 3, 3])
+    # marker 3 reappears in frame 3 when no marker of its group is labeled any more: its trajectory,
+    # extrapolated back, meets where the pose of frame 2 put it (1 frame, or 2 with edge_frames=2)
+    gone = agreed.copy()
+    gone[3:, :3] = -1
+    out = label_by_group_pose(alone, late, gone, np.zeros(4, int), model)
+    np.testing.assert_array_equal(out[:, 3], [-1, -1, -1, 3, 3])
+    assert np.all(label_by_group_pose(alone, late, gone, np.zeros(4, int), model, edge_frames=0)[:, 3] == -1)
+    later = late.copy()
+    later[3, 3] = -1  # seen in frame 4 only: one frame back from it is frame 3, where nothing is posed
+    assert np.all(label_by_group_pose(alone, later, gone, np.zeros(4, int), model)[:, 3] == -1)
+    far_off = alone.copy()
+    far_off[3:, 3] += [0.0, 0.0, 15.0]  # 15 mm off where the pose put it: beyond the gate
+    assert np.all(label_by_group_pose(far_off, late, gone, np.zeros(4, int), model)[:, 3] == -1)
     bent = alone.copy()
     bent[:, 2] += [0.0, 0.0, 30.0]  # a labeled marker 30 mm off its place: the pose predicts nothing
     assert np.all(label_by_group_pose(bent, traj, agreed, np.zeros(4, int), model)[:, 3] == -1)
@@ -586,3 +600,5 @@ def test_group_pose_leaves_a_crowded_or_distant_point_and_a_pose_that_misses_its
         label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, reference_frames=-1)
     with pytest.raises(TrajectoryError, match="gate_mm"):
         label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, gate_mm=0)
+    with pytest.raises(TrajectoryError, match="edge_frames: expected a non-negative integer, got 1.5"):
+        label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, edge_frames=1.5)

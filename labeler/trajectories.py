@@ -28,7 +28,9 @@ mocap software labels trajectories rather than points:
    votes, none when two are backed equally; with ``exclusive`` (as the
    labeler calls it) the weaker trajectory loses that label altogether.
 4. :func:`label_by_group_distances` names what is still unlabeled by its
-   learned distances to the labeled markers of a group, over many frames.
+   learned distances to the labeled markers of a group, over many frames;
+   :func:`label_by_group_pose` by where its group's rigid pose puts a hidden
+   marker, in its frames or just beyond its ends.
 
 The per-frame search stays frame-independent; this is a second pass over its
 answers, never a replacement for it.

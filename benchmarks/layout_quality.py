@@ -9,7 +9,9 @@ Designs a layout on the default body (48 markers, seed 0) and compares it with
 each with its margins (``layoutopt check``) and its labeling score (``layoutopt score``
 with dropout 0.2, 5 ghosts, 1 mm noise, 5 mm soft tissue, 8 cameras). One 1,000-frame run
 moves by about half a point of accuracy from seed to seed, so each layout is scored on
-``--score-seeds`` seeds: ``score`` holds the means, ``score_per_seed`` every run.
+``--score-seeds`` seeds: ``score`` holds the means, ``score_per_seed`` every run, and
+``frame_independent`` the means of each frame's own answers (before the trajectory pass,
+which hides much of a layout's weakness).
 
     python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000] [--score-seeds 3]
 """
@@ -24,6 +26,12 @@ MARGIN_KEYS = ("congruence_margin_mm", "polyhedron_margin_mm", "mirror_margin_mm
                "min_spacing_mm", "left_right_margin_mm", "min_altitude_mm")
 SCORE_KEYS = ("accuracy", "f1", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct",
               "missing_error_mm_median", "median_ms_per_frame")
+
+
+def _mean(runs, keys):
+    """Mean of each key over the runs (None when a run has no number for it)."""
+    return {k: (sum(r[k] for r in runs) / len(runs) if all(isinstance(r.get(k), (int, float)) for r in runs)
+                else None) for k in keys}
 
 
 def main(argv=None) -> int:
@@ -41,7 +49,7 @@ def main(argv=None) -> int:
     from layoutopt.check_command import check_layout
     from layoutopt.design import build_design_problem, design_layout_on_body, layout_from_params
     from layoutopt.layout_file import write_layout
-    from layoutopt.scoring import score_layout
+    from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, score_layout
 
     body = load_default_body()
     setup = build_design_problem(body)
@@ -71,10 +79,11 @@ def main(argv=None) -> int:
         runs = [score_layout(layout, body, frames=args.frames, dropout=0.2, ghosts=5, noise_mm=1.0,
                              sta_mm=5.0, seed=s) for s in seeds]
         per_seed = [{k: r.get(k) for k in SCORE_KEYS} for r in runs]
-        mean = {k: (sum(r[k] for r in per_seed) / len(per_seed)
-                    if all(isinstance(r[k], (int, float)) for r in per_seed) else None) for k in SCORE_KEYS}
+        alone = [r["frame_independent"] for r in runs]
         report["layouts"][name] = {"margins": {k: margins.get(k) for k in MARGIN_KEYS},
-                                   "score": mean, "score_per_seed": per_seed}
+                                   "score": _mean(per_seed, SCORE_KEYS), "score_per_seed": per_seed,
+                                   "frame_independent": _mean(alone, FRAME_INDEPENDENT_KEYS),
+                                   "frame_independent_per_seed": alone}
     opt = report["layouts"]["optimized"]["margins"]
     rnd = report["layouts"]["random_best_of_n"]["margins"]
     report["targets"] = {
@@ -96,6 +105,9 @@ def main(argv=None) -> int:
     print(f"scores: means over seeds {seeds}")
     for k in SCORE_KEYS:
         print(f"{k:28s}" + "".join(f"{report['layouts'][c]['score'][k]:18.4f}" for c in cols))
+    print("each frame on its own (before the trajectory pass):")
+    for k in FRAME_INDEPENDENT_KEYS:
+        print(f"{k:28s}" + "".join(f"{report['layouts'][c]['frame_independent'][k]:18.4f}" for c in cols))
     for k, v in report["targets"].items():
         print(f"target {k}: {'met' if v else 'SHORT'}")
     return 0

@@ -749,17 +749,45 @@ class Labeler(NeighbourPlacement):
             elapsed[i] = (time.perf_counter() - t0) * 1e3
             labels[i, : len(r.labels)] = r.labels
             positions[i], status[i], confidence[i] = r.positions, r.status, r.confidence
-        if trajectories and t > 1 and k:
-            t0 = time.perf_counter()
-            if isinstance(frames, np.ndarray):
-                pts = np.asarray(frames, dtype=np.float64)
-            else:
-                pts = np.full((t, k, 3), np.nan)
-                for i, f in enumerate(frames):
-                    pts[i, : len(f)] = f
-            labels, positions, status, confidence = self._agree_trajectories(pts, labels, positions, status,
-                                                                             confidence)
-            elapsed += (time.perf_counter() - t0) * 1e3 / t
+        own = TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
+        if not trajectories:
+            return own
+        if isinstance(frames, np.ndarray):
+            pts = np.asarray(frames, dtype=np.float64)
+        else:
+            pts = np.full((t, k, 3), np.nan)
+            for i, f in enumerate(frames):
+                pts[i, : len(f)] = f
+        return self.agree_trajectories(pts, own)
+
+    def agree_trajectories(self, points, frames: TrialLabels) -> TrialLabels:
+        """The trajectory pass of :meth:`label_trial` over each frame's own answers.
+
+        Parameters
+        ----------
+        points : (T, K, 3) float, mm
+            The trial's points, NaN rows absent.
+        frames : TrialLabels
+            ``label_trial(points, trajectories=False)``.
+
+        Returns
+        -------
+        TrialLabels
+            What ``label_trial(points)`` returns: the labels agreed along
+            trajectories, the positions, statuses and confidences to match,
+            and ``elapsed_ms`` with the time of this pass shared out equally.
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 3 or pts.shape[2] != 3 or pts.shape[:2] != frames.labels.shape:
+            raise LabelerError(f"agree_trajectories(points): expected shape {frames.labels.shape + (3,)} "
+                               f"(the frames' labels), got {pts.shape}")
+        t, k = frames.labels.shape
+        if t < 2 or not k:
+            return frames
+        t0 = time.perf_counter()
+        labels, positions, status, confidence = self._agree_trajectories(pts, frames.labels, frames.positions,
+                                                                         frames.status, frames.confidence)
+        elapsed = frames.elapsed_ms + (time.perf_counter() - t0) * 1e3 / t
         return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
 
     def _agree_trajectories(self, pts, labels, positions, status, confidence):

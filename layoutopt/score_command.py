@@ -80,6 +80,12 @@ def format_score(path, score: dict) -> str:
     for key, label, fmt in _SUMMARY:
         value = score.get(key)
         lines.append(f"  {label:46s} {'-' if value is None else fmt.format(value)}")
+    alone = score.get("frame_independent")
+    if alone:
+        lines.append("  each frame on its own (before the trajectory pass):")
+        for key, label, fmt in _SUMMARY:
+            if key in alone:
+                lines.append(f"    {label:44s} {'-' if alone[key] is None else fmt.format(alone[key])}")
     return "\n".join(lines)
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from layoutopt.layout_file import Layout
 
 __all__ = [
+    "FRAME_INDEPENDENT_KEYS",
     "LIBRARY",
     "ScoringError",
     "layout_markerset",
@@ -47,6 +48,9 @@ log = logging.getLogger(__name__)
 
 #: ``motion="library"``: every synthetic motion, in turn, sharing the frames.
 LIBRARY = "library"
+
+#: Keys of ``score_layout(...)["frame_independent"]``: each frame's own answers scored.
+FRAME_INDEPENDENT_KEYS = ("accuracy", "f1", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct")
 
 #: Duration of each part (range of motion, library) of the calibration trial, s.
 _CALIBRATION_S = 4.0
@@ -242,7 +246,11 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         ``recall``, ``f1``, ``frames_fully_correct``, ``wrong_label_rate``,
         ``ambiguous_rate``, ``missing_error_mm_median``, ``median_ms_per_frame``,
         ``p99_ms_per_frame``, ...) plus ``n_frames``, ``missing_rate`` (the
-        fraction of marker samples not seen) and ``settings``.
+        fraction of marker samples not seen) and ``settings``; with
+        ``trajectories``, also ``frame_independent``: the
+        :data:`FRAME_INDEPENDENT_KEYS` of each frame's own answers (the same
+        run before the trajectory pass), which show a layout's asymmetry
+        without the help of the trial.
     """
     from labeler.metrics import score_labels
     from labeler.search import Labeler
@@ -270,18 +278,24 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     labeler = Labeler(scene.model, tracking=tracking)
     # each motion of the library is labeled as the separate trial it is: linking across the jump from
     # one motion's last pose to the next one's first would join different markers' trajectories
-    parts = []
+    own, parts = [], []
     for a, b in _trials(motion, obs.n_frames):
         labeler.reset()
-        parts.append(labeler.label_trial(obs.points[a:b], trajectories=trajectories))
-    labels = np.concatenate([r.labels for r in parts])
-    status = np.concatenate([r.status for r in parts])
-    positions = np.concatenate([r.positions for r in parts])
-    elapsed = np.concatenate([r.elapsed_ms for r in parts])
-    score = score_labels(obs.true_labels, labels, n_markers=scene.model.n_markers,
-                         point_mask=obs.point_mask, status=status, positions=positions,
-                         true_positions=obs.true_positions, frame_ms=elapsed)
-    out = score.as_json_dict()
+        own.append(labeler.label_trial(obs.points[a:b], trajectories=False))
+        parts.append(labeler.agree_trajectories(obs.points[a:b], own[-1]) if trajectories else own[-1])
+
+    def scored(results):
+        return score_labels(obs.true_labels, np.concatenate([r.labels for r in results]),
+                            n_markers=scene.model.n_markers, point_mask=obs.point_mask,
+                            status=np.concatenate([r.status for r in results]),
+                            positions=np.concatenate([r.positions for r in results]),
+                            true_positions=obs.true_positions,
+                            frame_ms=np.concatenate([r.elapsed_ms for r in results])).as_json_dict()
+
+    out = scored(parts)
+    if trajectories:  # what the frames said on their own: the layout's asymmetry without the trial's help
+        alone = scored(own)
+        out["frame_independent"] = {k: alone[k] for k in FRAME_INDEPENDENT_KEYS}
     out["n_frames"] = int(obs.n_frames)
     out["missing_rate"] = float(1.0 - obs.visible.mean())
     out["settings"] = {"motion": str(motion), "frames": int(frames), "dropout": float(dropout),

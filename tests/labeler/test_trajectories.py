@@ -5,7 +5,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler
+from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler, LabelerError
 from labeler.trajectories import (TrajectoryError, bridge_gaps, consensus_labels, label_by_group_distances,
                                   label_by_group_pose, link_points)
 
@@ -394,6 +394,16 @@ def test_trial_labels_partial_groups_from_their_trajectories(seed):
     lab = Labeler(ms)
     cold = lab.label_trial(frames, trajectories=False)
     out = lab.label_trial(frames)
+    # the trajectory pass on its own, over the frames' answers, is the same pass
+    padded = np.full(cold.labels.shape + (3,), np.nan)
+    for t, f in enumerate(frames):
+        padded[t, : len(f)] = f
+    again = lab.agree_trajectories(padded, cold)
+    np.testing.assert_array_equal(again.labels, out.labels)
+    np.testing.assert_array_equal(again.status, out.status)
+    assert np.all(again.elapsed_ms >= cold.elapsed_ms)
+    with pytest.raises(LabelerError, match=r"agree_trajectories\(points\): expected shape"):
+        lab.agree_trajectories(padded[:, :-1], cold)
     for t, r in enumerate(rows):
         k = len(r)
         got = out.labels[t, :k]
@@ -438,6 +448,16 @@ def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
     lab = Labeler(ms)
     cold = lab.label_trial(frames, trajectories=False)
     out = lab.label_trial(frames)
+    # the trajectory pass on its own, over the frames' answers, is the same pass
+    padded = np.full(cold.labels.shape + (3,), np.nan)
+    for t, f in enumerate(frames):
+        padded[t, : len(f)] = f
+    again = lab.agree_trajectories(padded, cold)
+    np.testing.assert_array_equal(again.labels, out.labels)
+    np.testing.assert_array_equal(again.status, out.status)
+    assert np.all(again.elapsed_ms >= cold.elapsed_ms)
+    with pytest.raises(LabelerError, match=r"agree_trajectories\(points\): expected shape"):
+        lab.agree_trajectories(padded[:, :-1], cold)
     for t, r in enumerate(rows):
         k = len(r)
         ghost = r < 0

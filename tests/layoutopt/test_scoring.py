@@ -10,7 +10,7 @@ from layoutopt.check_command import check_layout
 from layoutopt.cli import main
 from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout
-from layoutopt.scoring import ScoringError, score_layout, scoring_motion
+from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, ScoringError, score_layout, scoring_motion
 
 PER_GROUP = {"pelvis": 4, "thigh_l": 4, "thigh_r": 4, "shank_l": 3, "shank_r": 3}
 KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_label_rate",
@@ -41,6 +41,13 @@ def test_dropout_and_ghosts_are_counted(layout, body):
     assert 0.2 < s["missing_rate"] < 0.45
     assert s["n_ghost_points"] > 100
     assert s["wrong_label_rate"] <= 0.02
+    # the same run's frames on their own: what a frame-independent score of the same seed reports
+    alone = score_layout(layout, body, motion="walk", frames=60, dropout=0.3, ghosts=4, noise_mm=1.0,
+                         sta_mm=0.0, cameras=0, seed=2, trajectories=False)
+    assert set(s["frame_independent"]) == set(FRAME_INDEPENDENT_KEYS)
+    assert s["frame_independent"] == {k: alone[k] for k in FRAME_INDEPENDENT_KEYS}
+    assert "frame_independent" not in alone
+    assert s["accuracy"] >= alone["accuracy"]
 
 
 def test_library_motion_shares_the_frames():

@@ -196,8 +196,9 @@ def view_basis(direction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     d = d / n
     z = np.array([0.0, 0.0, 1.0])
     up = z - (z @ d) * d
-    if np.linalg.norm(up) < 1e-6:
+    if np.linalg.norm(up) < 1e-6:  # straight from above or below: world -Y (or +Y) up, made orthogonal
         up = np.array([0.0, 1.0, 0.0]) * (-1.0 if d[2] > 0 else 1.0)
+        up = up - (up @ d) * d
     up /= np.linalg.norm(up)
     right = np.cross(-d, up) + 0.0  # + 0.0: no negative zeros
     return d, right, up

@@ -256,7 +256,8 @@ class Labeler(NeighbourPlacement):
         :meth:`label_trial` with trajectories: a trajectory still unlabeled
         is named marker m when, in at least this many of its frames (and
         nearly all of those where it can be checked), it lies at m's learned
-        distances from every labeled marker of m's group (1 or more)
+        distances from every labeled marker of m's group (1 or more) and from
+        the learned centres of m's group's joints that posed neighbours place
         (:func:`labeler.trajectories.label_by_group_distances`); 0: never.
     group_pose_gate_mm : float
         :meth:`label_trial` with trajectories, last: a trajectory still
@@ -793,7 +794,7 @@ class Labeler(NeighbourPlacement):
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
         """Labels agreed along trajectories (joined across short gaps); positions, statuses and
         confidences to match."""
-        from labeler.trajectories import (bridge_gaps, consensus_labels, label_by_group_distances,
+        from labeler.trajectories import (bridge_gaps, consensus_labels, joint_mates, label_by_group_distances,
                                           label_by_group_pose, link_points)
 
         bad = ~np.all(np.isfinite(pts), axis=2)
@@ -805,8 +806,21 @@ class Labeler(NeighbourPlacement):
         new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support,
                                         exclusive=True)
         if self.group_fill_frames:
-            filled = label_by_group_distances(pts, traj, new, self.markerset.marker_group, self._mean, self._tol,
-                                              min_frames=self.group_fill_frames, min_mates=1)
+            ms = self.markerset
+            extra = None
+            if len(self._joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
+                parent = np.full(ms.n_groups, -1, dtype=np.int64)
+                parent[self._joint_child] = self._joint_parent
+                jp = np.full((ms.n_groups, 3), np.nan)
+                jg = np.full((ms.n_groups, 3), np.nan)
+                jp[self._joint_child], jg[self._joint_child] = self._joint_in_parent, self._joint_in_group
+                x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions, parent, jp, jg)
+                # as a marker pair's: tolerance_scale times the spread (the joint's RMS disagreement), floored
+                x_tol = np.broadcast_to(np.maximum(self.tolerance_floor_mm,
+                                                   self.tolerance_scale * ms.joint_spread_mm[x_joint]), x_mean.shape)
+                extra = (x_pts, x_grp, x_mean, x_tol)
+            filled = label_by_group_distances(pts, traj, new, ms.marker_group, self._mean, self._tol,
+                                              min_frames=self.group_fill_frames, min_mates=1, extra=extra)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
         if self.group_pose_gate_mm:

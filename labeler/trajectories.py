@@ -28,7 +28,8 @@ mocap software labels trajectories rather than points:
    votes, none when two are backed equally; with ``exclusive`` (as the
    labeler calls it) the weaker trajectory loses that label altogether.
 4. :func:`label_by_group_distances` names what is still unlabeled by its
-   learned distances to the labeled markers of a group, over many frames;
+   learned distances to the labeled markers of a group (and to the joint
+   centres its posed neighbours place, :func:`joint_mates`), over many frames;
    :func:`label_by_group_pose` by where its group's rigid pose puts a hidden
    marker, in its frames or just beyond its ends.
 
@@ -42,7 +43,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 __all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
-           "label_by_group_pose"]
+           "label_by_group_pose", "joint_mates"]
 
 _BIG = 1e12
 
@@ -292,7 +293,8 @@ def bridge_gaps(points, trajectory, *, max_gap: int = 3, gate_mm_per_frame: floa
 
 
 def label_by_group_distances(points, trajectory, labels, marker_group, distance_mean, tolerance, *,
-                             min_frames: int = 5, min_share: float = 0.9, min_mates: int = 2) -> np.ndarray:
+                             min_frames: int = 5, min_share: float = 0.9, min_mates: int = 2,
+                             extra=None) -> np.ndarray:
     """Name unlabeled trajectories by their distances to the labeled markers of a group, frame after frame.
 
     A trajectory left unlabeled (its group never found in a frame with it) is
@@ -324,6 +326,11 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     min_mates : int
         Labeled markers of m's group a frame needs to be checked (default 2;
         the labeler's trial pass uses 1, where a group shows 2 markers).
+    extra : tuple, optional
+        Further mates that are not markers, ``(points (T, V, 3) mm, NaN where
+        unknown; group (V,) int; distance_mean (M, V); tolerance (M, V))``:
+        e.g. the joint centres that posed neighbour groups place
+        (:func:`joint_mates`). They count as labeled mates of their group.
 
     Returns
     -------
@@ -362,6 +369,16 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
         raise TrajectoryError(f"min_share: expected a number in [0.5, 1], got {min_share!r}")
     if isinstance(min_mates, bool) or not isinstance(min_mates, (int, np.integer)) or min_mates < 1:
         raise TrajectoryError(f"min_mates: expected a positive integer, got {min_mates!r}")
+    if extra is None:
+        x_pts, x_grp, x_mean, x_tol = np.full((len(tr), 0, 3), np.nan), np.zeros(0, int), np.zeros((m, 0)), \
+            np.zeros((m, 0))
+    else:
+        x_pts, x_grp, x_mean, x_tol = (np.asarray(a, dtype=np.float64) for a in extra)
+        x_grp = x_grp.astype(np.int64)
+        n_v = len(x_grp)
+        if x_pts.shape != (len(tr), n_v, 3) or x_mean.shape != (m, n_v) or x_tol.shape != (m, n_v):
+            raise TrajectoryError(f"extra: expected shapes ({len(tr)}, V, 3), (V,), ({m}, V), ({m}, V), got "
+                                  f"{x_pts.shape}, {x_grp.shape}, {x_mean.shape}, {x_tol.shape}")
     out = lab.copy()
     open_traj = (tr >= 0) & (lab < 0)
     if not open_traj.any() or m == 0:
@@ -370,23 +387,28 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     labeled_traj = np.zeros(n_traj, dtype=bool)
     labeled_traj[tr[(tr >= 0) & (lab >= 0)]] = True
     same = grp[:, None] == grp[None, :]
+    x_same = grp[:, None] == x_grp[None, :]
     fit_rows, eval_rows = [], []
     for t in np.flatnonzero(open_traj.any(axis=1)).tolist():
         lk = np.flatnonzero(lab[t] >= 0)
-        if len(lk) < min_mates:
+        vv = np.flatnonzero(np.isfinite(x_pts[t, :, 0]))
+        if len(lk) + len(vv) < min_mates:
             continue
         lm = lab[t, lk]
         uk = np.flatnonzero(open_traj[t] & ~labeled_traj[np.maximum(tr[t], 0)])
         if len(uk) == 0:
             continue
         # candidate markers: every marker with min_mates or more labeled mates in this frame
-        mates = same[:, lm] & (np.arange(m)[:, None] != lm[None, :])  # (M, L)
+        mates = np.concatenate([same[:, lm] & (np.arange(m)[:, None] != lm[None, :]), x_same[:, vv]], axis=1)
         n_mates = mates.sum(axis=1)
         cand = np.flatnonzero(n_mates >= min_mates)
         if len(cand) == 0:
             continue
-        d = np.linalg.norm(pts[t, uk][:, None, :] - pts[t, lk][None, :, :], axis=2)  # (U, L)
-        err = np.abs(d[:, None, :] - mean[cand][:, lm][None]) <= tol[cand][:, lm][None]  # (U, C, L)
+        where = np.concatenate([pts[t, lk], x_pts[t, vv]])
+        d = np.linalg.norm(pts[t, uk][:, None, :] - where[None, :, :], axis=2)  # (U, L + V)
+        want = np.concatenate([mean[cand][:, lm], x_mean[cand][:, vv]], axis=1)
+        within = np.concatenate([tol[cand][:, lm], x_tol[cand][:, vv]], axis=1)
+        err = np.abs(d[:, None, :] - want[None]) <= within[None]  # (U, C, L + V)
         ok = np.all(err | ~mates[cand][None], axis=2)  # every labeled mate fits
         taken = np.isin(cand, lm)  # the marker is on another point in this frame
         ok &= ~taken[None]
@@ -447,6 +469,106 @@ def _turn_onto(u, v):
         r = np.eye(3) + kx + kx @ kx / (1.0 + c)[:, None, None]
     r[c < -0.9] = np.nan
     return r
+
+
+def _group_poses(pts, lab, grp, model_all, gate_mm):
+    """Per rigid group (3 or more markers with finite positions): ``(g, members, seen (T, n, 3) NaN
+    where unlabeled, labeled (T, n) bool, rotation (T, 3, 3), shift (T, 3))``, the pose fitted to the
+    labeled markers where 3 or more are labeled and every one lies within ``gate_mm`` of the fitted
+    pose; NaN elsewhere."""
+    from labeler.rigid import rigid_poses
+
+    n_t = len(lab)
+    t_l, k_l = np.nonzero(lab >= 0)
+    seen = np.full((n_t, len(grp), 3), np.nan)
+    seen[t_l, lab[t_l, k_l]] = pts[t_l, k_l]
+    for g in np.unique(grp).tolist():
+        mem = np.flatnonzero(grp == g)
+        model = model_all[mem]
+        if len(mem) < 3 or not np.all(np.isfinite(model)):
+            continue
+        x = seen[:, mem]
+        w = np.isfinite(x[..., 0])
+        rot = np.full((n_t, 3, 3), np.nan)
+        shift = np.full((n_t, 3), np.nan)
+        full = np.flatnonzero(w.sum(axis=1) >= 3)
+        if len(full):
+            r, s = rigid_poses(model, np.where(w[full, :, None], x[full], 0.0), w[full].astype(np.float64))
+            miss = np.linalg.norm(model @ r.transpose(0, 2, 1) + s[:, None] - x[full], axis=2)
+            good = np.all((miss <= gate_mm) | ~w[full], axis=1)
+            rot[full[good]], shift[full[good]] = r[good], s[good]
+        yield g, mem, x, w, rot, shift
+
+
+def joint_mates(points, labels, marker_group, positions, group_parent, joint_in_parent, joint_in_group, *,
+                gate_mm: float = 10.0):
+    """Joint centres placed by posed groups: mates for :func:`label_by_group_distances` (``extra``).
+
+    Where a group is posed by 3 or more labeled markers (within ``gate_mm``
+    of the fitted pose), the centre of each joint it shares with a
+    neighbour (its parent or a child) is placed in the world; that point is
+    at a fixed distance from each marker of the neighbour, as a labeled
+    marker of the neighbour would be. A group that shows 1 or 2 markers
+    then still has mates.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float, mm
+    labels : (T, K) int
+        Agreed labels, -1 unlabeled.
+    marker_group : (M,) int
+    positions : (M, 3) float, mm
+        Each marker in its group's frame.
+    group_parent : (G,) int
+        Parent group of each group, -1 for none.
+    joint_in_parent, joint_in_group : (G, 3) float, mm
+        Centre of each group's joint with its parent in the parent's and in
+        the group's frame (NaN unknown: no mate).
+    gate_mm : float
+
+    Returns
+    -------
+    points : (T, V, 3) float64, mm
+        NaN where the placing group is not posed.
+    group : (V,) int64
+        The group each joint centre is a mate of.
+    distance_mean : (M, V) float64, mm
+        Distance of each marker of that group from it (NaN for other markers).
+    joint : (V,) int64
+        The group whose joint with its parent each one is.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    lab = np.asarray(labels, dtype=np.int64)
+    grp = np.asarray(marker_group, dtype=np.int64)
+    pos = np.asarray(positions, dtype=np.float64)
+    parent = np.asarray(group_parent, dtype=np.int64)
+    jp = np.asarray(joint_in_parent, dtype=np.float64)
+    jg = np.asarray(joint_in_group, dtype=np.float64)
+    m, n_g = len(grp), len(parent)
+    if pts.shape != lab.shape + (3,) or pos.shape != (m, 3) or jp.shape != (n_g, 3) or jg.shape != (n_g, 3):
+        raise TrajectoryError(f"joint_mates: expected points (T, K, 3), labels (T, K), positions ({m}, 3), "
+                              f"joints ({n_g}, 3), got {pts.shape}, {lab.shape}, {pos.shape}, {jp.shape}, "
+                              f"{jg.shape}")
+    gate_mm = _positive("gate_mm", gate_mm)
+    poses = {g: (rot, shift) for g, _, _, _, rot, shift in _group_poses(pts, lab, grp, pos, gate_mm)}
+    where, owner, joint, dist = [], [], [], []
+    for c in range(n_g):
+        p = int(parent[c])
+        if p < 0 or not (np.all(np.isfinite(jp[c])) and np.all(np.isfinite(jg[c]))):
+            continue
+        # placed by the parent, a mate of the child's markers; placed by the child, of the parent's
+        for placer, mate, in_placer, in_mate in ((p, c, jp[c], jg[c]), (c, p, jg[c], jp[c])):
+            if placer not in poses or not np.any(grp == mate):
+                continue
+            rot, shift = poses[placer]
+            where.append(np.einsum("tij,j->ti", rot, in_placer) + shift)
+            owner.append(mate)
+            joint.append(c)
+            dist.append(np.where(grp == mate, np.linalg.norm(pos - in_mate, axis=1), np.nan))
+    n_v = len(owner)
+    return (np.stack(where, axis=1) if n_v else np.full((len(lab), 0, 3), np.nan),
+            np.asarray(owner, dtype=np.int64), np.stack(dist, axis=1) if n_v else np.zeros((m, 0)),
+            np.asarray(joint, dtype=np.int64))
 
 
 def _edge_votes(pts, tr, open_pt, pred, edge_frames, gate_mm, separation, separation_mm):
@@ -557,8 +679,6 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
         raise TrajectoryError(f"reference_frames: expected a non-negative integer, got {reference_frames!r}")
     if isinstance(edge_frames, bool) or not isinstance(edge_frames, (int, np.integer)) or edge_frames < 0:
         raise TrajectoryError(f"edge_frames: expected a non-negative integer, got {edge_frames!r}")
-    from labeler.rigid import rigid_poses
-
     n_t, n_k = tr.shape
     if m == 0 or n_t == 0 or not ((tr >= 0) & (lab < 0)).any():
         return lab.copy()
@@ -569,26 +689,10 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     if not open_pt.any():
         return lab.copy()
     pred = np.full((n_t, m, 3), np.nan)  # where each hidden marker of a posed group is predicted
-    t_l, k_l = np.nonzero(lab >= 0)
-    seen = np.full((n_t, m, 3), np.nan)
-    seen[t_l, lab[t_l, k_l]] = pts[t_l, k_l]
-    for g in np.unique(grp).tolist():
-        mem = np.flatnonzero(grp == g)
+    for g, mem, x, w, rot, shift in _group_poses(pts, lab, grp, model_all, gate_mm):
         model = model_all[mem]
-        if len(mem) < 3 or not np.all(np.isfinite(model)):
-            continue
-        x = seen[:, mem]  # (T, n, 3)
-        w = np.isfinite(x[..., 0])
         n_seen = w.sum(axis=1)
-        rot = np.full((n_t, 3, 3), np.nan)
-        shift = np.full((n_t, 3), np.nan)
-        full = np.flatnonzero(n_seen >= 3)
-        if len(full):
-            r, s = rigid_poses(model, np.where(w[full, :, None], x[full], 0.0), w[full].astype(np.float64))
-            miss = np.linalg.norm(model @ r.transpose(0, 2, 1) + s[:, None] - x[full], axis=2)
-            good = np.all((miss <= gate_mm) | ~w[full], axis=1)
-            rot[full[good]], shift[full[good]] = r[good], s[good]
-            full = full[good]
+        full = np.flatnonzero(np.isfinite(shift[:, 0]))
         pair = np.flatnonzero(n_seen == 2)
         if len(full) and len(pair) and reference_frames > 0:
             near = full[np.clip(np.searchsorted(full, pair), 0, len(full) - 1)]

@@ -6,8 +6,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler, LabelerError
-from labeler.trajectories import (TrajectoryError, bridge_gaps, consensus_labels, label_by_group_distances,
-                                  label_by_group_pose, link_points)
+from labeler.trajectories import (TrajectoryError, bridge_gaps, consensus_labels, joint_mates,
+                                  label_by_group_distances, label_by_group_pose, link_points)
 
 from asymmetric_sets import random_set
 
@@ -622,3 +622,70 @@ def test_group_pose_leaves_a_crowded_or_distant_point_and_a_pose_that_misses_its
         label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, gate_mm=0)
     with pytest.raises(TrajectoryError, match="edge_frames: expected a non-negative integer, got 1.5"):
         label_by_group_pose(pts, traj, agreed, np.zeros(4, int), model, edge_frames=1.5)
+
+
+# ----------------------------------------------------------------------------- joint_mates
+def _hinged_trial(n_t=8, child_radii=(80.0, 140.0, 200.0)):
+    """A parent group (markers 0-2) and a child group (3-5) hinged at a joint 100 mm below the parent's
+    origin; the child swings about the joint. Returns points (T, 6, 3) in marker order and the model."""
+    parent = np.array([[0.0, 0, 0], [90, 0, 0], [0, 60, 30]])
+    joint_p = np.array([0.0, 0, -100])  # in the parent's frame
+    dirs = np.array([[0.0, 0, -1], [0.6, 0, -0.8], [0, 0.6, -0.8]])
+    child = np.asarray(child_radii)[:, None] * dirs  # in the child's frame, origin at the joint
+    frames = []
+    for t in range(n_t):
+        rp = Rotation.from_rotvec([0.0, 0.0, 0.05 * t])
+        rc = rp * Rotation.from_rotvec([0.08 * t, 0.0, 0.0])
+        origin = np.array([3.0 * t, 0, 1000])
+        j = rp.apply(joint_p) + origin
+        frames.append(np.vstack([rp.apply(parent) + origin, rc.apply(child) + j]))
+    return np.stack(frames), np.vstack([parent, child]), joint_p
+
+
+def test_joint_mates_place_the_joint_centre_from_either_side():
+    pts, model, joint_p = _hinged_trial()
+    grp = np.array([0, 0, 0, 1, 1, 1])
+    parent = np.array([-1, 0])
+    jp = np.array([[np.nan] * 3, joint_p])
+    jg = np.array([[np.nan] * 3, [0.0, 0, 0]])
+    labels = np.tile(np.arange(6), (len(pts), 1))
+    labels[4:, 3:] = -1  # the child unlabeled from frame 4: only the parent places the joint there
+    where, owner, dist, joint = joint_mates(pts, labels, grp, model, parent, jp, jg)
+    assert owner.tolist() == [1, 0] and joint.tolist() == [1, 1]
+    rp = [Rotation.from_rotvec([0.0, 0.0, 0.05 * t]) for t in range(len(pts))]
+    true_joint = np.stack([r.apply(joint_p) + [3.0 * t, 0, 1000] for t, r in enumerate(rp)])
+    np.testing.assert_allclose(where[:, 0], true_joint, atol=1e-9)  # placed by the parent
+    np.testing.assert_allclose(where[:4, 1], true_joint[:4], atol=1e-9)  # placed by the child ...
+    assert np.all(np.isnan(where[4:, 1]))  # ... only where it is posed
+    np.testing.assert_allclose(dist[3:, 0], [80.0, 140.0, 200.0])
+    assert np.all(np.isnan(dist[:3, 0])) and np.all(np.isnan(dist[3:, 1]))
+    np.testing.assert_allclose(dist[:3, 1], np.linalg.norm(model[:3] - joint_p, axis=1))
+    with pytest.raises(TrajectoryError, match="joint_mates: expected"):
+        joint_mates(pts, labels, grp, model[:5], parent, jp, jg)
+
+
+def test_a_child_marker_seen_alone_is_named_by_its_distance_from_the_joint():
+    pts, model, joint_p = _hinged_trial()
+    grp = np.array([0, 0, 0, 1, 1, 1])
+    d = np.linalg.norm(model[:, None] - model[None], axis=2)
+    d[:3, 3:] = d[3:, :3] = np.nan  # distances across the joint are not rigid
+    tol = np.full((6, 6), 5.0)
+    seen = pts[:, [0, 1, 2, 4]]  # the child shows one marker (4), a trajectory of its own
+    traj = np.tile(np.arange(4), (len(pts), 1))
+    agreed = np.tile([0, 1, 2, -1], (len(pts), 1))
+    args = (np.array([-1, 0]), np.array([[np.nan] * 3, joint_p]), np.array([[np.nan] * 3, [0.0, 0, 0]]))
+    x_pts, x_grp, x_mean, _ = joint_mates(seen, np.where(agreed >= 0, agreed, -1), grp, model, *args)
+    extra = (x_pts, x_grp, x_mean, np.full(x_mean.shape, 5.0))
+    alone = label_by_group_distances(seen, traj, agreed, grp, d, tol, min_frames=3, min_mates=1)
+    assert np.all(alone[:, 3] == -1)  # no labeled mate of its own group
+    named = label_by_group_distances(seen, traj, agreed, grp, d, tol, min_frames=3, min_mates=1, extra=extra)
+    assert np.all(named[:, 3] == 4) and np.all(named[:, :3] == agreed[:, :3])
+    # two child markers at one distance from the joint: the point fits both and is left alone
+    pts2, model2, _ = _hinged_trial(child_radii=(80.0, 140.0, 140.0))
+    seen2 = pts2[:, [0, 1, 2, 4]]
+    x2 = joint_mates(seen2, agreed, grp, model2, *args)
+    out = label_by_group_distances(seen2, traj, agreed, grp, d, tol, min_frames=3, min_mates=1,
+                                   extra=(x2[0], x2[1], x2[2], np.full(x2[2].shape, 5.0)))
+    assert np.all(out[:, 3] == -1)
+    with pytest.raises(TrajectoryError, match="extra: expected shapes"):
+        label_by_group_distances(seen, traj, agreed, grp, d, tol, extra=(x_pts[:, :1], x_grp, x_mean, x_mean))

@@ -351,13 +351,7 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     >>> out[0].tolist()
     [0, 1, 3]
     """
-    pts = np.asarray(points, dtype=np.float64)
-    tr = np.asarray(trajectory, dtype=np.int64)
-    lab = np.asarray(labels, dtype=np.int64)
-    if tr.shape != lab.shape or pts.shape != tr.shape + (3,):
-        raise TrajectoryError(f"points, trajectory, labels: expected shapes (T, K, 3), (T, K), (T, K), "
-                              f"got {pts.shape}, {tr.shape}, {lab.shape}")
-    grp = np.asarray(marker_group, dtype=np.int64)
+    pts, tr, lab, grp = _trial_arrays(points, trajectory, labels, marker_group)
     m = len(grp)
     mean = np.asarray(distance_mean, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
@@ -436,6 +430,17 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     name = np.full(n_traj, -1, dtype=np.int64)
     name[gt] = gm
     return _named(tr, lab, name, m)
+
+
+def _trial_arrays(points, trajectory, labels, marker_group):
+    """The arrays of a naming step, checked: points (T, K, 3), trajectory and labels (T, K), groups (M,)."""
+    pts = np.asarray(points, dtype=np.float64)
+    tr = np.asarray(trajectory, dtype=np.int64)
+    lab = np.asarray(labels, dtype=np.int64)
+    if tr.shape != lab.shape or pts.shape != tr.shape + (3,):
+        raise TrajectoryError(f"points, trajectory, labels: expected shapes (T, K, 3), (T, K), (T, K), "
+                              f"got {pts.shape}, {tr.shape}, {lab.shape}")
+    return pts, tr, lab, np.asarray(marker_group, dtype=np.int64)
 
 
 def _named(tr, lab, name, m):
@@ -660,13 +665,7 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     >>> out[:, 3].tolist()
     [3, 3, 3, 3]
     """
-    pts = np.asarray(points, dtype=np.float64)
-    tr = np.asarray(trajectory, dtype=np.int64)
-    lab = np.asarray(labels, dtype=np.int64)
-    if tr.shape != lab.shape or pts.shape != tr.shape + (3,):
-        raise TrajectoryError(f"points, trajectory, labels: expected shapes (T, K, 3), (T, K), (T, K), "
-                              f"got {pts.shape}, {tr.shape}, {lab.shape}")
-    grp = np.asarray(marker_group, dtype=np.int64)
+    pts, tr, lab, grp = _trial_arrays(points, trajectory, labels, marker_group)
     m = len(grp)
     model_all = np.asarray(positions, dtype=np.float64)
     if model_all.shape != (m, 3):

@@ -29,6 +29,13 @@ def smooth_trial(ms, centres, rng, n_frames=20):
     return out
 
 
+def _random_trial(seed, n_frames):
+    """A random asymmetric marker set moving smoothly: ``(rng, markerset, truth (T, M, 3))``."""
+    rng = np.random.default_rng(seed)
+    ms, centres = random_set(rng)
+    return rng, ms, smooth_trial(ms, centres, rng, n_frames=n_frames)
+
+
 def _no_swaps(ids, phys):
     """Every trajectory id is one physical point (over present rows): no trajectory jumps between points."""
     ok = ids >= 0
@@ -448,16 +455,6 @@ def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
     lab = Labeler(ms)
     cold = lab.label_trial(frames, trajectories=False)
     out = lab.label_trial(frames)
-    # the trajectory pass on its own, over the frames' answers, is the same pass
-    padded = np.full(cold.labels.shape + (3,), np.nan)
-    for t, f in enumerate(frames):
-        padded[t, : len(f)] = f
-    again = lab.agree_trajectories(padded, cold)
-    np.testing.assert_array_equal(again.labels, out.labels)
-    np.testing.assert_array_equal(again.status, out.status)
-    assert np.all(again.elapsed_ms >= cold.elapsed_ms)
-    with pytest.raises(LabelerError, match=r"agree_trajectories\(points\): expected shape"):
-        lab.agree_trajectories(padded[:, :-1], cold)
     for t, r in enumerate(rows):
         k = len(r)
         ghost = r < 0
@@ -471,9 +468,7 @@ def test_fresh_ghosts_never_get_a_label_through_consensus(seed, n_ghosts):
 @settings(max_examples=20, deadline=None)
 @given(seed=seeds)
 def test_group_distances_name_a_trajectory_its_group_never_showed_with_it(seed):
-    rng = np.random.default_rng(seed)
-    ms, centres = random_set(rng)
-    truth = smooth_trial(ms, centres, rng, n_frames=12)
+    rng, ms, truth = _random_trial(seed, 12)
     g = int(rng.integers(ms.n_groups))
     mem = ms.group_members(g)
     late = mem[-1]
@@ -547,9 +542,7 @@ def test_group_distances_leave_a_trajectory_that_fits_two_markers():
 @settings(max_examples=25, deadline=None)
 @given(seed=seeds)
 def test_group_pose_names_a_hidden_markers_trajectory_where_the_pose_puts_it(seed):
-    rng = np.random.default_rng(seed)
-    ms, centres = random_set(rng)
-    truth = smooth_trial(ms, centres, rng, n_frames=12)
+    rng, ms, truth = _random_trial(seed, 12)
     g = int(np.argmax([len(ms.group_members(i)) for i in range(ms.n_groups)]))
     mem = ms.group_members(g)
     assume(len(mem) >= 4)

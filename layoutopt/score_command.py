@@ -117,7 +117,7 @@ def run(args) -> int:
         base = {"dropout": args.dropout, "ghosts": args.ghosts, "noise_mm": args.noise_mm,
                 "sta_mm": args.sta_mm, "cameras": args.cameras}
         curves = robustness_curves(layouts, body, frames=args.curve_frames, motion=args.motion,
-                                   base=base, seed=args.seed)
+                                   base=base, seed=args.seed, trajectories=not args.frame_independent)
         plot_robustness(curves, args.plot)
         score["plot"] = str(args.plot)
     if args.json:

@@ -316,7 +316,7 @@ DEFAULT_AXES = {
 
 def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping[str, Sequence] | None = None,
                       frames: int = 300, motion: str = LIBRARY, base: Mapping | None = None,
-                      seed: int = 0) -> dict:
+                      seed: int = 0, trajectories: bool = True) -> dict:
     """Accuracy and wrong-label rate against dropout, ghost count and soft-tissue amplitude.
 
     Parameters
@@ -331,6 +331,9 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     base : mapping, optional
         Settings held while one axis is swept (default dropout 0.2, ghosts 5,
         noise 1 mm, soft tissue 5 mm, 8 cameras).
+    trajectories : bool
+        As :func:`score_layout`: labels agreed along trajectories (default), or
+        ``False``, each frame's own labels, where a layout's asymmetry shows most.
 
     Returns
     -------
@@ -358,7 +361,7 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
                     moving = scoring_motion(body, motion, frames=frames, rng=seed)
                     scene = _scene(layout, body, moving, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
                                    seed=seed)
-                s = score_layout(layout, body, motion=motion, frames=frames, seed=seed,
+                s = score_layout(layout, body, motion=motion, frames=frames, seed=seed, trajectories=trajectories,
                                  scene=scene if axis not in ("sta_mm", "noise_mm") else None, **settings)
                 row["x"].append(float(value))
                 for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):

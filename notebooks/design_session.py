@@ -171,13 +171,16 @@ print("kept the moved marker" if keep else "went back to the optimizer's place")
 #
 # The suit is put on a virtual subject who walks, runs and turns in front of 8 cameras.
 # The captures are made worse step by step: more markers lost, more stray points (ghosts),
-# more skin sliding over the bone (soft-tissue artifact). Each frame is labeled on its own.
+# more skin sliding over the bone (soft-tissue artifact). Each frame is labeled on its own,
+# which is where the suit's asymmetry shows; labeling whole trials (trajectories, as
+# `layoutopt score` and `labeler label` do) recovers most of what a frame alone misses.
 # The same is done for a classic **symmetric** suit (left side a mirror copy of the right).
 
 # %%
 baseline = symmetric_layout(final, body)
 axes = {"dropout": (0.0, 0.2, 0.4), "ghosts": (0, 10, 30), "sta_mm": (2.0, 5.0, 10.0)}
-curves = robustness_curves({"optimized": final, "symmetric": baseline}, body, axes=axes, frames=FRAMES, seed=SEED)
+curves = robustness_curves({"optimized": final, "symmetric": baseline}, body, axes=axes, frames=FRAMES, seed=SEED,
+                           trajectories=False)
 fig = plot_robustness(curves, out / "curves.png", title="optimized suit against a symmetric suit")
 for axis in axes:
     for suit in curves:

@@ -10,7 +10,7 @@ from layoutopt.check_command import check_layout
 from layoutopt.cli import main
 from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout
-from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, ScoringError, score_layout, scoring_motion
+from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, ScoringError, robustness_curves, score_layout, scoring_motion
 
 PER_GROUP = {"pelvis": 4, "thigh_l": 4, "thigh_r": 4, "shank_l": 3, "shank_r": 3}
 KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_label_rate",
@@ -48,6 +48,21 @@ def test_dropout_and_ghosts_are_counted(layout, body):
     assert s["frame_independent"] == {k: alone[k] for k in FRAME_INDEPENDENT_KEYS}
     assert "frame_independent" not in alone
     assert s["accuracy"] >= alone["accuracy"]
+
+
+def test_robustness_curves_are_score_runs_along_one_axis(layout, body):
+    base = dict(ghosts=2.0, noise_mm=1.0, sta_mm=0.0, cameras=0)
+    for trajectories in (True, False):
+        curves = robustness_curves({"l": layout}, body, axes={"dropout": (0.1, 0.3)}, frames=40, motion="walk",
+                                   base=base, seed=3, trajectories=trajectories)
+        row = curves["l"]["dropout"]
+        assert row["x"] == [0.1, 0.3]
+        for x, acc, wrong in zip(row["x"], row["accuracy"], row["wrong_label_rate"]):
+            s = score_layout(layout, body, motion="walk", frames=40, dropout=x, seed=3, trajectories=trajectories,
+                             **base)
+            assert (acc, wrong) == (s["accuracy"], s["wrong_label_rate"])
+    with pytest.raises(ScoringError, match="axes: expected dropout, ghosts, sta_mm or noise_mm, got 'speed'"):
+        robustness_curves({"l": layout}, body, axes={"speed": (1,)}, frames=10)
 
 
 def test_library_motion_shares_the_frames():

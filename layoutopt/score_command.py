@@ -37,7 +37,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--tracking", action="store_true", help="label with the tracking mode")
     p.add_argument("--frame-independent", action="store_true",
-                   help="score each frame's own labels (no agreement along trajectories)")
+                   help="score each frame's own labels (no agreement along trajectories); with --plot, "
+                        "the curves too")
     p.add_argument("--skinning", choices=("rigid", "surface"), default="rigid",
                    help="markers move with their segment plus soft-tissue artifact (rigid, default), "
                         "or with the body's skin weights (surface)")

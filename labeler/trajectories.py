@@ -836,7 +836,7 @@ def consensus_labels(trajectory, labels, *, weights=None, min_share: float = 0.5
     counts = np.bincount(inv.reshape(-1), weights=wt[voted], minlength=len(key))
     kt, kl = key // m, key % m
     refuted = np.zeros(len(key), dtype=bool)
-    for _ in range(m + 1 if exclusive else 1):
+    for _ in range(len(key) + 1 if exclusive else 1):  # each round refutes a label or ends it
         total = np.bincount(kt, weights=np.where(refuted, 0.0, counts), minlength=n_traj)
         order = np.lexsort((-counts, refuted, kt))  # per trajectory: unrefuted labels first, most votes first
         first = order[np.r_[True, kt[order][1:] != kt[order][:-1]]] if len(order) else order

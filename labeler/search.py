@@ -404,6 +404,12 @@ class Labeler(NeighbourPlacement):
         self._joint_in_group = ms.joint_in_group[jk].reshape(-1, 3)
         self._joint_in_parent = ms.joint_in_parent[jk].reshape(-1, 3)
         self._joint_gate = self.joint_gate_mm + self.joint_gate_scale * ms.joint_spread_mm[jk]
+        # the same joints per group (parent index, centre in the parent's and the group's frame; -1, NaN
+        # elsewhere), as labeler.trajectories.joint_mates takes them
+        parent = np.full(g, -1, dtype=np.int64)
+        jp, jg = np.full((g, 3), np.nan), np.full((g, 3), np.nan)
+        parent[jk], jp[jk], jg[jk] = self._joint_parent, self._joint_in_parent, self._joint_in_group
+        self._joints_by_group = (parent, jp, jg)
         self._gate_pos = self.gate_scale * np.array(
             [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
         )
@@ -809,12 +815,8 @@ class Labeler(NeighbourPlacement):
             ms = self.markerset
             extra = None
             if len(self._joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
-                parent = np.full(ms.n_groups, -1, dtype=np.int64)
-                parent[self._joint_child] = self._joint_parent
-                jp = np.full((ms.n_groups, 3), np.nan)
-                jg = np.full((ms.n_groups, 3), np.nan)
-                jp[self._joint_child], jg[self._joint_child] = self._joint_in_parent, self._joint_in_group
-                x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions, parent, jp, jg)
+                x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions,
+                                                            *self._joints_by_group)
                 # as a marker pair's: tolerance_scale times the spread (the joint's RMS disagreement), floored
                 x_tol = np.broadcast_to(np.maximum(self.tolerance_floor_mm,
                                                    self.tolerance_scale * ms.joint_spread_mm[x_joint]), x_mean.shape)

@@ -667,7 +667,7 @@ def test_a_child_marker_seen_alone_is_named_by_its_distance_from_the_joint():
     traj = np.tile(np.arange(4), (len(pts), 1))
     agreed = np.tile([0, 1, 2, -1], (len(pts), 1))
     args = (np.array([-1, 0]), np.array([[np.nan] * 3, joint_p]), np.array([[np.nan] * 3, [0.0, 0, 0]]))
-    x_pts, x_grp, x_mean, _ = joint_mates(seen, np.where(agreed >= 0, agreed, -1), grp, model, *args)
+    x_pts, x_grp, x_mean, _ = joint_mates(seen, agreed, grp, model, *args)
     extra = (x_pts, x_grp, x_mean, np.full(x_mean.shape, 5.0))
     alone = label_by_group_distances(seen, traj, agreed, grp, d, tol, min_frames=3, min_mates=1)
     assert np.all(alone[:, 3] == -1)  # no labeled mate of its own group

@@ -203,10 +203,12 @@ def _cmd_evaluate(args) -> int:
         f"{args.trial}: fitted on {ev.fit_frames} frames, labeled {ev.test_frames} "
         f"(dropout {args.dropout}, ghosts {args.ghosts}, noise {args.noise_mm} mm, seed {args.seed}; "
         f"{'each frame on its own' if args.frame_independent else 'labels agreed along trajectories'})",
-        f"  accuracy              {pct(s.accuracy)}",
+        f"  accuracy              {pct(s.accuracy)}  (of {s.n_marker_points} marker samples; "
+        f"all points, SOMA's figure: {pct(s.accuracy_all_points)})",
+        f"  ghost rejection       {pct(s.ghost_rejection)}  ({s.n_ghosts_labeled} of {s.n_ghost_points} ghosts named)",
         f"  precision / recall    {pct(s.precision)} / {pct(s.recall)}   F1 {pct(s.f1)}",
         f"  frames fully correct  {pct(s.frames_fully_correct)}",
-        f"  wrong-label rate      {pct(s.wrong_label_rate)}  ({s.n_wrong} of {s.n_labeled} labeled points)",
+        f"  wrong-label rate      {pct(s.wrong_label_rate)}  ({s.n_wrong} of {s.n_marker_points} marker samples named wrongly)",
         f"  ambiguous rate        {pct(s.ambiguous_rate)}",
         f"  estimated error       median {num(s.missing_error_mm_median, 'mm')}, "
         f"p95 {num(s.missing_error_mm_p95, 'mm')} ({s.n_estimated_scored} samples)",

@@ -6,23 +6,32 @@ label; plus, per marker (M), the labeler's status and positions against the
 true positions, and the time spent per frame.
 
 Definitions (a *point* is a present slot: ``point_mask`` True; absent slots,
-e.g. NaN padding rows, are ignored):
+e.g. NaN padding rows, are ignored; a *marker sample* is a point whose true
+label is a marker, a *ghost* one whose true label is -1):
 
-- **accuracy**: fraction of points whose predicted label equals the true
-  label, the ghost label -1 included (a ghost left unlabeled is correct).
-- **precision, recall, f1**: per class c among the markers 0..M-1 and the
-  ghost class, over all points of all frames: TP = true c and predicted c,
-  FP = predicted c but not true c, FN = true c but not predicted c;
-  precision_c = TP / (TP + FP), recall_c = TP / (TP + FN),
-  f1_c = 2 TP / (2 TP + FP + FN), each 0 when its denominator is 0. The
-  reported values are the unweighted means over the classes that occur in
-  the truth or in the prediction (macro average, ghosts one class).
+- **accuracy**: fraction of marker samples given their true label. Ghosts
+  are apart: a rejected ghost is not a correct answer here (counted so, a
+  run with more ghosts would score higher), it is ``ghost_rejection``.
+- **ghost_rejection**: ghosts left unlabeled divided by all ghosts; NaN when
+  the trial has no ghost.
+- **accuracy_all_points**: SOMA's accuracy, for comparison with the
+  literature: fraction of all points, ghosts included, whose predicted
+  label equals the true one (a ghost left unlabeled is correct).
+- **precision, recall, f1**: per marker class c, over all points of all
+  frames: TP = true c and predicted c, FP = predicted c but not true c (a
+  ghost named c included), FN = true c but not predicted c (left unlabeled
+  included); precision_c = TP / (TP + FP) over the classes predicted at
+  least once, recall_c = TP / (TP + FN) over the classes that occur in the
+  truth, f1_c = 2 TP / (2 TP + FP + FN) over the classes that occur in
+  either. The reported values are these unweighted means (macro average);
+  no class is empty, so a clean trial labeled perfectly scores 1; 1.0 when
+  there is no class to average.
 - **frames_fully_correct**: fraction of frames in which every point has its
   true label (a frame without points counts as correct).
-- **wrong_label_rate**: points given a marker's name that is not theirs (a
-  ghost given any name counts too), divided by all points given a marker's
-  name: ``n_wrong / n_labeled``; 0 when nothing was labeled. The worst
-  failure: a wrong name is worse than no name.
+- **wrong_label_rate**: marker samples given another marker's name,
+  divided by all marker samples (ghosts apart, like accuracy); 0 when there
+  are none. The worst failure: a wrong name is worse than no name. A ghost
+  given a name lowers ``ghost_rejection`` (and ``precision``).
 - **ambiguous_rate**: marker samples (t, m) with status AMBIGUOUS divided by
   all T * M marker samples.
 - **missing_error_mm_median, missing_error_mm_p95**: over the marker samples
@@ -53,6 +62,8 @@ SCORE_KEYS = (
     "missing_error_mm_p95",
     "median_ms_per_frame",
     "p99_ms_per_frame",
+    "ghost_rejection",
+    "accuracy_all_points",
 )
 """The metric keys of :meth:`LabelingScore.as_dict`, in order (counts follow)."""
 
@@ -80,12 +91,16 @@ class LabelingScore:
     missing_error_mm_p95: float
     median_ms_per_frame: float
     p99_ms_per_frame: float
+    ghost_rejection: float = math.nan
+    accuracy_all_points: float = math.nan
     n_frames: int = 0
     n_markers: int = 0
     n_points: int = 0
     n_ghost_points: int = 0
     n_labeled: int = 0
     n_wrong: int = 0
+    n_marker_points: int = 0
+    n_ghosts_labeled: int = 0
     n_marker_points_unlabeled: int = 0
     n_estimated: int = 0
     n_estimated_scored: int = 0
@@ -159,8 +174,8 @@ def score_labels(
     >>> true = np.array([[0, 1, 2, -1], [0, 1, 2, -1]])
     >>> pred = np.array([[0, 1, 2, -1], [0, 2, 1, -1]])
     >>> s = score_labels(true, pred)
-    >>> s.accuracy, s.frames_fully_correct, s.wrong_label_rate
-    (0.75, 0.5, 0.3333333333333333)
+    >>> s.accuracy, s.wrong_label_rate, s.ghost_rejection, s.accuracy_all_points
+    (0.6666666666666666, 0.3333333333333333, 1.0, 0.75)
     """
     tl = _as_labels(true_labels, "true_labels")
     pl = _as_labels(pred_labels, "pred_labels")
@@ -186,29 +201,33 @@ def score_labels(
     tv, pv = tl[mask], pl[mask]
     n_points = int(tv.size)
     correct = tv == pv
-    accuracy = float(correct.mean()) if n_points else 1.0
-    # per-class counts, class index c+1 (ghost -> 0)
-    nc = m + 1
-    tp = np.bincount(tv[correct] + 1, minlength=nc)
-    pred_n = np.bincount(pv + 1, minlength=nc)
-    true_n = np.bincount(tv + 1, minlength=nc)
+    is_marker = tv >= 0
+    n_marker_points = int(is_marker.sum())
+    n_ghosts = n_points - n_marker_points
+    accuracy = float(correct[is_marker].mean()) if n_marker_points else 1.0
+    accuracy_all = float(correct.mean()) if n_points else 1.0
+    n_ghosts_labeled = int((~is_marker & (pv >= 0)).sum())
+    ghost_rejection = 1.0 - n_ghosts_labeled / n_ghosts if n_ghosts else math.nan
+    # per marker class (ghosts apart), index c
+    tp = np.bincount(tv[correct & is_marker], minlength=m)
+    pred_n = np.bincount(pv[pv >= 0], minlength=m)
+    true_n = np.bincount(tv[is_marker], minlength=m)
     fp, fn = pred_n - tp, true_n - tp
-    occurs = (pred_n + true_n) > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        prec = np.where(pred_n > 0, tp / np.maximum(pred_n, 1), 0.0)
-        rec = np.where(true_n > 0, tp / np.maximum(true_n, 1), 0.0)
-        f1c = np.where(2 * tp + fp + fn > 0, 2 * tp / np.maximum(2 * tp + fp + fn, 1), 0.0)
-    if occurs.any():
-        precision, recall, f1 = (float(v[occurs].mean()) for v in (prec, rec, f1c))
-    else:
-        precision = recall = f1 = 1.0
+        prec = tp / np.maximum(pred_n, 1)
+        rec = tp / np.maximum(true_n, 1)
+        f1c = 2 * tp / np.maximum(2 * tp + fp + fn, 1)
+    predicted, present, either = pred_n > 0, true_n > 0, (pred_n + true_n) > 0
+    precision = float(prec[predicted].mean()) if predicted.any() else 1.0
+    recall = float(rec[present].mean()) if present.any() else 1.0
+    f1 = float(f1c[either].mean()) if either.any() else 1.0
     frame_ok = np.all(~mask | (tl == pl), axis=1)
     frames_fully_correct = float(frame_ok.mean()) if t else 1.0
     labeled = pv >= 0
     n_labeled = int(labeled.sum())
-    n_wrong = int((labeled & ~correct).sum())
-    wrong_label_rate = n_wrong / n_labeled if n_labeled else 0.0
-    n_unl = int(((tv >= 0) & (pv < 0)).sum())
+    n_wrong = int((is_marker & labeled & ~correct).sum())
+    wrong_label_rate = n_wrong / n_marker_points if n_marker_points else 0.0
+    n_unl = int((is_marker & (pv < 0)).sum())
 
     n_amb = n_est = n_est_scored = 0
     ambiguous_rate = math.nan
@@ -247,12 +266,16 @@ def score_labels(
         missing_error_mm_p95=p95_err,
         median_ms_per_frame=med_ms,
         p99_ms_per_frame=p99_ms,
+        ghost_rejection=float(ghost_rejection),
+        accuracy_all_points=accuracy_all,
         n_frames=int(t),
         n_markers=m,
         n_points=n_points,
         n_ghost_points=int((tv < 0).sum()),
         n_labeled=n_labeled,
         n_wrong=n_wrong,
+        n_marker_points=n_marker_points,
+        n_ghosts_labeled=n_ghosts_labeled,
         n_marker_points_unlabeled=n_unl,
         n_estimated=n_est,
         n_estimated_scored=n_est_scored,

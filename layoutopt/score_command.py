@@ -56,12 +56,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 _SUMMARY = (
-    ("accuracy", "accuracy", "{:.4f}"),
+    ("accuracy", "accuracy (marker samples)", "{:.4f}"),
+    ("ghost_rejection", "ghost rejection", "{:.4f}"),
+    ("accuracy_all_points", "accuracy over all points (SOMA)", "{:.4f}"),
     ("precision", "precision", "{:.4f}"),
     ("recall", "recall", "{:.4f}"),
     ("f1", "F1", "{:.4f}"),
     ("frames_fully_correct", "frames fully correct", "{:.4f}"),
-    ("wrong_label_rate", "wrong-label rate", "{:.5f}"),
+    ("wrong_label_rate", "wrong-label rate (marker samples)", "{:.5f}"),
     ("ambiguous_rate", "ambiguous rate", "{:.5f}"),
     ("missing_error_mm_median", "estimated missing markers, median error (mm)", "{:.2f}"),
     ("missing_error_mm_p95", "estimated missing markers, p95 error (mm)", "{:.2f}"),

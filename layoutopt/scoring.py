@@ -50,7 +50,8 @@ log = logging.getLogger(__name__)
 LIBRARY = "library"
 
 #: Keys of ``score_layout(...)["frame_independent"]``: each frame's own answers scored.
-FRAME_INDEPENDENT_KEYS = ("accuracy", "f1", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct")
+FRAME_INDEPENDENT_KEYS = ("accuracy", "f1", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct",
+                          "ghost_rejection")
 
 #: Duration of each part (range of motion, library) of the calibration trial, s.
 _CALIBRATION_S = 4.0

@@ -13,27 +13,31 @@ from labeler.metrics import SCORE_KEYS, LabelingScore, MetricsError, score_label
 def naive_scores(true, pred, mask, m):
     """Per-point loops, straight from the definitions in the module docstring."""
     pts = [(a, b) for ta, pa, ma in zip(true, pred, mask) for a, b, k in zip(ta, pa, ma) if k]
-    acc = sum(a == b for a, b in pts) / len(pts) if pts else 1.0
+    markers = [(a, b) for a, b in pts if a >= 0]
+    ghosts = [(a, b) for a, b in pts if a < 0]
+    acc = sum(a == b for a, b in markers) / len(markers) if markers else 1.0
     precs, recs, f1s = [], [], []
-    for c in range(-1, m):
+    for c in range(m):
         tp = sum(a == c and b == c for a, b in pts)
         fp = sum(b == c and a != c for a, b in pts)
         fn = sum(a == c and b != c for a, b in pts)
-        if tp + fp + fn == 0:
-            continue
-        precs.append(tp / (tp + fp) if tp + fp else 0.0)
-        recs.append(tp / (tp + fn) if tp + fn else 0.0)
-        f1s.append(2 * tp / (2 * tp + fp + fn))
+        if tp + fp:
+            precs.append(tp / (tp + fp))
+        if tp + fn:
+            recs.append(tp / (tp + fn))
+        if tp + fp + fn:
+            f1s.append(2 * tp / (2 * tp + fp + fn))
     mean = lambda v: sum(v) / len(v) if v else 1.0  # noqa: E731
-    labeled = [(a, b) for a, b in pts if b >= 0]
-    wrong = sum(a != b for a, b in labeled)
+    wrong = sum(b >= 0 and a != b for a, b in markers)
     frames_ok = [all(a == b for a, b, k in zip(ta, pa, ma) if k) for ta, pa, ma in zip(true, pred, mask)]
     return {
         "accuracy": acc,
+        "accuracy_all_points": sum(a == b for a, b in pts) / len(pts) if pts else 1.0,
+        "ghost_rejection": sum(b < 0 for a, b in ghosts) / len(ghosts) if ghosts else math.nan,
         "precision": mean(precs),
         "recall": mean(recs),
         "f1": mean(f1s),
-        "wrong_label_rate": wrong / len(labeled) if labeled else 0.0,
+        "wrong_label_rate": wrong / len(markers) if markers else 0.0,
         "frames_fully_correct": sum(frames_ok) / len(frames_ok) if frames_ok else 1.0,
     }
 
@@ -56,7 +60,7 @@ def test_scores_agree_with_naive_definitions(case):
     true, pred, mask, m = case
     s = score_labels(true, pred, n_markers=m, point_mask=mask)
     for key, v in naive_scores(true, pred, mask, m).items():
-        assert getattr(s, key) == pytest.approx(v), key
+        assert getattr(s, key) == pytest.approx(v, nan_ok=True), key
 
 
 @settings(max_examples=60, deadline=None)
@@ -81,10 +85,37 @@ def test_perfect_labeling():
 def test_leaving_a_marker_unlabeled_is_not_a_wrong_label():
     true = np.array([[0, 1, 2, -1]])
     s = score_labels(true, np.array([[0, 1, -1, -1]]))
-    assert s.wrong_label_rate == 0.0 and s.accuracy == 0.75 and s.n_marker_points_unlabeled == 1
-    # a ghost given a marker's name is a wrong label
+    assert s.wrong_label_rate == 0.0 and s.accuracy == pytest.approx(2 / 3) and s.n_marker_points_unlabeled == 1
+    assert s.accuracy_all_points == 0.75 and s.ghost_rejection == 1.0
+    # a ghost given a marker's name is no marker sample: it lowers ghost rejection and precision
     s = score_labels(true, np.array([[0, 1, 2, 2]]))
-    assert s.wrong_label_rate == 0.25 and s.n_wrong == 1
+    assert s.wrong_label_rate == 0.0 and s.accuracy == 1.0 and s.ghost_rejection == 0.0
+    assert s.n_ghosts_labeled == 1 and s.precision == pytest.approx((1 + 1 + 0.5) / 3)
+    # a marker given another's name is a wrong label
+    s = score_labels(true, np.array([[0, 2, -1, -1]]))
+    assert s.wrong_label_rate == pytest.approx(1 / 3) and s.n_wrong == 1
+
+
+def test_ghosts_rejected_do_not_raise_accuracy():
+    """More ghosts, all rejected, leave accuracy where it was (SOMA's all-points figure rises)."""
+    true = np.array([[0, 1, 2, 3]])
+    pred = np.array([[0, 1, -1, -1]])
+    few = score_labels(true, pred, n_markers=4)
+    many = score_labels(np.hstack([true, -np.ones((1, 40), int)]), np.hstack([pred, -np.ones((1, 40), int)]),
+                        n_markers=4)
+    assert few.accuracy == many.accuracy == 0.5
+    assert many.accuracy_all_points > few.accuracy_all_points
+    assert math.isnan(few.ghost_rejection) and many.ghost_rejection == 1.0
+
+
+def test_clean_trial_labeled_perfectly_scores_one_everywhere():
+    """No ghost in the truth: no empty ghost class pulls precision and recall below 1."""
+    true = np.array([[0, 1, 2], [0, 1, 2]])
+    pred = np.array([[0, 1, 2], [0, 1, -1]])
+    s = score_labels(true, pred, n_markers=3)
+    assert s.precision == 1.0 and s.recall == pytest.approx((1 + 1 + 0.5) / 3)
+    s = score_labels(true, true, n_markers=3)
+    assert (s.precision, s.recall, s.f1, s.accuracy) == (1.0, 1.0, 1.0, 1.0)
 
 
 def test_status_position_and_time_metrics():

@@ -11,6 +11,15 @@ from importlib import resources
 from pathlib import Path
 
 
+GROUP_NAMES = (
+    "head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
+    "thigh_l", "thigh_r", "shank_l", "shank_r",
+)
+"""The 11 rigid segment groups of the default body (docs/conventions.md)."""
+LIMB_GROUPS = tuple(g for g in GROUP_NAMES if g.endswith(("_l", "_r")))
+"""The limb groups (left and right pairs)."""
+
+
 class GroupDefinitionError(ValueError):
     """A group definition file is malformed (names the file, key, expected and got)."""
 

@@ -27,13 +27,15 @@ The required names are :data:`REQUIRED_JOINTS`. The file readers are in
 """
 from __future__ import annotations
 
-import functools
 import logging
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
 
+from body_models.errors import BodyModelError
+from body_models.meshfiles import default_body_arrays
+
+from body_models import meshfiles as _files
 from body_models import segments as _segments
 from body_models import skeleton as _skeleton
 
@@ -41,10 +43,6 @@ logger = logging.getLogger(__name__)
 
 N_DEFAULT_BODY_VERTICES = 13380
 """Vertices of the MakeHuman hm08 body (the rest of the base mesh is helper geometry)."""
-
-
-class BodyModelError(ValueError):
-    """Bad input to a body model: names the file or parameter, what was expected and what arrived."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,30 +164,6 @@ class Body:
 # --------------------------------------------------------------------------- default body
 
 
-@functools.lru_cache(maxsize=1)
-def _default_arrays() -> dict:
-    with resources.files("body_models").joinpath("data/default_body.npz").open("rb") as stream:
-        with np.load(stream) as data:
-            arrays = {key: data[key] for key in data.files}
-    for value in arrays.values():
-        value.setflags(write=False)
-    return arrays
-
-
-def default_body_arrays() -> dict:
-    """The arrays of ``body_models/data/default_body.npz`` (read once, read-only).
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        ``vertices (V,3) float32 mm``, ``faces (F,3) int32``, ``bone_names (B,)``,
-        ``bone_parents (B,)``, ``bone_heads``/``bone_tails (B,3) float32 mm``,
-        ``skin_bone_index``/``skin_bone_weight (V,4)``, ``joint_names (J,)``,
-        ``joint_centres (J,3) float32 mm``; see docs/architecture.md.
-    """
-    return dict(_default_arrays())
-
-
 def load_default_body(height_mm: float | None = None, *, segment_scale=None, girth_scale=None, groups=None) -> Body:
     """The embedded default body (MakeHuman CC0 base mesh, 1,666 mm tall), optionally scaled.
 
@@ -216,7 +190,7 @@ def load_default_body(height_mm: float | None = None, *, segment_scale=None, gir
     >>> round(load_default_body(1800.0).height_mm)
     1800
     """
-    data = _default_arrays()
+    data = default_body_arrays()
     definitions = _segments.load_group_definitions(groups)
     joints = _skeleton.joint_centres_from_rig(list(data["bone_names"]), data["bone_heads"].astype(np.float64), data["bone_tails"].astype(np.float64))
     body = body_from_rig_weights(
@@ -438,7 +412,6 @@ def load_body_mesh(path, *, joints=None, rig=None, weights=None, units=None, up=
         No faces, several disconnected bodies, an implausible height (with the
         units it looks like), missing joints, bad YAML or JSON.
     """
-    from body_models import meshfiles as _files
 
     where = str(path)
     if joints is None and (rig is None or weights is None):

@@ -2,7 +2,7 @@
 
 Readers convert at the boundary: lengths to millimetres following a units
 argument or field, a Y-up file to Z up. Errors are
-:class:`body_models.mesh.BodyModelError` naming the file, the item, what was
+:class:`body_models.errors.BodyModelError` naming the file, the item, what was
 expected and what arrived. :func:`body_models.mesh.load_body_mesh` puts these
 together into a :class:`body_models.mesh.Body`.
 """
@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import functools
 import warnings
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from body_models import segments as _segments
-from body_models.mesh import BodyModelError, _default_arrays
+from body_models.errors import BodyModelError
 from body_models.skeleton import REQUIRED_JOINTS
 
 UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "dm": 100.0, "m": 1000.0}
@@ -23,6 +24,30 @@ UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "dm": 100.0, "m": 1000.0}
 
 PLAUSIBLE_HEIGHT_MM = (500.0, 2500.0)
 """A body read in millimetres must be this tall (mm) to be accepted."""
+
+
+@functools.lru_cache(maxsize=1)
+def _default_arrays() -> dict:
+    with resources.files("body_models").joinpath("data/default_body.npz").open("rb") as stream:
+        with np.load(stream) as data:
+            arrays = {key: data[key] for key in data.files}
+    for value in arrays.values():
+        value.setflags(write=False)
+    return arrays
+
+
+def default_body_arrays() -> dict:
+    """The arrays of ``body_models/data/default_body.npz`` (read once, read-only).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``vertices (V,3) float32 mm``, ``faces (F,3) int32``, ``bone_names (B,)``,
+        ``bone_parents (B,)``, ``bone_heads``/``bone_tails (B,3) float32 mm``,
+        ``skin_bone_index``/``skin_bone_weight (V,4)``, ``joint_names (J,)``,
+        ``joint_centres (J,3) float32 mm``; see docs/architecture.md.
+    """
+    return dict(_default_arrays())
 
 
 def _units_factor(units, what) -> float:
@@ -59,7 +84,7 @@ def check_height(height: float, units: str | None, what: str) -> None:
     >>> check_height(1.7, None, "body.obj")
     Traceback (most recent call last):
     ...
-    body_models.mesh.BodyModelError: body.obj: expected a body 500 to 2500 mm tall, got 1.7 mm (read as mm); it looks like metres: pass --units m (units='m')
+    body_models.errors.BodyModelError: body.obj: expected a body 500 to 2500 mm tall, got 1.7 mm (read as mm); it looks like metres: pass --units m (units='m')
     """
     low, high = PLAUSIBLE_HEIGHT_MM
     if low <= height <= high:

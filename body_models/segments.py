@@ -11,17 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from body_models.errors import BodyModelError
 from body_models.groups import GroupDefinitionError, GroupDefinitions, load_group_definitions, parse_group_definitions
-
-if TYPE_CHECKING:  # pragma: no cover
-    from body_models.mesh import Body
 
 __all__ = [
     "GroupDefinitionError", "GroupDefinitions", "load_group_definitions", "parse_group_definitions",
@@ -475,7 +472,7 @@ def segment_areas(vertices, faces, vertex_group, n_groups: int):
     return np.bincount(group[keep], weights=area[keep], minlength=n_groups)[:n_groups]
 
 
-def segment_frames(body: "Body") -> np.ndarray:
+def segment_frames(body) -> np.ndarray:
     """Rest frames of the body's groups: the rest transforms of their skeleton segments.
 
     Parameters
@@ -491,7 +488,7 @@ def segment_frames(body: "Body") -> np.ndarray:
     return np.asarray(body.skeleton.rest_transforms)[np.asarray(body.group_segment)]
 
 
-def subdivide_body(body: "Body", max_edge_mm: float) -> "Body":
+def subdivide_body(body, max_edge_mm: float):
     """Split the body's triangles until no edge is longer than ``max_edge_mm``.
 
     New vertices take skin weights interpolated from the original triangle they
@@ -516,7 +513,6 @@ def subdivide_body(body: "Body", max_edge_mm: float) -> "Body":
     """
     import trimesh
 
-    from body_models.mesh import BodyModelError
 
     if not max_edge_mm > 0:
         raise BodyModelError(f"subdivide_body: expected max_edge_mm > 0, got {max_edge_mm!r}")

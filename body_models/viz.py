@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from body_models.errors import BodyModelError
+
 logger = logging.getLogger(__name__)
 
 GROUP_COLOURS = {
@@ -147,7 +149,6 @@ def _start(window_size, shape, **kwargs):
 
 
 def _check_view_names(views):
-    from body_models.mesh import BodyModelError
 
     unknown = [v for v in views if v not in VIEWS]
     if unknown:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -34,7 +33,6 @@ __all__ = [
     "METRIC_LABELS",
     "PlotError",
     "check_curves",
-    "curve_summary",
     "merge_curves",
     "plot_robustness",
     "read_curves",
@@ -235,12 +233,3 @@ def plot_robustness(curves, path=None, *, metrics: Sequence[str] = ("accuracy", 
         _log.info("wrote %s", path)
     return fig
 
-
-def curve_summary(curves) -> list[str]:
-    """One text line per layout and axis: the metric values at the ends of each curve (for logs)."""
-    lines = []
-    for name, per_axis in check_curves(curves).items():
-        for axis, row in per_axis.items():
-            parts = [f"{k} {row[k][0]:.4g}..{row[k][-1]:.4g}" for k in row if k != "x" and not math.isnan(row[k][0])]
-            lines.append(f"{name} / {axis} x {row['x'][0]:g}..{row['x'][-1]:g}: " + ", ".join(parts))
-    return lines

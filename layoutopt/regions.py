@@ -64,10 +64,11 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from layoutopt.surface import GROUP_NAMES, chart_kind, chart_points
+from body_models.groups import GROUP_NAMES
 
 __all__ = [
     "RegionError",
+    "chart_kind",
     "Zone",
     "Bump",
     "GroupRegion",
@@ -81,6 +82,22 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
+
+
+def chart_kind(group: str) -> str:
+    """The chart type of a group: ``"sphere"`` (head), ``"trunk"`` or ``"cylinder"``.
+
+    The chart (:class:`layoutopt.surface.SurfaceChart`) gives the meaning of the
+    ``u`` and ``v`` ranges this module reads for the group.
+
+    >>> chart_kind("head"), chart_kind("thorax"), chart_kind("shank_r")
+    ('sphere', 'trunk', 'cylinder')
+    """
+    if group == "head":
+        return "sphere"
+    if group in ("thorax", "pelvis"):
+        return "trunk"
+    return "cylinder"
 
 REGIONS_VERSION = 1
 """The ``version`` a regions file must declare."""
@@ -598,7 +615,7 @@ def _mask(regions, chart, u, v, *, body, box):
     mask &= chart.continuous[iu, iv]
     mask &= chart.neighbour_distance_mm[iu, iv] >= region.fold_band_mm
     if chart.kind != "cylinder" and len(chart.joint_centres):
-        points = chart_points(chart, u, v)
+        points = chart.points(u, v)
         distance = np.linalg.norm(points[:, None, :] - chart.joint_centres[None], axis=2).min(axis=1)
         mask &= distance >= max(region.joint_band_mm)
     if grid:

@@ -79,6 +79,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.interpolate import RectBivariateSpline
 
+from body_models.groups import GROUP_NAMES, LIMB_GROUPS
+from layoutopt.regions import allowed_mask, bounds_for_group, chart_kind, region_margin, region_weight
+
 __all__ = [
     "SurfaceError",
     "SurfaceChart",
@@ -94,7 +97,6 @@ __all__ = [
     "chart_points",
     "chart_jacobian",
     "chart_points_and_jacobian",
-    "chart_normals",
     "mirror_params",
     "project_to_surface",
     "marker_offset",
@@ -103,14 +105,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-
-GROUP_NAMES = (
-    "head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
-    "thigh_l", "thigh_r", "shank_l", "shank_r",
-)
-"""The 11 rigid segment groups (docs/conventions.md)."""
-LIMB_GROUPS = tuple(g for g in GROUP_NAMES if g.endswith(("_l", "_r")))
-"""Groups with a cylindrical chart about the bone axis."""
 
 _PAD = 8  # grid columns copied on each side of the angle seam
 _JUMP = 4.0  # a step this many times the median step between grid nodes is a jump
@@ -123,19 +117,6 @@ class SurfaceError(ValueError):
 
 def _fail(what: str, expected: str, got) -> None:
     raise SurfaceError(f"{what}: expected {expected}, got {got}")
-
-
-def chart_kind(group: str) -> str:
-    """The chart type of a group: ``"sphere"`` (head), ``"trunk"`` or ``"cylinder"``.
-
-    >>> chart_kind("head"), chart_kind("thorax"), chart_kind("shank_r")
-    ('sphere', 'trunk', 'cylinder')
-    """
-    if group == "head":
-        return "sphere"
-    if group in ("thorax", "pelvis"):
-        return "trunk"
-    return "cylinder"
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,6 +190,10 @@ class SurfaceChart:
     continuous: np.ndarray
     neighbour_distance_mm: np.ndarray
     spline: RectBivariateSpline = field(repr=False)
+
+    def points(self, u, v) -> np.ndarray:
+        """Skin points (N, 3) mm in the group frame of parameters ``u, v`` (N,): :func:`chart_points`."""
+        return chart_points(self, u, v)
 
 
 def _wrap(v: np.ndarray) -> np.ndarray:
@@ -343,17 +328,6 @@ def chart_jacobian(chart: SurfaceChart, u, v) -> np.ndarray:
         ``[:, :, 0]`` = d point / d u (mm per unit of u), ``[:, :, 1]`` = d point / d v (mm/rad).
     """
     return chart_points_and_jacobian(chart, u, v)[1]
-
-
-def chart_normals(chart: SurfaceChart, u, v) -> np.ndarray:
-    """Outward unit normals (N, 3) of the chart's smooth surface, in the group frame."""
-    u, v = _uv(chart, u, v)
-    _, p_u, p_v = _terms(u, v, _chart_radii(chart, u, v, 1), 1, **_frame(chart))
-    _, d, _ = _rays(u, v, **_frame(chart))
-    return _normal(p_u, p_v, d)
-
-
-# --------------------------------------------------------------------------- building
 
 
 def _cast_outermost(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarray,
@@ -758,7 +732,6 @@ class SurfaceParameterization:
                 lo = np.array([chart.u_range[0], -np.pi])
                 hi = np.array([chart.u_range[1], np.pi])
             else:
-                from layoutopt.regions import bounds_for_group
 
                 lo, hi = bounds_for_group(regions, chart.group, chart=chart)
             lower[2 * idx], lower[2 * idx + 1] = lo[0], lo[1]
@@ -781,7 +754,6 @@ class SurfaceParameterization:
         """
         if self.regions is None:
             _fail("region_weight", "a parameterization built with regions", None)
-        from layoutopt.regions import region_weight
 
         uv = self._split(x)
         w = np.empty(self.n_markers)
@@ -807,7 +779,6 @@ class SurfaceParameterization:
         """
         if self.regions is None:
             _fail("region_margin", "a parameterization built with regions", None)
-        from layoutopt.regions import region_margin
 
         uv = self._split(x)
         value = np.empty(self.n_markers)
@@ -820,7 +791,6 @@ class SurfaceParameterization:
         """Whether each marker (M,) bool lies in its group's allowed region (regions required)."""
         if self.regions is None:
             _fail("allowed", "a parameterization built with regions", None)
-        from layoutopt.regions import allowed_mask
 
         uv = self._split(x)
         out = np.empty(self.n_markers, dtype=bool)

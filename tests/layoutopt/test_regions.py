@@ -17,7 +17,8 @@ from layoutopt.regions import (
     parse_regions,
     region_weight,
 )
-from layoutopt.surface import GROUP_NAMES, chart_from_mesh, chart_points
+from body_models.groups import GROUP_NAMES
+from layoutopt.surface import chart_from_mesh, chart_points
 
 DEFAULT = load_regions()
 

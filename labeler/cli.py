@@ -2,15 +2,19 @@
 
 Subcommands::
 
-    labeler fit TRIAL --groups PRESET|groups.yaml --out markerset.yaml
+    labeler fit TRIAL --groups PRESET|groups.yaml --out markerset.yaml [--json]
     labeler label INPUT --markers markerset.yaml|layout.yaml --out OUT.c3d|OUT.trc
-                  [--report report.json] [--tracking] [--frame-independent]
+                  [--report report.json] [--tracking] [--frame-independent] [--json]
     labeler evaluate TRIAL --groups PRESET|groups.yaml [--fit-frames N] [--dropout R]
                   [--ghosts G] [--noise-mm X] [--seed S] [--tracking] [--frame-independent]
                   [--json] [--per-group]
 
 Trials are read in mm, Z up (a Y-up file is rotated, see :mod:`labeler.trials`);
-the labeled output is written so. Bad input ends with ``labeler: error: ...`` on stderr and exit status 2.
+the labeled output is written back in the input's own axes, unit and frame
+numbers (a C3D output of a C3D input keeps its analog data, events and
+parameter groups), atomically. Every output is checked before the work starts
+(an existing, writable folder; not the input). ``labeler --version`` prints
+the version. Bad input ends with ``labeler: error: ...`` on stderr and exit status 2.
 """
 from __future__ import annotations
 
@@ -39,12 +43,14 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``labeler`` (for documentation and tests)."""
     p = _Parser(prog="labeler", description="Label motion-capture points by polyhedron search.")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     f = sub.add_parser("fit", help="fit a marker set (positions and distance ranges) on a labeled trial")
     f.add_argument("trial", help="labeled trial (.c3d or .trc)")
     f.add_argument("--groups", required=True, help="a preset (cmu41, pig, gait2392) or a groups YAML file")
     f.add_argument("--out", required=True, help="marker-set YAML to write")
+    f.add_argument("--json", action="store_true", help="print one JSON object")
 
     lab = sub.add_parser("label", help="label the points of a trial (each frame an unordered set)")
     lab.add_argument("input", help="trial to label (.c3d or .trc); its labels are ignored")
@@ -54,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--tracking", action="store_true", help="use the previous frame to predict (falls back)")
     lab.add_argument("--frame-independent", action="store_true",
                      help="keep each frame's own labels (no agreement along trajectories)")
+    lab.add_argument("--json", action="store_true", help="print the report as one JSON object")
 
     e = sub.add_parser("evaluate", help="fit on the first part of a labeled trial, label the rest, score it")
     e.add_argument("trial", help="labeled trial (.c3d or .trc)")
@@ -62,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--dropout", type=float, default=0.0, help="fraction of marker samples dropped, in bursts")
     e.add_argument("--ghosts", type=int, default=0, help="ghost points added per frame")
     e.add_argument("--noise-mm", type=float, default=0.0, help="Gaussian noise per coordinate (mm)")
-    e.add_argument("--seed", type=int, default=0, help="random seed of corruption and shuffling")
+    e.add_argument("--seed", type=_seed, default=0, help="random seed of corruption and shuffling")
     e.add_argument("--tracking", action="store_true", help="use the labeler's tracking mode")
     e.add_argument("--frame-independent", action="store_true",
                    help="score each frame's own labels (no agreement along trajectories)")
@@ -70,6 +77,26 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--per-group", action="store_true",
                    help="also give, per group, what became of the marker points (correct, wrong, ambiguous, ...)")
     return p
+
+
+def _version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("asymmark")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _seed(text: str) -> int:
+    """argparse type of ``--seed``: a non-negative integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
 
 
 def _json_value(v):
@@ -86,13 +113,44 @@ def _cmd_fit(args) -> int:
     from .markerset_file import write_markerset
     from .trials import read_trial
 
+    from body_models.files import check_output_path
+
+    from .plausibility import trial_warnings
+    from .trials import TrialFileError
+
+    check_output_path(args.out, inputs=[args.trial, args.groups])
     trial = read_trial(args.trial)
     spec = load_groups(args.groups, labels=trial.labels)
     cols = spec.marker_columns(trial.labels)
+    _refuse_duplicated_labels(trial.labels, [trial.labels[c] for c in cols], args.trial, TrialFileError)
     ms = markerset_from_trajectories(trial.points[:, cols], spec.markers, dict(spec.groups), parents=dict(spec.parents))
+    warnings = trial_warnings(trial.points[:, cols])
+    for w in warnings:
+        print(f"labeler: warning: {args.trial}: {w}", file=sys.stderr)
     write_markerset(args.out, ms)
+    if args.json:
+        print(json.dumps({"trial": str(args.trial), "groups": str(args.groups), "output": str(args.out),
+                          "n_markers": ms.n_markers, "n_groups": ms.n_groups, "n_frames": trial.n_frames,
+                          "n_joints": int(np.isfinite(ms.joint_spread_mm).sum()),
+                          "notes": list(trial.notes), "warnings": warnings}))
+        return 0
     print(f"wrote {args.out}: {ms.n_markers} markers in {ms.n_groups} groups, fitted on {trial.n_frames} frames")
+    for n in trial.notes:
+        print(f"  note: {n}")
     return 0
+
+
+def _refuse_duplicated_labels(labels, used, source, error) -> None:
+    """A label the groups use must name one column: say which label, and where."""
+    used = set(used)
+    seen: dict[str, list[int]] = {}
+    for i, s in enumerate(labels):
+        seen.setdefault(s, []).append(i)
+    dup = {s: c for s, c in seen.items() if len(c) > 1 and s in used}
+    if dup:
+        s, c = next(iter(dup.items()))
+        raise error(f"{source}: expected each marker label once, got {s!r} in points {[i + 1 for i in c]}"
+                    + (f" (and {len(dup) - 1} more duplicated label(s))" if len(dup) > 1 else ""))
 
 
 def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True):
@@ -116,9 +174,16 @@ def _cmd_label(args) -> int:
     from .metrics import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
     from .trials import TrialFileError, read_trial, write_trial
 
+    from body_models.files import check_output_path, write_text_atomic
+
+    from .plausibility import labeling_fit, trial_warnings
+
     ext = Path(args.out).suffix.lower()
     if ext not in (".c3d", ".trc"):
         raise TrialFileError(f"--out: expected a .c3d or .trc file, got {args.out!r}")
+    check_output_path(args.out, inputs=[args.input, args.markers])
+    if args.report:
+        check_output_path(args.report, option="--report", inputs=[args.input, args.markers, args.out])
     ms = read_markerset(args.markers)
     trial = read_trial(args.input)
     pts = np.array(trial.points)
@@ -131,7 +196,9 @@ def _cmd_label(args) -> int:
     for f in range(trial.n_frames):
         g = pts[f][ghost_mask[f]]
         ghosts[f, : len(g)] = g
-    write_trial(args.out, ms.names, positions, rate_hz=trial.rate_hz, status=status, ghosts=ghosts)
+    write_trial(args.out, ms.names, positions, rate_hz=trial.rate_hz, status=status, ghosts=ghosts, like=trial)
+    fit = labeling_fit(ms, pts, labels, status)
+    warnings = trial_warnings(pts) + list(fit.warnings)
     counts = {name: int((status == code).sum()) for name, code in (
         ("observed", STATUS_OBSERVED), ("estimated", STATUS_ESTIMATED),
         ("missing", STATUS_MISSING), ("ambiguous", STATUS_AMBIGUOUS))}
@@ -154,9 +221,18 @@ def _cmd_label(args) -> int:
         "p99_ms_per_frame": float(np.percentile(frame_ms, 99)) if trial.n_frames else None,
         "tracking": bool(args.tracking),
         "trajectories": not args.frame_independent,
+        "output_frame": {"up": trial.file_up, "unit": trial.file_unit, "first_frame": trial.first_frame},
+        "fit": fit.as_dict(),
+        "warnings": warnings,
     }
+    report = {k: _json_value(v) for k, v in report.items()}
     if args.report:
-        Path(args.report).write_text(json.dumps({k: _json_value(v) for k, v in report.items()}, indent=2) + "\n")
+        write_text_atomic(args.report, json.dumps(report, indent=2) + "\n", option="--report")
+    for w in warnings:
+        print(f"labeler: warning: {w}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(report))
+        return 0
     print(
         f"wrote {args.out}: {trial.n_frames} frames, {report['n_points_labeled']} of {report['n_points']} points "
         f"labeled; statuses {counts}"

@@ -54,6 +54,14 @@ DEFAULT_TOLERANCE_FLOOR_MM = 3.0
 """Default smallest tolerance (mm) in :meth:`MarkerSet.tolerance_mm`."""
 
 
+MAX_COORDINATE_MM = 50_000.0
+"""A fitted trial's coordinates must lie within this distance of the lab origin (50 m)."""
+MIN_MARKER_DISTANCE_MM = 1.0
+"""Two markers of a group closer than this on average are one marker seen twice, or a fault."""
+MAX_GROUP_DISTANCE_MM = 2500.0
+"""Two markers of one body segment further apart than this are not on a person (units, labels)."""
+
+
 class MarkerSetError(ValueError):
     """A marker set, or the arguments building one, are inconsistent."""
 
@@ -502,6 +510,7 @@ def markerset_from_trajectories(
     if x.shape[0] == 0:
         _fail("trajectories", "at least one frame", "0 frames")
     x = np.where(np.all(np.isfinite(x), axis=2, keepdims=True), x, np.nan)
+    _check_coordinates_plausible(x, names)
     cnt = np.zeros((m, m))
     s1 = np.zeros((m, m))
     s2 = np.zeros((m, m))
@@ -551,8 +560,38 @@ def markerset_from_trajectories(
             "every within-group pair seen together in some frame",
             f"never for ({names[i]!r}, {names[j]!r})",
         )
+    _check_distances_plausible(mean, same, names, group_names, mg)
     joints = _fit_joints(x, mg, group_names, par, pos)
     return MarkerSet(tuple(names), group_names, par, mg, pos, mean, std, lo, hi, *joints)
+
+
+def _check_coordinates_plausible(x: np.ndarray, names) -> None:
+    """Refuse coordinates no human capture holds (a corrupt sample poisons every mean)."""
+    far = np.abs(np.nan_to_num(x, nan=0.0))
+    if far.size and far.max() > MAX_COORDINATE_MM:
+        f, i, _ = np.unravel_index(np.argmax(far), far.shape)
+        _fail(f"trajectories: marker {names[i]!r} in frame {f + 1}",
+              f"coordinates within {MAX_COORDINATE_MM / 1000:g} m of the lab origin (a human capture, mm)",
+              f"{x[f, i].tolist()}")
+
+
+def _check_distances_plausible(mean: np.ndarray, same: np.ndarray, names, group_names, mg) -> None:
+    """Refuse within-group distances no marker set on a person has."""
+    iu = np.triu(same, 1)
+    close = iu & (mean < MIN_MARKER_DISTANCE_MM)
+    if np.any(close):
+        i, j = np.argwhere(close)[0]
+        _fail(f"trajectories of group {group_names[mg[i]]!r}",
+              f"markers at least {MIN_MARKER_DISTANCE_MM:g} mm apart (distinct markers on a person)",
+              f"a mean distance of {mean[i, j]:.3g} mm between {names[i]!r} and {names[j]!r}"
+              f" ({int(close.sum())} such pair(s))")
+    far = iu & (mean > MAX_GROUP_DISTANCE_MM)
+    if np.any(far):
+        i, j = np.argwhere(far)[0]
+        _fail(f"trajectories of group {group_names[mg[i]]!r}",
+              f"markers of one body segment within {MAX_GROUP_DISTANCE_MM:g} mm of each other",
+              f"a mean distance of {mean[i, j]:.4g} mm between {names[i]!r} and {names[j]!r} "
+              "(wrong units or wrong labels?)")
 
 
 def _fit_joints(x: np.ndarray, mg: np.ndarray, group_names, parents, pos: np.ndarray, min_frames: int = 30):

@@ -47,6 +47,8 @@ from typing import Mapping
 
 import numpy as np
 
+from body_models.files import write_text_atomic
+
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
 __all__ = ["MarkerSetFileError", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
@@ -101,6 +103,11 @@ def write_markerset(path, markerset: MarkerSet) -> None:
     path : str or Path
     markerset : MarkerSet
 
+    Raises
+    ------
+    body_models.files.FileWriteError
+        The file cannot be written (it is written atomically and checked).
+
     Examples
     --------
     >>> import tempfile, os
@@ -143,10 +150,7 @@ def write_markerset(path, markerset: MarkerSet) -> None:
         for gi in known.tolist():
             out.append(f"- {{group: {_name(ms.group_names[gi])}, in_parent_mm: {_vec_text(ms.joint_in_parent[gi])}, "
                        f"in_group_mm: {_vec_text(ms.joint_in_group[gi])}, spread_mm: {_num(ms.joint_spread_mm[gi])}}}")
-    try:
-        Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise MarkerSetFileError(f"{path}: cannot write ({exc})") from None
+    write_text_atomic(path, "\n".join(out) + "\n", option="marker set")
 
 
 class _Doc:

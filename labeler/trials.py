@@ -12,7 +12,10 @@ Reading
 - **TRC** (plain text): the ``DataRate`` and ``Units`` header fields, the
   marker-name row and the ``X1 Y1 Z1`` row; fields separated by tabs (empty
   fields are missing) or, in a file without tabs, by spaces; ``NaN`` and
-  empty fields are missing.
+  empty fields are missing, and so is a sample at exactly (0, 0, 0) (as
+  in C3D: a marker parked at the origin was not seen).
+- A file without a frame of data is refused; a C3D file holding fewer
+  frames than its header announces is read with a warning (and a note).
 - **Vertical axis.** The vertical axis is found from the data: a standing or
   moving person spans far more along the vertical than along either
   horizontal axis in every frame (the median over frames of the 5-95 %
@@ -22,7 +25,10 @@ Reading
   axis drawn upwards) decides, and a TRC file is taken as Y up (the OpenSim
   convention). A file that is not Z up is rotated to Z up (Y up: +90 degrees
   about X, so that (x, y, z) becomes (x, -z, y)) and the trial carries a note
-  saying so. ``up=`` forces the axis.
+  saying so. ``up=`` forces the axis. The trial remembers the file's axis,
+  unit and first frame (``file_up``, ``file_unit``, ``first_frame``) so that
+  a result is written back in the input's own frame (``write_trial(...,
+  like=trial)``).
 
 Writing
 -------
@@ -41,7 +47,10 @@ missing, ambiguous    -1         occluded: readers see no data
 
 The parameter group ``ASYMMARK`` repeats this (``RESIDUALS``) and holds
 ``N_MARKERS`` and ``N_GHOSTS``; ``POINT:DESCRIPTIONS`` says ``marker`` or
-``ghost``. :func:`write_trc` has no place for statuses: estimated positions
+``ghost``. Written ``like`` an input C3D (``template=``), the file is the
+input's own with only the POINT data, labels and descriptions replaced:
+analog data, events, every other parameter group, the first frame and the
+rates are kept, and the points are in the input's axes and unit. :func:`write_trc` has no place for statuses: estimated positions
 are written as positions, missing ones as ``NaN``.
 """
 from __future__ import annotations
@@ -53,6 +62,8 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
+from body_models.files import atomic_output, write_text_atomic
 
 __all__ = [
     "Trial",
@@ -76,6 +87,7 @@ RESIDUAL_OBSERVED, RESIDUAL_ESTIMATED, RESIDUAL_MISSING = 1.0, 0.0, -1.0
 
 _UNIT_SCALE = {"mm": 1.0, "millimeters": 1.0, "millimetres": 1.0, "cm": 10.0, "m": 1000.0,
                "meters": 1000.0, "metres": 1000.0}
+_UNIT_NAME = {1.0: "mm", 10.0: "cm", 1000.0: "m"}
 _UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 
 
@@ -100,6 +112,15 @@ class Trial:
         Where the trial came from (a path, or a description).
     notes : tuple of str
         What the reader changed (axis rotation, unit conversion ...).
+    file_up : str
+        Vertical axis of the file ('z', 'y', '-x' ...): the file's frame is
+        ``points @ up_axis_rotation(file_up)``.
+    file_unit : str
+        Length unit of the file ('mm', 'cm', 'm').
+    first_frame : int
+        Number of the first frame (1-based, as TRC ``Frame#`` and C3D readers count).
+    start_s : float
+        Time of the first frame (a TRC file's first ``Time``), s.
 
     Examples
     --------
@@ -114,6 +135,10 @@ class Trial:
     rate_hz: float
     source: str = ""
     notes: tuple = field(default=())
+    file_up: str = "z"
+    file_unit: str = "mm"
+    first_frame: int = 1
+    start_s: float = 0.0
 
     def __post_init__(self):
         labels = tuple(str(s) for s in self.labels)
@@ -132,6 +157,16 @@ class Trial:
         object.__setattr__(self, "rate_hz", float(self.rate_hz))
         object.__setattr__(self, "source", str(self.source))
         object.__setattr__(self, "notes", tuple(str(n) for n in self.notes))
+        up = str(self.file_up).lower().lstrip("+")
+        if up not in _UP_AXES:
+            raise TrialFileError(f"Trial.file_up: expected one of {list(_UP_AXES)}, got {self.file_up!r}")
+        unit = str(self.file_unit).lower()
+        if unit not in _UNIT_SCALE:
+            raise TrialFileError(f"Trial.file_unit: expected one of mm, cm, m, got {self.file_unit!r}")
+        object.__setattr__(self, "file_up", up)
+        object.__setattr__(self, "file_unit", unit)
+        object.__setattr__(self, "first_frame", int(self.first_frame))
+        object.__setattr__(self, "start_s", float(self.start_s) if math.isfinite(float(self.start_s)) else 0.0)
 
     @property
     def n_frames(self) -> int:
@@ -237,8 +272,10 @@ def detect_up_axis(points) -> str | None:
     return sign + "xyz"[axis]
 
 
-def _orient(points: np.ndarray, up: str, header_up: str | None, default_up: str, notes: list) -> np.ndarray:
-    """Rotate trajectories to Z up following ``up`` ('auto' or an axis); record notes."""
+def _orient(points: np.ndarray, up: str, header_up: str | None, default_up: str, notes: list):
+    """Rotate trajectories to Z up following ``up`` ('auto' or an axis); record notes.
+
+    Returns the rotated points and the file's vertical axis."""
     if up == "auto":
         found = detect_up_axis(points)
         if found is not None:
@@ -254,13 +291,31 @@ def _orient(points: np.ndarray, up: str, header_up: str | None, default_up: str,
         if chosen not in _UP_AXES:
             raise TrialFileError(f"up: expected 'auto' or one of {list(_UP_AXES)}, got {up!r}")
     if chosen == "z":
-        return points
+        return points, chosen
     rot = up_axis_rotation(chosen)
     notes.append(f"vertical axis {chosen} ({why}) rotated to Z up")
-    return points @ rot.T
+    return points @ rot.T, chosen
 
 
 # ----------------------------------------------------------------------------- C3D
+
+def _check_input(path) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        raise TrialFileError(f"{path}: expected a trial file, got a directory")
+    if not path.is_file():
+        raise TrialFileError(f"{path}: no such file")
+    return path
+
+
+def _open_c3d(path: Path):
+    import ezc3d
+
+    try:
+        return ezc3d.c3d(str(path), extract_forceplat_data=False)
+    except Exception as exc:  # ezc3d raises RuntimeError/IOError variants
+        raise TrialFileError(f"{path}: not a readable C3D file ({exc})") from None
+
 
 def _c3d_labels(point_params: dict, n: int) -> list[str]:
     labels: list[str] = []
@@ -294,25 +349,27 @@ def read_c3d(path, *, up: str = "auto") -> Trial:
     TrialFileError
         The file is missing, not a C3D file, or its units are unknown.
     """
-    import ezc3d
-
-    path = Path(path)
-    if not path.is_file():
-        raise TrialFileError(f"{path}: no such file")
-    try:
-        c3d = ezc3d.c3d(str(path), extract_forceplat_data=False)
-    except Exception as exc:  # ezc3d raises RuntimeError/IOError variants
-        raise TrialFileError(f"{path}: not a readable C3D file ({exc})") from None
+    path = _check_input(path)
+    c3d = _open_c3d(path)
     pp = c3d["parameters"]["POINT"]
     data = np.asarray(c3d["data"]["points"], dtype=np.float64)
     n = data.shape[1]
     pts = np.transpose(data[:3], (2, 1, 0)).copy()  # (T, M, 3)
+    notes: list[str] = []
+    header = c3d["header"]["points"]
+    expected = int(header["last_frame"]) - int(header["first_frame"]) + 1
+    if pts.shape[0] == 0:
+        raise TrialFileError(f"{path}: expected at least one frame of point data, got none")
+    if expected > pts.shape[0]:
+        msg = (f"truncated file: {pts.shape[0]} of the header's {expected} frames "
+               f"(frames {header['first_frame'] + 1}..{header['last_frame'] + 1})")
+        _log.warning("%s: %s", path, msg)
+        notes.append(msg)
     res = c3d["data"]["meta_points"].get("residuals")
     if res is not None and np.asarray(res).size:
         res = np.transpose(np.asarray(res, dtype=np.float64)[0], (1, 0))
         pts[res < 0] = np.nan
     pts[np.all(pts == 0.0, axis=2)] = np.nan
-    notes: list[str] = []
     units = [str(u).strip() for u in pp.get("UNITS", {}).get("value", [])]
     unit = units[0].lower() if units and units[0] else ""
     if unit == "":
@@ -333,8 +390,10 @@ def read_c3d(path, *, up: str = "auto") -> Trial:
         s = str(ys[0]).strip().lower().lstrip("+")
         if s in _UP_AXES:
             header_up = s
-    pts = _orient(pts, up, header_up, "z", notes)
-    return Trial(tuple(_c3d_labels(pp, n)), pts, rate_hz, str(path), tuple(notes))
+    pts, file_up = _orient(pts, up, header_up, "z", notes)
+    return Trial(tuple(_c3d_labels(pp, n)), pts, rate_hz, str(path), tuple(notes), file_up=file_up,
+                 file_unit=_UNIT_NAME[_UNIT_SCALE[unit]],
+                 first_frame=int(header["first_frame"]) + 1)
 
 
 def read_c3d_status(path) -> np.ndarray:
@@ -359,15 +418,8 @@ def read_c3d_status(path) -> np.ndarray:
     >>> read_c3d_status(p).ravel().tolist()
     [0, 1, 2]
     """
-    import ezc3d
-
-    path = Path(path)
-    if not path.is_file():
-        raise TrialFileError(f"{path}: no such file")
-    try:
-        c3d = ezc3d.c3d(str(path), extract_forceplat_data=False)
-    except Exception as exc:
-        raise TrialFileError(f"{path}: not a readable C3D file ({exc})") from None
+    path = _check_input(path)
+    c3d = _open_c3d(path)
     pts = np.transpose(np.asarray(c3d["data"]["points"], dtype=np.float64)[:3], (2, 1, 0))
     res = np.asarray(c3d["data"]["meta_points"].get("residuals", np.zeros((1,) + pts.shape[1::-1])))
     res = np.transpose(res[0], (1, 0)) if res.size else np.ones(pts.shape[:2])
@@ -403,9 +455,7 @@ def read_trc(path, *, up: str = "auto") -> Trial:
         Naming the file and line: a missing header field, unknown units, a
         value that is not a number.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise TrialFileError(f"{path}: no such file")
+    path = _check_input(path)
     try:
         lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
     except OSError as exc:
@@ -444,7 +494,7 @@ def read_trc(path, *, up: str = "auto") -> Trial:
         if nm != len(labels):
             _log.warning("%s: NumMarkers=%d but %d marker names", path, nm, len(labels))
     m = len(labels)
-    rows = []
+    rows, first = [], None
     for ln in range(5, len(lines)):
         line = lines[ln]
         if not line.strip():
@@ -456,6 +506,8 @@ def read_trc(path, *, up: str = "auto") -> Trial:
                 f"{path}, line {ln + 1}: expected at most {2 + 3 * m} fields (Frame#, Time, {m} markers x 3), "
                 f"got {len([f for f in fields if f])}"
             )
+        if first is None:
+            first = fields[:2]
         row = np.full(3 * m, np.nan)
         for k, f in enumerate(coords):
             if f == "":
@@ -467,13 +519,24 @@ def read_trc(path, *, up: str = "auto") -> Trial:
                     f"{path}, line {ln + 1}: {labels[k // 3]} {'XYZ'[k % 3]}: expected a number or NaN, got {f!r}"
                 ) from None
         rows.append(row)
-    pts = np.array(rows, dtype=np.float64).reshape(len(rows), m, 3) if rows else np.zeros((0, m, 3))
+    if not rows:
+        raise TrialFileError(f"{path}: expected at least one frame of data after line 5, got none")
+    pts = np.array(rows, dtype=np.float64).reshape(len(rows), m, 3)
+    pts[np.all(pts == 0.0, axis=2)] = np.nan  # (0, 0, 0) is missing, as in C3D
     notes: list[str] = []
     if _UNIT_SCALE[unit] != 1.0:
         pts = pts * _UNIT_SCALE[unit]
         notes.append(f"converted from {unit} to mm")
-    pts = _orient(pts, up, None, "y", notes)
-    return Trial(tuple(labels), pts, rate_hz, str(path), tuple(notes))
+    pts, file_up = _orient(pts, up, None, "y", notes)
+    first_frame, start_s = 1, 0.0
+    try:
+        first_frame = int(float(first[0]))
+        start_s = float(first[1])
+    except (ValueError, IndexError):
+        pass
+    return Trial(tuple(labels), pts, rate_hz, str(path), tuple(notes), file_up=file_up,
+                 file_unit=_UNIT_NAME[_UNIT_SCALE[unit]],
+                 first_frame=first_frame, start_s=start_s)
 
 
 def read_trial(path, *, up: str = "auto") -> Trial:
@@ -553,8 +616,28 @@ def ghost_labels(n: int, taken: Sequence[str] = ()) -> list[str]:
     return out
 
 
-def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None) -> None:
+def _to_file_frame(points: np.ndarray, up: str, unit: str) -> np.ndarray:
+    """Points (..., 3) mm Z up -> the file's axes and unit (the inverse of reading)."""
+    key = str(up).lower().lstrip("+")
+    if key not in _UP_AXES:
+        raise TrialFileError(f"up: expected one of {list(_UP_AXES)}, got {up!r}")
+    u = str(unit).lower()
+    if u not in _UNIT_SCALE:
+        raise TrialFileError(f"unit: expected one of mm, cm, m, got {unit!r}")
+    out = points if key == "z" else points @ up_axis_rotation(key)  # R.T @ p = inverse rotation
+    return out / _UNIT_SCALE[u] if _UNIT_SCALE[u] != 1.0 else out
+
+
+def _replace_parameter(group: dict, name: str, value) -> None:
+    if name in group:
+        group[name]["value"] = value
+
+
+def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None, up: str = "z", unit: str = "mm",
+              first_frame: int = 1, template=None) -> None:
     """Write labeled trajectories (and unlabeled ghost points) to a C3D file.
+
+    The file is written atomically and checked (:mod:`body_models.files`).
 
     Parameters
     ----------
@@ -570,6 +653,17 @@ def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None) -> Non
     ghosts : (T, G, 3) float, mm, optional
         Unlabeled points of each frame (NaN padded), written after the
         markers as points ``*0`` ... ``*{G-1}``.
+    up : str
+        Vertical axis of the file ('z', 'y', ...): the points are rotated
+        back to it (the inverse of reading).
+    unit : {'mm', 'cm', 'm'}
+        ``POINT:UNITS`` of the file; the points are converted to it.
+    first_frame : int
+        Number of the first frame (1-based).
+    template : str or Path, optional
+        A C3D file (the input) whose content is kept: analog data, events,
+        parameter groups, first frame and rates; only the points, their
+        labels, descriptions and units are replaced. It must hold T frames.
 
     Examples
     --------
@@ -584,19 +678,34 @@ def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None) -> Non
     labels, pts, rate_hz, st, gh = _check_write(labels, points, rate_hz, status, ghosts)
     t, m = pts.shape[:2]
     g = gh.shape[1]
-    allpts = np.concatenate([pts, gh], axis=1)
+    allpts = _to_file_frame(np.concatenate([pts, gh], axis=1), up, unit)
     res = np.full((t, m + g), RESIDUAL_OBSERVED)
     res[:, :m][st == STATUS_ESTIMATED] = RESIDUAL_ESTIMATED
     res[:, :m][(st == STATUS_MISSING) | (st == STATUS_AMBIGUOUS)] = RESIDUAL_MISSING
     bad = ~np.all(np.isfinite(allpts), axis=2)
     res[bad] = RESIDUAL_MISSING
     allpts = np.where((res < 0)[..., None], 0.0, allpts)
-    c3d = ezc3d.c3d()
-    pp = c3d["parameters"]["POINT"]
-    pp["RATE"]["value"] = [rate_hz]
-    pp["UNITS"]["value"] = ["mm"]
-    pp["LABELS"]["value"] = labels + ghost_labels(g, labels)
+    names = labels + ghost_labels(g, labels)
     desc = ["marker"] * m + ["ghost (unlabeled point)"] * g
+    if template is not None:
+        template = _check_input(template)
+        c3d = _open_c3d(template)
+        n_in = np.asarray(c3d["data"]["points"]).shape[2]
+        if n_in != t:
+            raise TrialFileError(f"template {template}: expected {t} frames like the points, got {n_in}")
+        pp = c3d["parameters"]["POINT"]
+        for k in [k for k in pp if k.startswith(("LABELS", "DESCRIPTIONS")) and k not in ("LABELS", "DESCRIPTIONS")]:
+            del pp[k]
+        if "DESCRIPTIONS" not in pp:
+            c3d.add_parameter("POINT", "DESCRIPTIONS", desc[:255])
+    else:
+        c3d = ezc3d.c3d()
+        pp = c3d["parameters"]["POINT"]
+        pp["RATE"]["value"] = [rate_hz]
+        c3d["header"]["points"]["first_frame"] = max(int(first_frame) - 1, 0)
+    pp["UNITS"]["value"] = [str(unit).lower()]
+    pp["SCALE"]["value"] = [-1.0]  # floating-point data, as the header says
+    pp["LABELS"]["value"] = names
     pp["DESCRIPTIONS"]["value"] = desc[:255]  # ezc3d splits LABELS past 255 itself, not DESCRIPTIONS
     data = np.ones((4, m + g, t))
     data[:3] = np.transpose(allpts, (2, 1, 0))
@@ -604,23 +713,33 @@ def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None) -> Non
     c3d["data"]["meta_points"] = {"residuals": np.transpose(res, (1, 0))[None]}
     for k in range(1, (len(desc) + 254) // 255):
         c3d.add_parameter("POINT", f"DESCRIPTIONS{k + 1}", desc[255 * k : 255 * (k + 1)])
-    c3d.add_parameter("POINT", "X_SCREEN", ["+X"])
-    c3d.add_parameter("POINT", "Y_SCREEN", ["+Z"])
+    if template is None:
+        key = str(up).lower().lstrip("+")
+        screen = {"z": ("+X", "+Z"), "-z": ("+X", "-Z"), "y": ("+X", "+Y"), "-y": ("+X", "-Y"),
+                  "x": ("+Y", "+X"), "-x": ("+Y", "-X")}[key]
+        c3d.add_parameter("POINT", "X_SCREEN", [screen[0]])
+        c3d.add_parameter("POINT", "Y_SCREEN", [screen[1]])
     c3d.add_parameter("ASYMMARK", "RESIDUALS", ["observed=1 estimated=0 missing/ambiguous=-1"])
     c3d.add_parameter("ASYMMARK", "N_MARKERS", [int(m)])
     c3d.add_parameter("ASYMMARK", "N_GHOSTS", [int(g)])
     try:
-        c3d.write(str(path))
-    except Exception as exc:
+        with atomic_output(path, option="C3D output") as tmp:
+            c3d.write(str(tmp))
+    except OSError:
+        raise
+    except Exception as exc:  # ezc3d raises RuntimeError variants
         raise TrialFileError(f"{path}: cannot write C3D ({exc})") from None
 
 
-def _fmt(v: float) -> str:
-    return "NaN" if not np.isfinite(v) else f"{v:.6f}"
+def _fmt(v: float, decimals: int = 6) -> str:
+    return "NaN" if not np.isfinite(v) else f"{v:.{decimals}f}"
 
 
-def write_trc(path, labels, points, *, rate_hz, ghosts=None, up: str = "z") -> None:
-    """Write trajectories (and ghost points) to a TRC text file, in mm.
+def write_trc(path, labels, points, *, rate_hz, ghosts=None, up: str = "z", unit: str = "mm",
+              first_frame: int = 1, start_s: float = 0.0) -> None:
+    """Write trajectories (and ghost points) to a TRC text file.
+
+    The file is written atomically and checked (:mod:`body_models.files`).
 
     Parameters
     ----------
@@ -630,9 +749,15 @@ def write_trc(path, labels, points, *, rate_hz, ghosts=None, up: str = "z") -> N
     rate_hz : float
     ghosts : (T, G, 3) float, optional
         Written after the markers as columns ``*0`` ...
-    up : {'z', 'y'}
-        Vertical axis of the file: 'y' rotates to Y up (OpenSim's convention),
-        the inverse of what :func:`read_trc` does.
+    up : str
+        Vertical axis of the file ('z', 'y', '-x' ...): 'y' rotates to Y up
+        (OpenSim's convention), the inverse of what :func:`read_trc` does.
+    unit : {'mm', 'cm', 'm'}
+        The file's ``Units``; the points are converted to it.
+    first_frame : int
+        ``Frame#`` of the first row.
+    start_s : float
+        ``Time`` of the first row, s.
 
     Examples
     --------
@@ -644,45 +769,55 @@ def write_trc(path, labels, points, *, rate_hz, ghosts=None, up: str = "z") -> N
     """
     labels, pts, rate_hz, _, gh = _check_write(labels, points, rate_hz, None, ghosts)
     names = labels + ghost_labels(gh.shape[1], labels)
-    allpts = np.concatenate([pts, gh], axis=1)
-    if str(up).lower() not in ("z", "y"):
-        raise TrialFileError(f"up: expected 'z' or 'y', got {up!r}")
-    if str(up).lower() == "y":
-        allpts = allpts @ up_axis_rotation("y")  # R.T @ p = inverse rotation
+    allpts = _to_file_frame(np.concatenate([pts, gh], axis=1), up, unit)
+    u = str(unit).lower()
+    decimals = 6 + int(round(math.log10(_UNIT_SCALE[u])))
     t, n = allpts.shape[:2]
+    f0 = int(first_frame)
     out = [
         f"PathFileType\t4\t(X/Y/Z)\t{Path(path).name}",
         "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-        f"{rate_hz:g}\t{rate_hz:g}\t{t}\t{n}\tmm\t{rate_hz:g}\t1\t{t}",
+        f"{rate_hz:g}\t{rate_hz:g}\t{t}\t{n}\t{u}\t{rate_hz:g}\t{f0}\t{t}",
         "Frame#\tTime\t" + "\t".join(f"{s}\t\t" for s in names),
         "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(n)),
         "",
     ]
     for f in range(t):
-        vals = "\t".join(_fmt(v) for v in allpts[f].ravel())
-        out.append(f"{f + 1}\t{f / rate_hz:.6f}\t{vals}")
-    try:
-        Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise TrialFileError(f"{path}: cannot write TRC ({exc})") from None
+        vals = "\t".join(_fmt(v, decimals) for v in allpts[f].ravel())
+        out.append(f"{f0 + f}\t{start_s + f / rate_hz:.6f}\t{vals}")
+    write_text_atomic(path, "\n".join(out) + "\n", option="TRC output")
 
 
-def write_trial(path, labels, points, *, rate_hz, status=None, ghosts=None) -> None:
+def write_trial(path, labels, points, *, rate_hz, status=None, ghosts=None, like: Trial | None = None) -> None:
     """Write a C3D or TRC file chosen by the extension of ``path``.
 
     TRC files cannot hold statuses: ``status`` is then used only to blank
     missing and ambiguous samples.
+
+    Parameters
+    ----------
+    like : Trial, optional
+        The input trial: the output is written in its axes, unit and frame
+        numbers, and a C3D output from a C3D input keeps the input's other
+        content (see :func:`write_c3d`'s ``template``).
     """
     ext = Path(path).suffix.lower()
+    frame = {}
+    if like is not None:
+        frame = dict(up=like.file_up, unit=like.file_unit, first_frame=like.first_frame)
     if ext == ".c3d":
-        write_c3d(path, labels, points, rate_hz=rate_hz, status=status, ghosts=ghosts)
+        template = None
+        if like is not None and Path(like.source).suffix.lower() == ".c3d" and Path(like.source).is_file():
+            template = like.source
+        write_c3d(path, labels, points, rate_hz=rate_hz, status=status, ghosts=ghosts, template=template, **frame)
     elif ext == ".trc":
         pts = np.array(points, dtype=np.float64)
         if status is not None:
             st = np.asarray(status)
             if st.shape == pts.shape[:2]:
                 pts[(st == STATUS_MISSING) | (st == STATUS_AMBIGUOUS)] = np.nan
-        write_trc(path, labels, pts, rate_hz=rate_hz, ghosts=ghosts)
+        if like is not None:
+            frame["start_s"] = like.start_s if Path(like.source).suffix.lower() == ".trc" else 0.0
+        write_trc(path, labels, pts, rate_hz=rate_hz, ghosts=ghosts, **frame)
     else:
         raise TrialFileError(f"{path}: expected a .c3d or .trc output, got extension {ext or '(none)'!r}")
-

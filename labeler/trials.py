@@ -308,6 +308,24 @@ def _check_input(path) -> Path:
     return path
 
 
+def _c3d_header_frames(path: Path) -> int | None:
+    """Frame count announced by a C3D file's own header (ezc3d trims it to the data it finds)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512)
+            fh.seek(512 * (head[0] - 1) + 3) if len(head) >= 12 and head[0] >= 1 else None
+            proc = fh.read(1)
+    except OSError:
+        return None
+    if len(head) < 12 or head[1] != 0x50:
+        return None
+    order = ">" if proc and proc[0] == 86 else "<"  # 84 Intel, 85 DEC (little-endian words), 86 MIPS
+    first, last = np.frombuffer(head[6:10], dtype=f"{order}u2").astype(int)
+    if last == 0xFFFF or last < first:
+        return None
+    return int(last - first + 1)
+
+
 def _open_c3d(path: Path):
     import ezc3d
 
@@ -357,12 +375,11 @@ def read_c3d(path, *, up: str = "auto") -> Trial:
     pts = np.transpose(data[:3], (2, 1, 0)).copy()  # (T, M, 3)
     notes: list[str] = []
     header = c3d["header"]["points"]
-    expected = int(header["last_frame"]) - int(header["first_frame"]) + 1
     if pts.shape[0] == 0:
         raise TrialFileError(f"{path}: expected at least one frame of point data, got none")
-    if expected > pts.shape[0]:
-        msg = (f"truncated file: {pts.shape[0]} of the header's {expected} frames "
-               f"(frames {header['first_frame'] + 1}..{header['last_frame'] + 1})")
+    expected = _c3d_header_frames(path)
+    if expected is not None and expected > pts.shape[0]:
+        msg = f"truncated file: {pts.shape[0]} of the header's {expected} frames"
         _log.warning("%s: %s", path, msg)
         notes.append(msg)
     res = c3d["data"]["meta_points"].get("residuals")
@@ -563,6 +580,8 @@ def read_trial(path, *, up: str = "auto") -> Trial:
     ('a',)
     """
     ext = Path(path).suffix.lower()
+    if Path(path).is_dir():
+        raise TrialFileError(f"{path}: expected a trial file, got a directory")
     if ext == ".c3d":
         return read_c3d(path, up=up)
     if ext == ".trc":

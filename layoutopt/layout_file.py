@@ -52,6 +52,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from body_models.files import write_text_atomic
+
 __all__ = [
     "SCHEMA",
     "BodyInfo",
@@ -723,14 +725,14 @@ def layout_to_yaml(layout: Layout) -> str:
 def write_layout(path, layout: Layout) -> Path:
     """Write a layout to a YAML file; returns the path.
 
-    The file is written to a temporary name beside it and renamed, so an
-    interrupted write never leaves a half file.
+    The file is written to a temporary name beside it, checked and renamed
+    (:func:`body_models.files.write_text_atomic`), so an interrupted write
+    never leaves a half file, and a failed one raises
+    :class:`body_models.files.FileWriteError`.
     """
     path = Path(path)
     text = layout_to_yaml(layout)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    write_text_atomic(path, text, option="layout")
     _log.info("wrote layout %s (%d markers)", path, layout.n_markers)
     return path
 

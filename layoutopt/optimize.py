@@ -40,13 +40,15 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import time
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import nlopt
 import numpy as np
+
+from body_models.files import atomic_output
 
 from layoutopt.margins import LayoutStructureError, layout_margins
 from layoutopt.objective import LayoutProblem, Parameterization, constraint_terms, evaluate_problem
@@ -534,16 +536,15 @@ class DesignCheckpoint:
 
 
 def save_checkpoint(checkpoint: DesignCheckpoint, path) -> None:
-    """Write ``checkpoint`` to ``path`` (npz), atomically (a temporary file, then a rename)."""
+    """Write ``checkpoint`` to ``path`` (npz), atomically (a temporary file, checked, then a rename)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, seed=checkpoint.seed, starts=checkpoint.starts, next_start=checkpoint.next_start,
-                 best_x=checkpoint.best_x, best_score=checkpoint.best_score,
-                 best_violation_mm=checkpoint.best_violation_mm,
-                 rng_state=np.array(checkpoint.rng_state), start_scores=checkpoint.start_scores,
-                 n_refine=checkpoint.n_refine, perturb=checkpoint.perturb)
-    os.replace(tmp, path)
+    with atomic_output(path, option="checkpoint") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, seed=checkpoint.seed, starts=checkpoint.starts, next_start=checkpoint.next_start,
+                     best_x=checkpoint.best_x, best_score=checkpoint.best_score,
+                     best_violation_mm=checkpoint.best_violation_mm,
+                     rng_state=np.array(checkpoint.rng_state), start_scores=checkpoint.start_scores,
+                     n_refine=checkpoint.n_refine, perturb=checkpoint.perturb)
 
 
 def load_checkpoint(path) -> DesignCheckpoint:
@@ -556,8 +557,9 @@ def load_checkpoint(path) -> DesignCheckpoint:
                 best_violation_mm=float(data["best_violation_mm"]),
                 rng_state=str(data["rng_state"]), start_scores=data["start_scores"],
                 n_refine=int(data["n_refine"]), perturb=float(data["perturb"]))
-    except (OSError, KeyError, ValueError) as exc:
-        raise LayoutStructureError(f"{path}: expected a design checkpoint (npz), got {exc}") from exc
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise LayoutStructureError(f"{path}: expected a design checkpoint (npz), got "
+                                   f"{type(exc).__name__}: {exc} (a truncated or foreign file?)") from None
 
 
 @dataclass(frozen=True)

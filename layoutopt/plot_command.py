@@ -15,6 +15,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 __all__ = ["add_parser", "run"]
@@ -32,20 +33,28 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="rows of the figure (default accuracy wrong_label_rate)")
     parser.add_argument("--title", help="figure title")
     parser.add_argument("--dpi", type=float, default=150.0, help="resolution of a PNG (default 150)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run)
     return parser
 
 
 def run(args) -> int:
     """Run ``layoutopt plot``; bad input raises a ValueError subclass (printed by the CLI)."""
+    from body_models.files import check_output_path
+
     from layoutopt.cli import CommandLineError
-    from layoutopt.plots import merge_curves, plot_robustness, read_curves
+    from layoutopt.plots import MAX_PLOT_DPI, merge_curves, plot_robustness, read_curves
 
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise CommandLineError(f"--out: expected a .png, .pdf or .svg file, got {str(args.out)!r}")
-    if not args.dpi > 0:
-        raise CommandLineError(f"--dpi: expected a positive number, got {args.dpi}")
+    if not 0 < args.dpi <= MAX_PLOT_DPI:
+        raise CommandLineError(f"--dpi: expected a resolution above 0 and at most {MAX_PLOT_DPI:g}, got {args.dpi}")
+    check_output_path(args.out, inputs=args.curves)
     curves = merge_curves([(str(p), read_curves(p)) for p in args.curves])
     plot_robustness(curves, args.out, metrics=args.metrics, title=args.title, dpi=args.dpi)
-    print(f"wrote {args.out} ({len(curves)} layouts)")
+    if args.json:
+        print(json.dumps({"output": str(args.out), "inputs": [str(p) for p in args.curves],
+                          "layouts": list(curves), "metrics": list(args.metrics)}))
+    else:
+        print(f"wrote {args.out} ({len(curves)} layouts)")
     return 0

@@ -29,6 +29,8 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from body_models.files import atomic_output, write_text_atomic
+
 __all__ = [
     "AXIS_LABELS",
     "METRIC_LABELS",
@@ -59,6 +61,9 @@ METRIC_LABELS = {
     "recall": "recall",
 }
 """Row titles; these metrics are fractions, drawn in percent (the tick labels say %)."""
+
+MAX_PLOT_DPI = 2400.0
+"""Highest resolution of a raster plot (a figure of a few inches stays within matplotlib's image limits)."""
 
 _STYLES = ("-o", "--s", "-.^", ":D", "-v", "--P")
 
@@ -110,6 +115,34 @@ def check_curves(curves, *, source: str = "curves", metrics: Sequence[str] = ())
                                     f"{sorted(k for k in fixed if k != 'x')}")
             out[str(name)][str(axis)] = fixed
     return out
+
+
+def curves_data_path(picture) -> Path:
+    """Where ``layoutopt score --plot PICTURE`` writes the curves' data: ``PICTURE`` with ``.json``.
+
+    >>> curves_data_path("out/curves.png").as_posix()
+    'out/curves.json'
+    """
+    return Path(picture).with_suffix(".json")
+
+
+def write_curves(path, curves) -> Path:
+    """Write a curves dict as JSON (``{"curves": ...}``) that :func:`read_curves` reads back; atomic.
+
+    NaN values are written as ``null``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = write_curves(pathlib.Path(tempfile.mkdtemp()) / "c.json",
+    ...                  {"a": {"dropout": {"x": [0, 0.1], "accuracy": [1, float("nan")]}}})
+    >>> read_curves(p)["a"]["dropout"]["accuracy"][0]
+    1.0
+    """
+    clean = check_curves(curves)
+    plain = {n: {a: {k: [None if math.isnan(v) else v for v in vals] for k, vals in row.items()}
+                 for a, row in axes.items()} for n, axes in clean.items()}
+    return write_text_atomic(path, json.dumps({"curves": plain}, indent=1) + "\n", option="curves data")
 
 
 def merge_curves(named: Sequence[tuple[str, Mapping]]) -> dict:
@@ -229,9 +262,12 @@ def plot_robustness(curves, path=None, *, metrics: Sequence[str] = ("accuracy", 
     if title:
         fig.suptitle(title)
     if path is not None:
+        if not 0 < dpi <= MAX_PLOT_DPI:
+            raise PlotError(f"dpi: expected a resolution above 0 and at most {MAX_PLOT_DPI:g}, got {dpi!r}")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
+        with atomic_output(path, option="plot") as tmp:
+            fig.savefig(tmp, dpi=dpi, format=path.suffix.lower().lstrip(".") or None)
         _log.info("wrote %s", path)
     return fig
 

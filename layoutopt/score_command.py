@@ -44,7 +44,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "or with the body's skin weights (surface)")
     p.add_argument("--plot", type=Path, default=None, metavar="curves.png",
                    help="also draw robustness curves (accuracy and wrong-label rate against dropout, "
-                        "ghosts and soft-tissue amplitude)")
+                        "ghosts and soft-tissue amplitude); their data go beside it (curves.json), "
+                        "for layoutopt plot")
     p.add_argument("--baseline", action="store_true",
                    help="with --plot: draw the symmetric baseline (left mirrored from right) beside it")
     p.add_argument("--curve-frames", type=int, default=300, metavar="N",
@@ -108,7 +109,7 @@ def run(args) -> int:
                          cameras=args.cameras, seed=args.seed, tracking=args.tracking,
                          trajectories=not args.frame_independent, skinning=args.skinning)
     if args.plot is not None:
-        from layoutopt.plots import plot_robustness
+        from layoutopt.plots import curves_data_path, plot_robustness, write_curves
 
         layouts = {Path(args.layout).stem: layout}
         if args.baseline:
@@ -121,10 +122,11 @@ def run(args) -> int:
                                    base=base, seed=args.seed, trajectories=not args.frame_independent)
         plot_robustness(curves, args.plot)
         score["plot"] = str(args.plot)
+        score["plot_data"] = str(write_curves(curves_data_path(args.plot), curves))
     if args.json:
         print(json.dumps(score, allow_nan=False, default=lambda v: None))
     else:
         print(format_score(args.layout, score))
         if args.plot is not None:
-            print(f"plotted: {args.plot}")
+            print(f"plotted: {args.plot} (data: {score['plot_data']}, redraw with layoutopt plot)")
     return 0

@@ -33,6 +33,8 @@ from typing import Sequence
 
 import numpy as np
 
+from body_models.files import atomic_output
+
 __all__ = [
     "DEFAULT_MARKER_SCALE",
     "GROUPS_PER_PAGE",
@@ -47,6 +49,8 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
+MAX_SHEET_DPI = 1200.0
+"""Highest PNG resolution of a sheet (a landscape page is then about 14,000 pixels wide)."""
 PAPER_SIZES_MM = {"a4": (297.0, 210.0), "letter": (279.4, 215.9)}
 """Landscape page sizes ``(width, height)`` in mm."""
 
@@ -568,15 +572,18 @@ def make_sheet(layout, body, path, *, paper: str = "a4", name: str | None = None
     if png_pages not in ("all", "first"):
         raise SheetError(f"png_pages: expected 'all' or 'first', got {png_pages!r}")
     paper = _check_paper(paper)
+    if not (isinstance(dpi, (int, float)) and 0 < dpi <= MAX_SHEET_DPI):
+        raise SheetError(f"dpi: expected a resolution above 0 and at most {MAX_SHEET_DPI:g}, got {dpi!r}")
     figures = sheet_figures(layout, body, paper=paper, name=name or path.stem, body_views=body_views,
                             closeups=not (kind == ".png" and png_pages == "first"))
     path.parent.mkdir(parents=True, exist_ok=True)
-    if kind == ".pdf":
-        with PdfPages(path, metadata={"Title": f"{name or path.stem}: marker placement sheet",
-                                      "Creator": f"asymmark {layout.software_version}"}) as pdf:
-            for fig in figures:
-                pdf.savefig(fig)
-    else:
-        _stack_png(figures[:1] if png_pages == "first" else figures, path, dpi)
+    with atomic_output(path, option="sheet") as tmp:
+        if kind == ".pdf":
+            with PdfPages(tmp, metadata={"Title": f"{name or path.stem}: marker placement sheet",
+                                         "Creator": f"asymmark {layout.software_version}"}) as pdf:
+                for fig in figures:
+                    pdf.savefig(fig)
+        else:
+            _stack_png(figures[:1] if png_pages == "first" else figures, tmp, dpi)
     _log.info("wrote %s (%d pages)", path, len(figures))
     return path

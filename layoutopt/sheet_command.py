@@ -15,6 +15,7 @@ body``). A layout whose markers are not on that body's skin is refused.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 from pathlib import Path
 
@@ -46,6 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file of --mesh")
     parser.add_argument("--units", choices=["mm", "cm", "dm", "m"], help="units of --mesh (default mm)")
     parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object (the file and its table of markers)")
     parser.set_defaults(func=run)
     return parser
 
@@ -104,17 +106,34 @@ def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
 
 def run(args) -> int:
     """Run ``layoutopt sheet``; bad input raises a ValueError subclass (printed by the CLI)."""
+    from body_models.files import check_output_path
+
     from layoutopt.cli import CommandLineError
     from layoutopt.layout_file import read_layout
     from layoutopt.sheet import make_sheet
 
     if args.out.suffix.lower() not in (".pdf", ".png"):
         raise CommandLineError(f"--out: expected a .pdf or .png file, got {str(args.out)!r}")
-    if not args.dpi > 0:
-        raise CommandLineError(f"--dpi: expected a positive number, got {args.dpi}")
+    from layoutopt.sheet import MAX_SHEET_DPI
+
+    if not 0 < args.dpi <= MAX_SHEET_DPI:
+        raise CommandLineError(f"--dpi: expected a resolution above 0 and at most {MAX_SHEET_DPI:g}, got {args.dpi}")
+    check_output_path(args.out, inputs=[args.layout, args.mesh, args.joints])
     layout = read_layout(args.layout)
     body = body_for_layout(layout, mesh=args.mesh, joints=args.joints, units=args.units, up=args.up)
     out = make_sheet(layout, body, args.out, paper=args.paper, name=args.name or args.layout.stem,
                      body_views=args.body_views, png_pages=args.png_pages, dpi=args.dpi)
+    if args.json:
+        from layoutopt.sheet import table_rows
+
+        keys = ("number", "name", "group", "description", "x_mm", "y_mm", "z_mm", "diameter_mm")
+        rows = [dict(zip(keys, r)) for r in table_rows(layout)]
+        for r in rows:
+            for k in ("x_mm", "y_mm", "z_mm", "diameter_mm"):
+                r[k] = float(r[k])
+            r["number"] = int(r["number"])
+        print(json.dumps({"output": str(out), "layout": str(args.layout), "paper": args.paper,
+                          "n_markers": layout.n_markers, "markers": rows}))
+        return 0
     print(f"wrote {out}")
     return 0

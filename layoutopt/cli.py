@@ -16,6 +16,8 @@ import importlib
 import logging
 import sys
 
+from layoutopt.layout_file import software_version
+
 SUBCOMMAND_MODULES = (
     "layoutopt.body_command",
     "layoutopt.design_command",
@@ -23,6 +25,7 @@ SUBCOMMAND_MODULES = (
     "layoutopt.score_command",
     "layoutopt.sheet_command",
     "layoutopt.plot_command",
+    "layoutopt.export_command",
 )
 """Modules providing subcommands, in the order they are listed in ``--help``.
 Modules not present yet are skipped."""
@@ -38,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``layoutopt`` parser with every available subcommand registered."""
     parser = argparse.ArgumentParser(prog=PROG, description="Design asymmetric motion-capture marker layouts on a human body.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log more (repeat for debug)")
+    parser.add_argument("--version", action="version", version=f"{PROG} {software_version()}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
         try:

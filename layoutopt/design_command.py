@@ -1,13 +1,17 @@
 """``layoutopt design``: optimize a layout on a body and write its YAML file.
 
-A progress bar shows the current margin. Ctrl-C stops the run and writes the
-best layout found so far (and the checkpoint); ``--resume`` continues from a
-checkpoint.
+A progress bar shows the current margin. Ctrl-C (or SIGTERM, as a batch
+system sends) stops the run and writes the best layout found so far (and the
+checkpoint); ``--resume`` continues from a checkpoint, with the checkpoint's
+seed. Every option is checked before the design starts.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import math
+import signal
 import sys
 from pathlib import Path
 
@@ -16,6 +20,9 @@ from layoutopt.body_command import add_body_arguments, load_body
 __all__ = ["add_parser", "run"]
 
 log = logging.getLogger(__name__)
+
+MAX_DESIGN_MARKERS = 200
+"""Most markers ``layoutopt design`` takes (see ``check_design_arguments``)."""
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,7 +43,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="marker diameter (default 14)")
     p.add_argument("--regions", type=Path, default=None, metavar="FILE",
                    help="where markers may go (default: the package's regions.yaml)")
-    p.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same layout")
+    p.add_argument("--seed", type=int, default=None,
+                   help="random seed: the same seed gives the same layout (default 0; with --resume, the checkpoint's)")
     p.add_argument("--starts", type=int, default=None, metavar="N", help="independent starts (default 6)")
     p.add_argument("--evals-per-start", type=int, default=None, metavar="N",
                    help="objective evaluations per start (default 1500; the whole run stops after "
@@ -52,6 +60,44 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """While designing, SIGTERM stops the run as Ctrl-C does (best layout and checkpoint written)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def check_design_arguments(args) -> None:
+    """Refuse options that cannot give a layout, before any work (names the option and the limit)."""
+    def positive(name, value, *, integer=False):
+        if value is None:
+            return
+        if not (math.isfinite(value) and value > 0):
+            kind = "integer" if integer else "number"
+            raise ValueError(f"{name}: expected a positive finite {kind}, got {value}")
+
+    positive("--time-limit-s", args.time_limit_s)
+    positive("--evals-per-start", args.evals_per_start, integer=True)
+    positive("--starts", args.starts, integer=True)
+    positive("--marker-diameter-mm", args.marker_diameter_mm)
+    positive("--min-spacing-mm", args.min_spacing_mm)
+    if args.seed is not None and args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+    if args.markers is not None:
+        if args.markers < 3:
+            raise ValueError(f"--markers: expected at least 3 markers, got {args.markers}")
+        if args.markers > MAX_DESIGN_MARKERS:
+            raise ValueError(f"--markers: expected at most {MAX_DESIGN_MARKERS} markers (the limit of what the "
+                             f"design can hold in memory and time), got {args.markers}")
 
 
 class _ProgressBar:
@@ -84,20 +130,36 @@ class _ProgressBar:
 
 def run(args) -> int:
     """Run ``layoutopt design``; returns the exit status (130 when interrupted)."""
+    with _sigterm_as_interrupt():
+        try:
+            return _run(args)
+        except KeyboardInterrupt:  # before the design started or after it ended: nothing to save
+            print("interrupted before a layout was found: nothing written", file=sys.stderr)
+            return 130
+
+
+def _run(args) -> int:
     from layoutopt.design import (build_design_problem, design_layout_on_body, read_per_group_file,
                                   split_marker_count)
     from layoutopt.layout_file import write_layout
     from layoutopt.check_command import check_layout, format_summary
 
-    if args.time_limit_s is not None and args.time_limit_s <= 0:
-        raise ValueError(f"--time-limit-s: expected a positive number of seconds, got {args.time_limit_s}")
-    if args.evals_per_start is not None and args.evals_per_start < 1:
-        raise ValueError(f"--evals-per-start: expected a positive integer, got {args.evals_per_start}")
+    from body_models.files import check_output_path
+    from layoutopt.optimize import load_checkpoint
+
+    check_design_arguments(args)
     if args.resume is not None and not args.resume.is_file():
         raise ValueError(f"--resume {args.resume}: expected a checkpoint file, got no such file")
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ValueError(f"--out {out}: expected a file in an existing folder, got no folder {out.parent}")
+    check_output_path(out, inputs=[args.per_group, args.regions, args.mesh, args.joints])
+    seed = 0 if args.seed is None else args.seed
+    resume = None
+    if args.resume is not None:
+        resume = load_checkpoint(args.resume)  # a truncated or foreign file fails here, before any work
+        if args.seed is not None and args.seed != resume.seed:
+            print(f"note: --resume continues the run of seed {resume.seed}; --seed {args.seed} is ignored",
+                  file=sys.stderr)
+        seed = resume.seed
     body = load_body(args)
     body_name = "default" if args.mesh is None else str(args.mesh)
     if args.per_group is not None:
@@ -105,9 +167,13 @@ def run(args) -> int:
     else:
         per_group = split_marker_count(48 if args.markers is None else args.markers,
                                        tuple(str(g) for g in body.group_names))
+    if sum(per_group.values()) > MAX_DESIGN_MARKERS:
+        raise ValueError(f"--per-group {args.per_group}: expected at most {MAX_DESIGN_MARKERS} markers in all "
+                         f"(the limit of what the design can hold in memory and time), got {sum(per_group.values())}")
     setup = build_design_problem(body, per_group, min_spacing_mm=args.min_spacing_mm,
                                  marker_diameter_mm=args.marker_diameter_mm, regions=args.regions)
     checkpoint = args.checkpoint or out.with_name(out.name + ".checkpoint.npz")
+    check_output_path(checkpoint, option="--checkpoint", inputs=[args.per_group, args.regions, out])
     bar = _ProgressBar(args.time_limit_s, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:
@@ -115,10 +181,10 @@ def run(args) -> int:
 
         scale = {"height": float(body.height_mm) / float(load_default_body().height_mm)}
     try:
-        outcome = design_layout_on_body(body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s,
+        outcome = design_layout_on_body(body, setup=setup, seed=seed, time_limit_s=args.time_limit_s,
                                         n_starts=args.starts, max_evals_per_start=args.evals_per_start,
                                         callback=bar, checkpoint_path=checkpoint,
-                                        resume=args.resume, body_name=body_name, body_scale=scale)
+                                        resume=resume, body_name=body_name, body_scale=scale)
     finally:
         bar.close()
     write_layout(out, outcome.layout)

@@ -550,14 +550,14 @@ def save_checkpoint(checkpoint: DesignCheckpoint, path) -> None:
 def load_checkpoint(path) -> DesignCheckpoint:
     """Read a checkpoint written by :func:`save_checkpoint`."""
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
             return DesignCheckpoint(
                 seed=int(data["seed"]), starts=data["starts"], next_start=int(data["next_start"]),
                 best_x=data["best_x"], best_score=float(data["best_score"]),
                 best_violation_mm=float(data["best_violation_mm"]),
                 rng_state=str(data["rng_state"]), start_scores=data["start_scores"],
                 n_refine=int(data["n_refine"]), perturb=float(data["perturb"]))
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise LayoutStructureError(f"{path}: expected a design checkpoint (npz), got "
                                    f"{type(exc).__name__}: {exc} (a truncated or foreign file?)") from None
 

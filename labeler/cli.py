@@ -184,7 +184,7 @@ def _cmd_label(args) -> int:
     check_output_path(args.out, inputs=[args.input, args.markers])
     if args.report:
         check_output_path(args.report, option="--report", inputs=[args.input, args.markers, args.out])
-    ms = read_markerset(args.markers)
+    ms = read_markerset(args.markers)  # refuses more than markerset_file.MAX_MARKERS markers
     trial = read_trial(args.input)
     pts = np.array(trial.points)
     labels, positions, status, frame_ms = label_points(ms, pts, tracking=args.tracking,

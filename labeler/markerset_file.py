@@ -51,6 +51,9 @@ from body_models.files import write_text_atomic
 
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
+MAX_MARKERS = 1000
+"""Most markers a marker-set or layout file may hold for the labeler."""
+
 __all__ = ["MarkerSetFileError", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
 
 _log = logging.getLogger(__name__)
@@ -346,12 +349,19 @@ def read_markerset(path) -> MarkerSet:
         (the message names the line).
     """
     path = Path(path)
+    if path.is_dir():
+        raise MarkerSetFileError(f"{path}: expected a marker-set or layout file, got a directory")
     if not path.is_file():
         raise MarkerSetFileError(f"{path}: no such file")
     doc = _Doc(path)
     if not isinstance(doc.data, Mapping):
         doc.fail(doc.node, f"expected a mapping with a 'schema' key, got {type(doc.data).__name__}")
     schema = doc.data.get("schema")
+    markers = doc.data.get("markers")
+    if isinstance(markers, list) and len(markers) > MAX_MARKERS:
+        doc.fail(doc.child(doc.node, "markers") or doc.node,
+                 f"markers: expected at most {MAX_MARKERS} markers (the labeler's distance tables must fit "
+                 f"in memory), got {len(markers)}")
     if schema == MARKERSET_SCHEMA:
         return _read_markerset_doc(doc)
     if schema == LAYOUT_SCHEMA:

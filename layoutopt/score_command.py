@@ -98,6 +98,8 @@ def run(args) -> int:
 
     if args.frames < 1:
         raise ValueError(f"--frames: expected a positive number of frames, got {args.frames}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.baseline and args.plot is None:
         raise ValueError("--baseline: expected together with --plot, got no --plot")
     layout = read_layout(args.layout)

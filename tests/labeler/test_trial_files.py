@@ -312,3 +312,16 @@ def test_seed_minus_one_and_version(fitted, capsys):
     with pytest.raises(SystemExit) as e:
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.startswith("labeler ")
+
+
+def test_a_marker_set_too_large_for_memory_is_refused_with_the_limit(tmp_path):
+    from labeler.markerset_file import MAX_MARKERS, MarkerSetFileError, read_markerset
+
+    lines = ["schema: asymmark-markerset/1", "groups:", "- {name: g, parent: null}", "markers:"]
+    lines += [f"- {{name: m{i}, group: g, position_mm: [{i}, 0, 0]}}" for i in range(MAX_MARKERS + 1)]
+    p = tmp_path / "big.yaml"
+    p.write_text("\n".join(lines + ["pairs: []"]) + "\n")
+    with pytest.raises(MarkerSetFileError, match=f"expected at most {MAX_MARKERS} markers"):
+        read_markerset(p)
+    with pytest.raises(MarkerSetFileError, match="got a directory"):
+        read_markerset(tmp_path)

@@ -11,8 +11,10 @@ Pages (landscape A4 or US Letter, every font at least :data:`MIN_FONT_PT`):
    front of it cut away), its markers numbered, and the list of its numbers
    and names.
 3. The table: number, name, group, where to put the marker (its description,
-   measured from joint centres), its centre in the group frame (mm) and its
-   diameter; split over as many pages as needed.
+   measured from joint centres, then as a suit maker measures it: distance and
+   direction from the nearest palpable landmark and tape distances to the
+   other markers of its group, :mod:`layoutopt.landmarks`), its centre in the
+   group frame (mm) and its diameter; split over as many pages as needed.
 
 Markers are numbered 1..M in layout order on every page
 (:func:`layoutopt.viz.marker_numbers`). Views are orthographic, so lengths on
@@ -322,8 +324,11 @@ def _row_of_views(page: _Page, views, layout, x_mm, y_mm, w_mm, h_mm, *, caption
 # --------------------------------------------------------------------------- the table
 
 
-def table_rows(layout) -> list[tuple[str, ...]]:
+def table_rows(layout, measurements=None) -> list[tuple[str, ...]]:
     """The table's rows: number, name, group, description, x, y, z (mm, group frame), diameter (mm).
+
+    ``measurements`` (from :func:`layoutopt.landmarks.marker_measurements`)
+    add the landmark distances and tapes to each description.
 
     >>> from layoutopt.layout_file import BodyInfo, Layout
     >>> lay = Layout(names=("A1", "A2", "A3"), group_names=("head",), group_parents=(None,),
@@ -334,16 +339,21 @@ def table_rows(layout) -> list[tuple[str, ...]]:
     """
     from layoutopt.viz import marker_numbers
 
+    from layoutopt.landmarks import measurement_text
+
     rows = []
     for i, number in enumerate(marker_numbers(layout)):
         p = layout.positions[i]
+        desc = layout.descriptions[i] or "—"
+        if measurements is not None:
+            desc = f"{desc} {measurement_text(measurements[i])}"
         rows.append((str(number), layout.names[i], layout.group_names[layout.marker_group[i]],
-                     layout.descriptions[i] or "—", *(f"{c:.1f}" for c in p),
+                     desc, *(f"{c:.1f}" for c in p),
                      f"{layout.marker_diameter_mm[i]:g}"))
     return rows
 
 
-def _table_pages(paper: str, layout, top_mm: float) -> list[list[tuple[tuple[str, ...], list[str]]]]:
+def _table_pages(paper: str, layout, top_mm: float, measurements=None) -> list[list[tuple[tuple[str, ...], list[str]]]]:
     """Rows split into pages; each row with its wrapped description lines."""
     width, height = PAPER_SIZES_MM[paper]
     desc_w = width - 2 * _MARGIN_MM - sum(w for _, w, _ in _TABLE_COLUMNS)
@@ -351,7 +361,7 @@ def _table_pages(paper: str, layout, top_mm: float) -> list[list[tuple[tuple[str
     line_h = _FONT["body"] / 72 * _MM_PER_IN * 1.35
     avail = height - _MARGIN_MM - top_mm - 17.0
     pages, page, used = [], [], 0.0
-    for row in table_rows(layout):
+    for row in table_rows(layout, measurements):
         lines = textwrap.wrap(row[3], chars) or [""]
         h = len(lines) * line_h + 1.6
         if page and used + h > avail:
@@ -377,8 +387,9 @@ def _draw_table(page: _Page, layout, rows, y_mm: float, *, first: bool, continue
     if first:
         page.text(_MARGIN_MM, y, "Position: the marker centre in its group's frame (mm): origin at the proximal "
                   "joint centre, z along the bone, y anterior (flexor side on the arms), x = y × z.\n"
-                  "Distances in 'Where to put it' are measured from joint centres; left and right are the "
-                  "subject's.", size=_FONT["small"], color="0.25", linespacing=1.3)
+                  "'Where to put it' is measured from joint centres, then from the nearest palpable landmark "
+                  "(straight line; up/anterior/lateral in standing) with tapes to the group's other markers; "
+                  "left and right are the subject's.", size=_FONT["small"], color="0.25", linespacing=1.3)
         y += 8.0
     line_h = _FONT["body"] / 72 * _MM_PER_IN * 1.35
     total_h = sum(len(lines) * line_h + 1.6 for _, lines in rows) + line_h + 2.0
@@ -475,7 +486,9 @@ def sheet_figures(layout, body, *, paper: str = "a4", name: str | None = None,
     group_views = {g: viz.render_group_views(body, layout, g, marker_scale=DEFAULT_MARKER_SCALE) for g in groups}
     width, height = PAPER_SIZES_MM[paper]
     table_top = _MARGIN_MM + 5.0 + 6.0
-    table_pages = _table_pages(paper, layout, table_top + 5.0)
+    from layoutopt.landmarks import marker_measurements
+
+    table_pages = _table_pages(paper, layout, table_top + 5.0, marker_measurements(layout, body))
     total = 1 + n_closeup_pages + len(table_pages)
     figures = []
 

@@ -47,7 +47,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file of --mesh")
     parser.add_argument("--units", choices=["mm", "cm", "dm", "m"], help="units of --mesh (default mm)")
     parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object (the file and its table of markers)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object (the file and its table of markers, with each marker's "
+                        "landmark measurements)")
     parser.set_defaults(func=run)
     return parser
 
@@ -124,14 +125,16 @@ def run(args) -> int:
     out = make_sheet(layout, body, args.out, paper=args.paper, name=args.name or args.layout.stem,
                      body_views=args.body_views, png_pages=args.png_pages, dpi=args.dpi)
     if args.json:
+        from layoutopt.landmarks import marker_measurements
         from layoutopt.sheet import table_rows
 
         keys = ("number", "name", "group", "description", "x_mm", "y_mm", "z_mm", "diameter_mm")
         rows = [dict(zip(keys, r)) for r in table_rows(layout)]
-        for r in rows:
+        for r, m in zip(rows, marker_measurements(layout, body)):
             for k in ("x_mm", "y_mm", "z_mm", "diameter_mm"):
                 r[k] = float(r[k])
             r["number"] = int(r["number"])
+            r["from_landmark"] = m.as_dict()
         print(json.dumps({"output": str(out), "layout": str(args.layout), "paper": args.paper,
                           "n_markers": layout.n_markers, "markers": rows}))
         return 0

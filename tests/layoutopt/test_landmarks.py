@@ -89,3 +89,20 @@ def test_curves_data_round_trip_and_plot_json(tmp_path, capsys):
     j = json.loads(capsys.readouterr().out)
     assert j["layouts"] == ["opt"] and (tmp_path / "again.png").is_file()
     assert main(["plot", str(data), "--out", str(data)]) == 2  # the input is not overwritten
+
+
+def test_score_plot_writes_the_curves_data_beside_the_picture(body, tmp_path, capsys, monkeypatch):
+    """The scoring itself is stubbed (a real run takes minutes): the command's file handling is under test."""
+    import layoutopt.scoring as scoring
+
+    curves = {"l": {"dropout": {"x": [0.0, 0.1], "accuracy": [1.0, 0.98], "wrong_label_rate": [0.0, 0.002]}}}
+    monkeypatch.setattr(scoring, "score_layout", lambda *a, **k: {"accuracy": 1.0})
+    monkeypatch.setattr(scoring, "robustness_curves", lambda *a, **k: curves)
+    path = tmp_path / "l.yaml"
+    write_layout(path, small_layout(body))
+    picture = tmp_path / "curves.png"
+    assert main(["score", str(path), "--frames", "5", "--plot", str(picture), "--json"]) == 0
+    j = json.loads(capsys.readouterr().out)
+    assert j["plot_data"] == str(tmp_path / "curves.json") and picture.is_file()
+    assert read_curves(tmp_path / "curves.json") == curves
+    assert main(["plot", str(tmp_path / "curves.json"), "--out", str(tmp_path / "redrawn.png")]) == 0

@@ -325,3 +325,23 @@ def test_a_marker_set_too_large_for_memory_is_refused_with_the_limit(tmp_path):
         read_markerset(p)
     with pytest.raises(MarkerSetFileError, match="got a directory"):
         read_markerset(tmp_path)
+
+
+def test_a_write_killed_with_sigkill_leaves_the_old_file_and_its_temporary_is_cleaned(tmp_path):
+    import subprocess
+    import sys
+
+    dest = tmp_path / "out.c3d"
+    dest.write_bytes(b"old content")
+    code = ("import os, signal, sys; from body_models.files import atomic_output\n"
+            "with atomic_output(sys.argv[1]) as tmp:\n"
+            "    tmp.write_bytes(b'half a file')\n"
+            "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(dest)], env=dict(os.environ), capture_output=True)
+    assert proc.returncode == -9
+    assert dest.read_bytes() == b"old content"
+    left = [p for p in tmp_path.iterdir() if p.name != "out.c3d"]
+    assert len(left) == 1 and left[0].name.startswith(".out.c3d.")  # the dead writer's temporary
+    write_c3d(dest, ["a"], np.ones((2, 1, 3)), rate_hz=10.0)
+    assert [p.name for p in tmp_path.iterdir()] == ["out.c3d"]
+    assert read_c3d(dest, up="z").labels == ("a",)

@@ -108,15 +108,13 @@ def _json_value(v):
 
 
 def _cmd_fit(args) -> int:
+    from body_models.files import check_output_path
+
     from .groups import load_groups
     from .markerset import markerset_from_trajectories
     from .markerset_file import write_markerset
-    from .trials import read_trial
-
-    from body_models.files import check_output_path
-
     from .plausibility import trial_warnings
-    from .trials import TrialFileError
+    from .trials import TrialFileError, read_trial
 
     check_output_path(args.out, inputs=[args.trial, args.groups])
     trial = read_trial(args.trial)
@@ -170,13 +168,12 @@ def label_points(markerset, points, *, tracking: bool = False, trajectories: boo
 
 
 def _cmd_label(args) -> int:
-    from .markerset_file import read_markerset
-    from .metrics import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
-    from .trials import TrialFileError, read_trial, write_trial
-
     from body_models.files import check_output_path, write_text_atomic
 
+    from .markerset_file import read_markerset
+    from .metrics import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
     from .plausibility import labeling_fit, trial_warnings
+    from .trials import TrialFileError, read_trial, write_trial
 
     ext = Path(args.out).suffix.lower()
     if ext not in (".c3d", ".trc"):

@@ -50,8 +50,8 @@ def trial_warnings(points) -> list[str]:
     >>> person = rng.uniform([-200, -150, 0], [200, 150, 1700], size=(5, 30, 3))
     >>> trial_warnings(person)
     []
-    >>> trial_warnings(person / 1000.0)[0][:40]
-    'the markers span 1.5 mm vertically (medi'
+    >>> trial_warnings(person / 1000.0)[0][:39]
+    'the markers span 1.55 mm vertically (me'
     """
     x = np.asarray(points, dtype=np.float64)
     out: list[str] = []

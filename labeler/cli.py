@@ -122,7 +122,7 @@ def _cmd_fit(args) -> int:
     cols = spec.marker_columns(trial.labels)
     _refuse_duplicated_labels(trial.labels, [trial.labels[c] for c in cols], args.trial, TrialFileError)
     ms = markerset_from_trajectories(trial.points[:, cols], spec.markers, dict(spec.groups), parents=dict(spec.parents))
-    warnings = trial_warnings(trial.points[:, cols])
+    warnings = [n for n in trial.notes if n.startswith("truncated")] + trial_warnings(trial.points[:, cols])
     for w in warnings:
         print(f"labeler: warning: {args.trial}: {w}", file=sys.stderr)
     write_markerset(args.out, ms)
@@ -195,7 +195,7 @@ def _cmd_label(args) -> int:
         ghosts[f, : len(g)] = g
     write_trial(args.out, ms.names, positions, rate_hz=trial.rate_hz, status=status, ghosts=ghosts, like=trial)
     fit = labeling_fit(ms, pts, labels, status)
-    warnings = trial_warnings(pts) + list(fit.warnings)
+    warnings = [n for n in trial.notes if n.startswith("truncated")] + trial_warnings(pts) + list(fit.warnings)
     counts = {name: int((status == code).sum()) for name, code in (
         ("observed", STATUS_OBSERVED), ("estimated", STATUS_ESTIMATED),
         ("missing", STATUS_MISSING), ("ambiguous", STATUS_AMBIGUOUS))}

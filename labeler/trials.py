@@ -380,7 +380,7 @@ def read_c3d(path, *, up: str = "auto") -> Trial:
     expected = _c3d_header_frames(path)
     if expected is not None and expected > pts.shape[0]:
         msg = f"truncated file: {pts.shape[0]} of the header's {expected} frames"
-        _log.warning("%s: %s", path, msg)
+        _log.info("%s: %s", path, msg)
         notes.append(msg)
     res = c3d["data"]["meta_points"].get("residuals")
     if res is not None and np.asarray(res).size:

@@ -301,6 +301,7 @@ def test_fit_warns_on_a_truncated_file_and_prints_json(fitted, capsys):
     cap = capsys.readouterr()
     j = json.loads(cap.out)
     assert any("truncated" in n for n in j["notes"]) and j["n_markers"] == 13
+    assert any("truncated" in w for w in j["warnings"]) and "labeler: warning: " in cap.err
 
 
 def test_seed_minus_one_and_version(fitted, capsys):

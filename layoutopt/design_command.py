@@ -133,8 +133,14 @@ def run(args) -> int:
     with _sigterm_as_interrupt():
         try:
             return _run(args)
-        except KeyboardInterrupt:  # before the design started or after it ended: nothing to save
-            print("interrupted before a layout was found: nothing written", file=sys.stderr)
+        except KeyboardInterrupt:  # before the design's loop started or after it ended
+            out = Path(args.out)
+            checkpoint = args.checkpoint or out.with_name(out.name + ".checkpoint.npz")
+            if Path(checkpoint).is_file():
+                print(f"interrupted before the layout was written; continue with --resume {checkpoint}",
+                      file=sys.stderr)
+            else:
+                print("interrupted before a layout was found: nothing written", file=sys.stderr)
             return 130
 
 

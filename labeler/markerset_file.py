@@ -47,7 +47,12 @@ from typing import Mapping
 
 import numpy as np
 
+from body_models.files import write_text_atomic
+
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
+
+MAX_MARKERS = 1000
+"""Most markers a marker-set or layout file may hold for the labeler."""
 
 __all__ = ["MarkerSetFileError", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
 
@@ -101,6 +106,11 @@ def write_markerset(path, markerset: MarkerSet) -> None:
     path : str or Path
     markerset : MarkerSet
 
+    Raises
+    ------
+    body_models.files.FileWriteError
+        The file cannot be written (it is written atomically and checked).
+
     Examples
     --------
     >>> import tempfile, os
@@ -143,10 +153,7 @@ def write_markerset(path, markerset: MarkerSet) -> None:
         for gi in known.tolist():
             out.append(f"- {{group: {_name(ms.group_names[gi])}, in_parent_mm: {_vec_text(ms.joint_in_parent[gi])}, "
                        f"in_group_mm: {_vec_text(ms.joint_in_group[gi])}, spread_mm: {_num(ms.joint_spread_mm[gi])}}}")
-    try:
-        Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise MarkerSetFileError(f"{path}: cannot write ({exc})") from None
+    write_text_atomic(path, "\n".join(out) + "\n", option="marker set")
 
 
 class _Doc:
@@ -342,12 +349,19 @@ def read_markerset(path) -> MarkerSet:
         (the message names the line).
     """
     path = Path(path)
+    if path.is_dir():
+        raise MarkerSetFileError(f"{path}: expected a marker-set or layout file, got a directory")
     if not path.is_file():
         raise MarkerSetFileError(f"{path}: no such file")
     doc = _Doc(path)
     if not isinstance(doc.data, Mapping):
         doc.fail(doc.node, f"expected a mapping with a 'schema' key, got {type(doc.data).__name__}")
     schema = doc.data.get("schema")
+    markers = doc.data.get("markers")
+    if isinstance(markers, list) and len(markers) > MAX_MARKERS:
+        doc.fail(doc.child(doc.node, "markers") or doc.node,
+                 f"markers: expected at most {MAX_MARKERS} markers (the labeler's distance tables must fit "
+                 f"in memory), got {len(markers)}")
     if schema == MARKERSET_SCHEMA:
         return _read_markerset_doc(doc)
     if schema == LAYOUT_SCHEMA:

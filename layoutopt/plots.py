@@ -24,6 +24,7 @@ JSON files (:func:`read_curves`).
 from __future__ import annotations
 
 import json
+import math
 import logging
 from pathlib import Path
 from typing import Mapping, Sequence

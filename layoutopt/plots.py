@@ -24,8 +24,8 @@ JSON files (:func:`read_curves`).
 from __future__ import annotations
 
 import json
-import math
 import logging
+import math
 from pathlib import Path
 from typing import Mapping, Sequence
 

@@ -17,7 +17,14 @@ Prints ``median_ms_per_frame``, ``p99_ms_per_frame`` (wall clock),
 on a shared machine), ``frames_per_second``,
 ``ratio_to_paper_83ms`` (83 / median: the paper's Pentium III 700 MHz figure
 for the whole body) and the accuracy, for 1 actor at the top level and under
-``actors_2`` and ``actors_4``.
+``actors_2`` and ``actors_4``; and ``real_trials``: the shared real trials
+(CMU 01_01 with cmu41, OpenSim subject01_walk1 with gait2392, Vicon zerowire
+with pig), fitted and corrupted as ``labeler evaluate --dropout 0.1 --ghosts 3
+--seed 0`` does, each labeled by ``label_trial`` (trajectory pass included,
+its time shared out over the frames), as a list of ``{"trial", "frames",
+"median_ms_per_frame", "p99_ms_per_frame"}`` (with ``accuracy`` and
+``wrong_label_rate``); empty, with a note, when ``/work/shared/data`` (or
+``--data``) is absent.
 """
 from __future__ import annotations
 
@@ -25,6 +32,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from itertools import combinations, permutations
 
 import numpy as np
@@ -193,15 +201,81 @@ def run(n_actors, n_frames, seed):
     }
 
 
+REAL_TRIALS = (
+    ("cmu_c3d/01_01.c3d", "cmu41"),
+    ("opensim_core/subject01_walk1.trc", "gait2392"),
+    ("c3d_org_samples/vicon_zerowire.c3d", "pig"),
+)
+
+
+def real_trial_case(path, groups, *, dropout=0.1, ghosts=3, seed=0):
+    """(Labeler, frames as a list of (K_t, 3) arrays, truth (T, K)) as ``labeler evaluate`` builds them."""
+    from labeler.evaluate import corrupt_points, default_fit_frames
+    from labeler.groups import load_groups
+    from labeler.markerset import markerset_from_trajectories
+    from labeler.trials import read_trial
+
+    trial = read_trial(path)
+    spec = load_groups(groups, labels=trial.labels)
+    cols = spec.marker_columns(trial.labels)
+    n_fit = default_fit_frames(trial.n_frames)
+    ms = markerset_from_trajectories(trial.points[:n_fit, cols], spec.markers, dict(spec.groups),
+                                     parents=dict(spec.parents))
+    truth_col = np.full(trial.n_markers, -1, dtype=np.int64)
+    truth_col[cols] = np.arange(len(cols))
+    obs = corrupt_points(trial.points[n_fit:], truth_col, dropout=dropout, ghosts=ghosts, rng=seed)
+    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    truth = [obs.truth[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    return Labeler(ms), frames, truth
+
+
+def run_real(data_dir):
+    """Per shared real trial, the whole ``label_trial`` cost per frame (trajectory pass shared out)."""
+    out = []
+    for rel, groups in REAL_TRIALS:
+        path = Path(data_dir) / rel
+        if not path.exists():
+            continue
+        labeler, frames, truth = real_trial_case(path, groups)
+        labeler.label_frame(frames[0])  # warm-up (imports, caches)
+        res = labeler.label_trial(frames)
+        correct = n_points = wrong = n_marker = 0
+        for i, tr in enumerate(truth):
+            lab = res.labels[i, : len(tr)]
+            correct += int(np.sum(lab == tr))
+            n_points += len(tr)
+            wrong += int(np.sum((tr >= 0) & (lab >= 0) & (lab != tr)))
+            n_marker += int(np.sum(tr >= 0))
+        out.append({
+            "trial": rel,
+            "frames": len(frames),
+            "median_ms_per_frame": round(float(np.median(res.elapsed_ms)), 4),
+            "p99_ms_per_frame": round(float(np.percentile(res.elapsed_ms, 99)), 4),
+            "accuracy": round(correct / max(n_points, 1), 5),
+            "wrong_label_rate": round(wrong / max(n_marker, 1), 6),
+        })
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--frames", type=int, default=1000, help="frames for 1 actor (fewer for 2 and 4)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--data", default="/work/shared/data", help="folder of the shared real trials")
+    ap.add_argument("--no-real", action="store_true", help="skip the real trials")
     args = ap.parse_args(argv)
     res = run(1, args.frames, args.seed)
     res["actors_2"] = run(2, max(50, args.frames // 2), args.seed + 1)
     res["actors_4"] = run(4, max(50, args.frames // 4), args.seed + 2)
+    if args.no_real:
+        res["real_trials"] = []
+        res["real_trials_note"] = "skipped (--no-real)"
+    elif Path(args.data).is_dir():
+        res["real_trials"] = run_real(args.data)
+    else:
+        res["real_trials"] = []
+        res["real_trials_note"] = f"skipped: {args.data} is absent"
     res["setup"] = "11 groups of 4-5 markers per actor, 1 mm noise, 20 % dropout, 5 ghosts per actor, cold search"
     if args.json:
         print(json.dumps(res))
@@ -213,6 +287,11 @@ def main(argv=None):
     print(f"{'':10s}" + "".join(f"{k:>{width}s}" for k in keys))
     for name, r in rows:
         print(f"{name:10s}" + "".join(f"{r[k]:>{width}}" for k in keys))
+    for r in res["real_trials"]:
+        print(f"{r['trial']}: {r['frames']} frames, median {r['median_ms_per_frame']} ms, "
+              f"p99 {r['p99_ms_per_frame']} ms, accuracy {r['accuracy']}, wrong {r['wrong_label_rate']}")
+    if res.get("real_trials_note"):
+        print("real trials", res["real_trials_note"])
     return 0
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from numba import njit
 from scipy.spatial.distance import cdist
 
 from labeler.markerset import MarkerSet
@@ -72,15 +73,6 @@ class TriangleTable:
     gate_min: np.ndarray
     mirror_gap: np.ndarray
     group_order: tuple
-
-
-def _expand_ranges(starts: np.ndarray, counts: np.ndarray, total: int) -> np.ndarray:
-    """Indices ``starts[r] .. starts[r] + counts[r] - 1`` of every range r, concatenated (total,).
-
-    >>> _expand_ranges(np.array([5, 0]), np.array([2, 3]), 5).tolist()
-    [5, 6, 0, 1, 2]
-    """
-    return np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
 
 
 def _triangle_frame(a, b, c):
@@ -203,46 +195,23 @@ class FrameTable:
         Row of each in the caller's (K, 3) array.
     d : (K', K') float64, mm
         Distance table.
-    pair_d : (P,) float64
-        Upper-triangle distances, ascending (empty for frames of many points,
-        which use ``row_key`` instead).
-    pair_i, pair_j : (P,) int64
-        The two points of each of those distances.
-    row_key, row_order : (K' * K',) float64 and int64, or None
-        For frames of many points (more than ``ROW_SORT_MIN_POINTS``): each
-        row of the table sorted, offset by ``row * row_big`` and flattened,
-        with the column of each entry, so that the points at a given distance
-        from a given point are found by binary search instead of a full row scan.
+    row_d : (K', K') float64, mm
+        Each row of ``d`` sorted ascending, so that the points at a given
+        distance from a given point are found by binary search.
+    row_order : (K', K') int64
+        The column of each entry of ``row_d`` (a stable sort: equal
+        distances in column order).
     """
 
     x: np.ndarray
     index: np.ndarray
     d: np.ndarray
-    pair_d: np.ndarray
-    pair_i: np.ndarray
-    pair_j: np.ndarray
-    row_key: np.ndarray | None = None
-    row_order: np.ndarray | None = None
-    row_big: float = 0.0
-
-
-_TRIU_CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-ROW_SORT_MIN_POINTS = 80
-"""Frames with more points than this get row-sorted tables (binary search for the third vertex)."""
-
-
-def _triu(k: int):
-    t = _TRIU_CACHE.get(k)
-    if t is None:
-        t = np.triu_indices(k, 1)
-        if len(_TRIU_CACHE) < 64:
-            _TRIU_CACHE[k] = t
-    return t
+    row_d: np.ndarray
+    row_order: np.ndarray
 
 
 def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
-    """Distance table of a frame: drop non-finite rows, merge duplicates.
+    """Distance table of a frame: drop non-finite rows, merge duplicates, sort each row.
 
     Parameters
     ----------
@@ -259,8 +228,8 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     --------
     >>> import numpy as np
     >>> t = frame_table(np.array([[0., 0, 0], [np.nan, 0, 0], [3, 4, 0], [3, 4, 0]]))
-    >>> t.index.tolist(), t.pair_d.tolist()
-    ([0, 2], [5.0])
+    >>> t.index.tolist(), t.d.tolist(), t.row_order.tolist()
+    ([0, 2], [[0.0, 5.0], [5.0, 0.0]], [[0, 1], [1, 0]])
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     index = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
@@ -271,18 +240,9 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
         keep = ~np.triu(near, 1).any(axis=0)
         index, x = index[keep], x[keep]
         d = d[np.ix_(keep, keep)]
-    if len(x) > ROW_SORT_MIN_POINTS:
-        # many points: rows sorted instead of the pair list (which would cost a sort of K^2/2 values)
-        big = 2.0 * float(d.max()) + 1.0
-        row_order = np.argsort(d, axis=1)
-        row_key = (np.take_along_axis(d, row_order, axis=1) + big * np.arange(len(x))[:, None]).ravel()
-        e = np.zeros(0, dtype=np.int64)
-        return FrameTable(x, index.astype(np.int64), d, np.zeros(0), e, e, row_key,
-                          row_order.ravel().astype(np.int64), big)
-    iu, ju = _triu(len(x))
-    dv = d[iu, ju]
-    order = np.argsort(dv, kind="stable")
-    return FrameTable(x, index.astype(np.int64), d, dv[order], iu[order].astype(np.int64), ju[order].astype(np.int64))
+    row_order = np.argsort(d, axis=1, kind="stable")
+    row_d = np.take_along_axis(d, row_order, axis=1)
+    return FrameTable(x, index.astype(np.int64), d, row_d, row_order.astype(np.int64))
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,6 +278,177 @@ def _empty_candidates(o: int) -> TriangleCandidates:
     return TriangleCandidates(z, np.zeros((0, 3), np.int64), np.zeros((0, o), np.int64), z, np.zeros(0), np.zeros(0))
 
 
+@njit(cache=True, nogil=True)
+def _row_range(row, lo, hi):
+    """First index of ``row`` (ascending) with value >= lo, and first with value > hi."""
+    return np.searchsorted(row, lo, side="left"), np.searchsorted(row, hi, side="right")
+
+
+@njit(cache=True, nogil=True)
+def _congruent_triples(d, row_d, row_order, length, tol, max_per_task):
+    """Every triple (i, j, k) with |ij|, |ik|, |jk| within tolerance of each task's (|ab|, |ac|, |bc|).
+
+    Task by task, the points j at |ab| from i and k at |ac| from i come from
+    binary searches in i's sorted row; |jk| is checked. At most
+    ``max_per_task`` per task are kept, the smallest triangle residuals
+    (sum of squared side errors in tolerances) first.
+
+    Returns (task (C,), i, j, k (C,), residual (C,)).
+    """
+    n_tasks = length.shape[0]
+    k_pts = d.shape[0]
+    cap = 256
+    out_t = np.empty(cap, np.int64)
+    out_i = np.empty(cap, np.int64)
+    out_j = np.empty(cap, np.int64)
+    out_k = np.empty(cap, np.int64)
+    out_r = np.empty(cap, np.float64)
+    n = 0
+    for t in range(n_tasks):
+        l0, l1, l2 = length[t, 0], length[t, 1], length[t, 2]
+        t0, t1, t2 = tol[t, 0], tol[t, 1], tol[t, 2]
+        start = n
+        for i in range(k_pts):
+            row = row_d[i]
+            a0, a1 = _row_range(row, l0 - t0, l0 + t0)
+            if a0 == a1:
+                continue
+            b0, b1 = _row_range(row, l1 - t1, l1 + t1)
+            if b0 == b1:
+                continue
+            for aj in range(a0, a1):
+                j = row_order[i, aj]
+                if j == i:
+                    continue
+                for bk in range(b0, b1):
+                    k = row_order[i, bk]
+                    if k == i or k == j:
+                        continue
+                    djk = d[j, k]
+                    if abs(djk - l2) > t2:
+                        continue
+                    if n == cap:
+                        cap *= 2
+                        out_t = _grow_int(out_t, cap)
+                        out_i = _grow_int(out_i, cap)
+                        out_j = _grow_int(out_j, cap)
+                        out_k = _grow_int(out_k, cap)
+                        out_r = _grow_float(out_r, cap)
+                    e0 = (d[i, j] - l0) / t0
+                    e1 = (d[i, k] - l1) / t1
+                    e2 = (djk - l2) / t2
+                    out_t[n] = t
+                    out_i[n] = i
+                    out_j[n] = j
+                    out_k[n] = k
+                    out_r[n] = e0 * e0 + e1 * e1 + e2 * e2
+                    n += 1
+        if n - start > max_per_task:  # keep the best triangle residuals of this task, in that order
+            order = np.argsort(out_r[start:n], kind="mergesort")[:max_per_task] + start
+            ti, ii, jj, kk, rr = out_t[order], out_i[order], out_j[order], out_k[order], out_r[order]
+            out_t[start:start + max_per_task] = ti
+            out_i[start:start + max_per_task] = ii
+            out_j[start:start + max_per_task] = jj
+            out_k[start:start + max_per_task] = kk
+            out_r[start:start + max_per_task] = rr
+            n = start + max_per_task
+    return out_t[:n], out_i[:n], out_j[:n], out_k[:n], out_r[:n]
+
+
+@njit(cache=True, nogil=True)
+def _grow_int(a, cap):
+    b = np.empty(cap, np.int64)
+    b[: len(a)] = a
+    return b
+
+
+@njit(cache=True, nogil=True)
+def _grow_float(a, cap):
+    b = np.empty(cap, np.float64)
+    b[: len(a)] = a
+    return b
+
+
+@njit(cache=True, nogil=True)
+def _nearest(x, p0, p1, p2):
+    """Index of the point of x nearest (p0, p1, p2) (the first of equals) and its distance."""
+    best = np.inf
+    arg = -1
+    for r in range(x.shape[0]):
+        a = x[r, 0] - p0
+        b = x[r, 1] - p1
+        c = x[r, 2] - p2
+        dd = a * a + b * b + c * c
+        if dd < best:
+            best = dd
+            arg = r
+    return arg, np.sqrt(best)
+
+
+@njit(cache=True, nogil=True)
+def _confirm_vertices(x, d, tri, ci, cj, ck, tri_res, other, stu, other_length, other_tol, gate, gate_min,
+                      mirror_gap, confirm_max, confirm_chi2):
+    """Further vertices predicted in each candidate triangle's frame, confirmed by position and distances.
+
+    Returns (alive (C,) bool, other_points (C, O), n_confirmed (C,), residual (C,), penalty (C,)).
+    """
+    n_c = len(tri)
+    o_max = other.shape[1]
+    alive = np.ones(n_c, np.bool_)
+    other_pts = np.full((n_c, o_max), -1, np.int64)
+    n_conf = np.full(n_c, 3, np.int64)
+    res_sum = tri_res.copy()
+    penalty = np.empty(n_c)
+    offs = np.empty(o_max)
+    for c in range(n_c):
+        g = tri[c]
+        i, j, k = ci[c], cj[c], ck[c]
+        ax, ay, az = x[i, 0], x[i, 1], x[i, 2]
+        px, py, pz = x[j, 0] - ax, x[j, 1] - ay, x[j, 2] - az
+        qx, qy, qz = x[k, 0] - ax, x[k, 1] - ay, x[k, 2] - az
+        nx, ny, nz = py * qz - pz * qy, pz * qx - px * qz, px * qy - py * qx
+        n_ok = 0
+        res_n = 3.0
+        for o in range(o_max):
+            if other[g, o] < 0:
+                continue
+            s, t, u = stu[g, o, 0], stu[g, o, 1], stu[g, o, 2]
+            bx = ax + s * px + t * qx
+            by = ay + s * py + t * qy
+            bz = az + s * pz + t * qz
+            near, off = _nearest(x, bx + u * nx, by + u * ny, bz + u * nz)
+            r1 = (d[near, i] - other_length[g, o, 0]) / other_tol[g, o, 0]
+            r2 = (d[near, j] - other_length[g, o, 1]) / other_tol[g, o, 1]
+            r3 = (d[near, k] - other_length[g, o, 2]) / other_tol[g, o, 2]
+            rr = r1 * r1 + r2 * r2 + r3 * r3
+            conf = (off <= gate[g, o] and rr <= confirm_chi2 and abs(r1) <= confirm_max and abs(r2) <= confirm_max
+                    and abs(r3) <= confirm_max and near != i and near != j and near != k)
+            if conf:
+                other_pts[c, o] = near
+                offs[o] = off
+                n_ok += 1
+                res_sum[c] += rr
+                res_n += 3.0
+            elif mirror_gap[g, o] > 2.0 * gate_min[g, o]:
+                # a point at the mirror image of an unconfirmed vertex: the triple is a mirror image
+                _, off_m = _nearest(x, bx - u * nx, by - u * ny, bz - u * nz)
+                if off_m <= gate_min[g, o]:
+                    alive[c] = False
+        n_conf[c] = 3 + n_ok
+        penalty[c] = res_sum[c] / res_n
+        if n_ok > 1:  # one point confirming two vertices of the candidate: the nearer keeps it
+            for o in range(o_max):
+                p = other_pts[c, o]
+                if p < 0:
+                    continue
+                for o2 in range(o_max):
+                    if o2 != o and other_pts[c, o2] == p and (offs[o2] < offs[o] or (offs[o2] == offs[o] and o2 < o)):
+                        other_pts[c, o] = -1
+                        n_conf[c] -= 1
+                        break
+    return alive, other_pts, n_conf, res_sum, penalty
+
+
 def triangle_candidates(
     table: FrameTable,
     tris: TriangleTable,
@@ -329,14 +460,16 @@ def triangle_candidates(
 ) -> TriangleCandidates:
     """Every triple of points congruent (SSS within tolerance) to the given triangles.
 
-    For each task triangle (a, b, c): the pairs (i, j) whose distance matches
-    |ab| come from the sorted pair list; rows i and j of the table give the
-    points k matching |ac| and |bc| (the "crossing lines"). Each further
-    vertex D is predicted at ``A + s p + t q + u (p x q)``; the nearest
-    observed point confirms D when it lies within the gate and its distances
-    to i, j, k match |Da|, |Db|, |Dc| (``confirm_max``, ``confirm_chi2``). When D is not confirmed but a point
-    lies at the mirror image of the prediction (``-u``, the other side of the
-    triangle's plane), the triple is a mirror image and is dropped.
+    For each task triangle (a, b, c): the points j at |ab| and k at |ac| from
+    each point i come from binary searches in i's sorted row of the table
+    (both orientations of every pair come by themselves), and |jk| is
+    checked against |bc|. Each further vertex D is predicted at
+    ``A + s p + t q + u (p x q)``; the nearest observed point confirms D when
+    it lies within the gate and its distances to i, j, k match |Da|, |Db|,
+    |Dc| (``confirm_max``, ``confirm_chi2``). When D is not confirmed but a
+    point lies at the mirror image of the prediction (``-u``, the other side
+    of the triangle's plane), the triple is a mirror image and is dropped.
+    Compiled loops (numba), no per-frame Python work per triple.
 
     Parameters
     ----------
@@ -357,164 +490,20 @@ def triangle_candidates(
     Returns
     -------
     TriangleCandidates
+        Task by task, in the order of ``tasks``.
     """
     o_max = tris.other.shape[1]
-    k = len(table.x)
     tasks = np.asarray(tasks, dtype=np.int64)
-    if k < 3 or len(tasks) == 0:
+    if len(table.x) < 3 or len(tasks) == 0:
         return _empty_candidates(o_max)
-    L = tris.length[tasks]
-    T = tris.tol[tasks]
-    if table.row_key is not None:
-        # ordered pairs (i, j) at |ab| straight from the sorted rows (both orientations come by themselves)
-        t_all = np.repeat(np.arange(len(tasks)), k)
-        i_all = np.tile(np.arange(k), len(tasks))
-        base = i_all * table.row_big
-        lo = np.searchsorted(table.row_key, base + L[t_all, 0] - T[t_all, 0], side="left")
-        hi = np.searchsorted(table.row_key, base + L[t_all, 0] + T[t_all, 0], side="right")
-        counts = hi - lo
-        total = int(counts.sum())
-        if total == 0:
-            return _empty_candidates(o_max)
-        offs = _expand_ranges(lo, counts, total)
-        row_task = np.repeat(t_all, counts)
-        ri = np.repeat(i_all, counts)
-        rj = table.row_order[offs]
-    else:
-        lo = np.searchsorted(table.pair_d, L[:, 0] - T[:, 0], side="left")
-        hi = np.searchsorted(table.pair_d, L[:, 0] + T[:, 0], side="right")
-        counts = hi - lo
-        total = int(counts.sum())
-        if total == 0:
-            return _empty_candidates(o_max)
-        task_of = np.repeat(np.arange(len(tasks)), counts)
-        offs = _expand_ranges(lo, counts, total)
-        pi, pj = table.pair_i[offs], table.pair_j[offs]
-        # both orientations of the pair
-        row_task = np.concatenate([task_of, task_of])
-        ri = np.concatenate([pi, pj])
-        rj = np.concatenate([pj, pi])
-    d = table.d
-    if table.row_key is not None:
-        # many points: the points at |ac| from i by binary search in i's sorted row, then |bc| checked
-        base = ri * table.row_big
-        lo_k = np.searchsorted(table.row_key, base + L[row_task, 1] - T[row_task, 1], side="left")
-        hi_k = np.searchsorted(table.row_key, base + L[row_task, 1] + T[row_task, 1], side="right")
-        cnt = hi_k - lo_k
-        tot = int(cnt.sum())
-        rows_rep = np.repeat(np.arange(len(ri)), cnt)
-        pos = _expand_ranges(lo_k, cnt, tot)
-        kk = table.row_order[pos]
-        t_ = row_task[rows_rep]
-        ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]
-        fr, fk = rows_rep[ok], kk[ok]
-    else:
-        # the points k at |ac| from i: the pairs at |ac| from the sorted pair list (both orientations),
-        # joined with the pairs at |ab| on (task, i) by binary search, then |bc| checked; a few calls on
-        # arrays of the size of the answer instead of a scan of every row of the table
-        lo2 = np.searchsorted(table.pair_d, L[:, 1] - T[:, 1], side="left")
-        hi2 = np.searchsorted(table.pair_d, L[:, 1] + T[:, 1], side="right")
-        c2 = hi2 - lo2
-        tot2 = int(c2.sum())
-        if tot2 == 0:
-            return _empty_candidates(o_max)
-        t2 = np.repeat(np.arange(len(tasks)), c2)
-        o2 = _expand_ranges(lo2, c2, tot2)
-        qi, qk = table.pair_i[o2], table.pair_j[o2]
-        key2 = np.concatenate([t2 * k + qi, t2 * k + qk])
-        srt = np.argsort(key2, kind="stable")
-        key2s = key2[srt]
-        kk2s = np.concatenate([qk, qi])[srt]
-        key1 = row_task * k + ri
-        per_key = np.bincount(key2s, minlength=len(tasks) * k)
-        cnt = per_key[key1]
-        a0 = (np.cumsum(per_key) - per_key)[key1]
-        tot = int(cnt.sum())
-        rows_rep = np.repeat(np.arange(len(ri)), cnt)
-        pos = _expand_ranges(a0, cnt, tot)
-        kk = kk2s[pos]
-        t_ = row_task[rows_rep]
-        ok = np.abs(d[rj[rows_rep], kk] - L[t_, 2]) <= T[t_, 2]
-        fr, fk = rows_rep[ok], kk[ok]
-    if len(fr) == 0:
+    ct, ci, cj, ck, tri_res = _congruent_triples(table.d, table.row_d, table.row_order, tris.length[tasks],
+                                                 tris.tol[tasks], max_per_task)
+    if len(ct) == 0:
         return _empty_candidates(o_max)
-    ctask = row_task[fr]
-    ci, cj, ck = ri[fr], rj[fr], fk
-    keep = (ck != ci) & (ck != cj)
-    ctask, ci, cj, ck = ctask[keep], ci[keep], cj[keep], ck[keep]
-    sides = np.stack([d[ci, cj], d[ci, ck], d[cj, ck]], axis=1)
-    tri_res = (((sides - L[ctask]) / T[ctask]) ** 2).sum(axis=1)
-    # cap per task, best triangle residual first
-    n_c = len(ctask)
-    if n_c == 0:
-        return _empty_candidates(o_max)
-    if np.bincount(ctask, minlength=len(tasks)).max() > max_per_task:
-        order = np.lexsort((tri_res, ctask))
-        st = ctask[order]
-        first = np.searchsorted(st, st, side="left")
-        rank = np.arange(n_c) - first
-        sel = order[rank < max_per_task]
-        ctask, ci, cj, ck, tri_res = ctask[sel], ci[sel], cj[sel], ck[sel], tri_res[sel]
-        n_c = len(ctask)
-    tri = tasks[ctask]
-    x = table.x
-    valid_o = tris.other[tri] >= 0  # (C, O)
-    if valid_o.any():
-        A = x[ci]
-        p = x[cj] - A
-        q = x[ck] - A
-        nrm = np.stack([p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1], p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2],
-                        p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]], axis=1)
-        st = tris.stu[tri]  # (C, O, 3)
-        inplane = A[:, None, :] + st[..., 0, None] * p[:, None, :] + st[..., 1, None] * q[:, None, :]
-        normal_part = st[..., 2, None] * nrm[:, None, :]
-        pred = inplane + normal_part
-        mirror_pred = inplane - normal_part
-        # nearest observed point to each prediction and to its mirror image
-        dd = cdist(np.concatenate([pred.reshape(-1, 3), mirror_pred.reshape(-1, 3)]), x)
-        near = np.argmin(dd, axis=1)
-        off = dd[np.arange(len(near)), near]
-        half = n_c * o_max
-        near_p, off_p = near[:half].reshape(n_c, o_max), off[:half].reshape(n_c, o_max)
-        off_m = off[half:].reshape(n_c, o_max)
-        ol = tris.other_length[tri]  # (C, O, 3)
-        ot = tris.other_tol[tri]
-        r1 = (d[near_p, ci[:, None]] - ol[..., 0]) / ot[..., 0]
-        r2 = (d[near_p, cj[:, None]] - ol[..., 1]) / ot[..., 1]
-        r3 = (d[near_p, ck[:, None]] - ol[..., 2]) / ot[..., 2]
-        rr = r1 * r1 + r2 * r2 + r3 * r3
-        with np.errstate(invalid="ignore"):
-            conf = valid_o & (off_p <= tris.gate[tri]) & (rr <= confirm_chi2)
-            conf &= (np.abs(r1) <= confirm_max) & (np.abs(r2) <= confirm_max) & (np.abs(r3) <= confirm_max)
-            conf &= (near_p != ci[:, None]) & (near_p != cj[:, None]) & (near_p != ck[:, None])
-            # a point at the mirror image of an unconfirmed vertex: the triple is a mirror image
-            mirror = valid_o & ~conf & (off_m <= tris.gate_min[tri]) & (tris.mirror_gap[tri] > 2 * tris.gate_min[tri])
-        alive = ~mirror.any(axis=1)
-        other_pts = np.where(conf, near_p, -1)
-        n_conf = 3 + conf.sum(axis=1)
-        res_sum = tri_res + np.where(conf, rr, 0.0).sum(axis=1)
-        res_n = 3.0 + 3.0 * conf.sum(axis=1)
-        # one point confirming two vertices of the same candidate: keep the nearer only
-        if o_max > 1:
-            op = np.where(conf, near_p, -1 - np.arange(o_max)[None, :])
-            srt = np.sort(op, axis=1)
-            dup_rows = np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1))
-            for r in dup_rows.tolist():
-                order = np.argsort(np.where(conf[r], off_p[r], np.inf))
-                seen = set()
-                for o in order.tolist():
-                    pnt = other_pts[r, o]
-                    if pnt >= 0:
-                        if pnt in seen:
-                            other_pts[r, o] = -1
-                            n_conf[r] -= 1
-                        seen.add(pnt)
-    else:
-        other_pts = np.full((n_c, o_max), -1, dtype=np.int64)
-        n_conf = np.full(n_c, 3, dtype=np.int64)
-        res_sum = tri_res
-        res_n = np.full(n_c, 3.0)
-        alive = np.ones(n_c, dtype=bool)
+    tri = tasks[ct]
+    alive, other_pts, n_conf, res_sum, penalty = _confirm_vertices(
+        table.x, table.d, tri, ci, cj, ck, tri_res, tris.other, tris.stu, tris.other_length, tris.other_tol,
+        tris.gate, tris.gate_min, tris.mirror_gap, confirm_max, confirm_chi2)
     pts = np.stack([ci, cj, ck], axis=1)
-    penalty = res_sum / res_n
-    return TriangleCandidates(tri[alive], pts[alive], other_pts[alive], n_conf[alive], penalty[alive], res_sum[alive])
+    return TriangleCandidates(tri[alive], pts[alive], other_pts[alive], n_conf[alive], penalty[alive],
+                              res_sum[alive])

@@ -30,6 +30,11 @@ from labeler.rigid import rigid_poses
 
 __all__ = ["NeighbourPlacement"]
 
+
+def _ix(rows, cols):
+    """``np.ix_`` for two index sequences, without its checks (an index pair for a sub-table)."""
+    return np.asarray(rows, dtype=np.int64)[:, None], np.asarray(cols, dtype=np.int64)[None, :]
+
 # the status codes of labeler.search (which imports this module); a test keeps them equal
 STATUS_OBSERVED = 0
 STATUS_AMBIGUOUS = 3
@@ -222,16 +227,16 @@ class NeighbourPlacement:
             return
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
             a = assigned[g][0]
-            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
+            lm, lp = self._located(assigned, child_result, exclude=g)
             if len(lm) == 0:
                 continue
             slots = [s for s, p in enumerate(a) if p >= 0]
             mk = self._member_table[g, slots]
-            known = self._range_known[np.ix_(mk, lm)]
+            known = self._range_known[_ix(mk, lm)]
             if known.sum() < 3:
                 continue
-            dd = table.d[np.ix_([a[s] for s in slots], lp)]
-            bad = known & ((dd < self._range_lo[np.ix_(mk, lm)]) | (dd > self._range_hi[np.ix_(mk, lm)]))
+            dd = table.d[_ix([a[s] for s in slots], lp)]
+            bad = known & ((dd < self._range_lo[_ix(mk, lm)]) | (dd > self._range_hi[_ix(mk, lm)]))
             if bad.sum() > max_violation * known.sum() or (self._n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
                 del assigned[g]
                 for p in a:
@@ -263,34 +268,36 @@ class NeighbourPlacement:
         pr = pairs[ok]
         m1, m2 = pr[:, 1], pr[:, 2]
         # p as m1 and q as m2 at the pair's distance
-        dpq = table.d[np.ix_(mine, free)]  # (3, F)
+        dpq = table.d[_ix(mine, free)]  # (3, F)
         close = np.abs(dpq[None] - self._mean[m1, m2][:, None, None]) <= self._tol[m1, m2][:, None, None]  # (P, 3, F)
         if not close.any():
             return False
         pi_, ri_, fi_ = np.nonzero(close)
         mk = np.concatenate([m1[pi_], m2[pi_]])
         pt = np.concatenate([mine[ri_], free[fi_]])
-        known = self._range_known[np.ix_(mk, lm)]
-        dd = table.d[np.ix_(pt, lp)]
+        known = self._range_known[_ix(mk, lm)]
+        dd = table.d[_ix(pt, lp)]
         with np.errstate(invalid="ignore"):
-            inside = (dd >= self._range_lo[np.ix_(mk, lm)]) & (dd <= self._range_hi[np.ix_(mk, lm)])
+            inside = (dd >= self._range_lo[_ix(mk, lm)]) & (dd <= self._range_hi[_ix(mk, lm)])
         fits = np.all(inside | ~known, axis=1) & (known.sum(axis=1) >= 2)
         n = len(pi_)
         return bool(np.any(fits[:n] & fits[n:]))
 
-    def _located(self, assigned, child_result=None):
-        """Marker and point index arrays of everything placed so far."""
-        lm, lp = [], []
-        for g, (a, _, _) in assigned.items():
-            for s, p in enumerate(a):
-                if p >= 0:
-                    lm.append(int(self._member_table[g, s]))
-                    lp.append(p)
-        for mk, (p, st, _) in (child_result or {}).items():
-            if p >= 0 and st == STATUS_OBSERVED:
-                lm.append(mk)
-                lp.append(p)
-        return np.asarray(lm, dtype=np.int64), np.asarray(lp, dtype=np.int64)
+    def _located(self, assigned, child_result=None, exclude=None):
+        """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
+        gs = [g for g in assigned if g != exclude]
+        if gs:
+            aa = np.array([assigned[g][0] for g in gs], dtype=np.int64)
+            ok = aa >= 0
+            lm, lp = self._member_table[gs][ok], aa[ok]
+        else:
+            lm, lp = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        if child_result:
+            extra = [(mk, p) for mk, (p, st, _) in child_result.items() if p >= 0 and st == STATUS_OBSERVED]
+            if extra:
+                e = np.array(extra, dtype=np.int64)
+                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
+        return lm, lp
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
@@ -298,11 +305,11 @@ class NeighbourPlacement:
         if not slots or len(lm) == 0:
             return None
         mk = self._member_table[g, slots]
-        known = self._range_known[np.ix_(mk, lm)]
+        known = self._range_known[_ix(mk, lm)]
         if not known.any():
             return None
-        dd = table.d[np.ix_([a[s] for s in slots], lp)]
-        z = (dd - self._mean[np.ix_(mk, lm)]) / self._zden[np.ix_(mk, lm)]
+        dd = table.d[_ix([a[s] for s in slots], lp)]
+        z = (dd - self._mean[_ix(mk, lm)]) / self._zden[_ix(mk, lm)]
         return float(np.sum(np.where(known, z * z, 0.0)))
 
     def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
@@ -337,7 +344,7 @@ class NeighbourPlacement:
                     continue  # contested with another group: the group may be absent
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
-            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
+            lm, lp = self._located(assigned, child_result, exclude=g)
             options = []
             for i in idx:
                 a = tuple(assign[i].tolist())
@@ -446,7 +453,7 @@ class NeighbourPlacement:
                 pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
                 if len(pi) == 0 or len(pj) == 0:
                     continue
-                dd = d[np.ix_(free[pi], free[pj])]
+                dd = d[_ix(free[pi], free[pj])]
                 ok = np.abs(dd - self._mean[mem[i], mem[j]]) <= self._tol[mem[i], mem[j]]
                 for u, v in zip(*np.nonzero(ok)):
                     if pi[u] != pj[v]:
@@ -513,12 +520,12 @@ class NeighbourPlacement:
         child = child[[int(m) not in child_result for m in child]]
         if len(child) == 0:
             return
-        known = self._range_known[np.ix_(child, lm)]  # (C, L)
+        known = self._range_known[_ix(child, lm)]  # (C, L)
         n_known = known.sum(axis=1)
-        dd = table.d[np.ix_(free, lp)]  # (F, L)
-        lo = self._range_lo[np.ix_(child, lm)]
-        hi = self._range_hi[np.ix_(child, lm)]
-        z = (dd[None, :, :] - self._mean[np.ix_(child, lm)][:, None, :]) / self._zden[np.ix_(child, lm)][:, None, :]
+        dd = table.d[_ix(free, lp)]  # (F, L)
+        lo = self._range_lo[_ix(child, lm)]
+        hi = self._range_hi[_ix(child, lm)]
+        z = (dd[None, :, :] - self._mean[_ix(child, lm)][:, None, :]) / self._zden[_ix(child, lm)][:, None, :]
         with np.errstate(invalid="ignore"):
             inside = (dd[None] >= lo[:, None]) & (dd[None] <= hi[:, None])
         ok = np.all(inside | ~known[:, None, :], axis=2) & (n_known >= 2)[:, None]
@@ -527,8 +534,8 @@ class NeighbourPlacement:
             return
         rows = np.flatnonzero(ok.any(axis=1))
         cols = np.flatnonzero(ok[rows].any(axis=0))
-        sub_ok = ok[np.ix_(rows, cols)]
-        sub = np.where(sub_ok, cost[np.ix_(rows, cols)], 1e9)
+        sub_ok = ok[_ix(rows, cols)]
+        sub = np.where(sub_ok, cost[_ix(rows, cols)], 1e9)
         big = 1e6
         full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
         r_, c_ = linear_sum_assignment(full)

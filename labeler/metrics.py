@@ -37,9 +37,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
+
 __all__ = ["LabelingScore", "MetricsError", "score_labels", "SCORE_KEYS", "OUTCOMES", "point_outcomes"]
 
-STATUS_OBSERVED, STATUS_ESTIMATED, STATUS_MISSING, STATUS_AMBIGUOUS = 0, 1, 2, 3
 
 SCORE_KEYS = (
     "accuracy",

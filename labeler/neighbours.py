@@ -16,8 +16,9 @@ neighbour's pose puts it is dropped (the skeleton check of
 :meth:`NeighbourPlacement._check_joints`).
 
 :class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
-it reads the labeler's precomputed tables (``_range_lo``, ``_range_hi``,
-``_mean``, ``_zden``, ``_range_known``, ``_member_table``, ...).
+it reads the labeler's frozen tables (``self.tables``, a
+:class:`labeler.tables.SearchTables`) and its public options
+(``tolerance_scale``, ``neighbour_margin``), nothing private of another module.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from labeler.rigid import rigid_poses
+from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 
 __all__ = ["NeighbourPlacement"]
 
@@ -35,9 +37,6 @@ def _ix(rows, cols):
     """``np.ix_`` for two index sequences, without its checks (an index pair for a sub-table)."""
     return np.asarray(rows, dtype=np.int64)[:, None], np.asarray(cols, dtype=np.int64)[None, :]
 
-# the status codes of labeler.search (which imports this module); a test keeps them equal
-STATUS_OBSERVED = 0
-STATUS_AMBIGUOUS = 3
 
 
 class NeighbourPlacement:
@@ -53,16 +52,16 @@ class NeighbourPlacement:
         component whose assignment differs between answers is ambiguous;
         when not, the component is returned undecided (its points stay reserved).
         """
-        none = tuple([-1] * self._slots)
+        none = tuple([-1] * self.tables.slots)
         chi = max(self.tolerance_scale, 1.0) ** 2
         undecided = []
         for comp in pending:
             groups = sorted({g for sol in comp for g, *_ in sol})
             presence = [frozenset(g for g, *_ in sol) for sol in comp]
             lm, lp = (self._located({k: v for k, v in assigned.items() if k not in groups}, child_result)
-                      if self._any_ranges else ([], []))
+                      if self.tables.any_ranges else ([], []))
             pick = None
-            if self._any_ranges and all(p == presence[0] for p in presence) and len(lm):
+            if self.tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
                 costs = []
                 for sol in comp:
                     total = 0.0
@@ -80,7 +79,7 @@ class NeighbourPlacement:
                     order = sorted(range(len(comp)), key=lambda j: costs[j])
                     if costs[order[1]] - costs[order[0]] > self.neighbour_margin:
                         pick = order[0]
-            if pick is None and len(self._joint_child):
+            if pick is None and len(self.tables.joint_child):
                 pick = self._pick_by_joints(table, comp, assigned)
             if pick is None and not final:
                 undecided.append(comp)
@@ -138,12 +137,12 @@ class NeighbourPlacement:
                 return {}
             agree: dict = {}
             for k, b in zip(edges, bad):
-                for g in (int(self._joint_child[k]), int(self._joint_parent[k])):
+                for g in (int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])):
                     agree[g] = agree.get(g, 0) + (0 if b else 1)
             if not bad.any():
                 return agree
             k = int(edges[np.flatnonzero(bad)[0]])
-            c, p = int(self._joint_child[k]), int(self._joint_parent[k])
+            c, p = int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])
             kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
             drop = [c] if kc < kp else [p] if kp < kc else [c, p]
             for g in drop:
@@ -196,24 +195,24 @@ class NeighbourPlacement:
         bad : (E,) bool
             The two groups' poses put the joint centre farther apart than its gate.
         """
-        if not len(self._joint_child):  # a set without learned joints: nothing to check, every frame
+        if not len(self.tables.joint_child):  # a set without learned joints: nothing to check, every frame
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        placed = {g: a for g, a in placed.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
-        edges = np.array([k for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
+        placed = {g: a for g, a in placed.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+        edges = np.array([k for k, (c, p) in enumerate(zip(self.tables.joint_child, self.tables.joint_parent))
                           if c in placed and p in placed], dtype=np.int64)
         if not len(edges):
             return edges, np.zeros(0, dtype=bool)
-        groups = sorted({int(x) for x in np.concatenate([self._joint_child[edges], self._joint_parent[edges]])})
+        groups = sorted({int(x) for x in np.concatenate([self.tables.joint_child[edges], self.tables.joint_parent[edges]])})
         row = {g: i for i, g in enumerate(groups)}
         gi = np.array(groups)
         aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        w = (aa >= 0) & (self._member_table[gi] >= 0)
-        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], w)
-        ci = np.array([row[int(c)] for c in self._joint_child[edges]])
-        pi = np.array([row[int(p)] for p in self._joint_parent[edges]])
-        xc = np.einsum("eij,ej->ei", r[ci], self._joint_in_group[edges]) + t[ci]
-        xp = np.einsum("eij,ej->ei", r[pi], self._joint_in_parent[edges]) + t[pi]
-        return edges, np.linalg.norm(xc - xp, axis=1) > self._joint_gate[edges]
+        w = (aa >= 0) & (self.tables.member_table[gi] >= 0)
+        r, t = rigid_poses(self.tables.model[gi], table.x[np.maximum(aa, 0)], w)
+        ci = np.array([row[int(c)] for c in self.tables.joint_child[edges]])
+        pi = np.array([row[int(p)] for p in self.tables.joint_parent[edges]])
+        xc = np.einsum("eij,ej->ei", r[ci], self.tables.joint_in_group[edges]) + t[ci]
+        xp = np.einsum("eij,ej->ei", r[pi], self.tables.joint_in_parent[edges]) + t[pi]
+        return edges, np.linalg.norm(xc - xp, axis=1) > self.tables.joint_gate[edges]
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
         """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
@@ -223,7 +222,7 @@ class NeighbourPlacement:
         ranges fall outside them, or, for a group of exactly 3 markers, when
         :meth:`_contested` finds a second explanation of one of its points.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
             a = assigned[g][0]
@@ -231,13 +230,13 @@ class NeighbourPlacement:
             if len(lm) == 0:
                 continue
             slots = [s for s, p in enumerate(a) if p >= 0]
-            mk = self._member_table[g, slots]
-            known = self._range_known[_ix(mk, lm)]
+            mk = self.tables.member_table[g, slots]
+            known = self.tables.range_known[_ix(mk, lm)]
             if known.sum() < 3:
                 continue
             dd = table.d[_ix([a[s] for s in slots], lp)]
-            bad = known & ((dd < self._range_lo[_ix(mk, lm)]) | (dd > self._range_hi[_ix(mk, lm)]))
-            if bad.sum() > max_violation * known.sum() or (self._n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
+            bad = known & ((dd < self.tables.range_lo[_ix(mk, lm)]) | (dd > self.tables.range_hi[_ix(mk, lm)]))
+            if bad.sum() > max_violation * known.sum() or (self.tables.n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
                 del assigned[g]
                 for p in a:
                     if p >= 0:
@@ -259,7 +258,7 @@ class NeighbourPlacement:
         if len(free) == 0 or len(lm) < 2:
             return False
         lm_set = set(lm.tolist())
-        pairs = self._contest_pairs
+        pairs = self.tables.contest_pairs
         ok = np.array([h != g and h not in assigned and int(m1) not in lm_set and int(m2) not in lm_set
                        and int(m1) not in (child_result or {}) and int(m2) not in (child_result or {})
                        for h, m1, m2 in pairs.tolist()], dtype=bool) if len(pairs) else np.zeros(0, bool)
@@ -269,16 +268,16 @@ class NeighbourPlacement:
         m1, m2 = pr[:, 1], pr[:, 2]
         # p as m1 and q as m2 at the pair's distance
         dpq = table.d[_ix(mine, free)]  # (3, F)
-        close = np.abs(dpq[None] - self._mean[m1, m2][:, None, None]) <= self._tol[m1, m2][:, None, None]  # (P, 3, F)
+        close = np.abs(dpq[None] - self.tables.mean[m1, m2][:, None, None]) <= self.tables.tol[m1, m2][:, None, None]  # (P, 3, F)
         if not close.any():
             return False
         pi_, ri_, fi_ = np.nonzero(close)
         mk = np.concatenate([m1[pi_], m2[pi_]])
         pt = np.concatenate([mine[ri_], free[fi_]])
-        known = self._range_known[_ix(mk, lm)]
+        known = self.tables.range_known[_ix(mk, lm)]
         dd = table.d[_ix(pt, lp)]
         with np.errstate(invalid="ignore"):
-            inside = (dd >= self._range_lo[_ix(mk, lm)]) & (dd <= self._range_hi[_ix(mk, lm)])
+            inside = (dd >= self.tables.range_lo[_ix(mk, lm)]) & (dd <= self.tables.range_hi[_ix(mk, lm)])
         fits = np.all(inside | ~known, axis=1) & (known.sum(axis=1) >= 2)
         n = len(pi_)
         return bool(np.any(fits[:n] & fits[n:]))
@@ -289,7 +288,7 @@ class NeighbourPlacement:
         if gs:
             aa = np.array([assigned[g][0] for g in gs], dtype=np.int64)
             ok = aa >= 0
-            lm, lp = self._member_table[gs][ok], aa[ok]
+            lm, lp = self.tables.member_table[gs][ok], aa[ok]
         else:
             lm, lp = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         if child_result:
@@ -304,12 +303,12 @@ class NeighbourPlacement:
         slots = [s for s, p in enumerate(a) if p >= 0]
         if not slots or len(lm) == 0:
             return None
-        mk = self._member_table[g, slots]
-        known = self._range_known[_ix(mk, lm)]
+        mk = self.tables.member_table[g, slots]
+        known = self.tables.range_known[_ix(mk, lm)]
         if not known.any():
             return None
         dd = table.d[_ix([a[s] for s in slots], lp)]
-        z = (dd - self._mean[_ix(mk, lm)]) / self._zden[_ix(mk, lm)]
+        z = (dd - self.tables.mean[_ix(mk, lm)]) / self.tables.zden[_ix(mk, lm)]
         return float(np.sum(np.where(known, z * z, 0.0)))
 
     def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
@@ -323,7 +322,7 @@ class NeighbourPlacement:
         cheapest wins when it beats every other by ``neighbour_margin``;
         otherwise the group is ambiguous.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
         if cands is None:
             return
@@ -390,15 +389,15 @@ class NeighbourPlacement:
         each point used once) is taken. A marker whose next best free point
         costs within ``neighbour_margin`` (in total squared z) is ambiguous.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
-        for level in self._child_levels:
+        for level in self.tables.child_levels:
             lm, lp = self._located(assigned, child_result)
-            located_groups = np.bincount(self.markerset.marker_group[lm], minlength=self.markerset.n_groups)
+            located_groups = np.bincount(self.tables.marker_group[lm], minlength=self.tables.n_groups)
             ready = []
             for g in level:
-                p = self.markerset.parent_index(g)
-                gp = self.markerset.parent_index(p) if p >= 0 else -1
+                p = int(self.tables.parent[g])
+                gp = int(self.tables.parent[p]) if p >= 0 else -1
                 near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
                 if p >= 0 and located_groups[p] >= 1 and near >= 2:
                     ready.append(g)
@@ -416,33 +415,33 @@ class NeighbourPlacement:
         (and fit every other located neighbour's joint as well); any doubt
         leaves the group to the later steps.
         """
-        if not len(self._joint_child):
+        if not len(self.tables.joint_child):
             return
         free = np.flatnonzero(~used)
         if len(free) < 2:
             return
-        placed = {g: a for g, (a, _, _) in assigned.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+        placed = {g: a for g, (a, _, _) in assigned.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
         if not placed:
             return
         groups = sorted(placed)
         gi = np.array(groups)
         aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (self._member_table[gi] >= 0))
+        r, t = rigid_poses(self.tables.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (self.tables.member_table[gi] >= 0))
         row = {g: i for i, g in enumerate(groups)}
         targets: dict = {}
-        for k, (c, p) in enumerate(zip(self._joint_child.tolist(), self._joint_parent.tolist())):
-            for g, h, mine, theirs in ((c, p, self._joint_in_group[k], self._joint_in_parent[k]),
-                                       (p, c, self._joint_in_parent[k], self._joint_in_group[k])):
+        for k, (c, p) in enumerate(zip(self.tables.joint_child.tolist(), self.tables.joint_parent.tolist())):
+            for g, h, mine, theirs in ((c, p, self.tables.joint_in_group[k], self.tables.joint_in_parent[k]),
+                                       (p, c, self.tables.joint_in_parent[k], self.tables.joint_in_group[k])):
                 if h in row and g not in assigned and g not in ambiguous:
                     centre = r[row[h]] @ theirs + t[row[h]]
-                    targets.setdefault(g, []).append((centre, mine, 0.5 * self._joint_gate[k]))
+                    targets.setdefault(g, []).append((centre, mine, 0.5 * self.tables.joint_gate[k]))
         x, d = table.x, table.d
         for g, joints in targets.items():
-            mem = self._members[g]
+            mem = self.tables.members[g]
             free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
             if len(free) < 2 or any(int(mk) in child_result for mk in mem):
                 continue
-            model = self._model[g, : len(mem)]
+            model = self.tables.model[g, : len(mem)]
             # (markers, free points) at the right distance from every joint centre
             fits = np.ones((len(mem), len(free)), dtype=bool)
             for centre, mine, tol_j in joints:
@@ -454,7 +453,7 @@ class NeighbourPlacement:
                 if len(pi) == 0 or len(pj) == 0:
                     continue
                 dd = d[_ix(free[pi], free[pj])]
-                ok = np.abs(dd - self._mean[mem[i], mem[j]]) <= self._tol[mem[i], mem[j]]
+                ok = np.abs(dd - self.tables.mean[mem[i], mem[j]]) <= self.tables.tol[mem[i], mem[j]]
                 for u, v in zip(*np.nonzero(ok)):
                     if pi[u] != pj[v]:
                         found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
@@ -478,23 +477,23 @@ class NeighbourPlacement:
         only when at least 2 of its markers are found (at their learned
         distance to each other, checked by :meth:`_assign_children`).
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
-        ms = self.markerset
-        todo = [int(g) for g in self._rigid if int(g) not in assigned and int(g) not in ambiguous]
-        todo += [g for g in self._child_order if any(int(m) not in child_result for m in self._members[g])]
+        tb = self.tables
+        todo = [int(g) for g in self.tables.rigid if int(g) not in assigned and int(g) not in ambiguous]
+        todo += [g for g in self.tables.child_order if any(int(m) not in child_result for m in self.tables.members[g])]
         if not todo:
             return
         lm, lp = self._located(assigned, child_result)
         if len(lm) < 2:
             return
-        located_groups = np.bincount(ms.marker_group[lm], minlength=ms.n_groups)
+        located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups)
         ready = []
         for g in todo:
-            near = [ms.parent_index(g)]
+            near = [int(tb.parent[g])]
             if near[0] >= 0:
-                near.append(ms.parent_index(near[0]))
-            near += [c for c in range(ms.n_groups) if ms.parent_index(c) == g]
+                near.append(int(tb.parent[near[0]]))
+            near += np.flatnonzero(tb.parent == g).tolist()
             if sum(located_groups[x] for x in near if x >= 0) >= 2:
                 ready.append(g)
         if ready:
@@ -503,7 +502,7 @@ class NeighbourPlacement:
             # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
             # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
             # their learned distance to each other
-            weak = {g for g in ready if self._n_g[g] >= 3}
+            weak = {g for g in ready if self.tables.n_g[g] >= 3}
             self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready), min_pair=weak)
 
     def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None, min_pair=()):
@@ -516,16 +515,16 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return
-        child = np.concatenate([self._members[g] for g in groups])
+        child = np.concatenate([self.tables.members[g] for g in groups])
         child = child[[int(m) not in child_result for m in child]]
         if len(child) == 0:
             return
-        known = self._range_known[_ix(child, lm)]  # (C, L)
+        known = self.tables.range_known[_ix(child, lm)]  # (C, L)
         n_known = known.sum(axis=1)
         dd = table.d[_ix(free, lp)]  # (F, L)
-        lo = self._range_lo[_ix(child, lm)]
-        hi = self._range_hi[_ix(child, lm)]
-        z = (dd[None, :, :] - self._mean[_ix(child, lm)][:, None, :]) / self._zden[_ix(child, lm)][:, None, :]
+        lo = self.tables.range_lo[_ix(child, lm)]
+        hi = self.tables.range_hi[_ix(child, lm)]
+        z = (dd[None, :, :] - self.tables.mean[_ix(child, lm)][:, None, :]) / self.tables.zden[_ix(child, lm)][:, None, :]
         with np.errstate(invalid="ignore"):
             inside = (dd[None] >= lo[:, None]) & (dd[None] <= hi[:, None])
         ok = np.all(inside | ~known[:, None, :], axis=2) & (n_known >= 2)[:, None]
@@ -569,7 +568,7 @@ class NeighbourPlacement:
         row_of = {int(child[rows[r]]): r for r in range(len(rows))}
         col_of = {int(free[cols[c]]): c for c in range(len(cols))}
         for g in groups:
-            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
             for i, j in combinations(mem, 2):
                 ri, rj = row_of[i], row_of[j]
                 ci, cj = col_of[results[i][0]], col_of[results[j][0]]
@@ -583,20 +582,20 @@ class NeighbourPlacement:
                         results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
         # markers of one group must keep their learned distances to each other
         for g in groups:
-            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
             for i, j in combinations(mem, 2):
                 if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
-                    if abs(table.d[results[i][0], results[j][0]] - self._mean[i, j]) > self._tol[i, j]:
+                    if abs(table.d[results[i][0], results[j][0]] - self.tables.mean[i, j]) > self.tables.tol[i, j]:
                         worse = i if results[i][2] < results[j][2] else j
                         results.pop(worse)
         if min_pair:
-            found = np.bincount([int(self.markerset.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
-                                minlength=self.markerset.n_groups)
+            found = np.bincount([int(self.tables.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
+                                minlength=self.tables.n_groups)
             for mk in [mk for mk, r in results.items() if r[0] >= 0]:
-                if int(self.markerset.marker_group[mk]) in min_pair and found[self.markerset.marker_group[mk]] < 2:
+                if int(self.tables.marker_group[mk]) in min_pair and found[self.tables.marker_group[mk]] < 2:
                     results.pop(mk)
         for mk, (p, st, conf, alts) in results.items():
-            if accept is not None and int(self.markerset.marker_group[mk]) not in accept:
+            if accept is not None and int(self.tables.marker_group[mk]) not in accept:
                 continue
             child_result[mk] = (p, st, conf)
             if p >= 0:

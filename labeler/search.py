@@ -78,7 +78,9 @@ from typing import Sequence
 
 import numpy as np
 
-from labeler.distances import FrameTable, build_triangle_table, frame_table, triangle_candidates
+from labeler.distances import FrameTable, frame_table, triangle_candidates
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
+from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
 from labeler.rigid import fit_rigid
 from labeler.markerset import MarkerSet, concatenate_markersets
@@ -94,19 +96,11 @@ __all__ = [
     "STATUS_MISSING",
     "STATUS_AMBIGUOUS",
     "STATUS_NAMES",
+    "Status",
 ]
 
 _log = logging.getLogger(__name__)
 
-STATUS_OBSERVED = 0
-"""The marker was matched to an observed point."""
-STATUS_ESTIMATED = 1
-"""Not observed; position estimated from its group's located markers."""
-STATUS_MISSING = 2
-"""Not observed and not estimable (position NaN)."""
-STATUS_AMBIGUOUS = 3
-"""Its group fits the points in several ways that nothing tells apart (position NaN, no point labeled)."""
-STATUS_NAMES = ("observed", "estimated", "missing", "ambiguous")
 
 
 class LabelerError(ValueError):
@@ -125,7 +119,7 @@ class FrameLabels:
     positions : (M, 3) float64, mm
         Observed or estimated marker positions; NaN when missing or ambiguous.
     status : (M,) int8
-        ``STATUS_OBSERVED``, ``STATUS_ESTIMATED``, ``STATUS_MISSING`` or ``STATUS_AMBIGUOUS``.
+        A :class:`labeler.status.Status` code: ``OBSERVED``, ``ESTIMATED``, ``MISSING`` or ``AMBIGUOUS``.
     confidence : (M,) float64
         0..1 (0 for missing markers).
     names : (M,) tuple of str
@@ -331,88 +325,13 @@ class Labeler(NeighbourPlacement):
 
     # ------------------------------------------------------------------ setup
     def _precompute(self):
-        ms = self.markerset
-        m, g = ms.n_markers, ms.n_groups
-        tol = ms.tolerance_mm(scale=self.tolerance_scale, floor_mm=self.tolerance_floor_mm)
-        self._tol = tol
-        self._range_lo = ms.distance_min - tol
-        self._range_hi = ms.distance_max + tol
-        self._mean = ms.distance_mean
-        self._zden = np.maximum(ms.distance_std, self.tolerance_floor_mm)
-        self._range_known = np.isfinite(self._range_lo) & (ms.marker_group[:, None] != ms.marker_group[None, :])
-        self._any_ranges = bool(self._range_known.any())
-        members = [ms.group_members(i) for i in range(g)]
-        self._members = members
-        self._n_g = np.array([len(x) for x in members], dtype=np.int64)
-        s = int(self._n_g.max())
-        self._slots = s
-        table = np.full((g, s), -1, dtype=np.int64)
-        slot = np.zeros(m, dtype=np.int64)
-        for i, mem in enumerate(members):
-            table[i, : len(mem)] = mem
-            slot[mem] = np.arange(len(mem))
-        self._member_table = table
-        self._slot = slot
-        self._rigid = np.flatnonzero(self._n_g >= 3)
-        self._need = np.minimum(self._n_g, 4)
-        # a large group seen by its triangle only is more likely a chance triple of other points than a
-        # group with all but 3 of its markers hidden: a group of n markers needs max(3, n - 3) confirmed
-        self._min_confirmed = np.maximum(3, self._n_g - 3)
-        pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
-        self._model = pos  # (G, S, 3)
-        self._tris = build_triangle_table(ms, tol, gate_scale=self.gate_scale)
-        # group slot of each triangle's vertices and further vertices (-1 padding)
-        self._tri_slot = slot[self._tris.markers]
-        self._other_slot = np.where(self._tris.other >= 0, slot[np.maximum(self._tris.other, 0)], -1)
-        order = self._tris.group_order
-        self._first_task = np.array([order[i][0] for i in self._rigid], dtype=np.int64)
-        self._rest_tasks = [order[i][1 : self.max_triangles] for i in range(g)]
-        self._all_tasks = [order[i][: self.max_triangles] for i in range(g)]
-        # few points: every triangle at once (fewer numpy calls); many points: the best triangle of
-        # each group first, the others only for the groups it did not find with a 4th marker
-        self._single_pass_max_points = 80
-        # child groups in parent-first order
-        child = [i for i in range(g) if self._n_g[i] < 3]
-        done = set(int(i) for i in self._rigid)
-        ordered = []
-        while child:
-            progress = False
-            for c in list(child):
-                p = ms.parent_index(c)
-                if p in done or p < 0:
-                    ordered.append(c)
-                    done.add(c)
-                    child.remove(c)
-                    progress = True
-            if not progress:  # parents among children only through cycles, refused by MarkerSet
-                ordered += child
-                break
-        self._child_order = ordered
-        level = {}
-        for c in ordered:
-            p = ms.parent_index(c)
-            level[c] = level.get(p, 0) + 1 if p >= 0 and self._n_g[p] < 3 else 1
-        self._child_levels = [[c for c in ordered if level[c] == k] for k in sorted(set(level.values()))]
-        # within-group marker pairs (both orders) of every group: (group, m1, m2), for the contest check
-        self._contest_pairs = np.array([(gi, a, b) for gi, mem in enumerate(members) for a in mem.tolist()
-                                        for b in mem.tolist() if a != b], dtype=np.int64).reshape(-1, 3)
-        # learned joints between rigid groups and their rigid parents (the skeleton check)
-        jk = [c for c in range(g) if np.isfinite(ms.joint_spread_mm[c]) and self._n_g[c] >= 3
-              and ms.parent_index(c) >= 0 and self._n_g[ms.parent_index(c)] >= 3]
-        self._joint_child = np.array(jk, dtype=np.int64)
-        self._joint_parent = np.array([ms.parent_index(c) for c in jk], dtype=np.int64)
-        self._joint_in_group = ms.joint_in_group[jk].reshape(-1, 3)
-        self._joint_in_parent = ms.joint_in_parent[jk].reshape(-1, 3)
-        self._joint_gate = self.joint_gate_mm + self.joint_gate_scale * ms.joint_spread_mm[jk]
-        # the same joints per group (parent index, centre in the parent's and the group's frame; -1, NaN
-        # elsewhere), as labeler.trajectories.joint_mates takes them
-        parent = np.full(g, -1, dtype=np.int64)
-        jp, jg = np.full((g, 3), np.nan), np.full((g, 3), np.nan)
-        parent[jk], jp[jk], jg[jk] = self._joint_parent, self._joint_in_parent, self._joint_in_group
-        self._joints_by_group = (parent, jp, jg)
-        self._gate_pos = self.gate_scale * np.array(
-            [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
-        )
+        self.settings = SearchSettings(
+            tolerance_scale=self.tolerance_scale, tolerance_floor_mm=self.tolerance_floor_mm,
+            gate_scale=self.gate_scale, tracking_gate_mm=self.tracking_gate_mm,
+            max_candidates=self.max_candidates, max_triangles=self.max_triangles, tie_margin=self.tie_margin,
+            neighbour_margin=self.neighbour_margin, joint_gate_mm=self.joint_gate_mm,
+            joint_gate_scale=self.joint_gate_scale, duplicate_mm=self.duplicate_mm)
+        self.tables = SearchTables.from_markerset(self.markerset, self.settings)
 
     def reset(self) -> None:
         """Forget the previous frame (tracking mode)."""
@@ -430,21 +349,21 @@ class Labeler(NeighbourPlacement):
         Returns None or ``(group (C,), assign (C, S), n_confirmed (C,), penalty (C,),
         residual (C,), score (C,))``, sorted by group then best score first.
         """
-        tris = self._tris
+        tris = self.tables.tris
         if len(groups) == 0 or len(table.x) < 3:
             return None
-        if len(table.x) <= self._single_pass_max_points:
-            parts = [triangle_candidates(table, tris, np.concatenate([self._all_tasks[i] for i in groups]))]
+        if len(table.x) <= self.tables.single_pass_max_points:
+            parts = [triangle_candidates(table, tris, np.concatenate([self.tables.all_tasks[i] for i in groups]))]
         else:
             first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
             c1 = triangle_candidates(table, tris, first)
             best = np.zeros(self.markerset.n_groups, dtype=np.int64)
             if len(c1.triangle):
                 np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
-            pending = [i for i in groups if best[i] < self._need[i] and len(self._rest_tasks[i])]
+            pending = [i for i in groups if best[i] < self.tables.need[i] and len(self.tables.rest_tasks[i])]
             parts = [c1]
             if pending:
-                rest = np.concatenate([self._rest_tasks[i] for i in pending])
+                rest = np.concatenate([self.tables.rest_tasks[i] for i in pending])
                 parts.append(triangle_candidates(table, tris, rest))
         if len(parts) == 1:
             c0 = parts[0]
@@ -458,10 +377,10 @@ class Labeler(NeighbourPlacement):
         if len(tri) == 0:
             return None
         n = len(tri)
-        assign = np.full((n, self._slots), -1, dtype=np.int64)
+        assign = np.full((n, self.tables.slots), -1, dtype=np.int64)
         rows = np.arange(n)[:, None]
-        assign[rows, self._tri_slot[tri]] = pts
-        oslot = self._other_slot[tri]
+        assign[rows, self.tables.tri_slot[tri]] = pts
+        oslot = self.tables.other_slot[tri]
         r_, o_ = np.nonzero((oslot >= 0) & (opts >= 0))
         assign[r_, oslot[r_, o_]] = opts[r_, o_]
         grp = tris.group[tri]
@@ -506,7 +425,7 @@ class Labeler(NeighbourPlacement):
         if used.any():
             assign = np.where((assign >= 0) & used[np.maximum(assign, 0)], -1, assign)
             n_conf = (assign >= 0).sum(axis=1)
-        keep &= n_conf >= self._min_confirmed[grp]
+        keep &= n_conf >= self.tables.min_confirmed[grp]
         grp, assign, n_conf, pen, res = grp[keep], assign[keep], n_conf[keep], pen[keep], res[keep]
         if len(grp) == 0:
             return ambiguous, []
@@ -563,7 +482,7 @@ class Labeler(NeighbourPlacement):
         for s, p in enumerate(a):
             if p >= 0:
                 used[p] = True
-                loc_m.append(int(self._member_table[g, s]))
+                loc_m.append(int(self.tables.member_table[g, s]))
                 loc_p.append(p)
 
     # ------------------------------------------------------------------ API
@@ -610,14 +529,15 @@ class Labeler(NeighbourPlacement):
         assigned: dict = {}
         loc_m: list = []
         loc_p: list = []
-        search_groups = self._rigid
+        search_groups = self.tables.rigid
         if self.tracking and self._previous is not None and kk:
             from labeler.tracking import track_groups
 
-            tracked = track_groups(self, table, self._previous)
+            tracked = track_groups(self.tables, self.markerset.positions, self.tracking_gate_mm, table,
+                                   self._previous)
             for g, (a, n, pe) in tracked.items():
                 self._accept(g, a, n, pe, used, assigned, loc_m, loc_p)
-            search_groups = np.array([g for g in self._rigid if g not in assigned], dtype=np.int64)
+            search_groups = np.array([g for g in self.tables.rigid if g not in assigned], dtype=np.int64)
         cands = self._search_candidates(table, search_groups)
         ambiguous, pending = self._select(table, cands, used, assigned, loc_m, loc_p)
         if pending:
@@ -633,7 +553,7 @@ class Labeler(NeighbourPlacement):
                 break
             pending = left
         self._validate_weak(table, used, assigned, child_result)
-        if self._child_order:
+        if self.tables.child_order:
             self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
         self._find_by_joints(table, used, assigned, ambiguous, child_result)
         self._find_leftovers(table, used, assigned, ambiguous, child_result)
@@ -652,9 +572,9 @@ class Labeler(NeighbourPlacement):
         # rigid groups: batched weighted Kabsch of the model onto the located points, only where
         # an estimate is needed (a group with a missing marker, or an ambiguous group)
         ga = list(assigned)
-        a_arr = np.array([assigned[g][0] for g in ga], dtype=np.int64).reshape(len(ga), self._slots)
-        mem_a = self._member_table[ga] if ga else np.zeros((0, self._slots), np.int64)
-        need = ((a_arr < 0) & (mem_a >= 0)).any(axis=1) & (self._n_g[ga] >= 3 if ga else np.zeros(0, bool))
+        a_arr = np.array([assigned[g][0] for g in ga], dtype=np.int64).reshape(len(ga), self.tables.slots)
+        mem_a = self.tables.member_table[ga] if ga else np.zeros((0, self.tables.slots), np.int64)
+        need = ((a_arr < 0) & (mem_a >= 0)).any(axis=1) & (self.tables.n_g[ga] >= 3 if ga else np.zeros(0, bool))
         rows = [(g, assigned[g][0]) for g, nd in zip(ga, need) if nd]
         for g, options in ambiguous.items():
             rows += [(g, o) for o in options]
@@ -662,14 +582,14 @@ class Labeler(NeighbourPlacement):
         if rows:
             gi = np.array([r[0] for r in rows])
             a = np.array([r[1] for r in rows], dtype=np.int64)
-            w = (a >= 0) & (self._member_table[gi] >= 0)
-            est = fit_rigid(self._model[gi], table.x[np.maximum(a, 0)], w)
+            w = (a >= 0) & (self.tables.member_table[gi] >= 0)
+            est = fit_rigid(self.tables.model[gi], table.x[np.maximum(a, 0)], w)
         if ga:
             # a learned joint that agrees with a located neighbour counts like one more confirmed marker
             agree = joints_agree or {}
-            n_arr = np.array([min(assigned[g][1] + agree.get(g, 0), self._n_g[g]) for g in ga], dtype=np.float64)
+            n_arr = np.array([min(assigned[g][1] + agree.get(g, 0), self.tables.n_g[g]) for g in ga], dtype=np.float64)
             pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
-            base = (n_arr / self._n_g[ga]) * (1.0 - 0.5 * pe_arr)
+            base = (n_arr / self.tables.n_g[ga]) * (1.0 - 0.5 * pe_arr)
             obs = (a_arr >= 0) & (mem_a >= 0)
             mk_o = mem_a[obs]
             pt_o = a_arr[obs]
@@ -685,19 +605,19 @@ class Labeler(NeighbourPlacement):
                 confidence[mk_e] = 0.5 * np.broadcast_to(base[need][:, None], miss.shape)[miss]
         row = int(need.sum()) if ga else 0
         for g, options in ambiguous.items():
-            n_g = self._n_g[g]
+            n_g = self.tables.n_g[g]
             k = len(options)
             block = est[row : row + k]
             arr = np.array(options)
             for s in range(n_g):
-                mk = self._member_table[g, s]
+                mk = self.tables.member_table[g, s]
                 col = arr[:, s]
                 if np.all(col == col[0]) and col[0] >= 0:
                     positions[mk] = table.x[col[0]]
                     status[mk] = STATUS_OBSERVED
                     confidence[mk] = 1.0 / k
                     labels[table.index[col[0]]] = mk
-                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self._gate_pos[g]):
+                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self.tables.gate_pos[g]):
                     positions[mk] = block[0, s]
                     status[mk] = STATUS_ESTIMATED
                     confidence[mk] = 0.5 / k
@@ -814,14 +734,14 @@ class Labeler(NeighbourPlacement):
         if self.group_fill_frames:
             ms = self.markerset
             extra = None
-            if len(self._joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
+            if len(self.tables.joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
                 x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions,
-                                                            *self._joints_by_group)
+                                                            *self.tables.joints_by_group)
                 # as a marker pair's: tolerance_scale times the spread (the joint's RMS disagreement), floored
                 x_tol = np.broadcast_to(np.maximum(self.tolerance_floor_mm,
                                                    self.tolerance_scale * ms.joint_spread_mm[x_joint]), x_mean.shape)
                 extra = (x_pts, x_grp, x_mean, x_tol)
-            filled = label_by_group_distances(pts, traj, new, ms.marker_group, self._mean, self._tol,
+            filled = label_by_group_distances(pts, traj, new, ms.marker_group, self.tables.mean, self.tables.tol,
                                               min_frames=self.group_fill_frames, min_mates=1, extra=extra)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
@@ -850,14 +770,14 @@ class Labeler(NeighbourPlacement):
         share = np.zeros((t, m))
         share[ti, new[ti, ki]] = np.minimum(support[ti, ki] / 3.0, 1.0)
         confidence[gained] = share[gained]
-        for g in self._rigid.tolist():
-            mem = self._members[g]
+        for g in self.tables.rigid.tolist():
+            mem = self.tables.members[g]
             ob = seen[:, mem]
             n_ob = ob.sum(axis=1)
             rows = np.flatnonzero((n_ob >= 3) & (n_ob < len(mem)))
             if len(rows) == 0:
                 continue
-            est = fit_rigid(np.broadcast_to(self._model[g, : len(mem)], (len(rows), len(mem), 3)),
+            est = fit_rigid(np.broadcast_to(self.tables.model[g, : len(mem)], (len(rows), len(mem), 3)),
                             obs[rows][:, mem], ob[rows])
             miss = ~ob[rows]
             r_, s_ = np.nonzero(miss)

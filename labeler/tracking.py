@@ -16,17 +16,23 @@ from scipy.spatial.distance import cdist
 
 from labeler.distances import FrameTable
 from labeler.rigid import rigid_align
+from labeler.tables import SearchTables
 
 __all__ = ["track_groups"]
 
 
-def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
+def track_groups(tables: SearchTables, positions: np.ndarray, tracking_gate_mm: float, table: FrameTable,
+                 previous: np.ndarray) -> dict:
     """Rigid groups verified from the previous frame's positions.
 
     Parameters
     ----------
-    labeler : labeler.search.Labeler
-        Supplies the marker set, tolerances and gates.
+    tables : SearchTables
+        The labeler's frozen tables (tolerances, gates, groups).
+    positions : (M, 3) float64, mm
+        The marker set's model positions.
+    tracking_gate_mm : float
+        Largest motion of a marker between frames.
     table : FrameTable
         The new frame.
     previous : (M, 3) float64, mm
@@ -44,16 +50,16 @@ def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
         return out
     dist = cdist(previous[seen], table.x)
     nearest = np.argmin(dist, axis=1)
-    ok = dist[np.arange(len(seen)), nearest] <= labeler.tracking_gate_mm
+    ok = dist[np.arange(len(seen)), nearest] <= tracking_gate_mm
     claim = np.bincount(nearest[ok], minlength=len(table.x))
     ok &= claim[nearest] == 1
-    match = np.full(labeler.markerset.n_markers, -1, dtype=np.int64)
+    match = np.full(tables.n_markers, -1, dtype=np.int64)
     match[seen[ok]] = nearest[ok]
     used = np.zeros(len(table.x), dtype=bool)
-    tol, mean, d = labeler._tol, labeler._mean, table.d
-    for g in labeler._rigid:
+    tol, mean, d = tables.tol, tables.mean, table.d
+    for g in tables.rigid:
         g = int(g)
-        mem = labeler._members[g]
+        mem = tables.members[g]
         pts = match[mem]
         have = pts >= 0
         if have.sum() < 3:
@@ -61,23 +67,23 @@ def track_groups(labeler, table: FrameTable, previous: np.ndarray) -> dict:
         mk, pk = mem[have], pts[have]
         if used[pk].any():
             continue
-        err = np.abs(d[np.ix_(pk, pk)] - mean[np.ix_(mk, mk)]) / tol[np.ix_(mk, mk)]
+        err = np.abs(d[pk[:, None], pk] - mean[mk[:, None], mk]) / tol[mk[:, None], mk]
         if np.any(err > 1.0):
             continue
-        model = labeler.markerset.positions[mem]
+        model = positions[mem]
         r, t = rigid_align(model[have], table.x[pk])
         fitted = model @ r.T + t
-        if np.any(np.linalg.norm(fitted[have] - table.x[pk], axis=1) > labeler._gate_pos[g]):
+        if np.any(np.linalg.norm(fitted[have] - table.x[pk], axis=1) > tables.gate_pos[g]):
             continue
-        assign = np.full(labeler._slots, -1, dtype=np.int64)
-        assign[labeler._slot[mk]] = pk
+        assign = np.full(tables.slots, -1, dtype=np.int64)
+        assign[tables.slot[mk]] = pk
         used[pk] = True
         # unmatched markers at the fitted pose
         for s in np.flatnonzero(~have):
             off = np.linalg.norm(table.x - fitted[s], axis=1)
             off[used] = np.inf
             p = int(np.argmin(off))
-            if off[p] <= labeler._gate_pos[g] and np.all(
+            if off[p] <= tables.gate_pos[g] and np.all(
                 np.abs(d[p, pk] - mean[mem[s], mk]) <= tol[mem[s], mk]
             ):
                 assign[s] = p

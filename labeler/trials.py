@@ -54,6 +54,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
+
 __all__ = [
     "Trial",
     "TrialFileError",
@@ -71,7 +73,6 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-STATUS_OBSERVED, STATUS_ESTIMATED, STATUS_MISSING, STATUS_AMBIGUOUS = 0, 1, 2, 3
 RESIDUAL_OBSERVED, RESIDUAL_ESTIMATED, RESIDUAL_MISSING = 1.0, 0.0, -1.0
 
 _UNIT_SCALE = {"mm": 1.0, "millimeters": 1.0, "millimetres": 1.0, "cm": 10.0, "m": 1000.0,

@@ -151,7 +151,7 @@ def test_fast_search_agrees_with_brute_force(seed, sizes):
     pts = np.concatenate([pts, rng.uniform([-150, -150, 850], [330, 150, 1150], (2, 3))])
     lab = Labeler(ms)
     res = lab.label_frame(pts)
-    best = _brute_force(ms, pts, lab._tol)
+    best = _brute_force(ms, pts, lab.tables.tol)
     # where the best answer is clear (the runner-up of equal weight fits clearly worse), the labeler finds it
     assume(len(best) == 1 or best[1][1] - best[0][1] > 3.0)
     expected = np.full(len(pts), -1)
@@ -324,23 +324,36 @@ def test_thousand_ghosts(caplog):
     assert np.mean(res.labels[: len(pts)] == truth) > 0.8
 
 
-def test_row_sorted_path_for_many_points_agrees(monkeypatch):
-    """Frames of many points find triangles by binary search in sorted rows: same answer as a full scan."""
-    import labeler.distances as distances
+@settings(max_examples=25, deadline=None)
+@given(seed=seeds, n_ghosts=st.integers(0, 60))
+def test_triangle_search_finds_every_congruent_triple(seed, n_ghosts):
+    """The compiled range search gives exactly the ordered triples a brute-force scan finds."""
+    from labeler.distances import _congruent_triples
 
-    rng = np.random.default_rng(9)
+    rng = np.random.default_rng(seed)
     ms, centres = random_set(rng)
     lab = Labeler(ms)
-    for _ in range(3):
-        pts, _ = pose_frame(ms, centres, rng, noise_mm=0.5, dropout=0.2)
-        pts = np.concatenate([pts, rng.uniform([-300, -300, 700], [1300, 300, 1300], (190, 3))])
-        monkeypatch.setattr(distances, "ROW_SORT_MIN_POINTS", 80)
-        fast = lab.label_frame(pts)
-        assert distances.frame_table(pts).row_key is not None
-        monkeypatch.setattr(distances, "ROW_SORT_MIN_POINTS", 10**9)
-        scan = lab.label_frame(pts)
-        np.testing.assert_array_equal(fast.labels, scan.labels)
-        np.testing.assert_array_equal(fast.status, scan.status)
+    pts, _ = pose_frame(ms, centres, rng, noise_mm=1.0, dropout=0.2)
+    pts = np.concatenate([pts, rng.uniform([-300, -300, 700], [1300, 300, 1300], (n_ghosts, 3))])
+    table = frame_table(pts)
+    tris = lab.tables.tris
+    tasks = np.arange(len(tris.group))
+    t, i, j, k, res = _congruent_triples(table.d, table.row_d, table.row_order, tris.length[tasks],
+                                          tris.tol[tasks], 10**9)
+    got = set(zip(t.tolist(), i.tolist(), j.tolist(), k.tolist()))
+    assert len(got) == len(t)
+    d = table.d
+    n = len(table.x)
+    want = set()
+    for task in tasks.tolist():
+        L, T = tris.length[task], tris.tol[task]
+        for a, b, c in product(range(n), repeat=3):
+            if len({a, b, c}) == 3 and abs(d[a, b] - L[0]) <= T[0] and abs(d[a, c] - L[1]) <= T[1] \
+                    and abs(d[b, c] - L[2]) <= T[2]:
+                want.add((task, a, b, c))
+    assert got == want
+    expect = (((np.stack([d[i, j], d[i, k], d[j, k]], 1) - tris.length[t]) / tris.tol[t]) ** 2).sum(axis=1)
+    np.testing.assert_allclose(res, expect)
 
 
 def test_tracking_recovers_after_a_corrupted_frame():
@@ -445,16 +458,22 @@ def test_frame_table_symmetric_zero_diagonal_sorted(seed, k):
     t = frame_table(pts)
     np.testing.assert_allclose(t.d, t.d.T)
     np.testing.assert_array_equal(np.diag(t.d), 0)
-    assert np.all(np.diff(t.pair_d) >= 0)
-    np.testing.assert_allclose(t.d[t.pair_i, t.pair_j], t.pair_d)
+    assert np.all(np.diff(t.row_d, axis=1) >= 0)
+    np.testing.assert_array_equal(np.take_along_axis(t.d, t.row_order, axis=1), t.row_d)
     np.testing.assert_array_equal(t.x, pts[t.index])
 
 
-def test_status_codes_shared_with_neighbour_placement():
+def test_status_codes_have_one_home():
+    import labeler.metrics as metrics
     import labeler.neighbours as nb
+    import labeler.trials as trials
+    from labeler.status import Status
 
-    assert (nb.STATUS_OBSERVED, nb.STATUS_AMBIGUOUS) == (STATUS_OBSERVED, STATUS_AMBIGUOUS)
-    assert len({STATUS_OBSERVED, STATUS_ESTIMATED, STATUS_MISSING, STATUS_AMBIGUOUS}) == 4
+    for mod in (nb, metrics, trials):
+        assert mod.STATUS_OBSERVED is Status.OBSERVED and mod.STATUS_AMBIGUOUS is Status.AMBIGUOUS
+    assert STATUS_ESTIMATED is Status.ESTIMATED and STATUS_MISSING is Status.MISSING
+    assert [int(s) for s in Status] == [0, 1, 2, 3]
+    assert [s.name for s in Status] == ["OBSERVED", "ESTIMATED", "MISSING", "AMBIGUOUS"]
 
 
 @settings(max_examples=60, deadline=None)

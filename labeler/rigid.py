@@ -1,12 +1,14 @@
 """Least-squares rigid fits of group models onto observed points, many at once.
 
-The weighted Kabsch solution, batched over fits: used to estimate the
+The weighted least-squares proper rotation (Kabsch's problem, solved by
+Horn's unit quaternion in compiled code), batched over fits: used to estimate the
 markers a group is missing from the ones it shows (each frame's answer in
 :mod:`labeler.search`, a whole trial in :mod:`labeler.trajectories`).
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["fit_rigid", "rigid_align", "rigid_poses"]
 
@@ -100,17 +102,128 @@ def rigid_poses(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
     q = np.asarray(observed, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)
     p = np.broadcast_to(np.asarray(model, dtype=np.float64), q.shape)
-    w = np.where(np.isfinite(w), w, 0.0)
-    q = np.where(w[..., None] > 0, q, 0.0)
-    q = np.where(np.isfinite(q), q, 0.0)
-    wsum = np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
-    cp = (p * w[..., None]).sum(axis=1) / wsum
-    cq = (q * w[..., None]).sum(axis=1) / wsum
-    h = np.matmul(((p - cp[:, None]) * w[..., None]).transpose(0, 2, 1), q - cq[:, None])
-    u, _, vt = np.linalg.svd(h)
-    det = np.sign(np.linalg.det(np.matmul(u, vt)))  # det(V U^T) = det(U V^T)
-    det[det == 0] = 1.0
-    v_d = vt.transpose(0, 2, 1).copy()
-    v_d[:, :, 2] *= det[:, None]
-    r = np.matmul(v_d, u.transpose(0, 2, 1))  # V D U^T
-    return r, cq - np.einsum("bij,bj->bi", r, cp)
+    if q.shape[0] == 0:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3))
+    return _kabsch(np.ascontiguousarray(p), np.ascontiguousarray(q), np.ascontiguousarray(w))
+
+
+@njit(cache=True, nogil=True)
+def _horn_rotation(h):
+    """The proper rotation R minimising ``sum w |R p - q|^2``, from ``H = sum w p q^T`` of centred points (3, 3).
+
+    Horn's unit-quaternion solution: the eigenvector of the largest eigenvalue
+    of the symmetric 4x4 matrix built from H (cyclic Jacobi sweeps), the same
+    rotation as Kabsch's SVD with the determinant fixed to +1 wherever that
+    one is unique.
+    """
+    sxx, sxy, sxz = h[0, 0], h[0, 1], h[0, 2]
+    syx, syy, syz = h[1, 0], h[1, 1], h[1, 2]
+    szx, szy, szz = h[2, 0], h[2, 1], h[2, 2]
+    n = np.empty((4, 4))
+    n[0, 0] = sxx + syy + szz
+    n[0, 1] = n[1, 0] = syz - szy
+    n[0, 2] = n[2, 0] = szx - sxz
+    n[0, 3] = n[3, 0] = sxy - syx
+    n[1, 1] = sxx - syy - szz
+    n[1, 2] = n[2, 1] = sxy + syx
+    n[1, 3] = n[3, 1] = szx + sxz
+    n[2, 2] = -sxx + syy - szz
+    n[2, 3] = n[3, 2] = syz + szy
+    n[3, 3] = -sxx - syy + szz
+    v = np.eye(4)
+    scale = 0.0
+    for i in range(4):
+        for j in range(4):
+            scale = max(scale, abs(n[i, j]))
+    if scale > 0:
+        for _ in range(60):
+            off = 0.0
+            for i in range(3):
+                for j in range(i + 1, 4):
+                    off += n[i, j] * n[i, j]
+            if off <= 1e-28 * scale * scale:
+                break
+            for i in range(3):
+                for j in range(i + 1, 4):
+                    aij = n[i, j]
+                    if aij == 0.0:
+                        continue
+                    theta = (n[j, j] - n[i, i]) / (2.0 * aij)
+                    t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    c = 1.0 / np.sqrt(t * t + 1.0)
+                    s = t * c
+                    for k in range(4):  # columns i, j of n
+                        nki, nkj = n[k, i], n[k, j]
+                        n[k, i] = c * nki - s * nkj
+                        n[k, j] = s * nki + c * nkj
+                    for k in range(4):  # rows i, j of n
+                        nik, njk = n[i, k], n[j, k]
+                        n[i, k] = c * nik - s * njk
+                        n[j, k] = s * nik + c * njk
+                    for k in range(4):
+                        vki, vkj = v[k, i], v[k, j]
+                        v[k, i] = c * vki - s * vkj
+                        v[k, j] = s * vki + c * vkj
+    best = 0
+    for i in range(1, 4):
+        if n[i, i] > n[best, best]:
+            best = i
+    qw, qx, qy, qz = v[0, best], v[1, best], v[2, best], v[3, best]
+    nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
+    r = np.empty((3, 3))
+    r[0, 0] = qw * qw + qx * qx - qy * qy - qz * qz
+    r[0, 1] = 2.0 * (qx * qy - qw * qz)
+    r[0, 2] = 2.0 * (qx * qz + qw * qy)
+    r[1, 0] = 2.0 * (qx * qy + qw * qz)
+    r[1, 1] = qw * qw - qx * qx + qy * qy - qz * qz
+    r[1, 2] = 2.0 * (qy * qz - qw * qx)
+    r[2, 0] = 2.0 * (qx * qz - qw * qy)
+    r[2, 1] = 2.0 * (qy * qz + qw * qx)
+    r[2, 2] = qw * qw - qx * qx - qy * qy + qz * qz
+    return r
+
+
+@njit(cache=True, nogil=True)
+def _kabsch(p, q, w):
+    """Weighted least-squares proper rigid motion per fit (compiled): rotations (B, 3, 3), translations (B, 3)."""
+    b_n, s_n = w.shape
+    rot = np.zeros((b_n, 3, 3))
+    trans = np.zeros((b_n, 3))
+    h = np.zeros((3, 3))
+    for b in range(b_n):
+        wsum = 0.0
+        cp = np.zeros(3)
+        cq = np.zeros(3)
+        for s in range(s_n):
+            ws = w[b, s]
+            if not np.isfinite(ws):
+                ws = 0.0
+            wsum += ws
+            for c in range(3):
+                cp[c] += p[b, s, c] * ws
+                qv = q[b, s, c] if ws > 0 else 0.0
+                if not np.isfinite(qv):
+                    qv = 0.0
+                cq[c] += qv * ws
+        wsum = max(wsum, 1e-12)
+        for c in range(3):
+            cp[c] /= wsum
+            cq[c] /= wsum
+        h[:, :] = 0.0
+        for s in range(s_n):
+            ws = w[b, s]
+            if not np.isfinite(ws) or ws == 0.0:
+                continue
+            for r in range(3):
+                pr = (p[b, s, r] - cp[r]) * ws
+                for c in range(3):
+                    qv = q[b, s, c] if ws > 0 else 0.0
+                    if not np.isfinite(qv):
+                        qv = 0.0
+                    h[r, c] += pr * (qv - cq[c])
+        r3 = _horn_rotation(h)
+        rot[b] = r3
+        for c in range(3):
+            trans[b, c] = cq[c] - (r3[c, 0] * cp[0] + r3[c, 1] * cp[1] + r3[c, 2] * cp[2])
+    return rot, trans

@@ -197,21 +197,28 @@ class NeighbourPlacement:
         """
         if not len(self.tables.joint_child):  # a set without learned joints: nothing to check, every frame
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        placed = {g: a for g, a in placed.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
-        edges = np.array([k for k, (c, p) in enumerate(zip(self.tables.joint_child, self.tables.joint_parent))
-                          if c in placed and p in placed], dtype=np.int64)
+        tb = self.tables
+        if not placed:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+        gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
+        aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), tb.slots)
+        ok_g = (tb.n_g[gs] >= 3) & ((aa >= 0).sum(axis=1) >= 3)
+        ok = np.zeros(tb.n_groups, dtype=bool)
+        ok[gs[ok_g]] = True
+        edges = np.flatnonzero(ok[tb.joint_child] & ok[tb.joint_parent])
         if not len(edges):
             return edges, np.zeros(0, dtype=bool)
-        groups = sorted({int(x) for x in np.concatenate([self.tables.joint_child[edges], self.tables.joint_parent[edges]])})
-        row = {g: i for i, g in enumerate(groups)}
-        gi = np.array(groups)
-        aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        w = (aa >= 0) & (self.tables.member_table[gi] >= 0)
-        r, t = rigid_poses(self.tables.model[gi], table.x[np.maximum(aa, 0)], w)
-        ci = np.array([row[int(c)] for c in self.tables.joint_child[edges]])
-        pi = np.array([row[int(p)] for p in self.tables.joint_parent[edges]])
-        xc = np.einsum("eij,ej->ei", r[ci], self.tables.joint_in_group[edges]) + t[ci]
-        xp = np.einsum("eij,ej->ei", r[pi], self.tables.joint_in_parent[edges]) + t[pi]
+        gi = np.unique(np.concatenate([tb.joint_child[edges], tb.joint_parent[edges]]))
+        row = np.zeros(tb.n_groups, dtype=np.int64)
+        row[gs] = np.arange(len(gs))
+        ag = aa[row[gi]]
+        w = (ag >= 0) & (tb.member_table[gi] >= 0)
+        r, t = rigid_poses(tb.model[gi], table.x[np.maximum(ag, 0)], w)
+        row[gi] = np.arange(len(gi))
+        ci = row[tb.joint_child[edges]]
+        pi = row[tb.joint_parent[edges]]
+        xc = np.einsum("eij,ej->ei", r[ci], tb.joint_in_group[edges]) + t[ci]
+        xp = np.einsum("eij,ej->ei", r[pi], tb.joint_in_parent[edges]) + t[pi]
         return edges, np.linalg.norm(xc - xp, axis=1) > self.tables.joint_gate[edges]
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
@@ -300,15 +307,19 @@ class NeighbourPlacement:
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
-        slots = [s for s, p in enumerate(a) if p >= 0]
-        if not slots or len(lm) == 0:
+        if len(lm) == 0:
             return None
-        mk = self.tables.member_table[g, slots]
-        known = self.tables.range_known[_ix(mk, lm)]
+        a = np.asarray(a, dtype=np.int64)
+        slots = np.flatnonzero(a >= 0)
+        if not len(slots):
+            return None
+        tb = self.tables
+        mk = tb.member_table[g, slots][:, None]
+        known = tb.range_known[mk, lm]
         if not known.any():
             return None
-        dd = table.d[_ix([a[s] for s in slots], lp)]
-        z = (dd - self.tables.mean[_ix(mk, lm)]) / self.tables.zden[_ix(mk, lm)]
+        dd = table.d[a[slots][:, None], lp]
+        z = (dd - tb.mean[mk, lm]) / tb.zden[mk, lm]
         return float(np.sum(np.where(known, z * z, 0.0)))
 
     def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):

@@ -338,6 +338,7 @@ class NeighbourPlacement:
         if cands is None:
             return
         grp, assign, n_conf, pen, res, _ = cands
+        rows_all = [tuple(r) for r in assign.tolist()]
         by_g: dict[int, list] = {}
         for i, g in enumerate(grp.tolist()):
             by_g.setdefault(g, []).append(i)
@@ -354,19 +355,25 @@ class NeighbourPlacement:
                     continue  # contested with another group: the group may be absent
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
+            picked, seen = [], set()
+            for i in idx:
+                a = rows_all[i]
+                pts = set(p for p in a if p >= 0)
+                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
+                    continue
+                seen.add(a)
+                picked.append((a, i))
+            if len(picked) < 2 or not any(a in current for a, _ in picked):
+                continue  # nothing to settle: the costs are not needed
             lm, lp = self._located(assigned, child_result, exclude=g)
             options = []
-            for i in idx:
-                a = tuple(assign[i].tolist())
-                pts = set(p for p in a if p >= 0)
-                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in [o[0] for o in options]:
-                    continue
+            for a, i in picked:
                 c = self._option_cost(table, g, a, lm, lp)
                 if c is None:
                     options = []
                     break
                 options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
-            if len(options) < 2 or not any(o[0] in current for o in options):
+            if len(options) < 2:
                 continue
             options.sort(key=lambda o: o[1])
             best = options[0]

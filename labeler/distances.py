@@ -22,7 +22,6 @@ from itertools import combinations
 
 import numpy as np
 from numba import njit
-from scipy.spatial.distance import cdist
 
 from labeler.markerset import MarkerSet
 
@@ -231,18 +230,57 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     >>> t.index.tolist(), t.d.tolist(), t.row_order.tolist()
     ([0, 2], [[0.0, 5.0], [5.0, 0.0]], [[0, 1], [1, 0]])
     """
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    index = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
-    x = pts[index]
-    d = cdist(x, x) if len(x) else np.zeros((0, 0))
-    near = d < duplicate_mm
-    if len(x) > 1 and np.count_nonzero(near) > (len(x) if duplicate_mm > 0 else 0):  # beyond the zero diagonal
-        keep = ~np.triu(near, 1).any(axis=0)
-        index, x = index[keep], x[keep]
-        d = d[np.ix_(keep, keep)]
-    row_order = np.argsort(d, axis=1, kind="stable")
-    row_d = np.take_along_axis(d, row_order, axis=1)
-    return FrameTable(x, index.astype(np.int64), d, row_d, row_order.astype(np.int64))
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    return FrameTable(*_frame_arrays(pts, float(duplicate_mm)))
+
+
+@njit(cache=True, nogil=True)
+def _frame_arrays(pts, duplicate_mm):
+    """(x, index, d, row_d, row_order) of :class:`FrameTable` for points (K, 3), compiled."""
+    k = pts.shape[0]
+    finite = np.empty(k, np.int64)
+    n = 0
+    for r in range(k):
+        if np.isfinite(pts[r, 0]) and np.isfinite(pts[r, 1]) and np.isfinite(pts[r, 2]):
+            finite[n] = r
+            n += 1
+    # a point closer than duplicate_mm to any earlier finite point is dropped (its label stays -1)
+    keep = np.empty(n, np.int64)
+    n_keep = 0
+    for a in range(n):
+        ra = finite[a]
+        dup = False
+        for b in range(a):
+            rb = finite[b]
+            dx = pts[ra, 0] - pts[rb, 0]
+            dy = pts[ra, 1] - pts[rb, 1]
+            dz = pts[ra, 2] - pts[rb, 2]
+            if np.sqrt(dx * dx + dy * dy + dz * dz) < duplicate_mm:
+                dup = True
+                break
+        if not dup:
+            keep[n_keep] = ra
+            n_keep += 1
+    index = keep[:n_keep].copy()
+    x = np.empty((n_keep, 3))
+    for a in range(n_keep):
+        x[a] = pts[index[a]]
+    d = np.zeros((n_keep, n_keep))
+    for a in range(n_keep):
+        for b in range(a + 1, n_keep):
+            dx = x[a, 0] - x[b, 0]
+            dy = x[a, 1] - x[b, 1]
+            dz = x[a, 2] - x[b, 2]
+            v = np.sqrt(dx * dx + dy * dy + dz * dz)
+            d[a, b] = v
+            d[b, a] = v
+    row_order = np.empty((n_keep, n_keep), np.int64)
+    row_d = np.empty((n_keep, n_keep))
+    for a in range(n_keep):
+        o = np.argsort(d[a], kind="mergesort")
+        row_order[a] = o
+        row_d[a] = d[a][o]
+    return x, index, d, row_d, row_order
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,7 +17,8 @@ Prints ``median_ms_per_frame``, ``p99_ms_per_frame`` (wall clock),
 on a shared machine), ``frames_per_second``,
 ``ratio_to_paper_83ms`` (83 / median: the paper's Pentium III 700 MHz figure
 for the whole body) and the accuracy, for 1 actor at the top level and under
-``actors_2`` and ``actors_4``; and ``real_trials``: the shared real trials
+``actors_2`` and ``actors_4`` (their medians also as ``markers_96_median_ms``
+and ``markers_192_median_ms``); and ``real_trials``: the shared real trials
 (CMU 01_01 with cmu41, OpenSim subject01_walk1 with gait2392, Vicon zerowire
 with pig), fitted and corrupted as ``labeler evaluate --dropout 0.1 --ghosts 3
 --seed 0`` does, each labeled by ``label_trial`` (trajectory pass included,
@@ -268,6 +269,8 @@ def main(argv=None):
     res = run(1, args.frames, args.seed)
     res["actors_2"] = run(2, max(50, args.frames // 2), args.seed + 1)
     res["actors_4"] = run(4, max(50, args.frames // 4), args.seed + 2)
+    res["markers_96_median_ms"] = res["actors_2"]["median_ms_per_frame"]
+    res["markers_192_median_ms"] = res["actors_4"]["median_ms_per_frame"]
     if args.no_real:
         res["real_trials"] = []
         res["real_trials_note"] = "skipped (--no-real)"

@@ -25,7 +25,7 @@ from numba import njit
 
 from labeler.markerset import MarkerSet
 
-__all__ = ["TriangleTable", "FrameTable", "build_triangle_table", "frame_table", "triangle_candidates"]
+__all__ = ["TriangleTable", "FrameTable", "build_triangle_table", "frame_table", "triangle_candidates", "group_candidates"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -545,3 +545,102 @@ def triangle_candidates(
     pts = np.stack([ci, cj, ck], axis=1)
     return TriangleCandidates(tri[alive], pts[alive], other_pts[alive], n_conf[alive], penalty[alive],
                               res_sum[alive])
+
+
+@njit(cache=True, nogil=True)
+def group_candidates(tri, pts, opts, pen, tri_group, tri_slot, other_slot, slots, n_groups, max_candidates):
+    """Rows of the candidates kept per group, sorted by group then best score first, and their assignments.
+
+    Each candidate's assignment (point per group slot, -1 none) from its
+    triangle and confirmed further vertices; identical assignments of a group
+    kept once (the best scored); per group only the candidates within one
+    confirmed marker of its best, at most ``max_candidates``.
+
+    Parameters
+    ----------
+    tri : (C,) int64
+        Triangle row of each candidate (``TriangleCandidates.triangle``).
+    pts, opts : (C, 3), (C, O) int64
+        Its points a, b, c and further vertices (-1 unconfirmed).
+    pen : (C,) float64
+        Its penalty; score = confirmed markers - 0.5 * penalty.
+    tri_group, tri_slot, other_slot : (N,), (N, 3), (N, O) int64
+        Group of each triangle and the group slots of its vertices.
+    slots, n_groups, max_candidates : int
+
+    Returns
+    -------
+    sel : (C',) int64
+        Rows kept, by group then best score first.
+    assign : (C, S) int64
+    grp, n_conf : (C,) int64
+    score : (C,) float64
+    """
+    n = len(tri)
+    o_max = opts.shape[1]
+    assign = np.full((n, slots), -1, np.int64)
+    n_conf = np.zeros(n, np.int64)
+    score = np.empty(n)
+    grp = np.empty(n, np.int64)
+    for c in range(n):
+        t = tri[c]
+        for v in range(3):
+            assign[c, tri_slot[t, v]] = pts[c, v]
+        for o in range(o_max):
+            if other_slot[t, o] >= 0 and opts[c, o] >= 0:
+                assign[c, other_slot[t, o]] = opts[c, o]
+        cnt = 0
+        for s in range(slots):
+            if assign[c, s] >= 0:
+                cnt += 1
+        n_conf[c] = cnt
+        score[c] = cnt - 0.5 * pen[c]
+        grp[c] = tri_group[t]
+    # by group, then best score first, stable (np.lexsort((-score, grp)))
+    order = np.argsort(-score, kind="mergesort")
+    order = order[np.argsort(grp[order], kind="mergesort")]
+    keep = np.zeros(n, np.bool_)
+    best = np.zeros(n_groups, np.int64)
+    start = 0
+    while start < n:
+        g = grp[order[start]]
+        end = start
+        while end < n and grp[order[end]] == g:
+            end += 1
+        for a in range(start, end):  # first occurrence of each distinct assignment
+            ra = order[a]
+            dup = False
+            for b in range(start, a):
+                rb = order[b]
+                if keep[rb]:
+                    same = True
+                    for s in range(slots):
+                        if assign[ra, s] != assign[rb, s]:
+                            same = False
+                            break
+                    if same:
+                        dup = True
+                        break
+            if not dup:
+                keep[ra] = True
+                if n_conf[ra] > best[g]:
+                    best[g] = n_conf[ra]
+        start = end
+    out = np.empty(n, np.int64)
+    m = 0
+    start = 0
+    while start < n:
+        g = grp[order[start]]
+        rank = 0
+        end = start
+        while end < n and grp[order[end]] == g:
+            r = order[end]
+            if keep[r] and n_conf[r] >= best[g] - 1:
+                if rank < max_candidates:
+                    out[m] = r
+                    m += 1
+                rank += 1
+            end += 1
+        start = end
+    sel = out[:m]
+    return sel, assign, grp, n_conf, score

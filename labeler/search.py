@@ -78,7 +78,7 @@ from typing import Sequence
 
 import numpy as np
 
-from labeler.distances import FrameTable, frame_table, triangle_candidates
+from labeler.distances import FrameTable, group_candidates, frame_table, triangle_candidates
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
 from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
@@ -376,27 +376,10 @@ class Labeler(NeighbourPlacement):
             res = np.concatenate([p.residual for p in parts])
         if len(tri) == 0:
             return None
-        n = len(tri)
-        assign = np.full((n, self.tables.slots), -1, dtype=np.int64)
-        rows = np.arange(n)[:, None]
-        assign[rows, self.tables.tri_slot[tri]] = pts
-        oslot = self.tables.other_slot[tri]
-        r_, o_ = np.nonzero((oslot >= 0) & (opts >= 0))
-        assign[r_, oslot[r_, o_]] = opts[r_, o_]
-        grp = tris.group[tri]
-        n_conf = (assign >= 0).sum(axis=1)
-        score = n_conf - 0.5 * pen
-        # dedupe identical assignments (best first), prune per group
-        order = np.lexsort((-score, grp))
-        first_idx = _first_unique_rows(grp[order], assign[order], len(table.x))
-        sel = order[first_idx]
-        gbest = np.zeros(self.markerset.n_groups, dtype=np.int64)
-        np.maximum.at(gbest, grp[sel], n_conf[sel])
-        sel = sel[n_conf[sel] >= gbest[grp[sel]] - 1]
-        sel = sel[np.lexsort((-score[sel], grp[sel]))]
-        gs = grp[sel]
-        rank = np.arange(len(sel)) - np.searchsorted(gs, gs, side="left")
-        sel = sel[rank < self.max_candidates]
+        tb = self.tables
+        sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tb.tri_slot,
+                                                            tb.other_slot, tb.slots, tb.n_groups,
+                                                            self.max_candidates)
         return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
 
     def _select(self, table, cands, used, assigned, loc_m, loc_p):

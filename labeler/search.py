@@ -382,7 +382,7 @@ class Labeler(NeighbourPlacement):
                                                             self.max_candidates)
         return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
 
-    def _select(self, table, cands, used, assigned, loc_m, loc_p):
+    def _select(self, table, cands, used, assigned):
         """One consistent answer over all groups' candidates.
 
         The candidates (plus, for two candidates of different groups sharing
@@ -440,11 +440,11 @@ class Labeler(NeighbourPlacement):
         weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
         comps = near_optimal_packings(grp, assign, weight, margin=lam * self.tie_margin)
         multi = []
+        rows_l, grp_l, n_l, pen_l = [tuple(r) for r in assign.tolist()], grp.tolist(), n_conf.tolist(), pen.tolist()
         for sols in comps:
             if len(sols) == 1:
                 for i in sols[0]:
-                    self._accept(int(grp[i]), tuple(assign[i].tolist()), int(n_conf[i]), float(pen[i]), used,
-                                 assigned, loc_m, loc_p)
+                    self._accept(grp_l[i], rows_l[i], n_l[i], pen_l[i], used, assigned)
             else:
                 multi.append(sols)
         # several equally good answers: decided later, with every located marker (children too)
@@ -460,13 +460,13 @@ class Labeler(NeighbourPlacement):
                             used[p] = True
         return ambiguous, pending
 
-    def _accept(self, g, a, n, pe, used, assigned, loc_m, loc_p):
+    @staticmethod
+    def _accept(g, a, n, pe, used, assigned):
+        """Group ``g`` takes assignment ``a`` (n confirmed, penalty pe); its points are used."""
         assigned[g] = (a, n, pe)
-        for s, p in enumerate(a):
+        for p in a:
             if p >= 0:
                 used[p] = True
-                loc_m.append(int(self.tables.member_table[g, s]))
-                loc_p.append(p)
 
     # ------------------------------------------------------------------ API
     def label_frame(self, points) -> FrameLabels:
@@ -510,8 +510,6 @@ class Labeler(NeighbourPlacement):
         kk = len(table.x)
         used = np.zeros(kk, dtype=bool)
         assigned: dict = {}
-        loc_m: list = []
-        loc_p: list = []
         search_groups = self.tables.rigid
         if self.tracking and self._previous is not None and kk:
             from labeler.tracking import track_groups
@@ -519,10 +517,10 @@ class Labeler(NeighbourPlacement):
             tracked = track_groups(self.tables, self.markerset.positions, self.tracking_gate_mm, table,
                                    self._previous)
             for g, (a, n, pe) in tracked.items():
-                self._accept(g, a, n, pe, used, assigned, loc_m, loc_p)
+                self._accept(g, a, n, pe, used, assigned)
             search_groups = np.array([g for g in self.tables.rigid if g not in assigned], dtype=np.int64)
         cands = self._search_candidates(table, search_groups)
-        ambiguous, pending = self._select(table, cands, used, assigned, loc_m, loc_p)
+        ambiguous, pending = self._select(table, cands, used, assigned)
         if pending:
             pending = self._resolve_pending(table, pending, used, assigned, ambiguous, None, final=False)
         self._refine(table, cands, used, assigned, ambiguous)

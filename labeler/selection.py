@@ -13,6 +13,7 @@ never guessed.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["near_optimal_packings"]
 
@@ -61,33 +62,14 @@ def near_optimal_packings(
     c = len(group)
     if c == 0:
         return []
-    # components of the conflict graph (same group, or a shared point), union-find in plain Python:
-    # the candidate lists are short, and numpy's per-call cost would dominate
+    # components of the conflict graph (same group, or a shared point): compiled union-find
     rows_list = assign.tolist()
     grp_all = group.tolist()
     w_all = weight.tolist()
-    parent = list(range(c))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    owner: dict = {}
-    sets_all = []
-    for i in range(c):
-        ps = frozenset(p for p in rows_list[i] if p >= 0)
-        sets_all.append(ps)
-        for key in (("g", grp_all[i]), *ps):
-            j = owner.setdefault(key, i)
-            if j != i:
-                ri, rj = find(i), find(j)
-                if ri != rj:
-                    parent[ri] = rj
     members: dict = {}
-    for i in range(c):
-        members.setdefault(find(i), []).append(i)
+    for i, root in enumerate(_components(np.asarray(group, dtype=np.int64),
+                                         np.asarray(assign, dtype=np.int64)).tolist()):
+        members.setdefault(root, []).append(i)
     out = []
     # components strongest first (their best candidate's weight), each best candidate first
     comps = sorted((sorted(m, key=lambda i: -w_all[i]) for m in members.values()), key=lambda m: (-w_all[m[0]], m[0]))
@@ -100,7 +82,7 @@ def near_optimal_packings(
             continue
         idx = comp
         k = len(idx)
-        sets = [sets_all[i] for i in idx]
+        sets = [frozenset(p for p in rows_list[i] if p >= 0) for i in idx]
         grp = [grp_all[i] for i in idx]
         w = [w_all[i] for i in idx]
         # bitmask of the candidates each one excludes: same group, or a shared point
@@ -161,3 +143,43 @@ def near_optimal_packings(
                 keep.append(tuple(sorted(idx[t] for t in sol)))
         out.append(keep[:max_solutions])
     return out
+
+
+@njit(cache=True, nogil=True)
+def _components(group, assign):
+    """Component root of each candidate (C,) in the conflict graph: same group, or a shared point."""
+    c = len(group)
+    parent = np.arange(c)
+    g_owner = np.full(group.max() + 1 if c else 1, -1, np.int64)
+    p_owner = np.full(assign.max() + 2 if c else 1, -1, np.int64)
+    for i in range(c):
+        for k in range(assign.shape[1] + 1):
+            if k == 0:
+                owner = g_owner
+                key = group[i]
+            else:
+                key = assign[i, k - 1]
+                if key < 0:
+                    continue
+                owner = p_owner
+            j = owner[key]
+            if j < 0:
+                owner[key] = i
+                continue
+            ri = i
+            while parent[ri] != ri:
+                parent[ri] = parent[parent[ri]]
+                ri = parent[ri]
+            rj = j
+            while parent[rj] != rj:
+                parent[rj] = parent[parent[rj]]
+                rj = parent[rj]
+            if ri != rj:
+                parent[ri] = rj
+    roots = np.empty(c, np.int64)
+    for i in range(c):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        roots[i] = r
+    return roots

@@ -27,6 +27,7 @@ from itertools import combinations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from labeler.joints import joint_edges
 from labeler.rigid import rigid_poses
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 
@@ -197,29 +198,11 @@ class NeighbourPlacement:
         """
         if not len(self.tables.joint_child):  # a set without learned joints: nothing to check, every frame
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        tb = self.tables
         if not placed:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
         gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
-        aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), tb.slots)
-        ok_g = (tb.n_g[gs] >= 3) & ((aa >= 0).sum(axis=1) >= 3)
-        ok = np.zeros(tb.n_groups, dtype=bool)
-        ok[gs[ok_g]] = True
-        edges = np.flatnonzero(ok[tb.joint_child] & ok[tb.joint_parent])
-        if not len(edges):
-            return edges, np.zeros(0, dtype=bool)
-        gi = np.unique(np.concatenate([tb.joint_child[edges], tb.joint_parent[edges]]))
-        row = np.zeros(tb.n_groups, dtype=np.int64)
-        row[gs] = np.arange(len(gs))
-        ag = aa[row[gi]]
-        w = (ag >= 0) & (tb.member_table[gi] >= 0)
-        r, t = rigid_poses(tb.model[gi], table.x[np.maximum(ag, 0)], w)
-        row[gi] = np.arange(len(gi))
-        ci = row[tb.joint_child[edges]]
-        pi = row[tb.joint_parent[edges]]
-        xc = np.einsum("eij,ej->ei", r[ci], tb.joint_in_group[edges]) + t[ci]
-        xp = np.einsum("eij,ej->ei", r[pi], tb.joint_in_parent[edges]) + t[pi]
-        return edges, np.linalg.norm(xc - xp, axis=1) > self.tables.joint_gate[edges]
+        aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), self.tables.slots)
+        return joint_edges(self.tables, table.x, gs, aa)
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
         """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.

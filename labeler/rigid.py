@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["fit_rigid", "rigid_align", "rigid_poses"]
+__all__ = ["fit_rigid", "rigid_align", "rigid_poses", "pose_fit"]
 
 
 def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -187,43 +187,64 @@ def _horn_rotation(h):
 @njit(cache=True, nogil=True)
 def _kabsch(p, q, w):
     """Weighted least-squares proper rigid motion per fit (compiled): rotations (B, 3, 3), translations (B, 3)."""
-    b_n, s_n = w.shape
+    b_n = w.shape[0]
     rot = np.zeros((b_n, 3, 3))
     trans = np.zeros((b_n, 3))
-    h = np.zeros((3, 3))
     for b in range(b_n):
-        wsum = 0.0
-        cp = np.zeros(3)
-        cq = np.zeros(3)
-        for s in range(s_n):
-            ws = w[b, s]
-            if not np.isfinite(ws):
-                ws = 0.0
-            wsum += ws
+        rot[b], trans[b] = pose_fit(p[b], q[b], w[b])
+    return rot, trans
+
+
+@njit(cache=True, nogil=True)
+def pose_fit(p, q, w):
+    """One weighted proper rigid fit, compiled (for other compiled kernels).
+
+    Parameters
+    ----------
+    p, q : (S, 3) float64, mm
+        Model and observed points (``q`` read only where ``w > 0``).
+    w : (S,) float64
+        Weights (NaN counts as 0).
+
+    Returns
+    -------
+    rotation : (3, 3) float64
+    translation : (3,) float64
+        ``q ~ p @ rotation.T + translation``.
+    """
+    s_n = w.shape[0]
+    h = np.zeros((3, 3))
+    wsum = 0.0
+    cp = np.zeros(3)
+    cq = np.zeros(3)
+    for s in range(s_n):
+        ws = w[s]
+        if not np.isfinite(ws):
+            ws = 0.0
+        wsum += ws
+        for c in range(3):
+            cp[c] += p[s, c] * ws
+            qv = q[s, c] if ws > 0 else 0.0
+            if not np.isfinite(qv):
+                qv = 0.0
+            cq[c] += qv * ws
+    wsum = max(wsum, 1e-12)
+    for c in range(3):
+        cp[c] /= wsum
+        cq[c] /= wsum
+    for s in range(s_n):
+        ws = w[s]
+        if not np.isfinite(ws) or ws == 0.0:
+            continue
+        for r in range(3):
+            pr = (p[s, r] - cp[r]) * ws
             for c in range(3):
-                cp[c] += p[b, s, c] * ws
-                qv = q[b, s, c] if ws > 0 else 0.0
+                qv = q[s, c] if ws > 0 else 0.0
                 if not np.isfinite(qv):
                     qv = 0.0
-                cq[c] += qv * ws
-        wsum = max(wsum, 1e-12)
-        for c in range(3):
-            cp[c] /= wsum
-            cq[c] /= wsum
-        h[:, :] = 0.0
-        for s in range(s_n):
-            ws = w[b, s]
-            if not np.isfinite(ws) or ws == 0.0:
-                continue
-            for r in range(3):
-                pr = (p[b, s, r] - cp[r]) * ws
-                for c in range(3):
-                    qv = q[b, s, c] if ws > 0 else 0.0
-                    if not np.isfinite(qv):
-                        qv = 0.0
-                    h[r, c] += pr * (qv - cq[c])
-        r3 = _horn_rotation(h)
-        rot[b] = r3
-        for c in range(3):
-            trans[b, c] = cq[c] - (r3[c, 0] * cp[0] + r3[c, 1] * cp[1] + r3[c, 2] * cp[2])
-    return rot, trans
+                h[r, c] += pr * (qv - cq[c])
+    r3 = _horn_rotation(h)
+    t = np.empty(3)
+    for c in range(3):
+        t[c] = cq[c] - (r3[c, 0] * cp[0] + r3[c, 1] * cp[1] + r3[c, 2] * cp[2])
+    return r3, t

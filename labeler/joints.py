@@ -1,0 +1,97 @@
+"""The skeleton check's core: where two located rigid groups put their learned joint centre.
+
+A marker set fitted from trajectories knows, for a rigid group and its
+rigid parent, the joint centre in both groups' model frames
+(:class:`labeler.tables.SearchTables` ``joint_*``). Given the groups
+located in a frame (their point per slot), :func:`joint_edges` fits each
+group's pose to its points and tells, joint by joint, whether the two poses
+place the centre within the joint's gate of each other. Compiled (numba):
+:mod:`labeler.neighbours` calls it several times per frame.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from labeler.rigid import pose_fit
+from labeler.tables import SearchTables
+
+__all__ = ["joint_edges"]
+
+
+def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray):
+    """The learned joints between located rigid groups, and which of them disagree.
+
+    Parameters
+    ----------
+    tables : SearchTables
+    x : (K, 3) float64, mm
+        The frame's points.
+    groups : (P,) int64
+        Located groups (distinct); those of fewer than 3 markers, or showing
+        fewer than 3, take no part.
+    assign : (P, S) int64
+        Point index per group slot, -1 unseen.
+
+    Returns
+    -------
+    edges : (E,) int64
+        Rows of the joint tables, ascending.
+    bad : (E,) bool
+        The two groups' poses put the joint centre farther apart than its gate.
+    """
+    return _joint_edges(tables.n_g, tables.member_table, tables.model, x, groups, assign, tables.joint_child,
+                        tables.joint_parent, tables.joint_in_group, tables.joint_in_parent, tables.joint_gate)
+
+
+@njit(cache=True, nogil=True)
+def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint_parent, joint_in_group,
+                 joint_in_parent, joint_gate):
+    n_groups = len(n_g)
+    slots = member_table.shape[1]
+    row = np.full(n_groups, -1, np.int64)
+    for r in range(len(groups)):
+        g = groups[r]
+        seen = 0
+        for s in range(slots):
+            if assign[r, s] >= 0:
+                seen += 1
+        if n_g[g] >= 3 and seen >= 3:
+            row[g] = r
+    n_j = len(joint_child)
+    is_edge = np.zeros(n_j, np.bool_)
+    for k in range(n_j):
+        is_edge[k] = row[joint_child[k]] >= 0 and row[joint_parent[k]] >= 0
+    edges = np.flatnonzero(is_edge)
+    bad = np.zeros(len(edges), np.bool_)
+    if len(edges) == 0:
+        return edges, bad
+    fitted = np.zeros(n_groups, np.bool_)
+    rot = np.zeros((n_groups, 3, 3))
+    trans = np.zeros((n_groups, 3))
+    q = np.zeros((slots, 3))
+    w = np.zeros(slots)
+    for e in range(len(edges)):
+        k = edges[e]
+        for g in (joint_child[k], joint_parent[k]):
+            if fitted[g]:
+                continue
+            r = row[g]
+            for s in range(slots):
+                p = assign[r, s]
+                ok = p >= 0 and member_table[g, s] >= 0
+                w[s] = 1.0 if ok else 0.0
+                for c in range(3):
+                    q[s, c] = x[max(p, 0), c]
+            rot[g], trans[g] = pose_fit(model[g], q, w)
+            fitted[g] = True
+        c_, p_ = joint_child[k], joint_parent[k]
+        dist2 = 0.0
+        for i in range(3):
+            xc = (rot[c_, i, 0] * joint_in_group[k, 0] + rot[c_, i, 1] * joint_in_group[k, 1]
+                  + rot[c_, i, 2] * joint_in_group[k, 2]) + trans[c_, i]
+            xp = (rot[p_, i, 0] * joint_in_parent[k, 0] + rot[p_, i, 1] * joint_in_parent[k, 1]
+                  + rot[p_, i, 2] * joint_in_parent[k, 2]) + trans[p_, i]
+            dist2 += (xc - xp) * (xc - xp)
+        bad[e] = np.sqrt(dist2) > joint_gate[k]
+    return edges, bad

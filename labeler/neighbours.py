@@ -25,6 +25,7 @@ from __future__ import annotations
 from itertools import combinations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 
 from labeler.joints import joint_edges
@@ -520,16 +521,9 @@ class NeighbourPlacement:
         child = child[[int(m) not in child_result for m in child]]
         if len(child) == 0:
             return
-        known = self.tables.range_known[_ix(child, lm)]  # (C, L)
-        n_known = known.sum(axis=1)
-        dd = table.d[_ix(free, lp)]  # (F, L)
-        lo = self.tables.range_lo[_ix(child, lm)]
-        hi = self.tables.range_hi[_ix(child, lm)]
-        z = (dd[None, :, :] - self.tables.mean[_ix(child, lm)][:, None, :]) / self.tables.zden[_ix(child, lm)][:, None, :]
-        with np.errstate(invalid="ignore"):
-            inside = (dd[None] >= lo[:, None]) & (dd[None] <= hi[:, None])
-        ok = np.all(inside | ~known[:, None, :], axis=2) & (n_known >= 2)[:, None]
-        cost = np.where(known[:, None, :], z * z, 0.0).sum(axis=2) / np.maximum(n_known, 1)[:, None]
+        tb = self.tables
+        ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
+                                        child, lm, free, lp)
         if not ok.any():
             return
         rows = np.flatnonzero(ok.any(axis=1))
@@ -603,3 +597,56 @@ class NeighbourPlacement:
                 used[p] = True
             for q in alts or ():
                 used[q] = True
+
+
+@njit(cache=True, nogil=True)
+def _range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free, lp):
+    """Which free points fit which markers by the learned ranges to the located markers, and at what cost.
+
+    Parameters
+    ----------
+    range_known, range_lo, range_hi, mean, zden : (M, M)
+        The tables' learned cross-group ranges (:class:`labeler.tables.SearchTables`).
+    d : (K, K) float64, mm
+        The frame's distance table.
+    child : (C,) int64
+        Markers to place.
+    lm, lp : (L,) int64
+        Located markers and their points.
+    free : (F,) int64
+        Free points.
+
+    Returns
+    -------
+    ok : (C, F) bool
+        Every known range to a located marker holds (and at least 2 are known).
+    cost : (C, F) float64
+        Mean squared z-score of those distances.
+    n_known : (C,) int64
+        Known ranges per marker.
+    """
+    n_c, n_f, n_l = len(child), len(free), len(lm)
+    ok = np.zeros((n_c, n_f), np.bool_)
+    cost = np.zeros((n_c, n_f))
+    n_known = np.zeros(n_c, np.int64)
+    for a in range(n_c):
+        m = child[a]
+        for b in range(n_l):
+            if range_known[m, lm[b]]:
+                n_known[a] += 1
+        for f in range(n_f):
+            p = free[f]
+            inside = True
+            acc = 0.0
+            for b in range(n_l):
+                mb = lm[b]
+                if not range_known[m, mb]:
+                    continue
+                dv = d[p, lp[b]]
+                if not (dv >= range_lo[m, mb] and dv <= range_hi[m, mb]):
+                    inside = False
+                z = (dv - mean[m, mb]) / zden[m, mb]
+                acc += z * z
+            ok[a, f] = inside and n_known[a] >= 2
+            cost[a, f] = acc / max(n_known[a], 1)
+    return ok, cost, n_known

@@ -293,18 +293,10 @@ class NeighbourPlacement:
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
         if len(lm) == 0:
             return None
-        a = np.asarray(a, dtype=np.int64)
-        slots = np.flatnonzero(a >= 0)
-        if not len(slots):
-            return None
         tb = self.tables
-        mk = tb.member_table[g, slots][:, None]
-        known = tb.range_known[mk, lm]
-        if not known.any():
-            return None
-        dd = table.d[a[slots][:, None], lp]
-        z = (dd - tb.mean[mk, lm]) / tb.zden[mk, lm]
-        return float(np.sum(np.where(known, z * z, 0.0)))
+        c = _option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
+                         np.asarray(a, dtype=np.int64), lm, lp)
+        return None if c < 0 else c
 
     def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
         """Settle each rigid group among its equally complete candidates with its neighbours.
@@ -650,3 +642,25 @@ def _range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free,
             ok[a, f] = inside and n_known[a] >= 2
             cost[a, f] = acc / max(n_known[a], 1)
     return ok, cost, n_known
+
+
+@njit(cache=True, nogil=True)
+def _option_z2(range_known, mean, zden, d, members, a, lm, lp):
+    """Sum of squared z-scores of assignment ``a``'s distances to the located markers; -1 when none is known.
+
+    ``members`` (S,) are the group's markers per slot, ``a`` (S,) its points
+    (-1 unseen), ``lm``, ``lp`` (L,) the located markers and their points.
+    """
+    total = 0.0
+    any_known = False
+    for s in range(len(a)):
+        p = a[s]
+        if p < 0:
+            continue
+        m = members[s]
+        for b in range(len(lm)):
+            if range_known[m, lm[b]]:
+                any_known = True
+                z = (d[p, lp[b]] - mean[m, lm[b]]) / zden[m, lm[b]]
+                total += z * z
+    return total if any_known else -1.0

@@ -417,18 +417,23 @@ class NeighbourPlacement:
         placed = {g: a for g, (a, _, _) in assigned.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
         if not placed:
             return
+        tb = self.tables
+        wanted = [(k, g, h, side) for k, (c, p) in enumerate(zip(tb.joint_child.tolist(), tb.joint_parent.tolist()))
+                  for g, h, side in ((c, p, 0), (p, c, 1))
+                  if h in placed and g not in assigned and g not in ambiguous]
+        if not wanted:  # no missing group next to a placed one: nothing to pose
+            return
         groups = sorted(placed)
         gi = np.array(groups)
         aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        r, t = rigid_poses(self.tables.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (self.tables.member_table[gi] >= 0))
+        r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
         row = {g: i for i, g in enumerate(groups)}
         targets: dict = {}
-        for k, (c, p) in enumerate(zip(self.tables.joint_child.tolist(), self.tables.joint_parent.tolist())):
-            for g, h, mine, theirs in ((c, p, self.tables.joint_in_group[k], self.tables.joint_in_parent[k]),
-                                       (p, c, self.tables.joint_in_parent[k], self.tables.joint_in_group[k])):
-                if h in row and g not in assigned and g not in ambiguous:
-                    centre = r[row[h]] @ theirs + t[row[h]]
-                    targets.setdefault(g, []).append((centre, mine, 0.5 * self.tables.joint_gate[k]))
+        for k, g, h, side in wanted:
+            mine, theirs = ((tb.joint_in_group[k], tb.joint_in_parent[k]) if side == 0
+                            else (tb.joint_in_parent[k], tb.joint_in_group[k]))
+            centre = r[row[h]] @ theirs + t[row[h]]
+            targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
         x, d = table.x, table.d
         for g, joints in targets.items():
             mem = self.tables.members[g]

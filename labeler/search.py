@@ -84,7 +84,7 @@ from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
 from labeler.rigid import fit_rigid
 from labeler.markerset import MarkerSet, concatenate_markersets
-from labeler.selection import near_optimal_packings
+from labeler.selection import near_optimal_packings, selection_rows
 
 __all__ = [
     "Labeler",
@@ -164,19 +164,6 @@ def _check_positive(name, value, *, allow_zero=False):
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise LabelerError(f"Labeler({name}=...): expected a {'non-negative' if allow_zero else 'positive'} finite number, got {value!r}")
     return v
-
-
-def _first_unique_rows(group: np.ndarray, assign: np.ndarray, n_points: int) -> np.ndarray:
-    """Indices (ascending) of the first occurrence of each distinct (group, assignment) row."""
-    base = n_points + 2
-    s = assign.shape[1]
-    if base ** s * (int(group.max(initial=0)) + 1) < 2**62:
-        powers = base ** np.arange(s, -1, -1, dtype=np.int64)
-        key = group.astype(np.int64) * powers[0] + (assign + 1) @ powers[1:]
-        _, first = np.unique(key, return_index=True)
-    else:
-        _, first = np.unique(np.concatenate([group[:, None], assign], axis=1), axis=0, return_index=True)
-    return np.sort(first)
 
 
 def _combine_markersets(markersets) -> MarkerSet:
@@ -401,39 +388,13 @@ class Labeler(NeighbourPlacement):
         if cands is None:
             return ambiguous, []
         grp, assign, n_conf, pen, res, score = cands
+        taken = np.zeros(self.tables.n_groups, dtype=bool)
         if assigned:
-            keep = np.array([g not in assigned for g in grp.tolist()], dtype=bool)
-        else:
-            keep = np.ones(len(grp), dtype=bool)
-        if used.any():
-            assign = np.where((assign >= 0) & used[np.maximum(assign, 0)], -1, assign)
-            n_conf = (assign >= 0).sum(axis=1)
-        keep &= n_conf >= self.tables.min_confirmed[grp]
-        grp, assign, n_conf, pen, res = grp[keep], assign[keep], n_conf[keep], pen[keep], res[keep]
+            taken[list(assigned)] = True
+        grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used,
+                                                       self.tables.min_confirmed)
         if len(grp) == 0:
             return ambiguous, []
-        # copies without a single shared point, for candidates of different groups
-        rows, cols = np.nonzero(assign >= 0)
-        pts = assign[rows, cols]
-        o = np.argsort(pts, kind="stable")
-        ps, rs_, cs = pts[o], rows[o], cols[o]
-        dup = np.flatnonzero(ps[1:] == ps[:-1])
-        extra = []
-        for t in dup.tolist():
-            for r, c in ((rs_[t], cs[t]), (rs_[t + 1], cs[t + 1])):
-                if grp[rs_[t]] != grp[rs_[t + 1]] and n_conf[r] > 3:
-                    v = assign[r].copy()
-                    v[c] = -1
-                    extra.append((r, v))
-        if extra:
-            src = np.array([r for r, _ in extra])
-            grp = np.concatenate([grp, grp[src]])
-            assign = np.concatenate([assign, np.array([v for _, v in extra])])
-            pen = np.concatenate([pen, pen[src]])
-            res = np.concatenate([res, res[src]])
-            n_conf = (assign >= 0).sum(axis=1)
-            first = _first_unique_rows(grp, assign, len(table.x))
-            grp, assign, pen, res, n_conf = grp[first], assign[first], pen[first], res[first], n_conf[first]
         lam = 0.05
         # a triangle alone is weak evidence (among K points many triples match some triangle); every
         # further vertex confirmed at its predicted place is strong evidence

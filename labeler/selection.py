@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["near_optimal_packings"]
+__all__ = ["near_optimal_packings", "selection_rows"]
 
 
 def near_optimal_packings(
@@ -183,3 +183,115 @@ def _components(group, assign):
             r = parent[r]
         roots[i] = r
     return roots
+
+
+def selection_rows(group, assign, penalty, residual, taken_group, used, min_confirmed):
+    """The candidates that enter the packing, and their copies without a point another group's candidate shares.
+
+    Parameters
+    ----------
+    group : (C,) int64
+    assign : (C, S) int64
+        Point per group slot (-1 none).
+    penalty, residual : (C,) float64
+    taken_group : (G,) bool
+        Groups already settled (their candidates are dropped).
+    used : (K,) bool
+        Points already taken (dropped from every assignment).
+    min_confirmed : (G,) int64
+        Markers a candidate of each group must keep.
+
+    Returns
+    -------
+    group, assign, penalty, residual, n_confirmed
+        The candidates left (in their order), then, for two candidates of
+        different groups sharing one point, a copy of each (with more than
+        3 markers) without it; identical (group, assignment) rows once (the
+        first).
+    """
+    return _selection_rows(np.asarray(group, dtype=np.int64), np.asarray(assign, dtype=np.int64),
+                           np.asarray(penalty, dtype=np.float64), np.asarray(residual, dtype=np.float64),
+                           taken_group, used, np.asarray(min_confirmed, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _selection_rows(group, assign, penalty, residual, taken_group, used, min_confirmed):
+    n, s_n = assign.shape
+    a = assign.copy()
+    nc = np.zeros(n, np.int64)
+    keep = np.zeros(n, np.bool_)
+    n_keep = 0
+    for i in range(n):
+        for s in range(s_n):
+            p = a[i, s]
+            if p >= 0 and used[p]:
+                a[i, s] = -1
+            if a[i, s] >= 0:
+                nc[i] += 1
+        keep[i] = not taken_group[group[i]] and nc[i] >= min_confirmed[group[i]]
+        if keep[i]:
+            n_keep += 1
+    idx = np.flatnonzero(keep)
+    g1, a1, pe1, re1, nc1 = group[idx], a[idx], penalty[idx], residual[idx], nc[idx]
+    # occurrences of points, row-major, sorted by point (stable)
+    n_occ = 0
+    for i in range(n_keep):
+        for s in range(s_n):
+            if a1[i, s] >= 0:
+                n_occ += 1
+    occ_r = np.empty(n_occ, np.int64)
+    occ_c = np.empty(n_occ, np.int64)
+    occ_p = np.empty(n_occ, np.int64)
+    o = 0
+    for i in range(n_keep):
+        for s in range(s_n):
+            if a1[i, s] >= 0:
+                occ_r[o], occ_c[o], occ_p[o] = i, s, a1[i, s]
+                o += 1
+    order = np.argsort(occ_p, kind="mergesort")
+    src = np.empty(2 * n_occ, np.int64)
+    col = np.empty(2 * n_occ, np.int64)
+    n_extra = 0
+    for t in range(n_occ - 1):
+        u, v = order[t], order[t + 1]
+        if occ_p[u] != occ_p[v] or g1[occ_r[u]] == g1[occ_r[v]]:
+            continue
+        for w in (u, v):
+            r = occ_r[w]
+            if nc1[r] > 3:
+                src[n_extra], col[n_extra] = r, occ_c[w]
+                n_extra += 1
+    if n_extra == 0:
+        return g1, a1, pe1, re1, nc1
+    m = n_keep + n_extra
+    g2 = np.empty(m, np.int64)
+    a2 = np.empty((m, s_n), np.int64)
+    pe2 = np.empty(m)
+    re2 = np.empty(m)
+    g2[:n_keep], a2[:n_keep], pe2[:n_keep], re2[:n_keep] = g1, a1, pe1, re1
+    for e in range(n_extra):
+        r = src[e]
+        g2[n_keep + e] = g1[r]
+        a2[n_keep + e] = a1[r]
+        a2[n_keep + e, col[e]] = -1
+        pe2[n_keep + e] = pe1[r]
+        re2[n_keep + e] = re1[r]
+    first = np.ones(m, np.bool_)
+    for i in range(m):
+        for j in range(i):
+            if first[j] and g2[j] == g2[i]:
+                same = True
+                for s in range(s_n):
+                    if a2[i, s] != a2[j, s]:
+                        same = False
+                        break
+                if same:
+                    first[i] = False
+                    break
+    sel = np.flatnonzero(first)
+    nc2 = np.zeros(len(sel), np.int64)
+    for q in range(len(sel)):
+        for s in range(s_n):
+            if a2[sel[q], s] >= 0:
+                nc2[q] += 1
+    return g2[sel], a2[sel], pe2[sel], re2[sel], nc2

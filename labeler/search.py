@@ -77,12 +77,13 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from labeler.distances import FrameTable, group_candidates, frame_table, triangle_candidates
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
 from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
-from labeler.rigid import fit_rigid
+from labeler.rigid import fit_rigid, pose_fit
 from labeler.markerset import MarkerSet, concatenate_markersets
 from labeler.selection import near_optimal_packings, selection_rows
 
@@ -164,6 +165,57 @@ def _check_positive(name, value, *, allow_zero=False):
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise LabelerError(f"Labeler({name}=...): expected a {'non-negative' if allow_zero else 'positive'} finite number, got {value!r}")
     return v
+
+
+_OBSERVED, _ESTIMATED = int(Status.OBSERVED), int(Status.ESTIMATED)  # plain ints for the compiled code
+
+
+@njit(cache=True, nogil=True)
+def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
+                  confidence):
+    """Write the located rigid and small groups' markers into a frame's answer (in place).
+
+    Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
+    group's unobserved markers are estimated at the pose fitted to its observed ones (half that
+    confidence).
+    """
+    slots = member_table.shape[1]
+    q = np.zeros((slots, 3))
+    w = np.zeros(slots)
+    for r in range(len(groups)):
+        g = groups[r]
+        base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
+        need = False
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0:
+                continue
+            p = assign[r, s]
+            if p >= 0:
+                positions[mk] = x[p]
+                status[mk] = _OBSERVED
+                confidence[mk] = base
+                labels[index[p]] = mk
+            else:
+                need = True
+        if not need or n_g[g] < 3:
+            continue
+        for s in range(slots):
+            p = assign[r, s]
+            ok = p >= 0 and member_table[g, s] >= 0
+            w[s] = 1.0 if ok else 0.0
+            for c in range(3):
+                q[s, c] = x[max(p, 0), c]
+        rot, t = pose_fit(model[g], q, w)
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0 or assign[r, s] >= 0:
+                continue
+            for c in range(3):
+                positions[mk, c] = (model[g, s, 0] * rot[c, 0] + model[g, s, 1] * rot[c, 1]
+                                    + model[g, s, 2] * rot[c, 2]) + t[c]
+            status[mk] = _ESTIMATED
+            confidence[mk] = 0.5 * base
 
 
 def _combine_markersets(markersets) -> MarkerSet:
@@ -511,41 +563,27 @@ class Labeler(NeighbourPlacement):
         positions = np.full((m, 3), np.nan)
         status = np.full(m, STATUS_MISSING, dtype=np.int8)
         confidence = np.zeros(m)
-        # rigid groups: batched weighted Kabsch of the model onto the located points, only where
-        # an estimate is needed (a group with a missing marker, or an ambiguous group)
-        ga = list(assigned)
-        a_arr = np.array([assigned[g][0] for g in ga], dtype=np.int64).reshape(len(ga), self.tables.slots)
-        mem_a = self.tables.member_table[ga] if ga else np.zeros((0, self.tables.slots), np.int64)
-        need = ((a_arr < 0) & (mem_a >= 0)).any(axis=1) & (self.tables.n_g[ga] >= 3 if ga else np.zeros(0, bool))
-        rows = [(g, assigned[g][0]) for g, nd in zip(ga, need) if nd]
-        for g, options in ambiguous.items():
-            rows += [(g, o) for o in options]
-        est = None
-        if rows:
-            gi = np.array([r[0] for r in rows])
-            a = np.array([r[1] for r in rows], dtype=np.int64)
-            w = (a >= 0) & (self.tables.member_table[gi] >= 0)
-            est = fit_rigid(self.tables.model[gi], table.x[np.maximum(a, 0)], w)
-        if ga:
+        tb = self.tables
+        if assigned:
+            # observed markers, and the missing ones of each rigid group at its fitted pose (compiled)
             # a learned joint that agrees with a located neighbour counts like one more confirmed marker
             agree = joints_agree or {}
-            n_arr = np.array([min(assigned[g][1] + agree.get(g, 0), self.tables.n_g[g]) for g in ga], dtype=np.float64)
-            pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
-            base = (n_arr / self.tables.n_g[ga]) * (1.0 - 0.5 * pe_arr)
-            obs = (a_arr >= 0) & (mem_a >= 0)
-            mk_o = mem_a[obs]
-            pt_o = a_arr[obs]
-            positions[mk_o] = table.x[pt_o]
-            status[mk_o] = STATUS_OBSERVED
-            confidence[mk_o] = np.broadcast_to(base[:, None], obs.shape)[obs]
-            labels[table.index[pt_o]] = mk_o
-            if need.any():
-                miss = (a_arr[need] < 0) & (mem_a[need] >= 0)
-                mk_e = mem_a[need][miss]
-                positions[mk_e] = est[: int(need.sum())][miss]
-                status[mk_e] = STATUS_ESTIMATED
-                confidence[mk_e] = 0.5 * np.broadcast_to(base[need][:, None], miss.shape)[miss]
-        row = int(need.sum()) if ga else 0
+            ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+            vals = list(assigned.values())
+            a_arr = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(ga), tb.slots)
+            n_arr = np.array([min(v[1] + agree.get(g, 0), tb.n_g[g]) for g, v in zip(ga.tolist(), vals)],
+                             dtype=np.float64)
+            pe_arr = np.array([v[2] for v in vals], dtype=np.float64)
+            _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
+                          labels, positions, status, confidence)
+        rows = [(g, o) for g, options in ambiguous.items() for o in options]
+        est = None
+        if rows:  # batched weighted fits of the model onto each ambiguous option's points
+            gi = np.array([r[0] for r in rows])
+            a = np.array([r[1] for r in rows], dtype=np.int64)
+            w = (a >= 0) & (tb.member_table[gi] >= 0)
+            est = fit_rigid(tb.model[gi], table.x[np.maximum(a, 0)], w)
+        row = 0
         for g, options in ambiguous.items():
             n_g = self.tables.n_g[g]
             k = len(options)

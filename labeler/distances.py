@@ -194,23 +194,15 @@ class FrameTable:
         Row of each in the caller's (K, 3) array.
     d : (K', K') float64, mm
         Distance table.
-    row_d : (K', K') float64, mm
-        Each row of ``d`` sorted ascending, so that the points at a given
-        distance from a given point are found by binary search.
-    row_order : (K', K') int64
-        The column of each entry of ``row_d`` (a stable sort: equal
-        distances in column order).
     """
 
     x: np.ndarray
     index: np.ndarray
     d: np.ndarray
-    row_d: np.ndarray
-    row_order: np.ndarray
 
 
 def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
-    """Distance table of a frame: drop non-finite rows, merge duplicates, sort each row.
+    """Distance table of a frame: drop non-finite rows, merge duplicates.
 
     Parameters
     ----------
@@ -227,8 +219,8 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     --------
     >>> import numpy as np
     >>> t = frame_table(np.array([[0., 0, 0], [np.nan, 0, 0], [3, 4, 0], [3, 4, 0]]))
-    >>> t.index.tolist(), t.d.tolist(), t.row_order.tolist()
-    ([0, 2], [[0.0, 5.0], [5.0, 0.0]], [[0, 1], [1, 0]])
+    >>> t.index.tolist(), t.d.tolist()
+    ([0, 2], [[0.0, 5.0], [5.0, 0.0]])
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     return FrameTable(*_frame_arrays(pts, float(duplicate_mm)))
@@ -236,7 +228,7 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
 
 @njit(cache=True, nogil=True)
 def _frame_arrays(pts, duplicate_mm):
-    """(x, index, d, row_d, row_order) of :class:`FrameTable` for points (K, 3), compiled."""
+    """(x, index, d) of :class:`FrameTable` for points (K, 3), compiled."""
     k = pts.shape[0]
     finite = np.empty(k, np.int64)
     n = 0
@@ -274,13 +266,7 @@ def _frame_arrays(pts, duplicate_mm):
             v = np.sqrt(dx * dx + dy * dy + dz * dz)
             d[a, b] = v
             d[b, a] = v
-    row_order = np.empty((n_keep, n_keep), np.int64)
-    row_d = np.empty((n_keep, n_keep))
-    for a in range(n_keep):
-        o = np.argsort(d[a], kind="mergesort")
-        row_order[a] = o
-        row_d[a] = d[a][o]
-    return x, index, d, row_d, row_order
+    return x, index, d
 
 
 @dataclass(frozen=True, eq=False)
@@ -316,25 +302,65 @@ def _empty_candidates(o: int) -> TriangleCandidates:
     return TriangleCandidates(z, np.zeros((0, 3), np.int64), np.zeros((0, o), np.int64), z, np.zeros(0), np.zeros(0))
 
 
-@njit(cache=True, nogil=True)
-def _row_range(row, lo, hi):
-    """First index of ``row`` (ascending) with value >= lo, and first with value > hi."""
-    return np.searchsorted(row, lo, side="left"), np.searchsorted(row, hi, side="right")
+_BIN_MM = 4.0
+"""Width of the distance bins of a frame's pairs in the triangle search, mm."""
 
 
 @njit(cache=True, nogil=True)
-def _congruent_triples(d, row_d, row_order, length, tol, max_per_task):
+def _pairs_in(bin_start, pair_i, pair_j, d, lo, hi, out_i, out_j):
+    """The pairs (i < j) with lo <= d[i, j] <= hi, from the bucketed pairs; their count (written to out_i, out_j)."""
+    n_bins = len(bin_start) - 1
+    b0 = min(int(lo / _BIN_MM), n_bins - 1) if lo > 0 else 0
+    b1 = min(max(int(hi / _BIN_MM), 0), n_bins - 1)
+    n = 0
+    for q in range(bin_start[b0], bin_start[b1 + 1]):
+        i, j = pair_i[q], pair_j[q]
+        if lo <= d[i, j] <= hi:
+            out_i[n] = i
+            out_j[n] = j
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _congruent_triples(d, length, tol, max_per_task):
     """Every triple (i, j, k) with |ij|, |ik|, |jk| within tolerance of each task's (|ab|, |ac|, |bc|).
 
-    Task by task, the points j at |ab| from i and k at |ac| from i come from
-    binary searches in i's sorted row; |jk| is checked. At most
-    ``max_per_task`` per task are kept, the smallest triangle residuals
-    (sum of squared side errors in tolerances) first.
+    The frame's pairs are bucketed by distance once (counting sort, bins of
+    ``_BIN_MM``); per task, the pairs at |ab| (both orientations, i then j)
+    are joined on i with the pairs at |ac|, and |jk| is checked. At most
+    ``max_per_task`` per task are kept, the smallest triangle residuals (sum
+    of squared side errors in tolerances) first.
 
     Returns (task (C,), i, j, k (C,), residual (C,)).
     """
     n_tasks = length.shape[0]
     k_pts = d.shape[0]
+    d_max = 0.0
+    for i in range(k_pts):
+        for j in range(i + 1, k_pts):
+            d_max = max(d_max, d[i, j])
+    n_bins = int(d_max / _BIN_MM) + 2
+    bin_start = np.zeros(n_bins + 1, np.int64)
+    for i in range(k_pts):
+        for j in range(i + 1, k_pts):
+            bin_start[int(d[i, j] / _BIN_MM) + 1] += 1
+    for b in range(n_bins):
+        bin_start[b + 1] += bin_start[b]
+    n_pairs = bin_start[n_bins]
+    fill = bin_start[:n_bins].copy()
+    pair_i = np.empty(n_pairs, np.int64)
+    pair_j = np.empty(n_pairs, np.int64)
+    for i in range(k_pts):
+        for j in range(i + 1, k_pts):
+            b = int(d[i, j] / _BIN_MM)
+            pair_i[fill[b]] = i
+            pair_j[fill[b]] = j
+            fill[b] += 1
+    ab_i = np.empty(n_pairs, np.int64)
+    ab_j = np.empty(n_pairs, np.int64)
+    ac_i = np.empty(n_pairs, np.int64)
+    ac_j = np.empty(n_pairs, np.int64)
     cap = 256
     out_t = np.empty(cap, np.int64)
     out_i = np.empty(cap, np.int64)
@@ -346,21 +372,22 @@ def _congruent_triples(d, row_d, row_order, length, tol, max_per_task):
         l0, l1, l2 = length[t, 0], length[t, 1], length[t, 2]
         t0, t1, t2 = tol[t, 0], tol[t, 1], tol[t, 2]
         start = n
-        for i in range(k_pts):
-            row = row_d[i]
-            a0, a1 = _row_range(row, l0 - t0, l0 + t0)
-            if a0 == a1:
-                continue
-            b0, b1 = _row_range(row, l1 - t1, l1 + t1)
-            if b0 == b1:
-                continue
-            for aj in range(a0, a1):
-                j = row_order[i, aj]
-                if j == i:
-                    continue
-                for bk in range(b0, b1):
-                    k = row_order[i, bk]
-                    if k == i or k == j:
+        n_ab = _pairs_in(bin_start, pair_i, pair_j, d, l0 - t0, l0 + t0, ab_i, ab_j)
+        if n_ab == 0:
+            continue
+        n_ac = _pairs_in(bin_start, pair_i, pair_j, d, l1 - t1, l1 + t1, ac_i, ac_j)
+        for q in range(n_ab):
+            for orient in range(2):  # both orientations of the pair
+                i = ab_i[q] if orient == 0 else ab_j[q]
+                j = ab_j[q] if orient == 0 else ab_i[q]
+                for r in range(n_ac):
+                    if ac_i[r] == i:
+                        k = ac_j[r]
+                    elif ac_j[r] == i:
+                        k = ac_i[r]
+                    else:
+                        continue
+                    if k == j:
                         continue
                     djk = d[j, k]
                     if abs(djk - l2) > t2:
@@ -498,10 +525,9 @@ def triangle_candidates(
 ) -> TriangleCandidates:
     """Every triple of points congruent (SSS within tolerance) to the given triangles.
 
-    For each task triangle (a, b, c): the points j at |ab| and k at |ac| from
-    each point i come from binary searches in i's sorted row of the table
-    (both orientations of every pair come by themselves), and |jk| is
-    checked against |bc|. Each further vertex D is predicted at
+    For each task triangle (a, b, c): the pairs (i, j) at |ab| (both
+    orientations) and the pairs (i, k) at |ac| come from the frame's pairs
+    bucketed by distance, joined on i, and |jk| is checked against |bc|. Each further vertex D is predicted at
     ``A + s p + t q + u (p x q)``; the nearest observed point confirms D when
     it lies within the gate and its distances to i, j, k match |Da|, |Db|,
     |Dc| (``confirm_max``, ``confirm_chi2``). When D is not confirmed but a
@@ -534,8 +560,7 @@ def triangle_candidates(
     tasks = np.asarray(tasks, dtype=np.int64)
     if len(table.x) < 3 or len(tasks) == 0:
         return _empty_candidates(o_max)
-    ct, ci, cj, ck, tri_res = _congruent_triples(table.d, table.row_d, table.row_order, tris.length[tasks],
-                                                 tris.tol[tasks], max_per_task)
+    ct, ci, cj, ck, tri_res = _congruent_triples(table.d, tris.length[tasks], tris.tol[tasks], max_per_task)
     if len(ct) == 0:
         return _empty_candidates(o_max)
     tri = tasks[ct]

@@ -338,8 +338,7 @@ def test_triangle_search_finds_every_congruent_triple(seed, n_ghosts):
     table = frame_table(pts)
     tris = lab.tables.tris
     tasks = np.arange(len(tris.group))
-    t, i, j, k, res = _congruent_triples(table.d, table.row_d, table.row_order, tris.length[tasks],
-                                          tris.tol[tasks], 10**9)
+    t, i, j, k, res = _congruent_triples(table.d, tris.length[tasks], tris.tol[tasks], 10**9)
     got = set(zip(t.tolist(), i.tolist(), j.tolist(), k.tolist()))
     assert len(got) == len(t)
     d = table.d
@@ -458,8 +457,7 @@ def test_frame_table_symmetric_zero_diagonal_sorted(seed, k):
     t = frame_table(pts)
     np.testing.assert_allclose(t.d, t.d.T)
     np.testing.assert_array_equal(np.diag(t.d), 0)
-    assert np.all(np.diff(t.row_d, axis=1) >= 0)
-    np.testing.assert_array_equal(np.take_along_axis(t.d, t.row_order, axis=1), t.row_d)
+    np.testing.assert_allclose(t.d, np.linalg.norm(t.x[:, None] - t.x[None], axis=2))
     np.testing.assert_array_equal(t.x, pts[t.index])
 
 

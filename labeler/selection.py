@@ -82,57 +82,18 @@ def near_optimal_packings(
             continue
         idx = comp
         k = len(idx)
-        sets = [frozenset(p for p in rows_list[i] if p >= 0) for i in idx]
         grp = [grp_all[i] for i in idx]
         w = [w_all[i] for i in idx]
-        # bitmask of the candidates each one excludes: same group, or a shared point
-        by_key: dict = {}
-        for t in range(k):
-            bit = 1 << t
-            by_key[("g", grp[t])] = by_key.get(("g", grp[t]), 0) | bit
-            for p in sets[t]:
-                by_key[p] = by_key.get(p, 0) | bit
-        conflict = []
-        for t in range(k):
-            c = by_key[("g", grp[t])]
-            for p in sets[t]:
-                c |= by_key[p]
-            conflict.append(c & ~(1 << t))
         # branch group by group (best groups first): each of its unblocked candidates, or none;
         # bound: the total so far plus the best unblocked candidate of every group still open
         order_g = sorted(set(grp), key=lambda x: -max(w[t] for t in range(k) if grp[t] == x))
         cand_of = [[t for t in range(k) if grp[t] == x] for x in order_g]  # positions, weight-descending
-        n_g = len(order_g)
-        found: list[tuple[float, tuple]] = []
-        best = [-np.inf]
-        nodes = [0]
-
-        def bound(level, blocked):
-            total = 0.0
-            for lv in range(level, n_g):
-                for t in cand_of[lv]:
-                    if not (blocked >> t) & 1:
-                        total += w[t]
-                        break
-            return total
-
-        def dfs(level, chosen, total, blocked):
-            nodes[0] += 1
-            if level == n_g or nodes[0] > max_nodes:
-                if total >= best[0] - margin and len(found) < 8 * max_solutions:
-                    found.append((total, tuple(chosen)))
-                best[0] = max(best[0], total)
-                return
-            if total + bound(level, blocked) < best[0] - margin:
-                return
-            for t in cand_of[level]:
-                if not (blocked >> t) & 1:
-                    chosen.append(t)
-                    dfs(level + 1, chosen, total + w[t], blocked | conflict[t])
-                    chosen.pop()
-            dfs(level + 1, chosen, total, blocked)
-
-        dfs(0, [], 0.0, 0)
+        lv_start = np.cumsum([0] + [len(c) for c in cand_of])
+        ia = np.asarray(idx, dtype=np.int64)
+        f_tot, f_sol, f_len = _branch_and_bound(group[ia], assign[ia], np.asarray(w), lv_start,
+                                                np.asarray([t for c in cand_of for t in c], dtype=np.int64),
+                                                float(margin), int(max_nodes), 8 * int(max_solutions))
+        found = [(tt, tuple(row[:n])) for tt, row, n in zip(f_tot.tolist(), f_sol.tolist(), f_len.tolist())]
         top = max(s for s, _ in found)
         sols = sorted({sol for s, sol in found if s >= top - margin}, key=lambda sol: -sum(w[t] for t in sol))
         # drop non-maximal duplicates of a better solution (a subset of another kept solution)
@@ -295,3 +256,121 @@ def _selection_rows(group, assign, penalty, residual, taken_group, used, min_con
             if a2[sel[q], s] >= 0:
                 nc2[q] += 1
     return g2[sel], a2[sel], pe2[sel], re2[sel], nc2
+
+
+@njit(cache=True, nogil=True)
+def _branch_and_bound(group, assign, w, lv_start, lv_cand, margin, max_nodes, max_found):
+    """Depth-first branch and bound over one conflict component (compiled).
+
+    Level by level (``lv_cand[lv_start[l]:lv_start[l + 1]]`` are level l's
+    candidates, weight-descending): each unblocked candidate, then none; a
+    branch is cut when its total plus the best unblocked candidate of every
+    open level falls below the best found minus ``margin``. Leaves within
+    ``margin`` of the best so far are recorded, in the order found (at most
+    ``max_found``); after ``max_nodes`` nodes every node is a leaf.
+
+    Returns (totals (F,), chosen candidate positions (F, levels) padded, their counts (F,)).
+    """
+    k = len(w)
+    n_lv = len(lv_start) - 1
+    s_n = assign.shape[1]
+    # conflicts: same group, or a shared point
+    conf = np.zeros((k, k), np.bool_)
+    for t in range(k):
+        for u in range(k):
+            if u == t:
+                continue
+            if group[t] == group[u]:
+                conf[t, u] = True
+                continue
+            for a in range(s_n):
+                p = assign[t, a]
+                if p < 0:
+                    continue
+                for b in range(s_n):
+                    if assign[u, b] == p:
+                        conf[t, u] = True
+                        break
+                if conf[t, u]:
+                    break
+    cnt = np.zeros(k, np.int64)
+    chosen = np.empty(max(n_lv, 1), np.int64)
+    n_chosen = 0
+    pos = np.zeros(n_lv + 1, np.int64)
+    picked = np.full(n_lv + 1, -1, np.int64)
+    tot = np.zeros(n_lv + 2)
+    f_tot = np.empty(max_found)
+    f_sol = np.full((max_found, max(n_lv, 1)), -1, np.int64)
+    f_len = np.zeros(max_found, np.int64)
+    nf = 0
+    best = -np.inf
+    nodes = 0
+    level = 0
+    entering = True
+    while True:
+        if entering:
+            entering = False
+            nodes += 1
+            leaf = level == n_lv or nodes > max_nodes
+            if leaf:
+                if tot[level] >= best - margin and nf < max_found:
+                    f_tot[nf] = tot[level]
+                    for c in range(n_chosen):
+                        f_sol[nf, c] = chosen[c]
+                    f_len[nf] = n_chosen
+                    nf += 1
+                best = max(best, tot[level])
+                level -= 1
+                if level < 0:
+                    break
+                continue
+            bnd = 0.0
+            for lv in range(level, n_lv):
+                for q in range(lv_start[lv], lv_start[lv + 1]):
+                    t = lv_cand[q]
+                    if cnt[t] == 0:
+                        bnd += w[t]
+                        break
+            if tot[level] + bnd < best - margin:
+                level -= 1
+                if level < 0:
+                    break
+                continue
+            pos[level] = 0
+            picked[level] = -1
+        t = picked[level]
+        if t >= 0:  # back from the branch that took t
+            for u in range(k):
+                if conf[t, u]:
+                    cnt[u] -= 1
+            n_chosen -= 1
+            picked[level] = -1
+        n_here = lv_start[level + 1] - lv_start[level]
+        moved = False
+        while pos[level] < n_here:
+            t = lv_cand[lv_start[level] + pos[level]]
+            pos[level] += 1
+            if cnt[t] == 0:
+                for u in range(k):
+                    if conf[t, u]:
+                        cnt[u] += 1
+                chosen[n_chosen] = t
+                n_chosen += 1
+                picked[level] = t
+                tot[level + 1] = tot[level] + w[t]
+                level += 1
+                entering = True
+                moved = True
+                break
+        if moved:
+            continue
+        if pos[level] == n_here:  # the branch without this level's group
+            pos[level] = n_here + 1
+            tot[level + 1] = tot[level]
+            level += 1
+            entering = True
+            continue
+        level -= 1
+        if level < 0:
+            break
+    return f_tot[:nf], f_sol[:nf], f_len[:nf]

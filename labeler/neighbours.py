@@ -530,44 +530,50 @@ class NeighbourPlacement:
         big = 1e6
         full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
         r_, c_ = linear_sum_assignment(full)
+        # the rest on plain lists (small tables, many scalar reads)
+        ok_l, sub_l = sub_ok.tolist(), sub.tolist()
+        nk = n_known[rows].tolist()
+        mk_of = child[rows].tolist()
+        pt_of = free[cols].tolist()
+        n_cols = len(cols)
         taken = {}
         for r, c in zip(r_.tolist(), c_.tolist()):
-            if c < len(cols) and sub_ok[r, c]:
+            if c < n_cols and ok_l[r][c]:
                 taken[r] = c
         assigned_cols = set(taken.values())
         margin = self.neighbour_margin
         results = {}
         for r, c in taken.items():
-            mk = int(child[rows[r]])
-            alt = [c2 for c2 in np.flatnonzero(sub_ok[r]).tolist() if c2 != c and c2 not in assigned_cols]
-            n_c = int(n_known[rows[r]])
+            mk = mk_of[r]
+            alt = [c2 for c2 in range(n_cols) if ok_l[r][c2] and c2 != c and c2 not in assigned_cols]
+            n_c = nk[r]
             # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-            if any(sub[r, c2] - sub[r, c] <= margin / n_c for c2 in alt):
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [int(free[cols[c]])] + [int(free[cols[c2]]) for c2 in alt])
+            if any(sub_l[r][c2] - sub_l[r][c] <= margin / n_c for c2 in alt):
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + [pt_of[c2] for c2 in alt])
             else:
-                results[mk] = (int(free[cols[c]]), STATUS_OBSERVED, float(np.exp(-0.5 * sub[r, c])), None)
+                results[mk] = (pt_of[c], STATUS_OBSERVED, float(np.exp(-0.5 * sub_l[r][c])), None)
         # a point that another marker would take about as well: ambiguous
         for r, c in taken.items():
-            mk = int(child[rows[r]])
+            mk = mk_of[r]
             if mk not in results or results[mk][0] < 0:
                 continue
-            n_r = int(n_known[rows[r]])
-            for r2 in np.flatnonzero(sub_ok[:, c]).tolist():
-                if r2 != r and sub[r2, c] * int(n_known[rows[r2]]) - sub[r, c] * n_r <= margin:
+            n_r = nk[r]
+            for r2 in range(len(rows)):
+                if ok_l[r2][c] and r2 != r and sub_l[r2][c] * nk[r2] - sub_l[r][c] * n_r <= margin:
                     results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [results[mk][0]])
                     break
         # two markers of one group that could trade points about as well: both ambiguous
-        row_of = {int(child[rows[r]]): r for r in range(len(rows))}
-        col_of = {int(free[cols[c]]): c for c in range(len(cols))}
+        row_of = {m: r for r, m in enumerate(mk_of)}
+        col_of = {q: c for c, q in enumerate(pt_of)}
         for g in groups:
             mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
             for i, j in combinations(mem, 2):
                 ri, rj = row_of[i], row_of[j]
                 ci, cj = col_of[results[i][0]], col_of[results[j][0]]
-                if sub_ok[ri, cj] and sub_ok[rj, ci]:
-                    ni, nj = int(n_known[rows[ri]]), int(n_known[rows[rj]])
-                    keep_cost = sub[ri, ci] * ni + sub[rj, cj] * nj
-                    swap_cost = sub[ri, cj] * ni + sub[rj, ci] * nj
+                if ok_l[ri][cj] and ok_l[rj][ci]:
+                    ni, nj = nk[ri], nk[rj]
+                    keep_cost = sub_l[ri][ci] * ni + sub_l[rj][cj] * nj
+                    swap_cost = sub_l[ri][cj] * ni + sub_l[rj][ci] * nj
                     if swap_cost - keep_cost <= margin:
                         pts_ij = [results[i][0], results[j][0]]
                         results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)

@@ -248,11 +248,16 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return False
-        lm_set = set(lm.tolist())
-        pairs = self.tables.contest_pairs
-        ok = np.array([h != g and h not in assigned and int(m1) not in lm_set and int(m2) not in lm_set
-                       and int(m1) not in (child_result or {}) and int(m2) not in (child_result or {})
-                       for h, m1, m2 in pairs.tolist()], dtype=bool) if len(pairs) else np.zeros(0, bool)
+        tb = self.tables
+        pairs = tb.contest_pairs
+        open_g = np.ones(tb.n_groups, dtype=bool)  # another group, not located
+        open_g[g] = False
+        open_g[list(assigned)] = False
+        free_m = np.ones(tb.n_markers, dtype=bool)  # markers neither located nor placed as children
+        free_m[lm] = False
+        if child_result:
+            free_m[list(child_result)] = False
+        ok = open_g[pairs[:, 0]] & free_m[pairs[:, 1]] & free_m[pairs[:, 2]]
         if not ok.any():
             return False
         pr = pairs[ok]

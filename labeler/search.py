@@ -68,6 +68,18 @@ built from positions alone has none, and they are skipped.
 
 The labeler never raises because of a frame's content (empty, NaN rows,
 duplicated points, many ghosts).
+
+Where the code lives: everything taken from the marker set is built once
+into frozen tables (:class:`labeler.tables.SearchTables`, ``Labeler.tables``);
+a frame's state is its :class:`labeler.distances.FrameTable`, the points
+``used`` and the groups ``assigned`` so far. Steps 1-2 are
+:func:`labeler.distances.frame_table`, :func:`~labeler.distances.triangle_candidates`
+and :func:`~labeler.distances.group_candidates`; step 4
+:func:`labeler.selection.selection_rows` and
+:func:`~labeler.selection.near_optimal_packings`; steps 5-7 the methods of
+:class:`labeler.neighbours.NeighbourPlacement` (the skeleton check's poses in
+:func:`labeler.joints.joint_edges`); step 8 :func:`labeler.tracking.track_groups`.
+The inner loops are compiled (numba). Status codes: :class:`labeler.status.Status`.
 """
 from __future__ import annotations
 

@@ -194,11 +194,17 @@ class FrameTable:
         Row of each in the caller's (K, 3) array.
     d : (K', K') float64, mm
         Distance table.
+    bin_start, pair_i, pair_j : (B + 1,), (P,), (P,) int64
+        The pairs (i < j) bucketed by distance in bins of ``_BIN_MM`` (bin b:
+        ``pair_i[bin_start[b]:bin_start[b + 1]]``), for the range searches.
     """
 
     x: np.ndarray
     index: np.ndarray
     d: np.ndarray
+    bin_start: np.ndarray
+    pair_i: np.ndarray
+    pair_j: np.ndarray
 
 
 def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
@@ -223,7 +229,8 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     ([0, 2], [[0.0, 5.0], [5.0, 0.0]])
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-    return FrameTable(*_frame_arrays(pts, float(duplicate_mm)))
+    x, index, d = _frame_arrays(pts, float(duplicate_mm))
+    return FrameTable(x, index, d, *_pair_buckets(d))
 
 
 @njit(cache=True, nogil=True)
@@ -323,18 +330,12 @@ def _pairs_in(bin_start, pair_i, pair_j, d, lo, hi, out_i, out_j):
 
 
 @njit(cache=True, nogil=True)
-def _congruent_triples(d, length, tol, max_per_task):
-    """Every triple (i, j, k) with |ij|, |ik|, |jk| within tolerance of each task's (|ab|, |ac|, |bc|).
+def _pair_buckets(d):
+    """The pairs (i < j) of a distance table bucketed by distance (counting sort, bins of ``_BIN_MM``).
 
-    The frame's pairs are bucketed by distance once (counting sort, bins of
-    ``_BIN_MM``); per task, the pairs at |ab| (both orientations, i then j)
-    are joined on i with the pairs at |ac|, and |jk| is checked. At most
-    ``max_per_task`` per task are kept, the smallest triangle residuals (sum
-    of squared side errors in tolerances) first.
-
-    Returns (task (C,), i, j, k (C,), residual (C,)).
+    Returns (bin_start (B + 1,), pair_i (P,), pair_j (P,)): bin b holds pairs
+    ``bin_start[b]:bin_start[b + 1]``, in (i, j) order.
     """
-    n_tasks = length.shape[0]
     k_pts = d.shape[0]
     d_max = 0.0
     for i in range(k_pts):
@@ -357,6 +358,22 @@ def _congruent_triples(d, length, tol, max_per_task):
             pair_i[fill[b]] = i
             pair_j[fill[b]] = j
             fill[b] += 1
+    return bin_start, pair_i, pair_j
+
+
+@njit(cache=True, nogil=True)
+def _congruent_triples(d, bin_start, pair_i, pair_j, length, tol, max_per_task):
+    """Every triple (i, j, k) with |ij|, |ik|, |jk| within tolerance of each task's (|ab|, |ac|, |bc|).
+
+    The frame's pairs come bucketed by distance (:func:`_pair_buckets`); per task, the pairs at |ab| (both orientations, i then j)
+    are joined on i with the pairs at |ac|, and |jk| is checked. At most
+    ``max_per_task`` per task are kept, the smallest triangle residuals (sum
+    of squared side errors in tolerances) first.
+
+    Returns (task (C,), i, j, k (C,), residual (C,)).
+    """
+    n_tasks = length.shape[0]
+    n_pairs = len(pair_i)
     ab_i = np.empty(n_pairs, np.int64)
     ab_j = np.empty(n_pairs, np.int64)
     ac_i = np.empty(n_pairs, np.int64)
@@ -560,7 +577,8 @@ def triangle_candidates(
     tasks = np.asarray(tasks, dtype=np.int64)
     if len(table.x) < 3 or len(tasks) == 0:
         return _empty_candidates(o_max)
-    ct, ci, cj, ck, tri_res = _congruent_triples(table.d, tris.length[tasks], tris.tol[tasks], max_per_task)
+    ct, ci, cj, ck, tri_res = _congruent_triples(table.d, table.bin_start, table.pair_i, table.pair_j,
+                                                 tris.length[tasks], tris.tol[tasks], max_per_task)
     if len(ct) == 0:
         return _empty_candidates(o_max)
     tri = tasks[ct]

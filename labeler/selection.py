@@ -86,8 +86,12 @@ def near_optimal_packings(
         w = [w_all[i] for i in idx]
         # branch group by group (best groups first): each of its unblocked candidates, or none;
         # bound: the total so far plus the best unblocked candidate of every group still open
-        order_g = sorted(set(grp), key=lambda x: -max(w[t] for t in range(k) if grp[t] == x))
-        cand_of = [[t for t in range(k) if grp[t] == x] for x in order_g]  # positions, weight-descending
+        of_group: dict = {}
+        for t in range(k):
+            of_group.setdefault(grp[t], []).append(t)
+        best_w = {x: max(w[t] for t in ts) for x, ts in of_group.items()}
+        order_g = sorted(set(grp), key=lambda x: -best_w[x])
+        cand_of = [of_group[x] for x in order_g]  # positions, weight-descending
         lv_start = np.cumsum([0] + [len(c) for c in cand_of])
         ia = np.asarray(idx, dtype=np.int64)
         f_tot, f_sol, f_len = _branch_and_bound(group[ia], assign[ia], np.asarray(w), lv_start,

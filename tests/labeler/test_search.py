@@ -338,7 +338,8 @@ def test_triangle_search_finds_every_congruent_triple(seed, n_ghosts):
     table = frame_table(pts)
     tris = lab.tables.tris
     tasks = np.arange(len(tris.group))
-    t, i, j, k, res = _congruent_triples(table.d, tris.length[tasks], tris.tol[tasks], 10**9)
+    t, i, j, k, res = _congruent_triples(table.d, table.bin_start, table.pair_i, table.pair_j, tris.length[tasks],
+                                          tris.tol[tasks], 10**9)
     got = set(zip(t.tolist(), i.tolist(), j.tolist(), k.tolist()))
     assert len(got) == len(t)
     d = table.d
@@ -458,6 +459,10 @@ def test_frame_table_symmetric_zero_diagonal_sorted(seed, k):
     np.testing.assert_allclose(t.d, t.d.T)
     np.testing.assert_array_equal(np.diag(t.d), 0)
     np.testing.assert_allclose(t.d, np.linalg.norm(t.x[:, None] - t.x[None], axis=2))
+    n = len(t.x)
+    assert sorted(zip(t.pair_i.tolist(), t.pair_j.tolist())) == [(i, j) for i in range(n) for j in range(i + 1, n)]
+    bins = np.repeat(np.arange(len(t.bin_start) - 1), np.diff(t.bin_start))
+    np.testing.assert_array_equal(bins, (t.d[t.pair_i, t.pair_j] / 4.0).astype(int))
     np.testing.assert_array_equal(t.x, pts[t.index])
 
 

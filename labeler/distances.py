@@ -374,10 +374,15 @@ def _congruent_triples(d, bin_start, pair_i, pair_j, length, tol, max_per_task):
     """
     n_tasks = length.shape[0]
     n_pairs = len(pair_i)
+    k_pts = d.shape[0]
     ab_i = np.empty(n_pairs, np.int64)
     ab_j = np.empty(n_pairs, np.int64)
     ac_i = np.empty(n_pairs, np.int64)
     ac_j = np.empty(n_pairs, np.int64)
+    # the pairs at |ac| by endpoint (CSR): the partners k of each point i
+    nb_start = np.zeros(k_pts + 1, np.int64)
+    nb_fill = np.zeros(k_pts, np.int64)
+    nb = np.empty(2 * n_pairs, np.int64)
     cap = 256
     out_t = np.empty(cap, np.int64)
     out_i = np.empty(cap, np.int64)
@@ -393,17 +398,27 @@ def _congruent_triples(d, bin_start, pair_i, pair_j, length, tol, max_per_task):
         if n_ab == 0:
             continue
         n_ac = _pairs_in(bin_start, pair_i, pair_j, d, l1 - t1, l1 + t1, ac_i, ac_j)
+        if n_ac == 0:
+            continue
+        nb_start[:] = 0
+        for r in range(n_ac):
+            nb_start[ac_i[r] + 1] += 1
+            nb_start[ac_j[r] + 1] += 1
+        for i in range(k_pts):
+            nb_start[i + 1] += nb_start[i]
+            nb_fill[i] = nb_start[i]
+        for r in range(n_ac):  # in pair order, each endpoint's partners
+            a, b = ac_i[r], ac_j[r]
+            nb[nb_fill[a]] = b
+            nb_fill[a] += 1
+            nb[nb_fill[b]] = a
+            nb_fill[b] += 1
         for q in range(n_ab):
             for orient in range(2):  # both orientations of the pair
                 i = ab_i[q] if orient == 0 else ab_j[q]
                 j = ab_j[q] if orient == 0 else ab_i[q]
-                for r in range(n_ac):
-                    if ac_i[r] == i:
-                        k = ac_j[r]
-                    elif ac_j[r] == i:
-                        k = ac_i[r]
-                    else:
-                        continue
+                for e in range(nb_start[i], nb_start[i + 1]):
+                    k = nb[e]
                     if k == j:
                         continue
                     djk = d[j, k]

@@ -278,25 +278,53 @@ def _branch_and_bound(group, assign, w, lv_start, lv_cand, margin, max_nodes, ma
     k = len(w)
     n_lv = len(lv_start) - 1
     s_n = assign.shape[1]
-    # conflicts: same group, or a shared point
-    conf = np.zeros((k, k), np.bool_)
+    # conflicts (same group, or a shared point) as adjacency lists (CSR), from the candidates of each key
+    n_keys_p = 0
     for t in range(k):
-        for u in range(k):
-            if u == t:
-                continue
-            if group[t] == group[u]:
+        for a in range(s_n):
+            n_keys_p = max(n_keys_p, assign[t, a] + 1)
+    conf = np.zeros((k, k), np.bool_)
+    for t in range(k):  # same group
+        for u in range(t):
+            if group[u] == group[t]:
                 conf[t, u] = True
-                continue
-            for a in range(s_n):
-                p = assign[t, a]
-                if p < 0:
-                    continue
-                for b in range(s_n):
-                    if assign[u, b] == p:
-                        conf[t, u] = True
-                        break
-                if conf[t, u]:
-                    break
+                conf[u, t] = True
+    of_point_start = np.zeros(n_keys_p + 1, np.int64)
+    for t in range(k):
+        for a in range(s_n):
+            if assign[t, a] >= 0:
+                of_point_start[assign[t, a] + 1] += 1
+    for p in range(n_keys_p):
+        of_point_start[p + 1] += of_point_start[p]
+    fill = of_point_start[:n_keys_p].copy()
+    of_point = np.empty(max(of_point_start[n_keys_p], 1), np.int64)
+    for t in range(k):
+        for a in range(s_n):
+            p = assign[t, a]
+            if p >= 0:
+                of_point[fill[p]] = t
+                fill[p] += 1
+    for p in range(n_keys_p):
+        for x in range(of_point_start[p], of_point_start[p + 1]):
+            for y in range(x + 1, of_point_start[p + 1]):
+                t, u = of_point[x], of_point[y]
+                if t != u:
+                    conf[t, u] = True
+                    conf[u, t] = True
+    adj_start = np.zeros(k + 1, np.int64)
+    for t in range(k):
+        c = 0
+        for u in range(k):
+            if conf[t, u]:
+                c += 1
+        adj_start[t + 1] = adj_start[t] + c
+    adj = np.empty(max(adj_start[k], 1), np.int64)
+    for t in range(k):
+        e = adj_start[t]
+        for u in range(k):
+            if conf[t, u]:
+                adj[e] = u
+                e += 1
     cnt = np.zeros(k, np.int64)
     chosen = np.empty(max(n_lv, 1), np.int64)
     n_chosen = 0
@@ -344,9 +372,8 @@ def _branch_and_bound(group, assign, w, lv_start, lv_cand, margin, max_nodes, ma
             picked[level] = -1
         t = picked[level]
         if t >= 0:  # back from the branch that took t
-            for u in range(k):
-                if conf[t, u]:
-                    cnt[u] -= 1
+            for e in range(adj_start[t], adj_start[t + 1]):
+                cnt[adj[e]] -= 1
             n_chosen -= 1
             picked[level] = -1
         n_here = lv_start[level + 1] - lv_start[level]
@@ -355,9 +382,8 @@ def _branch_and_bound(group, assign, w, lv_start, lv_cand, margin, max_nodes, ma
             t = lv_cand[lv_start[level] + pos[level]]
             pos[level] += 1
             if cnt[t] == 0:
-                for u in range(k):
-                    if conf[t, u]:
-                        cnt[u] += 1
+                for e in range(adj_start[t], adj_start[t + 1]):
+                    cnt[adj[e]] += 1
                 chosen[n_chosen] = t
                 n_chosen += 1
                 picked[level] = t

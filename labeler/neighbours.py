@@ -220,14 +220,13 @@ class NeighbourPlacement:
             lm, lp = self._located(assigned, child_result, exclude=g)
             if len(lm) == 0:
                 continue
-            slots = [s for s, p in enumerate(a) if p >= 0]
-            mk = self.tables.member_table[g, slots]
-            known = self.tables.range_known[_ix(mk, lm)]
-            if known.sum() < 3:
+            tb = self.tables
+            n_known, n_bad = _range_violations(tb.range_known, tb.range_lo, tb.range_hi, table.d, tb.member_table[g],
+                                               np.asarray(a, dtype=np.int64), lm, lp)
+            if n_known < 3:
                 continue
-            dd = table.d[_ix([a[s] for s in slots], lp)]
-            bad = known & ((dd < self.tables.range_lo[_ix(mk, lm)]) | (dd > self.tables.range_hi[_ix(mk, lm)]))
-            if bad.sum() > max_violation * known.sum() or (self.tables.n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
+            if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and self._contested(table, used, assigned,
+                                                                                      child_result, g, lm, lp)):
                 del assigned[g]
                 for p in a:
                     if p >= 0:
@@ -261,22 +260,8 @@ class NeighbourPlacement:
         if not ok.any():
             return False
         pr = pairs[ok]
-        m1, m2 = pr[:, 1], pr[:, 2]
-        # p as m1 and q as m2 at the pair's distance
-        dpq = table.d[_ix(mine, free)]  # (3, F)
-        close = np.abs(dpq[None] - self.tables.mean[m1, m2][:, None, None]) <= self.tables.tol[m1, m2][:, None, None]  # (P, 3, F)
-        if not close.any():
-            return False
-        pi_, ri_, fi_ = np.nonzero(close)
-        mk = np.concatenate([m1[pi_], m2[pi_]])
-        pt = np.concatenate([mine[ri_], free[fi_]])
-        known = self.tables.range_known[_ix(mk, lm)]
-        dd = table.d[_ix(pt, lp)]
-        with np.errstate(invalid="ignore"):
-            inside = (dd >= self.tables.range_lo[_ix(mk, lm)]) & (dd <= self.tables.range_hi[_ix(mk, lm)])
-        fits = np.all(inside | ~known, axis=1) & (known.sum(axis=1) >= 2)
-        n = len(pi_)
-        return bool(np.any(fits[:n] & fits[n:]))
+        return _second_explanation(tb.mean, tb.tol, tb.range_known, tb.range_lo, tb.range_hi, table.d,
+                                   pr[:, 1], pr[:, 2], mine, free, lm, lp)
 
     def _located(self, assigned, child_result=None, exclude=None):
         """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
@@ -680,3 +665,62 @@ def _option_z2(range_known, mean, zden, d, members, a, lm, lp):
                 z = (d[p, lp[b]] - mean[m, lm[b]]) / zden[m, lm[b]]
                 total += z * z
     return total if any_known else -1.0
+
+
+@njit(cache=True, nogil=True)
+def _fits_ranges(range_known, range_lo, range_hi, d, mk, pt, lm, lp):
+    """Point ``pt`` lies inside marker ``mk``'s learned ranges to every located marker (2 or more known)."""
+    n_known = 0
+    for b in range(len(lm)):
+        if range_known[mk, lm[b]]:
+            n_known += 1
+            dv = d[pt, lp[b]]
+            if not (dv >= range_lo[mk, lm[b]] and dv <= range_hi[mk, lm[b]]):
+                return False
+    return n_known >= 2
+
+
+@njit(cache=True, nogil=True)
+def _second_explanation(mean, tol, range_known, range_lo, range_hi, d, m1, m2, mine, free, lm, lp):
+    """Some pair (m1, m2) of another group fits a point of ``mine`` and a free point (compiled).
+
+    True when a point p of ``mine`` and a free point q are at the learned
+    distance of m1 and m2 (within tolerance), p inside m1's learned ranges
+    and q inside m2's to the located markers ``lm`` (at ``lp``).
+    """
+    for e in range(len(m1)):
+        a, b = m1[e], m2[e]
+        mu, tl = mean[a, b], tol[a, b]
+        for r in range(len(mine)):
+            p = mine[r]
+            p_fits = -1
+            for f in range(len(free)):
+                q = free[f]
+                if abs(d[p, q] - mu) > tl:
+                    continue
+                if p_fits < 0:
+                    p_fits = 1 if _fits_ranges(range_known, range_lo, range_hi, d, a, p, lm, lp) else 0
+                if p_fits == 0:
+                    break
+                if _fits_ranges(range_known, range_lo, range_hi, d, b, q, lm, lp):
+                    return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _range_violations(range_known, range_lo, range_hi, d, members, a, lm, lp):
+    """(known, broken) learned ranges between assignment ``a``'s markers and the located markers."""
+    n_known = 0
+    n_bad = 0
+    for s in range(len(a)):
+        p = a[s]
+        if p < 0:
+            continue
+        m = members[s]
+        for b in range(len(lm)):
+            if range_known[m, lm[b]]:
+                n_known += 1
+                dv = d[p, lp[b]]
+                if dv < range_lo[m, lm[b]] or dv > range_hi[m, lm[b]]:
+                    n_bad += 1
+    return n_known, n_bad

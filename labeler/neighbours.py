@@ -16,23 +16,29 @@ neighbour's pose puts it is dropped (the skeleton check of
 :meth:`NeighbourPlacement._check_joints`).
 
 :class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
-it reads the labeler's precomputed tables (``_range_lo``, ``_range_hi``,
-``_mean``, ``_zden``, ``_range_known``, ``_member_table``, ...).
+it reads the labeler's frozen tables (``self.tables``, a
+:class:`labeler.tables.SearchTables`) and its public options
+(``tolerance_scale``, ``neighbour_margin``), nothing private of another module.
 """
 from __future__ import annotations
 
 from itertools import combinations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 
+from labeler.joints import joint_edges
 from labeler.rigid import rigid_poses
+from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 
 __all__ = ["NeighbourPlacement"]
 
-# the status codes of labeler.search (which imports this module); a test keeps them equal
-STATUS_OBSERVED = 0
-STATUS_AMBIGUOUS = 3
+
+def _ix(rows, cols):
+    """``np.ix_`` for two index sequences, without its checks (an index pair for a sub-table)."""
+    return np.asarray(rows, dtype=np.int64)[:, None], np.asarray(cols, dtype=np.int64)[None, :]
+
 
 
 class NeighbourPlacement:
@@ -48,16 +54,16 @@ class NeighbourPlacement:
         component whose assignment differs between answers is ambiguous;
         when not, the component is returned undecided (its points stay reserved).
         """
-        none = tuple([-1] * self._slots)
+        none = tuple([-1] * self.tables.slots)
         chi = max(self.tolerance_scale, 1.0) ** 2
         undecided = []
         for comp in pending:
             groups = sorted({g for sol in comp for g, *_ in sol})
             presence = [frozenset(g for g, *_ in sol) for sol in comp]
             lm, lp = (self._located({k: v for k, v in assigned.items() if k not in groups}, child_result)
-                      if self._any_ranges else ([], []))
+                      if self.tables.any_ranges else ([], []))
             pick = None
-            if self._any_ranges and all(p == presence[0] for p in presence) and len(lm):
+            if self.tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
                 costs = []
                 for sol in comp:
                     total = 0.0
@@ -75,7 +81,7 @@ class NeighbourPlacement:
                     order = sorted(range(len(comp)), key=lambda j: costs[j])
                     if costs[order[1]] - costs[order[0]] > self.neighbour_margin:
                         pick = order[0]
-            if pick is None and len(self._joint_child):
+            if pick is None and len(self.tables.joint_child):
                 pick = self._pick_by_joints(table, comp, assigned)
             if pick is None and not final:
                 undecided.append(comp)
@@ -133,12 +139,12 @@ class NeighbourPlacement:
                 return {}
             agree: dict = {}
             for k, b in zip(edges, bad):
-                for g in (int(self._joint_child[k]), int(self._joint_parent[k])):
+                for g in (int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])):
                     agree[g] = agree.get(g, 0) + (0 if b else 1)
             if not bad.any():
                 return agree
             k = int(edges[np.flatnonzero(bad)[0]])
-            c, p = int(self._joint_child[k]), int(self._joint_parent[k])
+            c, p = int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])
             kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
             drop = [c] if kc < kp else [p] if kp < kc else [c, p]
             for g in drop:
@@ -191,24 +197,13 @@ class NeighbourPlacement:
         bad : (E,) bool
             The two groups' poses put the joint centre farther apart than its gate.
         """
-        if not len(self._joint_child):  # a set without learned joints: nothing to check, every frame
+        if not len(self.tables.joint_child):  # a set without learned joints: nothing to check, every frame
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        placed = {g: a for g, a in placed.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
-        edges = np.array([k for k, (c, p) in enumerate(zip(self._joint_child, self._joint_parent))
-                          if c in placed and p in placed], dtype=np.int64)
-        if not len(edges):
-            return edges, np.zeros(0, dtype=bool)
-        groups = sorted({int(x) for x in np.concatenate([self._joint_child[edges], self._joint_parent[edges]])})
-        row = {g: i for i, g in enumerate(groups)}
-        gi = np.array(groups)
-        aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        w = (aa >= 0) & (self._member_table[gi] >= 0)
-        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], w)
-        ci = np.array([row[int(c)] for c in self._joint_child[edges]])
-        pi = np.array([row[int(p)] for p in self._joint_parent[edges]])
-        xc = np.einsum("eij,ej->ei", r[ci], self._joint_in_group[edges]) + t[ci]
-        xp = np.einsum("eij,ej->ei", r[pi], self._joint_in_parent[edges]) + t[pi]
-        return edges, np.linalg.norm(xc - xp, axis=1) > self._joint_gate[edges]
+        if not placed:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+        gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
+        aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), self.tables.slots)
+        return joint_edges(self.tables, table.x, gs, aa)
 
     def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
         """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
@@ -218,21 +213,20 @@ class NeighbourPlacement:
         ranges fall outside them, or, for a group of exactly 3 markers, when
         :meth:`_contested` finds a second explanation of one of its points.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
             a = assigned[g][0]
-            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
+            lm, lp = self._located(assigned, child_result, exclude=g)
             if len(lm) == 0:
                 continue
-            slots = [s for s, p in enumerate(a) if p >= 0]
-            mk = self._member_table[g, slots]
-            known = self._range_known[np.ix_(mk, lm)]
-            if known.sum() < 3:
+            tb = self.tables
+            n_known, n_bad = _range_violations(tb.range_known, tb.range_lo, tb.range_hi, table.d, tb.member_table[g],
+                                               np.asarray(a, dtype=np.int64), lm, lp)
+            if n_known < 3:
                 continue
-            dd = table.d[np.ix_([a[s] for s in slots], lp)]
-            bad = known & ((dd < self._range_lo[np.ix_(mk, lm)]) | (dd > self._range_hi[np.ix_(mk, lm)]))
-            if bad.sum() > max_violation * known.sum() or (self._n_g[g] == 3 and self._contested(table, used, assigned, child_result, g, lm, lp)):
+            if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and self._contested(table, used, assigned,
+                                                                                      child_result, g, lm, lp)):
                 del assigned[g]
                 for p in a:
                     if p >= 0:
@@ -253,57 +247,46 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return False
-        lm_set = set(lm.tolist())
-        pairs = self._contest_pairs
-        ok = np.array([h != g and h not in assigned and int(m1) not in lm_set and int(m2) not in lm_set
-                       and int(m1) not in (child_result or {}) and int(m2) not in (child_result or {})
-                       for h, m1, m2 in pairs.tolist()], dtype=bool) if len(pairs) else np.zeros(0, bool)
+        tb = self.tables
+        pairs = tb.contest_pairs
+        open_g = np.ones(tb.n_groups, dtype=bool)  # another group, not located
+        open_g[g] = False
+        open_g[list(assigned)] = False
+        free_m = np.ones(tb.n_markers, dtype=bool)  # markers neither located nor placed as children
+        free_m[lm] = False
+        if child_result:
+            free_m[list(child_result)] = False
+        ok = open_g[pairs[:, 0]] & free_m[pairs[:, 1]] & free_m[pairs[:, 2]]
         if not ok.any():
             return False
         pr = pairs[ok]
-        m1, m2 = pr[:, 1], pr[:, 2]
-        # p as m1 and q as m2 at the pair's distance
-        dpq = table.d[np.ix_(mine, free)]  # (3, F)
-        close = np.abs(dpq[None] - self._mean[m1, m2][:, None, None]) <= self._tol[m1, m2][:, None, None]  # (P, 3, F)
-        if not close.any():
-            return False
-        pi_, ri_, fi_ = np.nonzero(close)
-        mk = np.concatenate([m1[pi_], m2[pi_]])
-        pt = np.concatenate([mine[ri_], free[fi_]])
-        known = self._range_known[np.ix_(mk, lm)]
-        dd = table.d[np.ix_(pt, lp)]
-        with np.errstate(invalid="ignore"):
-            inside = (dd >= self._range_lo[np.ix_(mk, lm)]) & (dd <= self._range_hi[np.ix_(mk, lm)])
-        fits = np.all(inside | ~known, axis=1) & (known.sum(axis=1) >= 2)
-        n = len(pi_)
-        return bool(np.any(fits[:n] & fits[n:]))
+        return _second_explanation(tb.mean, tb.tol, tb.range_known, tb.range_lo, tb.range_hi, table.d,
+                                   pr[:, 1], pr[:, 2], mine, free, lm, lp)
 
-    def _located(self, assigned, child_result=None):
-        """Marker and point index arrays of everything placed so far."""
-        lm, lp = [], []
-        for g, (a, _, _) in assigned.items():
-            for s, p in enumerate(a):
-                if p >= 0:
-                    lm.append(int(self._member_table[g, s]))
-                    lp.append(p)
-        for mk, (p, st, _) in (child_result or {}).items():
-            if p >= 0 and st == STATUS_OBSERVED:
-                lm.append(mk)
-                lp.append(p)
-        return np.asarray(lm, dtype=np.int64), np.asarray(lp, dtype=np.int64)
+    def _located(self, assigned, child_result=None, exclude=None):
+        """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
+        gs = [g for g in assigned if g != exclude]
+        if gs:
+            aa = np.array([assigned[g][0] for g in gs], dtype=np.int64)
+            ok = aa >= 0
+            lm, lp = self.tables.member_table[gs][ok], aa[ok]
+        else:
+            lm, lp = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        if child_result:
+            extra = [(mk, p) for mk, (p, st, _) in child_result.items() if p >= 0 and st == STATUS_OBSERVED]
+            if extra:
+                e = np.array(extra, dtype=np.int64)
+                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
+        return lm, lp
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
-        slots = [s for s, p in enumerate(a) if p >= 0]
-        if not slots or len(lm) == 0:
+        if len(lm) == 0:
             return None
-        mk = self._member_table[g, slots]
-        known = self._range_known[np.ix_(mk, lm)]
-        if not known.any():
-            return None
-        dd = table.d[np.ix_([a[s] for s in slots], lp)]
-        z = (dd - self._mean[np.ix_(mk, lm)]) / self._zden[np.ix_(mk, lm)]
-        return float(np.sum(np.where(known, z * z, 0.0)))
+        tb = self.tables
+        c = _option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
+                         np.asarray(a, dtype=np.int64), lm, lp)
+        return None if c < 0 else c
 
     def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
         """Settle each rigid group among its equally complete candidates with its neighbours.
@@ -316,11 +299,12 @@ class NeighbourPlacement:
         cheapest wins when it beats every other by ``neighbour_margin``;
         otherwise the group is ambiguous.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
         if cands is None:
             return
         grp, assign, n_conf, pen, res, _ = cands
+        rows_all = [tuple(r) for r in assign.tolist()]
         by_g: dict[int, list] = {}
         for i, g in enumerate(grp.tolist()):
             by_g.setdefault(g, []).append(i)
@@ -337,19 +321,25 @@ class NeighbourPlacement:
                     continue  # contested with another group: the group may be absent
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
-            lm, lp = self._located({k: v for k, v in assigned.items() if k != g}, child_result)
-            options = []
+            picked, seen = [], set()
             for i in idx:
-                a = tuple(assign[i].tolist())
+                a = rows_all[i]
                 pts = set(p for p in a if p >= 0)
-                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in [o[0] for o in options]:
+                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
                     continue
+                seen.add(a)
+                picked.append((a, i))
+            if len(picked) < 2 or not any(a in current for a, _ in picked):
+                continue  # nothing to settle: the costs are not needed
+            lm, lp = self._located(assigned, child_result, exclude=g)
+            options = []
+            for a, i in picked:
                 c = self._option_cost(table, g, a, lm, lp)
                 if c is None:
                     options = []
                     break
                 options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
-            if len(options) < 2 or not any(o[0] in current for o in options):
+            if len(options) < 2:
                 continue
             options.sort(key=lambda o: o[1])
             best = options[0]
@@ -383,15 +373,15 @@ class NeighbourPlacement:
         each point used once) is taken. A marker whose next best free point
         costs within ``neighbour_margin`` (in total squared z) is ambiguous.
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
-        for level in self._child_levels:
+        for level in self.tables.child_levels:
             lm, lp = self._located(assigned, child_result)
-            located_groups = np.bincount(self.markerset.marker_group[lm], minlength=self.markerset.n_groups)
+            located_groups = np.bincount(self.tables.marker_group[lm], minlength=self.tables.n_groups)
             ready = []
             for g in level:
-                p = self.markerset.parent_index(g)
-                gp = self.markerset.parent_index(p) if p >= 0 else -1
+                p = int(self.tables.parent[g])
+                gp = int(self.tables.parent[p]) if p >= 0 else -1
                 near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
                 if p >= 0 and located_groups[p] >= 1 and near >= 2:
                     ready.append(g)
@@ -409,33 +399,38 @@ class NeighbourPlacement:
         (and fit every other located neighbour's joint as well); any doubt
         leaves the group to the later steps.
         """
-        if not len(self._joint_child):
+        if not len(self.tables.joint_child):
             return
         free = np.flatnonzero(~used)
         if len(free) < 2:
             return
-        placed = {g: a for g, (a, _, _) in assigned.items() if self._n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+        placed = {g: a for g, (a, _, _) in assigned.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
         if not placed:
+            return
+        tb = self.tables
+        wanted = [(k, g, h, side) for k, (c, p) in enumerate(zip(tb.joint_child.tolist(), tb.joint_parent.tolist()))
+                  for g, h, side in ((c, p, 0), (p, c, 1))
+                  if h in placed and g not in assigned and g not in ambiguous]
+        if not wanted:  # no missing group next to a placed one: nothing to pose
             return
         groups = sorted(placed)
         gi = np.array(groups)
         aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        r, t = rigid_poses(self._model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (self._member_table[gi] >= 0))
+        r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
         row = {g: i for i, g in enumerate(groups)}
         targets: dict = {}
-        for k, (c, p) in enumerate(zip(self._joint_child.tolist(), self._joint_parent.tolist())):
-            for g, h, mine, theirs in ((c, p, self._joint_in_group[k], self._joint_in_parent[k]),
-                                       (p, c, self._joint_in_parent[k], self._joint_in_group[k])):
-                if h in row and g not in assigned and g not in ambiguous:
-                    centre = r[row[h]] @ theirs + t[row[h]]
-                    targets.setdefault(g, []).append((centre, mine, 0.5 * self._joint_gate[k]))
+        for k, g, h, side in wanted:
+            mine, theirs = ((tb.joint_in_group[k], tb.joint_in_parent[k]) if side == 0
+                            else (tb.joint_in_parent[k], tb.joint_in_group[k]))
+            centre = r[row[h]] @ theirs + t[row[h]]
+            targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
         x, d = table.x, table.d
         for g, joints in targets.items():
-            mem = self._members[g]
+            mem = self.tables.members[g]
             free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
             if len(free) < 2 or any(int(mk) in child_result for mk in mem):
                 continue
-            model = self._model[g, : len(mem)]
+            model = self.tables.model[g, : len(mem)]
             # (markers, free points) at the right distance from every joint centre
             fits = np.ones((len(mem), len(free)), dtype=bool)
             for centre, mine, tol_j in joints:
@@ -446,8 +441,8 @@ class NeighbourPlacement:
                 pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
                 if len(pi) == 0 or len(pj) == 0:
                     continue
-                dd = d[np.ix_(free[pi], free[pj])]
-                ok = np.abs(dd - self._mean[mem[i], mem[j]]) <= self._tol[mem[i], mem[j]]
+                dd = d[_ix(free[pi], free[pj])]
+                ok = np.abs(dd - self.tables.mean[mem[i], mem[j]]) <= self.tables.tol[mem[i], mem[j]]
                 for u, v in zip(*np.nonzero(ok)):
                     if pi[u] != pj[v]:
                         found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
@@ -471,23 +466,23 @@ class NeighbourPlacement:
         only when at least 2 of its markers are found (at their learned
         distance to each other, checked by :meth:`_assign_children`).
         """
-        if not self._any_ranges:
+        if not self.tables.any_ranges:
             return
-        ms = self.markerset
-        todo = [int(g) for g in self._rigid if int(g) not in assigned and int(g) not in ambiguous]
-        todo += [g for g in self._child_order if any(int(m) not in child_result for m in self._members[g])]
+        tb = self.tables
+        todo = [int(g) for g in self.tables.rigid if int(g) not in assigned and int(g) not in ambiguous]
+        todo += [g for g in self.tables.child_order if any(int(m) not in child_result for m in self.tables.members[g])]
         if not todo:
             return
         lm, lp = self._located(assigned, child_result)
         if len(lm) < 2:
             return
-        located_groups = np.bincount(ms.marker_group[lm], minlength=ms.n_groups)
+        located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups)
         ready = []
         for g in todo:
-            near = [ms.parent_index(g)]
+            near = [int(tb.parent[g])]
             if near[0] >= 0:
-                near.append(ms.parent_index(near[0]))
-            near += [c for c in range(ms.n_groups) if ms.parent_index(c) == g]
+                near.append(int(tb.parent[near[0]]))
+            near += np.flatnonzero(tb.parent == g).tolist()
             if sum(located_groups[x] for x in near if x >= 0) >= 2:
                 ready.append(g)
         if ready:
@@ -496,7 +491,7 @@ class NeighbourPlacement:
             # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
             # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
             # their learned distance to each other
-            weak = {g for g in ready if self._n_g[g] >= 3}
+            weak = {g for g in ready if self.tables.n_g[g] >= 3}
             self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready), min_pair=weak)
 
     def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None, min_pair=()):
@@ -509,90 +504,223 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return
-        child = np.concatenate([self._members[g] for g in groups])
+        child = np.concatenate([self.tables.members[g] for g in groups])
         child = child[[int(m) not in child_result for m in child]]
         if len(child) == 0:
             return
-        known = self._range_known[np.ix_(child, lm)]  # (C, L)
-        n_known = known.sum(axis=1)
-        dd = table.d[np.ix_(free, lp)]  # (F, L)
-        lo = self._range_lo[np.ix_(child, lm)]
-        hi = self._range_hi[np.ix_(child, lm)]
-        z = (dd[None, :, :] - self._mean[np.ix_(child, lm)][:, None, :]) / self._zden[np.ix_(child, lm)][:, None, :]
-        with np.errstate(invalid="ignore"):
-            inside = (dd[None] >= lo[:, None]) & (dd[None] <= hi[:, None])
-        ok = np.all(inside | ~known[:, None, :], axis=2) & (n_known >= 2)[:, None]
-        cost = np.where(known[:, None, :], z * z, 0.0).sum(axis=2) / np.maximum(n_known, 1)[:, None]
+        tb = self.tables
+        ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
+                                        child, lm, free, lp)
         if not ok.any():
             return
         rows = np.flatnonzero(ok.any(axis=1))
         cols = np.flatnonzero(ok[rows].any(axis=0))
-        sub_ok = ok[np.ix_(rows, cols)]
-        sub = np.where(sub_ok, cost[np.ix_(rows, cols)], 1e9)
+        sub_ok = ok[_ix(rows, cols)]
+        sub = np.where(sub_ok, cost[_ix(rows, cols)], 1e9)
         big = 1e6
         full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
         r_, c_ = linear_sum_assignment(full)
+        # the rest on plain lists (small tables, many scalar reads)
+        ok_l, sub_l = sub_ok.tolist(), sub.tolist()
+        nk = n_known[rows].tolist()
+        mk_of = child[rows].tolist()
+        pt_of = free[cols].tolist()
+        n_cols = len(cols)
         taken = {}
         for r, c in zip(r_.tolist(), c_.tolist()):
-            if c < len(cols) and sub_ok[r, c]:
+            if c < n_cols and ok_l[r][c]:
                 taken[r] = c
         assigned_cols = set(taken.values())
         margin = self.neighbour_margin
         results = {}
         for r, c in taken.items():
-            mk = int(child[rows[r]])
-            alt = [c2 for c2 in np.flatnonzero(sub_ok[r]).tolist() if c2 != c and c2 not in assigned_cols]
-            n_c = int(n_known[rows[r]])
+            mk = mk_of[r]
+            alt = [c2 for c2 in range(n_cols) if ok_l[r][c2] and c2 != c and c2 not in assigned_cols]
+            n_c = nk[r]
             # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-            if any(sub[r, c2] - sub[r, c] <= margin / n_c for c2 in alt):
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [int(free[cols[c]])] + [int(free[cols[c2]]) for c2 in alt])
+            if any(sub_l[r][c2] - sub_l[r][c] <= margin / n_c for c2 in alt):
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + [pt_of[c2] for c2 in alt])
             else:
-                results[mk] = (int(free[cols[c]]), STATUS_OBSERVED, float(np.exp(-0.5 * sub[r, c])), None)
+                results[mk] = (pt_of[c], STATUS_OBSERVED, float(np.exp(-0.5 * sub_l[r][c])), None)
         # a point that another marker would take about as well: ambiguous
         for r, c in taken.items():
-            mk = int(child[rows[r]])
+            mk = mk_of[r]
             if mk not in results or results[mk][0] < 0:
                 continue
-            n_r = int(n_known[rows[r]])
-            for r2 in np.flatnonzero(sub_ok[:, c]).tolist():
-                if r2 != r and sub[r2, c] * int(n_known[rows[r2]]) - sub[r, c] * n_r <= margin:
+            n_r = nk[r]
+            for r2 in range(len(rows)):
+                if ok_l[r2][c] and r2 != r and sub_l[r2][c] * nk[r2] - sub_l[r][c] * n_r <= margin:
                     results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [results[mk][0]])
                     break
         # two markers of one group that could trade points about as well: both ambiguous
-        row_of = {int(child[rows[r]]): r for r in range(len(rows))}
-        col_of = {int(free[cols[c]]): c for c in range(len(cols))}
+        row_of = {m: r for r, m in enumerate(mk_of)}
+        col_of = {q: c for c, q in enumerate(pt_of)}
         for g in groups:
-            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
             for i, j in combinations(mem, 2):
                 ri, rj = row_of[i], row_of[j]
                 ci, cj = col_of[results[i][0]], col_of[results[j][0]]
-                if sub_ok[ri, cj] and sub_ok[rj, ci]:
-                    ni, nj = int(n_known[rows[ri]]), int(n_known[rows[rj]])
-                    keep_cost = sub[ri, ci] * ni + sub[rj, cj] * nj
-                    swap_cost = sub[ri, cj] * ni + sub[rj, ci] * nj
+                if ok_l[ri][cj] and ok_l[rj][ci]:
+                    ni, nj = nk[ri], nk[rj]
+                    keep_cost = sub_l[ri][ci] * ni + sub_l[rj][cj] * nj
+                    swap_cost = sub_l[ri][cj] * ni + sub_l[rj][ci] * nj
                     if swap_cost - keep_cost <= margin:
                         pts_ij = [results[i][0], results[j][0]]
                         results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
                         results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
         # markers of one group must keep their learned distances to each other
         for g in groups:
-            mem = [int(m) for m in self._members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
             for i, j in combinations(mem, 2):
                 if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
-                    if abs(table.d[results[i][0], results[j][0]] - self._mean[i, j]) > self._tol[i, j]:
+                    if abs(table.d[results[i][0], results[j][0]] - self.tables.mean[i, j]) > self.tables.tol[i, j]:
                         worse = i if results[i][2] < results[j][2] else j
                         results.pop(worse)
         if min_pair:
-            found = np.bincount([int(self.markerset.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
-                                minlength=self.markerset.n_groups)
+            found = np.bincount([int(self.tables.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
+                                minlength=self.tables.n_groups)
             for mk in [mk for mk, r in results.items() if r[0] >= 0]:
-                if int(self.markerset.marker_group[mk]) in min_pair and found[self.markerset.marker_group[mk]] < 2:
+                if int(self.tables.marker_group[mk]) in min_pair and found[self.tables.marker_group[mk]] < 2:
                     results.pop(mk)
         for mk, (p, st, conf, alts) in results.items():
-            if accept is not None and int(self.markerset.marker_group[mk]) not in accept:
+            if accept is not None and int(self.tables.marker_group[mk]) not in accept:
                 continue
             child_result[mk] = (p, st, conf)
             if p >= 0:
                 used[p] = True
             for q in alts or ():
                 used[q] = True
+
+
+@njit(cache=True, nogil=True)
+def _range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free, lp):
+    """Which free points fit which markers by the learned ranges to the located markers, and at what cost.
+
+    Parameters
+    ----------
+    range_known, range_lo, range_hi, mean, zden : (M, M)
+        The tables' learned cross-group ranges (:class:`labeler.tables.SearchTables`).
+    d : (K, K) float64, mm
+        The frame's distance table.
+    child : (C,) int64
+        Markers to place.
+    lm, lp : (L,) int64
+        Located markers and their points.
+    free : (F,) int64
+        Free points.
+
+    Returns
+    -------
+    ok : (C, F) bool
+        Every known range to a located marker holds (and at least 2 are known).
+    cost : (C, F) float64
+        Mean squared z-score of those distances.
+    n_known : (C,) int64
+        Known ranges per marker.
+    """
+    n_c, n_f, n_l = len(child), len(free), len(lm)
+    ok = np.zeros((n_c, n_f), np.bool_)
+    cost = np.zeros((n_c, n_f))
+    n_known = np.zeros(n_c, np.int64)
+    for a in range(n_c):
+        m = child[a]
+        for b in range(n_l):
+            if range_known[m, lm[b]]:
+                n_known[a] += 1
+        for f in range(n_f):
+            p = free[f]
+            inside = True
+            acc = 0.0
+            for b in range(n_l):
+                mb = lm[b]
+                if not range_known[m, mb]:
+                    continue
+                dv = d[p, lp[b]]
+                if not (dv >= range_lo[m, mb] and dv <= range_hi[m, mb]):
+                    inside = False
+                z = (dv - mean[m, mb]) / zden[m, mb]
+                acc += z * z
+            ok[a, f] = inside and n_known[a] >= 2
+            cost[a, f] = acc / max(n_known[a], 1)
+    return ok, cost, n_known
+
+
+@njit(cache=True, nogil=True)
+def _option_z2(range_known, mean, zden, d, members, a, lm, lp):
+    """Sum of squared z-scores of assignment ``a``'s distances to the located markers; -1 when none is known.
+
+    ``members`` (S,) are the group's markers per slot, ``a`` (S,) its points
+    (-1 unseen), ``lm``, ``lp`` (L,) the located markers and their points.
+    """
+    total = 0.0
+    any_known = False
+    for s in range(len(a)):
+        p = a[s]
+        if p < 0:
+            continue
+        m = members[s]
+        for b in range(len(lm)):
+            if range_known[m, lm[b]]:
+                any_known = True
+                z = (d[p, lp[b]] - mean[m, lm[b]]) / zden[m, lm[b]]
+                total += z * z
+    return total if any_known else -1.0
+
+
+@njit(cache=True, nogil=True)
+def _fits_ranges(range_known, range_lo, range_hi, d, mk, pt, lm, lp):
+    """Point ``pt`` lies inside marker ``mk``'s learned ranges to every located marker (2 or more known)."""
+    n_known = 0
+    for b in range(len(lm)):
+        if range_known[mk, lm[b]]:
+            n_known += 1
+            dv = d[pt, lp[b]]
+            if not (dv >= range_lo[mk, lm[b]] and dv <= range_hi[mk, lm[b]]):
+                return False
+    return n_known >= 2
+
+
+@njit(cache=True, nogil=True)
+def _second_explanation(mean, tol, range_known, range_lo, range_hi, d, m1, m2, mine, free, lm, lp):
+    """Some pair (m1, m2) of another group fits a point of ``mine`` and a free point (compiled).
+
+    True when a point p of ``mine`` and a free point q are at the learned
+    distance of m1 and m2 (within tolerance), p inside m1's learned ranges
+    and q inside m2's to the located markers ``lm`` (at ``lp``).
+    """
+    for e in range(len(m1)):
+        a, b = m1[e], m2[e]
+        mu, tl = mean[a, b], tol[a, b]
+        for r in range(len(mine)):
+            p = mine[r]
+            p_fits = -1
+            for f in range(len(free)):
+                q = free[f]
+                if abs(d[p, q] - mu) > tl:
+                    continue
+                if p_fits < 0:
+                    p_fits = 1 if _fits_ranges(range_known, range_lo, range_hi, d, a, p, lm, lp) else 0
+                if p_fits == 0:
+                    break
+                if _fits_ranges(range_known, range_lo, range_hi, d, b, q, lm, lp):
+                    return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _range_violations(range_known, range_lo, range_hi, d, members, a, lm, lp):
+    """(known, broken) learned ranges between assignment ``a``'s markers and the located markers."""
+    n_known = 0
+    n_bad = 0
+    for s in range(len(a)):
+        p = a[s]
+        if p < 0:
+            continue
+        m = members[s]
+        for b in range(len(lm)):
+            if range_known[m, lm[b]]:
+                n_known += 1
+                dv = d[p, lp[b]]
+                if dv < range_lo[m, lm[b]] or dv > range_hi[m, lm[b]]:
+                    n_bad += 1
+    return n_known, n_bad

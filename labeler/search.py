@@ -68,6 +68,18 @@ built from positions alone has none, and they are skipped.
 
 The labeler never raises because of a frame's content (empty, NaN rows,
 duplicated points, many ghosts).
+
+Where the code lives: everything taken from the marker set is built once
+into frozen tables (:class:`labeler.tables.SearchTables`, ``Labeler.tables``);
+a frame's state is its :class:`labeler.distances.FrameTable`, the points
+``used`` and the groups ``assigned`` so far. Steps 1-2 are
+:func:`labeler.distances.frame_table`, :func:`~labeler.distances.triangle_candidates`
+and :func:`~labeler.distances.group_candidates`; step 4
+:func:`labeler.selection.selection_rows` and
+:func:`~labeler.selection.near_optimal_packings`; steps 5-7 the methods of
+:class:`labeler.neighbours.NeighbourPlacement` (the skeleton check's poses in
+:func:`labeler.joints.joint_edges`); step 8 :func:`labeler.tracking.track_groups`.
+The inner loops are compiled (numba). Status codes: :class:`labeler.status.Status`.
 """
 from __future__ import annotations
 
@@ -77,12 +89,15 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
-from labeler.distances import FrameTable, build_triangle_table, frame_table, triangle_candidates
+from labeler.distances import FrameTable, group_candidates, frame_table, triangle_candidates
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
+from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
-from labeler.rigid import fit_rigid
+from labeler.rigid import fit_rigid, pose_fit
 from labeler.markerset import MarkerSet, concatenate_markersets
-from labeler.selection import near_optimal_packings
+from labeler.selection import near_optimal_packings, selection_rows
 
 __all__ = [
     "Labeler",
@@ -94,19 +109,11 @@ __all__ = [
     "STATUS_MISSING",
     "STATUS_AMBIGUOUS",
     "STATUS_NAMES",
+    "Status",
 ]
 
 _log = logging.getLogger(__name__)
 
-STATUS_OBSERVED = 0
-"""The marker was matched to an observed point."""
-STATUS_ESTIMATED = 1
-"""Not observed; position estimated from its group's located markers."""
-STATUS_MISSING = 2
-"""Not observed and not estimable (position NaN)."""
-STATUS_AMBIGUOUS = 3
-"""Its group fits the points in several ways that nothing tells apart (position NaN, no point labeled)."""
-STATUS_NAMES = ("observed", "estimated", "missing", "ambiguous")
 
 
 class LabelerError(ValueError):
@@ -125,7 +132,7 @@ class FrameLabels:
     positions : (M, 3) float64, mm
         Observed or estimated marker positions; NaN when missing or ambiguous.
     status : (M,) int8
-        ``STATUS_OBSERVED``, ``STATUS_ESTIMATED``, ``STATUS_MISSING`` or ``STATUS_AMBIGUOUS``.
+        A :class:`labeler.status.Status` code: ``OBSERVED``, ``ESTIMATED``, ``MISSING`` or ``AMBIGUOUS``.
     confidence : (M,) float64
         0..1 (0 for missing markers).
     names : (M,) tuple of str
@@ -172,17 +179,55 @@ def _check_positive(name, value, *, allow_zero=False):
     return v
 
 
-def _first_unique_rows(group: np.ndarray, assign: np.ndarray, n_points: int) -> np.ndarray:
-    """Indices (ascending) of the first occurrence of each distinct (group, assignment) row."""
-    base = n_points + 2
-    s = assign.shape[1]
-    if base ** s * (int(group.max(initial=0)) + 1) < 2**62:
-        powers = base ** np.arange(s, -1, -1, dtype=np.int64)
-        key = group.astype(np.int64) * powers[0] + (assign + 1) @ powers[1:]
-        _, first = np.unique(key, return_index=True)
-    else:
-        _, first = np.unique(np.concatenate([group[:, None], assign], axis=1), axis=0, return_index=True)
-    return np.sort(first)
+_OBSERVED, _ESTIMATED = int(Status.OBSERVED), int(Status.ESTIMATED)  # plain ints for the compiled code
+
+
+@njit(cache=True, nogil=True)
+def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
+                  confidence):
+    """Write the located rigid and small groups' markers into a frame's answer (in place).
+
+    Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
+    group's unobserved markers are estimated at the pose fitted to its observed ones (half that
+    confidence).
+    """
+    slots = member_table.shape[1]
+    q = np.zeros((slots, 3))
+    w = np.zeros(slots)
+    for r in range(len(groups)):
+        g = groups[r]
+        base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
+        need = False
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0:
+                continue
+            p = assign[r, s]
+            if p >= 0:
+                positions[mk] = x[p]
+                status[mk] = _OBSERVED
+                confidence[mk] = base
+                labels[index[p]] = mk
+            else:
+                need = True
+        if not need or n_g[g] < 3:
+            continue
+        for s in range(slots):
+            p = assign[r, s]
+            ok = p >= 0 and member_table[g, s] >= 0
+            w[s] = 1.0 if ok else 0.0
+            for c in range(3):
+                q[s, c] = x[max(p, 0), c]
+        rot, t = pose_fit(model[g], q, w)
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0 or assign[r, s] >= 0:
+                continue
+            for c in range(3):
+                positions[mk, c] = (model[g, s, 0] * rot[c, 0] + model[g, s, 1] * rot[c, 1]
+                                    + model[g, s, 2] * rot[c, 2]) + t[c]
+            status[mk] = _ESTIMATED
+            confidence[mk] = 0.5 * base
 
 
 def _combine_markersets(markersets) -> MarkerSet:
@@ -331,88 +376,13 @@ class Labeler(NeighbourPlacement):
 
     # ------------------------------------------------------------------ setup
     def _precompute(self):
-        ms = self.markerset
-        m, g = ms.n_markers, ms.n_groups
-        tol = ms.tolerance_mm(scale=self.tolerance_scale, floor_mm=self.tolerance_floor_mm)
-        self._tol = tol
-        self._range_lo = ms.distance_min - tol
-        self._range_hi = ms.distance_max + tol
-        self._mean = ms.distance_mean
-        self._zden = np.maximum(ms.distance_std, self.tolerance_floor_mm)
-        self._range_known = np.isfinite(self._range_lo) & (ms.marker_group[:, None] != ms.marker_group[None, :])
-        self._any_ranges = bool(self._range_known.any())
-        members = [ms.group_members(i) for i in range(g)]
-        self._members = members
-        self._n_g = np.array([len(x) for x in members], dtype=np.int64)
-        s = int(self._n_g.max())
-        self._slots = s
-        table = np.full((g, s), -1, dtype=np.int64)
-        slot = np.zeros(m, dtype=np.int64)
-        for i, mem in enumerate(members):
-            table[i, : len(mem)] = mem
-            slot[mem] = np.arange(len(mem))
-        self._member_table = table
-        self._slot = slot
-        self._rigid = np.flatnonzero(self._n_g >= 3)
-        self._need = np.minimum(self._n_g, 4)
-        # a large group seen by its triangle only is more likely a chance triple of other points than a
-        # group with all but 3 of its markers hidden: a group of n markers needs max(3, n - 3) confirmed
-        self._min_confirmed = np.maximum(3, self._n_g - 3)
-        pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
-        self._model = pos  # (G, S, 3)
-        self._tris = build_triangle_table(ms, tol, gate_scale=self.gate_scale)
-        # group slot of each triangle's vertices and further vertices (-1 padding)
-        self._tri_slot = slot[self._tris.markers]
-        self._other_slot = np.where(self._tris.other >= 0, slot[np.maximum(self._tris.other, 0)], -1)
-        order = self._tris.group_order
-        self._first_task = np.array([order[i][0] for i in self._rigid], dtype=np.int64)
-        self._rest_tasks = [order[i][1 : self.max_triangles] for i in range(g)]
-        self._all_tasks = [order[i][: self.max_triangles] for i in range(g)]
-        # few points: every triangle at once (fewer numpy calls); many points: the best triangle of
-        # each group first, the others only for the groups it did not find with a 4th marker
-        self._single_pass_max_points = 80
-        # child groups in parent-first order
-        child = [i for i in range(g) if self._n_g[i] < 3]
-        done = set(int(i) for i in self._rigid)
-        ordered = []
-        while child:
-            progress = False
-            for c in list(child):
-                p = ms.parent_index(c)
-                if p in done or p < 0:
-                    ordered.append(c)
-                    done.add(c)
-                    child.remove(c)
-                    progress = True
-            if not progress:  # parents among children only through cycles, refused by MarkerSet
-                ordered += child
-                break
-        self._child_order = ordered
-        level = {}
-        for c in ordered:
-            p = ms.parent_index(c)
-            level[c] = level.get(p, 0) + 1 if p >= 0 and self._n_g[p] < 3 else 1
-        self._child_levels = [[c for c in ordered if level[c] == k] for k in sorted(set(level.values()))]
-        # within-group marker pairs (both orders) of every group: (group, m1, m2), for the contest check
-        self._contest_pairs = np.array([(gi, a, b) for gi, mem in enumerate(members) for a in mem.tolist()
-                                        for b in mem.tolist() if a != b], dtype=np.int64).reshape(-1, 3)
-        # learned joints between rigid groups and their rigid parents (the skeleton check)
-        jk = [c for c in range(g) if np.isfinite(ms.joint_spread_mm[c]) and self._n_g[c] >= 3
-              and ms.parent_index(c) >= 0 and self._n_g[ms.parent_index(c)] >= 3]
-        self._joint_child = np.array(jk, dtype=np.int64)
-        self._joint_parent = np.array([ms.parent_index(c) for c in jk], dtype=np.int64)
-        self._joint_in_group = ms.joint_in_group[jk].reshape(-1, 3)
-        self._joint_in_parent = ms.joint_in_parent[jk].reshape(-1, 3)
-        self._joint_gate = self.joint_gate_mm + self.joint_gate_scale * ms.joint_spread_mm[jk]
-        # the same joints per group (parent index, centre in the parent's and the group's frame; -1, NaN
-        # elsewhere), as labeler.trajectories.joint_mates takes them
-        parent = np.full(g, -1, dtype=np.int64)
-        jp, jg = np.full((g, 3), np.nan), np.full((g, 3), np.nan)
-        parent[jk], jp[jk], jg[jk] = self._joint_parent, self._joint_in_parent, self._joint_in_group
-        self._joints_by_group = (parent, jp, jg)
-        self._gate_pos = self.gate_scale * np.array(
-            [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
-        )
+        self.settings = SearchSettings(
+            tolerance_scale=self.tolerance_scale, tolerance_floor_mm=self.tolerance_floor_mm,
+            gate_scale=self.gate_scale, tracking_gate_mm=self.tracking_gate_mm,
+            max_candidates=self.max_candidates, max_triangles=self.max_triangles, tie_margin=self.tie_margin,
+            neighbour_margin=self.neighbour_margin, joint_gate_mm=self.joint_gate_mm,
+            joint_gate_scale=self.joint_gate_scale, duplicate_mm=self.duplicate_mm)
+        self.tables = SearchTables.from_markerset(self.markerset, self.settings)
 
     def reset(self) -> None:
         """Forget the previous frame (tracking mode)."""
@@ -430,21 +400,21 @@ class Labeler(NeighbourPlacement):
         Returns None or ``(group (C,), assign (C, S), n_confirmed (C,), penalty (C,),
         residual (C,), score (C,))``, sorted by group then best score first.
         """
-        tris = self._tris
+        tris = self.tables.tris
         if len(groups) == 0 or len(table.x) < 3:
             return None
-        if len(table.x) <= self._single_pass_max_points:
-            parts = [triangle_candidates(table, tris, np.concatenate([self._all_tasks[i] for i in groups]))]
+        if len(table.x) <= self.tables.single_pass_max_points:
+            parts = [triangle_candidates(table, tris, np.concatenate([self.tables.all_tasks[i] for i in groups]))]
         else:
             first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
             c1 = triangle_candidates(table, tris, first)
             best = np.zeros(self.markerset.n_groups, dtype=np.int64)
             if len(c1.triangle):
                 np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
-            pending = [i for i in groups if best[i] < self._need[i] and len(self._rest_tasks[i])]
+            pending = [i for i in groups if best[i] < self.tables.need[i] and len(self.tables.rest_tasks[i])]
             parts = [c1]
             if pending:
-                rest = np.concatenate([self._rest_tasks[i] for i in pending])
+                rest = np.concatenate([self.tables.rest_tasks[i] for i in pending])
                 parts.append(triangle_candidates(table, tris, rest))
         if len(parts) == 1:
             c0 = parts[0]
@@ -457,30 +427,13 @@ class Labeler(NeighbourPlacement):
             res = np.concatenate([p.residual for p in parts])
         if len(tri) == 0:
             return None
-        n = len(tri)
-        assign = np.full((n, self._slots), -1, dtype=np.int64)
-        rows = np.arange(n)[:, None]
-        assign[rows, self._tri_slot[tri]] = pts
-        oslot = self._other_slot[tri]
-        r_, o_ = np.nonzero((oslot >= 0) & (opts >= 0))
-        assign[r_, oslot[r_, o_]] = opts[r_, o_]
-        grp = tris.group[tri]
-        n_conf = (assign >= 0).sum(axis=1)
-        score = n_conf - 0.5 * pen
-        # dedupe identical assignments (best first), prune per group
-        order = np.lexsort((-score, grp))
-        first_idx = _first_unique_rows(grp[order], assign[order], len(table.x))
-        sel = order[first_idx]
-        gbest = np.zeros(self.markerset.n_groups, dtype=np.int64)
-        np.maximum.at(gbest, grp[sel], n_conf[sel])
-        sel = sel[n_conf[sel] >= gbest[grp[sel]] - 1]
-        sel = sel[np.lexsort((-score[sel], grp[sel]))]
-        gs = grp[sel]
-        rank = np.arange(len(sel)) - np.searchsorted(gs, gs, side="left")
-        sel = sel[rank < self.max_candidates]
+        tb = self.tables
+        sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tb.tri_slot,
+                                                            tb.other_slot, tb.slots, tb.n_groups,
+                                                            self.max_candidates)
         return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
 
-    def _select(self, table, cands, used, assigned, loc_m, loc_p):
+    def _select(self, table, cands, used, assigned):
         """One consistent answer over all groups' candidates.
 
         The candidates (plus, for two candidates of different groups sharing
@@ -499,50 +452,24 @@ class Labeler(NeighbourPlacement):
         if cands is None:
             return ambiguous, []
         grp, assign, n_conf, pen, res, score = cands
+        taken = np.zeros(self.tables.n_groups, dtype=bool)
         if assigned:
-            keep = np.array([g not in assigned for g in grp.tolist()], dtype=bool)
-        else:
-            keep = np.ones(len(grp), dtype=bool)
-        if used.any():
-            assign = np.where((assign >= 0) & used[np.maximum(assign, 0)], -1, assign)
-            n_conf = (assign >= 0).sum(axis=1)
-        keep &= n_conf >= self._min_confirmed[grp]
-        grp, assign, n_conf, pen, res = grp[keep], assign[keep], n_conf[keep], pen[keep], res[keep]
+            taken[list(assigned)] = True
+        grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used,
+                                                       self.tables.min_confirmed)
         if len(grp) == 0:
             return ambiguous, []
-        # copies without a single shared point, for candidates of different groups
-        rows, cols = np.nonzero(assign >= 0)
-        pts = assign[rows, cols]
-        o = np.argsort(pts, kind="stable")
-        ps, rs_, cs = pts[o], rows[o], cols[o]
-        dup = np.flatnonzero(ps[1:] == ps[:-1])
-        extra = []
-        for t in dup.tolist():
-            for r, c in ((rs_[t], cs[t]), (rs_[t + 1], cs[t + 1])):
-                if grp[rs_[t]] != grp[rs_[t + 1]] and n_conf[r] > 3:
-                    v = assign[r].copy()
-                    v[c] = -1
-                    extra.append((r, v))
-        if extra:
-            src = np.array([r for r, _ in extra])
-            grp = np.concatenate([grp, grp[src]])
-            assign = np.concatenate([assign, np.array([v for _, v in extra])])
-            pen = np.concatenate([pen, pen[src]])
-            res = np.concatenate([res, res[src]])
-            n_conf = (assign >= 0).sum(axis=1)
-            first = _first_unique_rows(grp, assign, len(table.x))
-            grp, assign, pen, res, n_conf = grp[first], assign[first], pen[first], res[first], n_conf[first]
         lam = 0.05
         # a triangle alone is weak evidence (among K points many triples match some triangle); every
         # further vertex confirmed at its predicted place is strong evidence
         weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
         comps = near_optimal_packings(grp, assign, weight, margin=lam * self.tie_margin)
         multi = []
+        rows_l, grp_l, n_l, pen_l = [tuple(r) for r in assign.tolist()], grp.tolist(), n_conf.tolist(), pen.tolist()
         for sols in comps:
             if len(sols) == 1:
                 for i in sols[0]:
-                    self._accept(int(grp[i]), tuple(assign[i].tolist()), int(n_conf[i]), float(pen[i]), used,
-                                 assigned, loc_m, loc_p)
+                    self._accept(grp_l[i], rows_l[i], n_l[i], pen_l[i], used, assigned)
             else:
                 multi.append(sols)
         # several equally good answers: decided later, with every located marker (children too)
@@ -558,13 +485,13 @@ class Labeler(NeighbourPlacement):
                             used[p] = True
         return ambiguous, pending
 
-    def _accept(self, g, a, n, pe, used, assigned, loc_m, loc_p):
+    @staticmethod
+    def _accept(g, a, n, pe, used, assigned):
+        """Group ``g`` takes assignment ``a`` (n confirmed, penalty pe); its points are used."""
         assigned[g] = (a, n, pe)
-        for s, p in enumerate(a):
+        for p in a:
             if p >= 0:
                 used[p] = True
-                loc_m.append(int(self._member_table[g, s]))
-                loc_p.append(p)
 
     # ------------------------------------------------------------------ API
     def label_frame(self, points) -> FrameLabels:
@@ -608,18 +535,17 @@ class Labeler(NeighbourPlacement):
         kk = len(table.x)
         used = np.zeros(kk, dtype=bool)
         assigned: dict = {}
-        loc_m: list = []
-        loc_p: list = []
-        search_groups = self._rigid
+        search_groups = self.tables.rigid
         if self.tracking and self._previous is not None and kk:
             from labeler.tracking import track_groups
 
-            tracked = track_groups(self, table, self._previous)
+            tracked = track_groups(self.tables, self.markerset.positions, self.tracking_gate_mm, table,
+                                   self._previous)
             for g, (a, n, pe) in tracked.items():
-                self._accept(g, a, n, pe, used, assigned, loc_m, loc_p)
-            search_groups = np.array([g for g in self._rigid if g not in assigned], dtype=np.int64)
+                self._accept(g, a, n, pe, used, assigned)
+            search_groups = np.array([g for g in self.tables.rigid if g not in assigned], dtype=np.int64)
         cands = self._search_candidates(table, search_groups)
-        ambiguous, pending = self._select(table, cands, used, assigned, loc_m, loc_p)
+        ambiguous, pending = self._select(table, cands, used, assigned)
         if pending:
             pending = self._resolve_pending(table, pending, used, assigned, ambiguous, None, final=False)
         self._refine(table, cands, used, assigned, ambiguous)
@@ -633,7 +559,7 @@ class Labeler(NeighbourPlacement):
                 break
             pending = left
         self._validate_weak(table, used, assigned, child_result)
-        if self._child_order:
+        if self.tables.child_order:
             self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
         self._find_by_joints(table, used, assigned, ambiguous, child_result)
         self._find_leftovers(table, used, assigned, ambiguous, child_result)
@@ -649,55 +575,41 @@ class Labeler(NeighbourPlacement):
         positions = np.full((m, 3), np.nan)
         status = np.full(m, STATUS_MISSING, dtype=np.int8)
         confidence = np.zeros(m)
-        # rigid groups: batched weighted Kabsch of the model onto the located points, only where
-        # an estimate is needed (a group with a missing marker, or an ambiguous group)
-        ga = list(assigned)
-        a_arr = np.array([assigned[g][0] for g in ga], dtype=np.int64).reshape(len(ga), self._slots)
-        mem_a = self._member_table[ga] if ga else np.zeros((0, self._slots), np.int64)
-        need = ((a_arr < 0) & (mem_a >= 0)).any(axis=1) & (self._n_g[ga] >= 3 if ga else np.zeros(0, bool))
-        rows = [(g, assigned[g][0]) for g, nd in zip(ga, need) if nd]
-        for g, options in ambiguous.items():
-            rows += [(g, o) for o in options]
-        est = None
-        if rows:
-            gi = np.array([r[0] for r in rows])
-            a = np.array([r[1] for r in rows], dtype=np.int64)
-            w = (a >= 0) & (self._member_table[gi] >= 0)
-            est = fit_rigid(self._model[gi], table.x[np.maximum(a, 0)], w)
-        if ga:
+        tb = self.tables
+        if assigned:
+            # observed markers, and the missing ones of each rigid group at its fitted pose (compiled)
             # a learned joint that agrees with a located neighbour counts like one more confirmed marker
             agree = joints_agree or {}
-            n_arr = np.array([min(assigned[g][1] + agree.get(g, 0), self._n_g[g]) for g in ga], dtype=np.float64)
-            pe_arr = np.array([assigned[g][2] for g in ga], dtype=np.float64)
-            base = (n_arr / self._n_g[ga]) * (1.0 - 0.5 * pe_arr)
-            obs = (a_arr >= 0) & (mem_a >= 0)
-            mk_o = mem_a[obs]
-            pt_o = a_arr[obs]
-            positions[mk_o] = table.x[pt_o]
-            status[mk_o] = STATUS_OBSERVED
-            confidence[mk_o] = np.broadcast_to(base[:, None], obs.shape)[obs]
-            labels[table.index[pt_o]] = mk_o
-            if need.any():
-                miss = (a_arr[need] < 0) & (mem_a[need] >= 0)
-                mk_e = mem_a[need][miss]
-                positions[mk_e] = est[: int(need.sum())][miss]
-                status[mk_e] = STATUS_ESTIMATED
-                confidence[mk_e] = 0.5 * np.broadcast_to(base[need][:, None], miss.shape)[miss]
-        row = int(need.sum()) if ga else 0
+            ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+            vals = list(assigned.values())
+            a_arr = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(ga), tb.slots)
+            n_arr = np.array([min(v[1] + agree.get(g, 0), tb.n_g[g]) for g, v in zip(ga.tolist(), vals)],
+                             dtype=np.float64)
+            pe_arr = np.array([v[2] for v in vals], dtype=np.float64)
+            _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
+                          labels, positions, status, confidence)
+        rows = [(g, o) for g, options in ambiguous.items() for o in options]
+        est = None
+        if rows:  # batched weighted fits of the model onto each ambiguous option's points
+            gi = np.array([r[0] for r in rows])
+            a = np.array([r[1] for r in rows], dtype=np.int64)
+            w = (a >= 0) & (tb.member_table[gi] >= 0)
+            est = fit_rigid(tb.model[gi], table.x[np.maximum(a, 0)], w)
+        row = 0
         for g, options in ambiguous.items():
-            n_g = self._n_g[g]
+            n_g = self.tables.n_g[g]
             k = len(options)
             block = est[row : row + k]
             arr = np.array(options)
             for s in range(n_g):
-                mk = self._member_table[g, s]
+                mk = self.tables.member_table[g, s]
                 col = arr[:, s]
                 if np.all(col == col[0]) and col[0] >= 0:
                     positions[mk] = table.x[col[0]]
                     status[mk] = STATUS_OBSERVED
                     confidence[mk] = 1.0 / k
                     labels[table.index[col[0]]] = mk
-                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self._gate_pos[g]):
+                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self.tables.gate_pos[g]):
                     positions[mk] = block[0, s]
                     status[mk] = STATUS_ESTIMATED
                     confidence[mk] = 0.5 / k
@@ -814,14 +726,14 @@ class Labeler(NeighbourPlacement):
         if self.group_fill_frames:
             ms = self.markerset
             extra = None
-            if len(self._joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
+            if len(self.tables.joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
                 x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions,
-                                                            *self._joints_by_group)
+                                                            *self.tables.joints_by_group)
                 # as a marker pair's: tolerance_scale times the spread (the joint's RMS disagreement), floored
                 x_tol = np.broadcast_to(np.maximum(self.tolerance_floor_mm,
                                                    self.tolerance_scale * ms.joint_spread_mm[x_joint]), x_mean.shape)
                 extra = (x_pts, x_grp, x_mean, x_tol)
-            filled = label_by_group_distances(pts, traj, new, ms.marker_group, self._mean, self._tol,
+            filled = label_by_group_distances(pts, traj, new, ms.marker_group, self.tables.mean, self.tables.tol,
                                               min_frames=self.group_fill_frames, min_mates=1, extra=extra)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
@@ -850,14 +762,14 @@ class Labeler(NeighbourPlacement):
         share = np.zeros((t, m))
         share[ti, new[ti, ki]] = np.minimum(support[ti, ki] / 3.0, 1.0)
         confidence[gained] = share[gained]
-        for g in self._rigid.tolist():
-            mem = self._members[g]
+        for g in self.tables.rigid.tolist():
+            mem = self.tables.members[g]
             ob = seen[:, mem]
             n_ob = ob.sum(axis=1)
             rows = np.flatnonzero((n_ob >= 3) & (n_ob < len(mem)))
             if len(rows) == 0:
                 continue
-            est = fit_rigid(np.broadcast_to(self._model[g, : len(mem)], (len(rows), len(mem), 3)),
+            est = fit_rigid(np.broadcast_to(self.tables.model[g, : len(mem)], (len(rows), len(mem), 3)),
                             obs[rows][:, mem], ob[rows])
             miss = ~ob[rows]
             r_, s_ = np.nonzero(miss)

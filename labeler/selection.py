@@ -13,8 +13,9 @@ never guessed.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-__all__ = ["near_optimal_packings"]
+__all__ = ["near_optimal_packings", "selection_rows"]
 
 
 def near_optimal_packings(
@@ -61,33 +62,14 @@ def near_optimal_packings(
     c = len(group)
     if c == 0:
         return []
-    # components of the conflict graph (same group, or a shared point), union-find in plain Python:
-    # the candidate lists are short, and numpy's per-call cost would dominate
+    # components of the conflict graph (same group, or a shared point): compiled union-find
     rows_list = assign.tolist()
     grp_all = group.tolist()
     w_all = weight.tolist()
-    parent = list(range(c))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    owner: dict = {}
-    sets_all = []
-    for i in range(c):
-        ps = frozenset(p for p in rows_list[i] if p >= 0)
-        sets_all.append(ps)
-        for key in (("g", grp_all[i]), *ps):
-            j = owner.setdefault(key, i)
-            if j != i:
-                ri, rj = find(i), find(j)
-                if ri != rj:
-                    parent[ri] = rj
     members: dict = {}
-    for i in range(c):
-        members.setdefault(find(i), []).append(i)
+    for i, root in enumerate(_components(np.asarray(group, dtype=np.int64),
+                                         np.asarray(assign, dtype=np.int64)).tolist()):
+        members.setdefault(root, []).append(i)
     out = []
     # components strongest first (their best candidate's weight), each best candidate first
     comps = sorted((sorted(m, key=lambda i: -w_all[i]) for m in members.values()), key=lambda m: (-w_all[m[0]], m[0]))
@@ -100,57 +82,22 @@ def near_optimal_packings(
             continue
         idx = comp
         k = len(idx)
-        sets = [sets_all[i] for i in idx]
         grp = [grp_all[i] for i in idx]
         w = [w_all[i] for i in idx]
-        # bitmask of the candidates each one excludes: same group, or a shared point
-        by_key: dict = {}
-        for t in range(k):
-            bit = 1 << t
-            by_key[("g", grp[t])] = by_key.get(("g", grp[t]), 0) | bit
-            for p in sets[t]:
-                by_key[p] = by_key.get(p, 0) | bit
-        conflict = []
-        for t in range(k):
-            c = by_key[("g", grp[t])]
-            for p in sets[t]:
-                c |= by_key[p]
-            conflict.append(c & ~(1 << t))
         # branch group by group (best groups first): each of its unblocked candidates, or none;
         # bound: the total so far plus the best unblocked candidate of every group still open
-        order_g = sorted(set(grp), key=lambda x: -max(w[t] for t in range(k) if grp[t] == x))
-        cand_of = [[t for t in range(k) if grp[t] == x] for x in order_g]  # positions, weight-descending
-        n_g = len(order_g)
-        found: list[tuple[float, tuple]] = []
-        best = [-np.inf]
-        nodes = [0]
-
-        def bound(level, blocked):
-            total = 0.0
-            for lv in range(level, n_g):
-                for t in cand_of[lv]:
-                    if not (blocked >> t) & 1:
-                        total += w[t]
-                        break
-            return total
-
-        def dfs(level, chosen, total, blocked):
-            nodes[0] += 1
-            if level == n_g or nodes[0] > max_nodes:
-                if total >= best[0] - margin and len(found) < 8 * max_solutions:
-                    found.append((total, tuple(chosen)))
-                best[0] = max(best[0], total)
-                return
-            if total + bound(level, blocked) < best[0] - margin:
-                return
-            for t in cand_of[level]:
-                if not (blocked >> t) & 1:
-                    chosen.append(t)
-                    dfs(level + 1, chosen, total + w[t], blocked | conflict[t])
-                    chosen.pop()
-            dfs(level + 1, chosen, total, blocked)
-
-        dfs(0, [], 0.0, 0)
+        of_group: dict = {}
+        for t in range(k):
+            of_group.setdefault(grp[t], []).append(t)
+        best_w = {x: max(w[t] for t in ts) for x, ts in of_group.items()}
+        order_g = sorted(set(grp), key=lambda x: -best_w[x])
+        cand_of = [of_group[x] for x in order_g]  # positions, weight-descending
+        lv_start = np.cumsum([0] + [len(c) for c in cand_of])
+        ia = np.asarray(idx, dtype=np.int64)
+        f_tot, f_sol, f_len = _branch_and_bound(group[ia], assign[ia], np.asarray(w), lv_start,
+                                                np.asarray([t for c in cand_of for t in c], dtype=np.int64),
+                                                float(margin), int(max_nodes), 8 * int(max_solutions))
+        found = [(tt, tuple(row[:n])) for tt, row, n in zip(f_tot.tolist(), f_sol.tolist(), f_len.tolist())]
         top = max(s for s, _ in found)
         sols = sorted({sol for s, sol in found if s >= top - margin}, key=lambda sol: -sum(w[t] for t in sol))
         # drop non-maximal duplicates of a better solution (a subset of another kept solution)
@@ -161,3 +108,299 @@ def near_optimal_packings(
                 keep.append(tuple(sorted(idx[t] for t in sol)))
         out.append(keep[:max_solutions])
     return out
+
+
+@njit(cache=True, nogil=True)
+def _components(group, assign):
+    """Component root of each candidate (C,) in the conflict graph: same group, or a shared point."""
+    c = len(group)
+    parent = np.arange(c)
+    g_owner = np.full(group.max() + 1 if c else 1, -1, np.int64)
+    p_owner = np.full(assign.max() + 2 if c else 1, -1, np.int64)
+    for i in range(c):
+        for k in range(assign.shape[1] + 1):
+            if k == 0:
+                owner = g_owner
+                key = group[i]
+            else:
+                key = assign[i, k - 1]
+                if key < 0:
+                    continue
+                owner = p_owner
+            j = owner[key]
+            if j < 0:
+                owner[key] = i
+                continue
+            ri = i
+            while parent[ri] != ri:
+                parent[ri] = parent[parent[ri]]
+                ri = parent[ri]
+            rj = j
+            while parent[rj] != rj:
+                parent[rj] = parent[parent[rj]]
+                rj = parent[rj]
+            if ri != rj:
+                parent[ri] = rj
+    roots = np.empty(c, np.int64)
+    for i in range(c):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        roots[i] = r
+    return roots
+
+
+def selection_rows(group, assign, penalty, residual, taken_group, used, min_confirmed):
+    """The candidates that enter the packing, and their copies without a point another group's candidate shares.
+
+    Parameters
+    ----------
+    group : (C,) int64
+    assign : (C, S) int64
+        Point per group slot (-1 none).
+    penalty, residual : (C,) float64
+    taken_group : (G,) bool
+        Groups already settled (their candidates are dropped).
+    used : (K,) bool
+        Points already taken (dropped from every assignment).
+    min_confirmed : (G,) int64
+        Markers a candidate of each group must keep.
+
+    Returns
+    -------
+    group, assign, penalty, residual, n_confirmed
+        The candidates left (in their order), then, for two candidates of
+        different groups sharing one point, a copy of each (with more than
+        3 markers) without it; identical (group, assignment) rows once (the
+        first).
+    """
+    return _selection_rows(np.asarray(group, dtype=np.int64), np.asarray(assign, dtype=np.int64),
+                           np.asarray(penalty, dtype=np.float64), np.asarray(residual, dtype=np.float64),
+                           taken_group, used, np.asarray(min_confirmed, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _selection_rows(group, assign, penalty, residual, taken_group, used, min_confirmed):
+    n, s_n = assign.shape
+    a = assign.copy()
+    nc = np.zeros(n, np.int64)
+    keep = np.zeros(n, np.bool_)
+    n_keep = 0
+    for i in range(n):
+        for s in range(s_n):
+            p = a[i, s]
+            if p >= 0 and used[p]:
+                a[i, s] = -1
+            if a[i, s] >= 0:
+                nc[i] += 1
+        keep[i] = not taken_group[group[i]] and nc[i] >= min_confirmed[group[i]]
+        if keep[i]:
+            n_keep += 1
+    idx = np.flatnonzero(keep)
+    g1, a1, pe1, re1, nc1 = group[idx], a[idx], penalty[idx], residual[idx], nc[idx]
+    # occurrences of points, row-major, sorted by point (stable)
+    n_occ = 0
+    for i in range(n_keep):
+        for s in range(s_n):
+            if a1[i, s] >= 0:
+                n_occ += 1
+    occ_r = np.empty(n_occ, np.int64)
+    occ_c = np.empty(n_occ, np.int64)
+    occ_p = np.empty(n_occ, np.int64)
+    o = 0
+    for i in range(n_keep):
+        for s in range(s_n):
+            if a1[i, s] >= 0:
+                occ_r[o], occ_c[o], occ_p[o] = i, s, a1[i, s]
+                o += 1
+    order = np.argsort(occ_p, kind="mergesort")
+    src = np.empty(2 * n_occ, np.int64)
+    col = np.empty(2 * n_occ, np.int64)
+    n_extra = 0
+    for t in range(n_occ - 1):
+        u, v = order[t], order[t + 1]
+        if occ_p[u] != occ_p[v] or g1[occ_r[u]] == g1[occ_r[v]]:
+            continue
+        for w in (u, v):
+            r = occ_r[w]
+            if nc1[r] > 3:
+                src[n_extra], col[n_extra] = r, occ_c[w]
+                n_extra += 1
+    if n_extra == 0:
+        return g1, a1, pe1, re1, nc1
+    m = n_keep + n_extra
+    g2 = np.empty(m, np.int64)
+    a2 = np.empty((m, s_n), np.int64)
+    pe2 = np.empty(m)
+    re2 = np.empty(m)
+    g2[:n_keep], a2[:n_keep], pe2[:n_keep], re2[:n_keep] = g1, a1, pe1, re1
+    for e in range(n_extra):
+        r = src[e]
+        g2[n_keep + e] = g1[r]
+        a2[n_keep + e] = a1[r]
+        a2[n_keep + e, col[e]] = -1
+        pe2[n_keep + e] = pe1[r]
+        re2[n_keep + e] = re1[r]
+    first = np.ones(m, np.bool_)
+    for i in range(m):
+        for j in range(i):
+            if first[j] and g2[j] == g2[i]:
+                same = True
+                for s in range(s_n):
+                    if a2[i, s] != a2[j, s]:
+                        same = False
+                        break
+                if same:
+                    first[i] = False
+                    break
+    sel = np.flatnonzero(first)
+    nc2 = np.zeros(len(sel), np.int64)
+    for q in range(len(sel)):
+        for s in range(s_n):
+            if a2[sel[q], s] >= 0:
+                nc2[q] += 1
+    return g2[sel], a2[sel], pe2[sel], re2[sel], nc2
+
+
+@njit(cache=True, nogil=True)
+def _branch_and_bound(group, assign, w, lv_start, lv_cand, margin, max_nodes, max_found):
+    """Depth-first branch and bound over one conflict component (compiled).
+
+    Level by level (``lv_cand[lv_start[l]:lv_start[l + 1]]`` are level l's
+    candidates, weight-descending): each unblocked candidate, then none; a
+    branch is cut when its total plus the best unblocked candidate of every
+    open level falls below the best found minus ``margin``. Leaves within
+    ``margin`` of the best so far are recorded, in the order found (at most
+    ``max_found``); after ``max_nodes`` nodes every node is a leaf.
+
+    Returns (totals (F,), chosen candidate positions (F, levels) padded, their counts (F,)).
+    """
+    k = len(w)
+    n_lv = len(lv_start) - 1
+    s_n = assign.shape[1]
+    # conflicts (same group, or a shared point) as adjacency lists (CSR), from the candidates of each key
+    n_keys_p = 0
+    for t in range(k):
+        for a in range(s_n):
+            n_keys_p = max(n_keys_p, assign[t, a] + 1)
+    conf = np.zeros((k, k), np.bool_)
+    for t in range(k):  # same group
+        for u in range(t):
+            if group[u] == group[t]:
+                conf[t, u] = True
+                conf[u, t] = True
+    of_point_start = np.zeros(n_keys_p + 1, np.int64)
+    for t in range(k):
+        for a in range(s_n):
+            if assign[t, a] >= 0:
+                of_point_start[assign[t, a] + 1] += 1
+    for p in range(n_keys_p):
+        of_point_start[p + 1] += of_point_start[p]
+    fill = of_point_start[:n_keys_p].copy()
+    of_point = np.empty(max(of_point_start[n_keys_p], 1), np.int64)
+    for t in range(k):
+        for a in range(s_n):
+            p = assign[t, a]
+            if p >= 0:
+                of_point[fill[p]] = t
+                fill[p] += 1
+    for p in range(n_keys_p):
+        for x in range(of_point_start[p], of_point_start[p + 1]):
+            for y in range(x + 1, of_point_start[p + 1]):
+                t, u = of_point[x], of_point[y]
+                if t != u:
+                    conf[t, u] = True
+                    conf[u, t] = True
+    adj_start = np.zeros(k + 1, np.int64)
+    for t in range(k):
+        c = 0
+        for u in range(k):
+            if conf[t, u]:
+                c += 1
+        adj_start[t + 1] = adj_start[t] + c
+    adj = np.empty(max(adj_start[k], 1), np.int64)
+    for t in range(k):
+        e = adj_start[t]
+        for u in range(k):
+            if conf[t, u]:
+                adj[e] = u
+                e += 1
+    cnt = np.zeros(k, np.int64)
+    chosen = np.empty(max(n_lv, 1), np.int64)
+    n_chosen = 0
+    pos = np.zeros(n_lv + 1, np.int64)
+    picked = np.full(n_lv + 1, -1, np.int64)
+    tot = np.zeros(n_lv + 2)
+    f_tot = np.empty(max_found)
+    f_sol = np.full((max_found, max(n_lv, 1)), -1, np.int64)
+    f_len = np.zeros(max_found, np.int64)
+    nf = 0
+    best = -np.inf
+    nodes = 0
+    level = 0
+    entering = True
+    while True:
+        if entering:
+            entering = False
+            nodes += 1
+            leaf = level == n_lv or nodes > max_nodes
+            if leaf:
+                if tot[level] >= best - margin and nf < max_found:
+                    f_tot[nf] = tot[level]
+                    for c in range(n_chosen):
+                        f_sol[nf, c] = chosen[c]
+                    f_len[nf] = n_chosen
+                    nf += 1
+                best = max(best, tot[level])
+                level -= 1
+                if level < 0:
+                    break
+                continue
+            bnd = 0.0
+            for lv in range(level, n_lv):
+                for q in range(lv_start[lv], lv_start[lv + 1]):
+                    t = lv_cand[q]
+                    if cnt[t] == 0:
+                        bnd += w[t]
+                        break
+            if tot[level] + bnd < best - margin:
+                level -= 1
+                if level < 0:
+                    break
+                continue
+            pos[level] = 0
+            picked[level] = -1
+        t = picked[level]
+        if t >= 0:  # back from the branch that took t
+            for e in range(adj_start[t], adj_start[t + 1]):
+                cnt[adj[e]] -= 1
+            n_chosen -= 1
+            picked[level] = -1
+        n_here = lv_start[level + 1] - lv_start[level]
+        moved = False
+        while pos[level] < n_here:
+            t = lv_cand[lv_start[level] + pos[level]]
+            pos[level] += 1
+            if cnt[t] == 0:
+                for e in range(adj_start[t], adj_start[t + 1]):
+                    cnt[adj[e]] += 1
+                chosen[n_chosen] = t
+                n_chosen += 1
+                picked[level] = t
+                tot[level + 1] = tot[level] + w[t]
+                level += 1
+                entering = True
+                moved = True
+                break
+        if moved:
+            continue
+        if pos[level] == n_here:  # the branch without this level's group
+            pos[level] = n_here + 1
+            tot[level + 1] = tot[level]
+            level += 1
+            entering = True
+            continue
+        level -= 1
+        if level < 0:
+            break
+    return f_tot[:nf], f_sol[:nf], f_len[:nf]

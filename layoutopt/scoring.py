@@ -204,7 +204,7 @@ def _scene(layout: Layout, body, moving, *, noise_mm, sta_mm, seed, skinning="ri
 def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,
                  dropout: float = 0.2, ghosts: float = 5.0, noise_mm: float = 1.0, sta_mm: float = 5.0,
                  cameras: int = 8, seed: int = 0, tracking: bool = False, trajectories: bool = True,
-                 skinning: str = "rigid", scene=None) -> dict:
+                 skinning: str = "rigid", scene=None, online: bool = False, lag: int = 0) -> dict:
     """Label simulated captures of ``layout`` and score them as ``labeler evaluate`` does.
 
     Parameters
@@ -238,6 +238,11 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         weights are made for good-looking meshes, not for skin-on-bone motion,
         and deform the pelvis and the ends of the limbs by tens of mm in large
         poses, so this is the harsher test.
+    online : bool
+        Score the causal labeler (:class:`labeler.online.OnlineLabeler`, the
+        frames pushed one at a time) instead of the trial pass.
+    lag : int
+        With ``online``: the answer for frame t comes with frame t + lag.
 
     Returns
     -------
@@ -250,9 +255,11 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         ``trajectories``, also ``frame_independent``: the
         :data:`FRAME_INDEPENDENT_KEYS` of each frame's own answers (the same
         run before the trajectory pass), which show a layout's asymmetry
-        without the help of the trial.
+        without the help of the trial; and ``online``: the same keys of the
+        causal labeler at lag 0 over the same run (what a live system gets).
     """
     from labeler.metrics import score_labels
+    from labeler.online import label_trial_online
     from labeler.search import Labeler
     from labeler.simulation import simulate_observations
 
@@ -278,11 +285,16 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     labeler = Labeler(scene.model, tracking=tracking)
     # each motion of the library is labeled as the separate trial it is: linking across the jump from
     # one motion's last pose to the next one's first would join different markers' trajectories
-    own, parts = [], []
+    own, parts, live = [], [], []
     for a, b in _trials(motion, obs.n_frames):
         labeler.reset()
         own.append(labeler.label_trial(obs.points[a:b], trajectories=False))
-        parts.append(labeler.agree_trajectories(obs.points[a:b], own[-1]) if trajectories else own[-1])
+        live.append(label_trial_online(labeler, obs.points[a:b], search=own[-1]))  # lag 0, the same search
+        if online:
+            parts.append(live[-1] if lag == 0 else label_trial_online(labeler, obs.points[a:b], lag=lag,
+                                                                         search=own[-1]))
+        else:
+            parts.append(labeler.agree_trajectories(obs.points[a:b], own[-1]) if trajectories else own[-1])
 
     def scored(results):
         return score_labels(obs.true_labels, np.concatenate([r.labels for r in results]),
@@ -293,6 +305,8 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
                             frame_ms=np.concatenate([r.elapsed_ms for r in results])).as_json_dict()
 
     out = scored(parts)
+    live_score = out if online and lag == 0 else scored(live)
+    out["online"] = {k: live_score[k] for k in FRAME_INDEPENDENT_KEYS}
     if trajectories:  # what the frames said on their own: the layout's asymmetry without the trial's help
         alone = scored(own)
         out["frame_independent"] = {k: alone[k] for k in FRAME_INDEPENDENT_KEYS}
@@ -301,7 +315,7 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     out["settings"] = {"motion": str(motion), "frames": int(frames), "dropout": float(dropout),
                        "ghosts": float(ghosts), "noise_mm": float(noise_mm), "sta_mm": float(sta_mm),
                        "cameras": int(cameras), "seed": int(seed), "tracking": bool(tracking),
-                       "trajectories": bool(trajectories),
+                       "trajectories": bool(trajectories), "online": bool(online), "lag": int(lag),
                        "skinning": skinning}
     return out
 

@@ -54,6 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--tracking", action="store_true", help="use the previous frame to predict (falls back)")
     lab.add_argument("--frame-independent", action="store_true",
                      help="keep each frame's own labels (no agreement along trajectories)")
+    lab.add_argument("--online", action="store_true",
+                     help="label causally, as a live system would (frames one at a time, no future frames)")
+    lab.add_argument("--lag", type=int, default=0, metavar="L",
+                     help="with --online: each frame's answer may wait for L more frames (default 0)")
 
     e = sub.add_parser("evaluate", help="fit on the first part of a labeled trial, label the rest, score it")
     e.add_argument("trial", help="labeled trial (.c3d or .trc)")
@@ -66,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--tracking", action="store_true", help="use the labeler's tracking mode")
     e.add_argument("--frame-independent", action="store_true",
                    help="score each frame's own labels (no agreement along trajectories)")
+    e.add_argument("--online", action="store_true",
+                   help="score the causal labeler (frames one at a time, as a live system labels them)")
+    e.add_argument("--lag", type=int, default=0, metavar="L",
+                   help="with --online: each frame's answer may wait for L more frames (default 0)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--per-group", action="store_true",
                    help="also give, per group, what became of the marker points (correct, wrong, ambiguous, ...)")
@@ -95,7 +103,8 @@ def _cmd_fit(args) -> int:
     return 0
 
 
-def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True):
+def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True, online: bool = False,
+                 lag: int = 0):
     """Label every frame of (T, K, 3) points; return labels, positions, status, times.
 
     Returns
@@ -107,7 +116,7 @@ def label_points(markerset, points, *, tracking: bool = False, trajectories: boo
     """
     from .search import Labeler
 
-    res = Labeler(markerset, tracking=tracking).label_trial(points, trajectories=trajectories)
+    res = Labeler(markerset, tracking=tracking).label_trial(points, trajectories=trajectories, online=online, lag=lag)
     return res.labels, res.positions, res.status, res.elapsed_ms
 
 
@@ -122,8 +131,10 @@ def _cmd_label(args) -> int:
     ms = read_markerset(args.markers)
     trial = read_trial(args.input)
     pts = np.array(trial.points)
+    _check_lag(args)
     labels, positions, status, frame_ms = label_points(ms, pts, tracking=args.tracking,
-                                                      trajectories=not args.frame_independent)
+                                                      trajectories=not args.frame_independent,
+                                                      online=args.online, lag=args.lag)
     finite = np.all(np.isfinite(pts), axis=2)
     ghost_mask = finite & (labels < 0)
     n_g = int(ghost_mask.sum(axis=1).max()) if trial.n_frames else 0
@@ -154,6 +165,8 @@ def _cmd_label(args) -> int:
         "p99_ms_per_frame": float(np.percentile(frame_ms, 99)) if trial.n_frames else None,
         "tracking": bool(args.tracking),
         "trajectories": not args.frame_independent,
+        "online": bool(args.online),
+        "lag": int(args.lag),
     }
     if args.report:
         Path(args.report).write_text(json.dumps({k: _json_value(v) for k, v in report.items()}, indent=2) + "\n")
@@ -164,11 +177,19 @@ def _cmd_label(args) -> int:
     return 0
 
 
+def _check_lag(args) -> None:
+    if args.lag < 0:
+        raise ValueError(f"--lag: expected a non-negative number of frames, got {args.lag}")
+    if args.lag and not args.online:
+        raise ValueError(f"--lag: expected together with --online, got --lag {args.lag} alone")
+
+
 def _cmd_evaluate(args) -> int:
     from .evaluate import evaluate_trial
     from .groups import load_groups
     from .trials import read_trial
 
+    _check_lag(args)
     trial = read_trial(args.trial)
     spec = load_groups(args.groups, labels=trial.labels)
     ev = evaluate_trial(
@@ -180,12 +201,15 @@ def _cmd_evaluate(args) -> int:
         noise_mm=args.noise_mm,
         tracking=args.tracking,
         trajectories=not args.frame_independent,
+        online=args.online,
+        lag=args.lag,
         rng=args.seed,
     )
     d = {k: _json_value(v) for k, v in ev.score.as_dict().items()}
     d.update(fit_frames=ev.fit_frames, test_frames=ev.test_frames, trial=str(args.trial), groups=str(args.groups),
              dropout=args.dropout, ghosts=args.ghosts, noise_mm=args.noise_mm, seed=args.seed,
-             tracking=bool(args.tracking), trajectories=not args.frame_independent, notes=list(trial.notes))
+             tracking=bool(args.tracking), trajectories=not args.frame_independent, online=bool(args.online),
+             lag=int(args.lag), notes=list(trial.notes))
     if args.per_group:
         d["per_group"] = ev.outcomes
     if args.json:

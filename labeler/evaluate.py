@@ -227,6 +227,8 @@ def evaluate_trial(
     trajectories: bool = True,
     rng=0,
     labeler_options: dict | None = None,
+    online: bool = False,
+    lag: int = 0,
 ) -> Evaluation:
     """Fit on the first part of a labeled trial, label the rest unlabeled, score it.
 
@@ -251,6 +253,11 @@ def evaluate_trial(
     labeler_options : dict, optional
         Extra keyword arguments of :class:`labeler.search.Labeler`
         (``tolerance_floor_mm`` ...), for experiments.
+    online : bool
+        Score the causal labeler (:class:`labeler.online.OnlineLabeler`: the
+        frames pushed one at a time) instead.
+    lag : int
+        With ``online``: the answer for frame t comes with frame t + lag.
 
     Returns
     -------
@@ -290,7 +297,7 @@ def evaluate_trial(
     labeler = Labeler(markerset, tracking=tracking, **dict(labeler_options or {}))
     m = markerset.n_markers
     frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
-    result = labeler.label_trial(frames, trajectories=trajectories)
+    result = labeler.label_trial(frames, trajectories=trajectories, online=online, lag=lag)
     tt, k = obs.truth.shape
     pred = np.full((tt, k), -1, dtype=np.int64)
     pred[:, : result.labels.shape[1]] = result.labels

@@ -71,10 +71,13 @@ ONLINE_DEFAULTS = {
     "min_vote": 0.05,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
-    "pose_gate_mm": 15.0,
+    "pose_gate_mm": 25.0,
+    "new_label_gate_mm": 30.0,
     "pose_vote": 0.3,
     "pose_max_age": 60,
     "max_points": 2000,
+    "check_anchored": 3,
+    "rename_labeled": True,
 }
 """Default options of :class:`OnlineLabeler` (see its parameters)."""
 
@@ -111,6 +114,10 @@ class OnlineLabeler:
     pose_gate_mm : float, mm
         An unlabeled point within this distance of a hidden marker of a
         posed group (and clear of other points) is named that marker.
+    new_label_gate_mm : float, mm
+        A label new to its trajectory is refused when the pose of its group
+        (fitted to the points already labeled, or carried on) puts the
+        marker farther than this from the point.
     pose_vote : float
         The vote of a naming by the group pose.
     pose_max_age : int
@@ -155,7 +162,7 @@ class OnlineLabeler:
                 raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote"):
+                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -165,6 +172,8 @@ class OnlineLabeler:
             setattr(self, name, v)
         if not 0 < self.decay <= 1:
             raise LabelerError(f"OnlineLabeler(decay=...): expected a number in (0, 1], got {self.decay!r}")
+        self.check_anchored = int(opt["check_anchored"])
+        self.rename_labeled = bool(opt["rename_labeled"])
         self._tables(self.labeler.markerset)
         self.reset()
 
@@ -318,6 +327,7 @@ class OnlineLabeler:
         if len(rows):
             self._tr_score[rows] *= self.decay
             self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
+        before = self._tr_label[row].copy()
         self._relabel(row)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
@@ -326,6 +336,7 @@ class OnlineLabeler:
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
         est_conf = np.zeros(self._m)
+        self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
         labels = np.full(k, -1, dtype=np.int64)
         labels[finite] = out
@@ -432,6 +443,42 @@ class OnlineLabeler:
         return out
 
     # ----------------------------------------------------------- group poses
+    def _check_new_labels(self, x, row, out, before):
+        """A label new to its trajectory must sit where its group's pose (from the labels it had) puts it."""
+        new = np.flatnonzero((out >= 0) & (out != before))
+        if not len(new):
+            return
+        point_of = np.full(self._m, -1, dtype=np.int64)
+        old = np.flatnonzero((out >= 0) & (out == before))
+        point_of[out[old]] = old
+        mg = self.labeler.markerset.marker_group
+        new_lab = out[new].copy()
+        no_joints = np.zeros(len(self._n_g), dtype=bool)
+        for gi in np.unique(mg[new_lab]):
+            if self._n_g[gi] < 3:
+                continue
+            mem = self._members[gi]
+            have = point_of[mem] >= 0
+            if have.sum() >= 3:
+                r, t = rigid_poses(self._model[gi, : len(mem)][have], x[point_of[mem[have]]][None],
+                                   np.ones((1, int(have.sum()))))
+                r, t = r[0], t[0]
+            elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
+                pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
+                if pose is None:
+                    continue
+                r, t = pose
+            else:
+                continue
+            slot = {int(mk): s for s, mk in enumerate(mem)}
+            for p, mk in zip(new[mg[new_lab] == gi], new_lab[mg[new_lab] == gi]):
+                mk = int(mk)
+                where = self._model[gi, slot[mk]] @ r.T + t
+                if np.linalg.norm(x[p] - where) > self.new_label_gate_mm:
+                    out[p] = -1
+                    self._tr_score[row[p], mk] = 0.0
+                    self._tr_label[row[p]] = before[p]
+
     def _poses(self, x, row, out, est, est_conf, contra):
         self._pose_age[self._pose_age >= 0] += 1
         self._pose_seen += 1
@@ -470,7 +517,8 @@ class OnlineLabeler:
             posed[strong[bad]] = False  # refitted next round
         strong_mask = posed.copy()
         free = (out < 0) & ~contra
-        free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
+        if not self.rename_labeled:
+            free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
         for gi in self._rigid_order:
             mem = self._members[gi]
             if posed[gi]:
@@ -559,7 +607,8 @@ class OnlineLabeler:
             j = row[p]
             self._tr_score[j] *= self.decay
             self._tr_score[j, mk] += self.pose_vote
-            if self._tr_label[j] < 0 and self._tr_score[j, mk] >= self.min_vote:
+            lab = self._tr_label[j]
+            if self._tr_score[j, mk] >= self.min_vote and (lab < 0 or self._tr_score[j, mk] > self._tr_score[j, lab]):
                 self._tr_label[j] = mk
 
     # ------------------------------------------------------------------ lag

@@ -713,7 +713,7 @@ class Labeler(NeighbourPlacement):
                 labels[table.index[p]] = mk
         return FrameLabels(labels, positions, status, confidence, ms.names)
 
-    def label_trial(self, points, *, trajectories: bool = True) -> TrialLabels:
+    def label_trial(self, points, *, trajectories: bool = True, online: bool = False, lag: int = 0) -> TrialLabels:
         """Label every frame of a trial, then agree the labels along trajectories.
 
         Parameters
@@ -727,11 +727,19 @@ class Labeler(NeighbourPlacement):
             positions and statuses follow the new labels. ``False``: the
             frames' own answers, untouched. The time of this pass is shared
             out equally over the frames' ``elapsed_ms``.
+        online, lag
+            ``online=True``: the causal labeler instead, the frames pushed one
+            by one to a :class:`labeler.online.OnlineLabeler` with this ``lag``
+            (``trajectories`` is then ignored).
 
         Returns
         -------
         TrialLabels
         """
+        if online:  # labeler.online builds on this module: imported here, not at the top
+            from labeler.online import label_trial_online
+
+            return label_trial_online(self, points, lag=lag)
         if isinstance(points, np.ndarray):
             if points.ndim != 3 or points.shape[2] != 3:
                 if points.size == 0:

@@ -39,6 +39,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--frame-independent", action="store_true",
                    help="score each frame's own labels (no agreement along trajectories); with --plot, "
                         "the curves too")
+    p.add_argument("--online", action="store_true",
+                   help="score the causal labeler (frames one at a time, as a live system labels them)")
+    p.add_argument("--lag", type=int, default=0, metavar="L",
+                   help="with --online: each frame's answer may wait for L more frames (default 0)")
     p.add_argument("--skinning", choices=("rigid", "surface"), default="rigid",
                    help="markers move with their segment plus soft-tissue artifact (rigid, default), "
                         "or with the body's skin weights (surface)")
@@ -71,16 +75,28 @@ _SUMMARY = (
 )
 
 
+def _mode(st: dict) -> str:
+    if st.get("online"):
+        return f"causal (online, lag {st.get('lag', 0)})"
+    return "labels agreed along trajectories" if st.get("trajectories", True) else "each frame on its own"
+
+
 def format_score(path, score: dict) -> str:
     """The human-readable summary of ``layoutopt score``."""
     st = score["settings"]
     lines = [f"{path}: {score['n_frames']} frames of {st['motion']}, dropout {st['dropout']:g}, "
              f"{st['ghosts']:g} ghosts, noise {st['noise_mm']:g} mm, soft tissue {st['sta_mm']:g} mm, "
              f"{st['cameras']} cameras, seed {st['seed']}; "
-             f"{'labels agreed along trajectories' if st.get('trajectories', True) else 'each frame on its own'}"]
+             f"{_mode(st)}"]
     for key, label, fmt in _SUMMARY:
         value = score.get(key)
         lines.append(f"  {label:46s} {'-' if value is None else fmt.format(value)}")
+    live = score.get("online")
+    if live and not st.get("online"):
+        lines.append("  causal, frames one at a time (lag 0, what a live system gets):")
+        for key, label, fmt in _SUMMARY:
+            if key in live:
+                lines.append(f"    {label:44s} {'-' if live[key] is None else fmt.format(live[key])}")
     alone = score.get("frame_independent")
     if alone:
         lines.append("  each frame on its own (before the trajectory pass):")
@@ -97,6 +113,10 @@ def run(args) -> int:
 
     if args.frames < 1:
         raise ValueError(f"--frames: expected a positive number of frames, got {args.frames}")
+    if args.lag < 0:
+        raise ValueError(f"--lag: expected a non-negative number of frames, got {args.lag}")
+    if args.lag and not args.online:
+        raise ValueError(f"--lag: expected together with --online, got --lag {args.lag} alone")
     if args.baseline and args.plot is None:
         raise ValueError("--baseline: expected together with --plot, got no --plot")
     layout = read_layout(args.layout)
@@ -106,7 +126,8 @@ def run(args) -> int:
     score = score_layout(layout, body, motion=args.motion, frames=args.frames, dropout=args.dropout,
                          ghosts=args.ghosts, noise_mm=args.noise_mm, sta_mm=args.sta_mm,
                          cameras=args.cameras, seed=args.seed, tracking=args.tracking,
-                         trajectories=not args.frame_independent, skinning=args.skinning)
+                         trajectories=not args.frame_independent, skinning=args.skinning,
+                         online=args.online, lag=args.lag)
     if args.plot is not None:
         from layoutopt.plots import plot_robustness
 

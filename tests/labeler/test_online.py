@@ -1,0 +1,308 @@
+"""The causal labeler (labeler.online): streaming, causality, recovery, bounded state, bad frames."""
+import tracemalloc
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from labeler.online import OnlineLabeler, label_trial_online
+from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler, LabelerError
+
+from asymmetric_sets import random_set
+
+_SET_CACHE = {}
+
+
+def _markerset(seed=0):
+    if seed not in _SET_CACHE:
+        _SET_CACHE[seed] = random_set(np.random.default_rng(seed))
+    return _SET_CACHE[seed]
+
+
+def _motion(ms, centres, rng, n_frames):
+    """Every group turning and drifting smoothly: true positions (T, M, 3)."""
+    out = np.zeros((n_frames, ms.n_markers, 3))
+    for g in range(ms.n_groups):
+        mem = ms.group_members(g)
+        rot0 = Rotation.random(random_state=rng.integers(1 << 31))
+        axis = rng.normal(size=3)
+        axis *= rng.uniform(0.01, 0.03) / np.linalg.norm(axis)
+        drift = rng.uniform(-3, 3, 3)
+        t = np.arange(n_frames)
+        for i in range(n_frames):
+            out[i, mem] = (Rotation.from_rotvec(axis * t[i]) * rot0).apply(ms.positions[mem]) + centres[g] \
+                + drift * t[i]
+    return out
+
+
+def _frames(truth, rng, *, dropout=0.0, ghosts=0, noise_mm=0.0):
+    """Shuffled points of each frame with their true labels: (T, K, 3) NaN-padded, (T, K) -1 ghost/pad."""
+    t, m = truth.shape[:2]
+    k = m + ghosts
+    pts = np.full((t, k, 3), np.nan)
+    lab = np.full((t, k), -1, dtype=np.int64)
+    hidden = np.zeros((t, m), dtype=bool)
+    for i in range(t):  # bursts of dropout: a hidden marker stays hidden a few frames
+        if i:
+            hidden[i] = hidden[i - 1] & (rng.random(m) < 0.7)
+        hidden[i] |= rng.random(m) < dropout * 0.3
+        keep = np.flatnonzero(~hidden[i])
+        x = truth[i, keep] + rng.normal(0, noise_mm, (len(keep), 3)) if noise_mm else truth[i, keep]
+        g = truth[i].mean(axis=0) + rng.uniform(-400, 400, (ghosts, 3))
+        allp = np.concatenate([x, g])
+        alll = np.concatenate([keep, np.full(ghosts, -1)])
+        order = rng.permutation(len(allp))
+        pts[i, : len(allp)] = allp[order]
+        lab[i, : len(allp)] = alll[order]
+    return pts, lab
+
+
+def _trial(seed=0, n_frames=60, **kw):
+    ms, centres = _markerset(seed % 3)
+    rng = np.random.default_rng(seed)
+    truth = _motion(ms, centres, rng, n_frames)
+    pts, lab = _frames(truth, rng, **kw)
+    return ms, truth, pts, lab
+
+
+def _wrong(pred, lab):
+    return (pred >= 0) & (pred != lab)
+
+
+# ----------------------------------------------------------------------------- labeling
+def test_smooth_trial_with_dropout_and_ghosts_is_labeled_and_never_wrong():
+    ms, _, pts, lab = _trial(1, 80, dropout=0.2, ghosts=3)
+    res = label_trial_online(Labeler(ms), pts)
+    present = lab >= 0
+    assert not _wrong(res.labels, lab).any()
+    assert (res.labels[present] == lab[present]).mean() >= 0.97
+
+
+def test_a_label_persists_on_its_trajectory_when_the_search_cannot_name_it():
+    # two markers of a 4-marker group only: the search needs 3, the trajectory keeps what it learned
+    ms, truth, pts, lab = _trial(2, 40)
+    g0 = ms.group_members(0)
+    online = OnlineLabeler(ms)
+    for i in range(20):
+        online.push(pts[i])
+    few = truth[20:, g0[:2]]
+    for i in range(20):
+        r = online.push(few[i])
+        assert r.labels.tolist() == g0[:2].tolist()
+
+
+def test_hidden_markers_of_a_posed_group_are_estimated():
+    ms, truth, _, _ = _trial(3, 10)
+    online = OnlineLabeler(ms)
+    g = ms.group_members(1)
+    for i in range(10):
+        r = online.push(truth[i, g[1:]])
+    assert r.status[g[0]] == STATUS_ESTIMATED
+    assert np.linalg.norm(r.positions[g[0]] - truth[9, g[0]]) < 1.0
+    assert np.all(r.status[g[1:]] == STATUS_OBSERVED)
+
+
+# ------------------------------------------------------------------------- interfaces
+@pytest.mark.parametrize("lag", [0, 3])
+def test_streaming_equals_label_trial_online(lag):
+    ms, _, pts, _ = _trial(4, 40, dropout=0.2, ghosts=2)
+    lab = Labeler(ms)
+    batch = lab.label_trial(pts, online=True, lag=lag)
+    online = OnlineLabeler(Labeler(ms), lag=lag)
+    answers = [online.push(f) for f in pts]
+    assert all(a is None for a in answers[:lag]) and all(a is not None for a in answers[lag:])
+    answers = [a for a in answers if a is not None] + online.flush()
+    assert len(answers) == len(pts) and online.n_pending == 0
+    for i, a in enumerate(answers):
+        np.testing.assert_array_equal(a.labels, batch.labels[i])
+        np.testing.assert_array_equal(a.status, batch.status[i])
+        np.testing.assert_array_equal(a.positions, batch.positions[i])
+    assert batch.elapsed_ms.shape == (len(pts),) and np.all(batch.elapsed_ms > 0)
+
+
+def test_label_trial_online_reuses_the_search_answers_given():
+    ms, _, pts, _ = _trial(5, 30, dropout=0.2, ghosts=2)
+    lab = Labeler(ms)
+    own = lab.label_trial(pts, trajectories=False)
+    a = label_trial_online(lab, pts, search=own)
+    b = label_trial_online(lab, pts)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    with pytest.raises(LabelerError, match="TrialLabels of these 30 frames"):
+        label_trial_online(lab, pts, search=lab.label_trial(pts[:5], trajectories=False))
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**16), t=st.integers(0, 25), lag=st.integers(0, 4))
+def test_causality_the_answer_for_frame_t_ignores_frames_after_t_plus_lag(seed, t, lag):
+    ms, truth, pts, _ = _trial(seed, 30, dropout=0.2, ghosts=2)
+    rng = np.random.default_rng(seed + 1)
+    other = pts.copy()
+    cut = t + lag + 1
+    if cut < len(pts):  # frames after t + lag: other points altogether (a jump, ghosts, fewer rows)
+        other[cut:] = np.nan
+        other[cut:, : 8] = truth[cut:, :8][:, rng.permutation(8)] + rng.uniform(-300, 300, 3)
+    a = label_trial_online(Labeler(ms), pts, lag=lag)
+    b = label_trial_online(Labeler(ms), other, lag=lag)
+    np.testing.assert_array_equal(a.labels[: t + 1], b.labels[: t + 1])
+    np.testing.assert_array_equal(a.positions[: t + 1], b.positions[: t + 1])
+    np.testing.assert_array_equal(a.status[: t + 1], b.status[: t + 1])
+
+
+def test_lag_names_a_trajectory_in_the_frames_before_its_name_was_known():
+    # a group seen by 2 markers for 5 frames, then by all: with a lag, the first frames get the labels too
+    ms, truth, _, _ = _trial(6, 20)
+    g = ms.group_members(0)
+    frames = [truth[i, g[:2]] for i in range(5)] + [truth[i, g] for i in range(5, 20)]
+    live = label_trial_online(Labeler(ms), frames, lag=0).labels
+    lagged = label_trial_online(Labeler(ms), frames, lag=6).labels
+    assert np.all(live[:5, :2] == -1)
+    assert lagged[:5, :2].tolist() == [g[:2].tolist()] * 5
+    assert np.array_equal(lagged[5:], live[5:])
+
+
+# --------------------------------------------------------------------------- recovery
+def _resume_clean(ms, truth, online, start, n=30):
+    """Push clean frames from ``start``: the last (relative) frame with a wrong label, -1 for none;
+    and the frames after which every point has its label back."""
+    rng = np.random.default_rng(0)
+    last_wrong, last_short = -1, -1
+    for i in range(n):
+        order = rng.permutation(ms.n_markers)
+        r = online.push(truth[start + i, order])
+        if np.any(_wrong(r.labels, order)):
+            last_wrong = i
+        if np.any(r.labels != order):
+            last_short = i
+    return last_wrong, last_short + 1
+
+
+def test_recovery_from_swapped_trajectory_labels():
+    ms, truth, _, _ = _trial(7, 60)
+    online = OnlineLabeler(ms)
+    for i in range(20):
+        online.push(truth[i])
+    g = ms.group_members(1)
+    rows = [int(np.flatnonzero(online._tr_label == g[0])[0]), int(np.flatnonzero(online._tr_label == g[1])[0])]
+    online._tr_label[rows] = online._tr_label[rows[::-1]]  # corrupt the state: two labels swapped
+    online._tr_score[rows] = online._tr_score[rows[::-1]]
+    wrong, back = _resume_clean(ms, truth, online, 20)
+    assert wrong < 10 and back <= 10
+
+
+def test_recovery_from_a_teleported_group_pose_and_trajectories():
+    ms, truth, _, _ = _trial(8, 60)
+    online = OnlineLabeler(ms)
+    for i in range(20):
+        online.push(truth[i])
+    g = 2
+    online._pose_t[g] += [400.0, -250.0, 100.0]  # corrupt the state: the group's pose and trajectories elsewhere
+    rows = np.isin(online._tr_label, ms.group_members(g))
+    online._tr_pos[rows] += [400.0, -250.0, 100.0]
+    wrong, back = _resume_clean(ms, truth, online, 20)
+    assert wrong < 10 and back <= 10
+
+
+def test_recovery_from_a_group_that_jumps_in_the_data():
+    ms, truth, _, _ = _trial(9, 60)
+    jumped = truth.copy()
+    jumped[25:, ms.group_members(0)] += [300.0, 0, 0]
+    online = OnlineLabeler(ms)
+    for i in range(25):
+        online.push(jumped[i])
+    wrong, back = _resume_clean(ms, jumped, online, 25)
+    assert wrong < 10 and back <= 10
+
+
+def test_recovery_after_twenty_frames_of_ghosts_only():
+    ms, truth, _, _ = _trial(10, 70)
+    online = OnlineLabeler(ms)
+    rng = np.random.default_rng(3)
+    for i in range(20):
+        online.push(truth[i])
+    for i in range(20, 40):  # the markers hidden, ghosts where they were and around
+        online.push(truth[i][rng.permutation(ms.n_markers)] + rng.normal(0, 40, (ms.n_markers, 3)))
+    wrong, back = _resume_clean(ms, truth, online, 40)
+    assert wrong < 10 and back <= 10
+
+
+def test_reset_starts_again_from_the_search():
+    ms, truth, _, _ = _trial(11, 30)
+    online = OnlineLabeler(ms, lag=2)
+    for i in range(10):
+        online.push(truth[i])
+    online.reset()
+    assert online.n_pending == 0
+    assert online.push(truth[10]) is None
+    online.push(truth[11])
+    assert online.push(truth[12]).labels.tolist() == list(range(ms.n_markers))
+
+
+# ---------------------------------------------------------------------- bounded state
+def test_state_stays_bounded_over_a_long_trial():
+    ms, centres = _markerset(0)
+    rng = np.random.default_rng(12)
+    truth = _motion(ms, centres, rng, 200)
+    online = OnlineLabeler(Labeler(ms), lag=5)
+    sizes = []
+    tracemalloc.start()
+    try:
+        for i in range(1500):
+            f = truth[i % 200] if (i // 200) % 2 == 0 else truth[199 - i % 200]  # back and forth, forever
+            pts = np.concatenate([f, f.mean(axis=0) + rng.uniform(-500, 500, (4, 3))])  # fresh ghosts
+            online.push(pts[rng.permutation(len(pts))])
+            if i in (300, 1499):
+                sizes.append(tracemalloc.get_traced_memory()[0])
+            assert len(online._tr_id) <= (online.max_gap + 2) * len(pts)
+            assert len(online._label_of) <= (online.lag + online.max_gap + 4) * len(pts)
+            assert online.n_pending <= online.lag
+    finally:
+        tracemalloc.stop()
+    assert sizes[1] - sizes[0] < 200_000  # bytes: no growth with the trial's length
+
+
+# ---------------------------------------------------------------------- never raises
+def test_never_raises_on_bad_frames_and_labels_again_after_them():
+    ms, truth, _, _ = _trial(13, 40)
+    online = OnlineLabeler(ms, lag=1)
+    rng = np.random.default_rng(0)
+    bad = [
+        np.zeros((0, 3)),
+        np.full((5, 3), np.nan),
+        np.concatenate([truth[2], np.full((3, 3), np.nan)]),
+        np.concatenate([truth[3], truth[3]]),  # every point twice
+        np.concatenate([truth[4], truth[4].mean(axis=0) + rng.uniform(-800, 800, (1000, 3))]),
+        np.full((4, 3), np.inf),
+        np.array([[1e300, -1e300, 0.0]] * 3),
+    ]
+    for i, f in enumerate([truth[0], truth[1]] + bad):
+        r = online.push(f)
+        if r is not None:
+            assert r.labels.shape[0] in {len(x) for x in [truth[0], truth[1]] + bad}
+    for i in range(10, 30):
+        r = online.push(truth[i])
+    assert r.labels.tolist() == list(range(ms.n_markers))
+
+
+@pytest.mark.parametrize("points, match", [
+    (np.zeros((4, 2)), r"expected shape \(K, 3\), got \(4, 2\)"),
+    ("abc", "expected a \\(K, 3\\) float array"),
+])
+def test_a_frame_of_the_wrong_shape_is_refused_clearly(points, match):
+    ms, _ = _markerset(0)
+    with pytest.raises(LabelerError, match=match):
+        OnlineLabeler(ms).push(points)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"lag": -1}, r"lag=...\): expected a non-negative integer, got -1"),
+    ({"lag": 1.5}, "lag"),
+    ({"decay": 0.0}, r"decay=...\): expected a number in \(0, 1\]"),
+    ({"pose_gate_mm": -3}, "pose_gate_mm"),
+    ({"wobble": 1}, r"unknown options \['wobble'\]"),
+])
+def test_bad_options_raise(kwargs, match):
+    ms, _ = _markerset(0)
+    with pytest.raises(LabelerError, match=match):
+        OnlineLabeler(ms, **kwargs)

@@ -233,8 +233,11 @@ class OnlineLabeler:
         self._pose_age = np.full(g, -1, dtype=np.int64)  # frames since fitted to 3+ markers; -1: no pose
         self._pose_seen = np.zeros(g, dtype=np.int64)  # frames since the pose was last updated
         self._pending: deque = deque()
-        self._label_of: dict = {}  # trajectory id -> (label, vote) as last known (lag > 0)
-        self._ended: deque = deque()  # (frame, ids) of trajectories ended, forgotten after the lag
+        # trajectories ended while frames that show them are pending (lag > 0): id, label, vote, frame
+        self._ended_id = np.zeros(0, dtype=np.int64)
+        self._ended_label = np.zeros(0, dtype=np.int64)
+        self._ended_vote = np.zeros(0)
+        self._ended_frame = np.zeros(0, dtype=np.int64)
         self._frame = 0
         self.labeler.reset()
 
@@ -344,8 +347,6 @@ class OnlineLabeler:
         ids[finite] = self._tr_id[row]
         track_label = np.full(k, -1, dtype=np.int64)
         track_label[finite] = self._tr_label[row]
-        if self.lag:
-            self._remember()
         # the search's own statuses where nothing was labeled (ambiguous stays ambiguous)
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "est": est, "est_conf": est_conf, "status": fl.status,
@@ -365,9 +366,19 @@ class OnlineLabeler:
         """Link the frame's points to the trajectories; returns each point's track row."""
         self._tr_age += 1
         alive = self._tr_age <= self.max_gap + 1
+        if self.lag:
+            keep = self._ended_frame >= self._frame - self.lag - self.max_gap - 2
+            if not keep.all():
+                self._ended_id, self._ended_label = self._ended_id[keep], self._ended_label[keep]
+                self._ended_vote, self._ended_frame = self._ended_vote[keep], self._ended_frame[keep]
         if not alive.all():
             if self.lag:
-                self._ended.append((self._frame, self._tr_id[~alive].tolist()))
+                dead = np.flatnonzero(~alive)
+                lab = self._tr_label[dead]
+                self._ended_id = np.concatenate([self._ended_id, self._tr_id[dead]])
+                self._ended_label = np.concatenate([self._ended_label, lab])
+                self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
+                self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
             for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score"):
                 setattr(self, name, getattr(self, name)[alive])
         n, kx = len(self._tr_id), len(x)
@@ -460,9 +471,7 @@ class OnlineLabeler:
             mem = self._members[gi]
             have = point_of[mem] >= 0
             if have.sum() >= 3:
-                r, t = rigid_poses(self._model[gi, : len(mem)][have], x[point_of[mem[have]]][None],
-                                   np.ones((1, int(have.sum()))))
-                r, t = r[0], t[0]
+                r, t = _kabsch(self._model[gi, : len(mem)][have], x[point_of[mem[have]]], np.ones(int(have.sum())))
             elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
                 pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
                 if pose is None:
@@ -534,8 +543,11 @@ class OnlineLabeler:
             where = model @ r.T + t
             hidden = point_of[mem] < 0
             if hidden.any() and free.any():
-                self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free)
-                hidden = point_of[mem] < 0
+                cand = np.flatnonzero(free)
+                d = cdist(where[hidden], x[cand])
+                if d.min() <= self.pose_gate_mm:
+                    self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d)
+                    hidden = point_of[mem] < 0
             conf_g = (len(mem) - hidden.sum()) / len(mem) * (0.5 if strong_mask[gi] else 0.25)
             est[mem[hidden]] = where[hidden]
             est_conf[mem[hidden]] = conf_g
@@ -575,13 +587,10 @@ class OnlineLabeler:
         mm = np.concatenate([am, model])
         xx = np.concatenate([ax, pred])
         w = np.concatenate([np.ones(len(am)), np.full(len(model), 0.05)])
-        r, t = rigid_poses(mm, xx[None], w[None])
-        return r[0], t[0]
+        return _kabsch(mm, xx, w)
 
-    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free):
-        cand = np.flatnonzero(free)
+    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d):
         hm = np.flatnonzero(hidden)
-        d = cdist(where[hm], x[cand])
         cost = np.where(d <= self.pose_gate_mm, d, _BIG)
         r, c = linear_sum_assignment(cost)
         keep = cost[r, c] < _BIG
@@ -612,25 +621,29 @@ class OnlineLabeler:
                 self._tr_label[j] = mk
 
     # ------------------------------------------------------------------ lag
-    def _remember(self):
-        """Labels of the live trajectories, for the frames still pending; ended ones kept for the lag."""
-        for i, lab, sc in zip(self._tr_id.tolist(), self._tr_label.tolist(),
-                              self._tr_score[np.arange(len(self._tr_id)), np.maximum(self._tr_label, 0)].tolist()):
-            self._label_of[i] = (lab, sc)
-        while self._ended and self._ended[0][0] < self._frame - self.lag - self.max_gap - 2:
-            for i in self._ended.popleft()[1]:
-                self._label_of.pop(i, None)
+    def _labels_now(self, ids):
+        """The current label and its vote of each trajectory id (-1, 0 when unknown)."""
+        now = np.full(len(ids), -1, dtype=np.int64)
+        vote = np.zeros(len(ids))
+        for tid, tlab, tvote in ((self._tr_id, self._tr_label, None), (self._ended_id, self._ended_label,
+                                                                      self._ended_vote)):
+            if not len(tid):
+                continue
+            order = np.argsort(tid, kind="stable")
+            at = np.minimum(np.searchsorted(tid, ids, sorter=order), len(tid) - 1)
+            hit = (ids >= 0) & (tid[order[at]] == ids)
+            rows = order[at[hit]]
+            now[hit] = tlab[rows]
+            vote[hit] = (self._tr_score[rows, np.maximum(tlab[rows], 0)] if tvote is None else tvote[rows])
+        return now, vote
 
     def _emit(self, e: dict) -> FrameLabels:
         labels = e["labels"].copy()
         if self.lag and len(labels):
             ids = e["ids"]
             known = ids >= 0
-            now = np.full(len(ids), -1, dtype=np.int64)
-            vote = np.zeros(len(ids))
-            for k in np.flatnonzero(known):
-                now[k], vote[k] = self._label_of.get(int(ids[k]), (-1, 0.0))
-            changed = known & (now != e["track_label"])
+            now, vote = self._labels_now(ids)
+            changed = known & (now != e["track_label"]) & (now != labels)
             if changed.any():
                 labels[changed] = now[changed]
                 ok = np.flatnonzero(labels >= 0)
@@ -639,9 +652,9 @@ class OnlineLabeler:
                     order = np.lexsort((-vote[ok], lab))
                     dup = np.r_[False, lab[order][1:] == lab[order][:-1]]
                     labels[ok[order[dup]]] = -1
-        return self._assemble(e, labels)
+        return self._assemble(e, labels, refit=not np.array_equal(labels, e["labels"]))
 
-    def _assemble(self, e, labels) -> FrameLabels:
+    def _assemble(self, e, labels, refit: bool) -> FrameLabels:
         m = self._m
         pts = e["points"]
         positions = np.full((m, 3), np.nan)
@@ -657,7 +670,8 @@ class OnlineLabeler:
         est_conf = e["est_conf"].copy()
         assign = np.where(self._table >= 0, seen[np.maximum(self._table, 0)], False)
         n_lab = assign.sum(axis=1)
-        refit = self._rigid[(n_lab[self._rigid] >= 3) & (n_lab[self._rigid] < self._n_g[self._rigid])]
+        refit = self._rigid[(n_lab[self._rigid] >= 3) & (n_lab[self._rigid] < self._n_g[self._rigid])] if refit \
+            else self._rigid[:0]
         if len(refit):
             w = assign[refit].astype(np.float64)
             obs = np.where(assign[refit][..., None], positions[np.maximum(self._table[refit], 0)], 0.0)
@@ -674,6 +688,19 @@ class OnlineLabeler:
         amb = ~seen & ~hide & (e["status"] == STATUS_AMBIGUOUS)
         status[amb] = STATUS_AMBIGUOUS
         return FrameLabels(labels, positions, status, confidence, self.names)
+
+
+def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
+    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, faster)."""
+    w = weight / max(weight.sum(), 1e-12)
+    cp = w @ model
+    cq = w @ observed
+    h = ((model - cp) * w[:, None]).T @ (observed - cq)
+    u, _, vt = np.linalg.svd(h)
+    d = np.eye(3)
+    d[2, 2] = -1.0 if np.linalg.det(u @ vt) < 0 else 1.0
+    r = vt.T @ d @ u.T
+    return r, cq - r @ cp
 
 
 def _as_points(points) -> np.ndarray:

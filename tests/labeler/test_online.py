@@ -255,7 +255,7 @@ def test_state_stays_bounded_over_a_long_trial():
             if i in (300, 1499):
                 sizes.append(tracemalloc.get_traced_memory()[0])
             assert len(online._tr_id) <= (online.max_gap + 2) * len(pts)
-            assert len(online._label_of) <= (online.lag + online.max_gap + 4) * len(pts)
+            assert len(online._ended_id) <= (online.lag + online.max_gap + 4) * len(pts)
             assert online.n_pending <= online.lag
     finally:
         tracemalloc.stop()

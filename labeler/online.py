@@ -77,6 +77,7 @@ ONLINE_DEFAULTS = {
     "pose_max_age": 60,
     "max_points": 2000,
     "check_anchored": 3,
+    "pair_scale": 1.5,
     "rename_labeled": True,
 }
 """Default options of :class:`OnlineLabeler` (see its parameters)."""
@@ -114,6 +115,10 @@ class OnlineLabeler:
     pose_gate_mm : float, mm
         An unlabeled point within this distance of a hidden marker of a
         posed group (and clear of other points) is named that marker.
+    pair_scale : float
+        Two labeled points of one group whose distance is off the learned
+        one by more than this many tolerances (the labeler's) break the
+        pair: the one in most broken pairs loses its label in the frame.
     new_label_gate_mm : float, mm
         A label new to its trajectory is refused when the pose of its group
         (fitted to the points already labeled, or carried on) puts the
@@ -162,7 +167,7 @@ class OnlineLabeler:
                 raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm"):
+                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -193,6 +198,7 @@ class OnlineLabeler:
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
         self._model = np.where(np.isfinite(pos), pos, 0.0)
         self._mean = ms.distance_mean
+        self._marker_group = ms.marker_group
         self._tol = ms.tolerance_mm(scale=self.labeler.tolerance_scale, floor_mm=self.labeler.tolerance_floor_mm)
         # learned joints: (group, neighbour, centre in the group's frame, centre in the neighbour's frame)
         joints = []
@@ -336,6 +342,7 @@ class OnlineLabeler:
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
         out[contra] = -1
         out = self._exclusive(row, out)
+        self._check_pairs(x, row, out)
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
         est_conf = np.zeros(self._m)
@@ -454,11 +461,38 @@ class OnlineLabeler:
         return out
 
     # ----------------------------------------------------------- group poses
+    def _check_pairs(self, x, row, out):
+        """Two labeled points of one group must keep their learned distance: the point in most broken pairs
+        (then the less supported) loses its label in this frame, and half its vote for it."""
+        ok = np.flatnonzero(out >= 0)
+        if len(ok) < 2:
+            return
+        lab = out[ok]
+        mg = self._marker_group[lab]
+        same = mg[:, None] == mg[None, :]
+        if not same.any():
+            return
+        d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
+        bad = same & (np.abs(d - self._mean[np.ix_(lab, lab)]) > self.pair_scale * self._tol[np.ix_(lab, lab)])
+        if not bad.any():
+            return
+        vote = self._tr_score[row[ok], lab]
+        while bad.any():
+            n_bad = bad.sum(axis=1)
+            worst = np.flatnonzero(n_bad == n_bad.max())
+            i = worst[np.argmin(vote[worst])]
+            p = ok[i]
+            out[p] = -1
+            self._tr_score[row[p], lab[i]] *= 0.5
+            bad[i, :] = False
+            bad[:, i] = False
+
     def _check_new_labels(self, x, row, out, before):
         """A label new to its trajectory must sit where its group's pose (from the labels it had) puts it."""
+        refused = np.zeros(len(out), dtype=bool)
         new = np.flatnonzero((out >= 0) & (out != before))
         if not len(new):
-            return
+            return refused
         point_of = np.full(self._m, -1, dtype=np.int64)
         old = np.flatnonzero((out >= 0) & (out == before))
         point_of[out[old]] = old
@@ -485,8 +519,10 @@ class OnlineLabeler:
                 where = self._model[gi, slot[mk]] @ r.T + t
                 if np.linalg.norm(x[p] - where) > self.new_label_gate_mm:
                     out[p] = -1
+                    refused[p] = True
                     self._tr_score[row[p], mk] = 0.0
                     self._tr_label[row[p]] = before[p]
+        return refused
 
     def _poses(self, x, row, out, est, est_conf, contra):
         self._pose_age[self._pose_age >= 0] += 1
@@ -542,7 +578,8 @@ class OnlineLabeler:
             model = self._model[gi, : len(mem)]
             where = model @ r.T + t
             hidden = point_of[mem] < 0
-            if hidden.any() and free.any():
+            # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
+            if hidden.any() and free.any() and (strong_mask[gi] or not hidden.all()):
                 cand = np.flatnonzero(free)
                 d = cdist(where[hidden], x[cand])
                 if d.min() <= self.pose_gate_mm:

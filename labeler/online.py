@@ -564,30 +564,41 @@ class OnlineLabeler:
         free = (out < 0) & ~contra
         if not self.rename_labeled:
             free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
-        for gi in self._rigid_order:
-            mem = self._members[gi]
-            if posed[gi]:
-                r, t = cur_r[gi], cur_t[gi]
-            else:
-                pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
-                if pose is None:
-                    continue
-                r, t = pose
-                cur_r[gi], cur_t[gi] = r, t
+        for gi in self._rigid_order:  # parent first: a group held by a joint needs its neighbour posed
+            if posed[gi] or self._pose_age[gi] < 0:
+                continue
+            pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
+            if pose is not None:
+                cur_r[gi], cur_t[gi] = pose
                 posed[gi] = True
-            model = self._model[gi, : len(mem)]
-            where = model @ r.T + t
-            hidden = point_of[mem] < 0
+        gp = np.flatnonzero(posed)
+        if len(gp):
+            where_all = np.matmul(self._model[gp], cur_r[gp].transpose(0, 2, 1)) + cur_t[gp][:, None]
+            slots = self._table[gp]
+            hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
+            cand = np.flatnonzero(free)
             # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
-            if hidden.any() and free.any() and (strong_mask[gi] or not hidden.all()):
-                cand = np.flatnonzero(free)
-                d = cdist(where[hidden], x[cand])
-                if d.min() <= self.pose_gate_mm:
-                    self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d)
+            may = hidden_all.any(axis=1) & (strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1))
+            if len(cand) and may.any():
+                gr, sr = np.nonzero(hidden_all & may[:, None])
+                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= self.pose_gate_mm
+                for a in np.unique(gr[near]):
+                    gi = gp[a]
+                    mem = self._members[gi]
                     hidden = point_of[mem] < 0
-            conf_g = (len(mem) - hidden.sum()) / len(mem) * (0.5 if strong_mask[gi] else 0.25)
-            est[mem[hidden]] = where[hidden]
-            est_conf[mem[hidden]] = conf_g
+                    cand = np.flatnonzero(free)
+                    if not len(cand):
+                        break
+                    where = where_all[a, : len(mem)]
+                    d = cdist(where[hidden], x[cand])
+                    if d.min() <= self.pose_gate_mm:
+                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d)
+                hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
+            n_seen = ((slots >= 0) & ~hidden_all).sum(axis=1)
+            conf_g = n_seen / self._n_g[gp] * np.where(strong_mask[gp], 0.5, 0.25)
+            r_, s_ = np.nonzero(hidden_all)
+            est[slots[r_, s_]] = where_all[r_, s_]
+            est_conf[slots[r_, s_]] = conf_g[r_]
         # remember the poses (velocity from fits to 3 or more markers)
         for gi in np.flatnonzero(posed):
             if strong_mask[gi]:

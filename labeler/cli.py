@@ -178,10 +178,12 @@ def _cmd_label(args) -> int:
 
 
 def _check_lag(args) -> None:
+    from .search import LabelerError
+
     if args.lag < 0:
-        raise ValueError(f"--lag: expected a non-negative number of frames, got {args.lag}")
+        raise LabelerError(f"--lag: expected a non-negative number of frames, got {args.lag}")
     if args.lag and not args.online:
-        raise ValueError(f"--lag: expected together with --online, got --lag {args.lag} alone")
+        raise LabelerError(f"--lag: expected together with --online, got --lag {args.lag} alone")
 
 
 def _cmd_evaluate(args) -> int:

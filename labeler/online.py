@@ -290,7 +290,7 @@ class OnlineLabeler:
             self._pending.append(self._unlabeled_entry(pts))
         self._frame += 1
         if len(self._pending) > self.lag:
-            return self._emit(self._pending.popleft())
+            return self._emit_safe(self._pending.popleft())
         return None
 
     def flush(self) -> list:
@@ -304,7 +304,7 @@ class OnlineLabeler:
         """
         out = []
         while self._pending:
-            out.append(self._emit(self._pending.popleft()))
+            out.append(self._emit_safe(self._pending.popleft()))
         return out
 
     # ------------------------------------------------------------ one frame
@@ -684,6 +684,13 @@ class OnlineLabeler:
             now[hit] = tlab[rows]
             vote[hit] = (self._tr_score[rows, np.maximum(tlab[rows], 0)] if tvote is None else tvote[rows])
         return now, vote
+
+    def _emit_safe(self, e: dict) -> FrameLabels:
+        try:
+            return self._emit(e)
+        except Exception:  # never raise because of a frame's content
+            _log.exception("online labeling failed to answer a frame of %d points; returning it unlabeled", e["k"])
+            return self._assemble(self._unlabeled_entry(e["points"]), np.full(e["k"], -1, np.int64), refit=False)
 
     def _emit(self, e: dict) -> FrameLabels:
         labels = e["labels"].copy()

@@ -306,3 +306,49 @@ def test_bad_options_raise(kwargs, match):
     ms, _ = _markerset(0)
     with pytest.raises(LabelerError, match=match):
         OnlineLabeler(ms, **kwargs)
+
+
+# ------------------------------------------------------------------------------- CLI
+@pytest.fixture
+def trial_files(tmp_path):
+    import yaml
+
+    from labeler.trials import Trial, write_c3d
+
+    ms, truth, _, _ = _trial(14, 120)
+    trial = Trial(tuple(ms.names), truth, 100.0, "synthetic")
+    c3d = tmp_path / "trial.c3d"
+    write_c3d(c3d, trial.labels, trial.points, rate_hz=trial.rate_hz)
+    groups = tmp_path / "groups.yaml"
+    spec = {"groups": {g: [ms.names[i] for i in ms.group_members(g)] for g in ms.group_names}}
+    groups.write_text(yaml.safe_dump(spec))
+    return c3d, groups, tmp_path
+
+
+def test_cli_evaluate_and_label_online(trial_files, capsys):
+    import json
+
+    from labeler.cli import main
+
+    c3d, groups, d = trial_files
+    assert main(["evaluate", str(c3d), "--groups", str(groups), "--online", "--lag", "3", "--dropout", "0.1",
+                 "--ghosts", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["online"] is True and out["lag"] == 3
+    assert out["accuracy"] >= 0.97 and out["wrong_label_rate"] == 0.0
+    ms_path = d / "ms.yaml"
+    assert main(["fit", str(c3d), "--groups", str(groups), "--out", str(ms_path)]) == 0
+    report = d / "report.json"
+    assert main(["label", str(c3d), "--markers", str(ms_path), "--out", str(d / "out.trc"), "--online",
+                 "--report", str(report)]) == 0
+    rep = json.loads(report.read_text())
+    assert rep["online"] is True and rep["n_points_labeled"] == rep["n_points"]
+
+
+def test_cli_lag_needs_online(trial_files, capsys):
+    from labeler.cli import main
+
+    c3d, groups, _ = trial_files
+    code = main(["evaluate", str(c3d), "--groups", str(groups), "--lag", "2"])
+    assert code == 2
+    assert "--lag: expected together with --online" in capsys.readouterr().err

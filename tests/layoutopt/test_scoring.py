@@ -158,3 +158,29 @@ def test_score_command_prints_the_evaluate_keys(layout, tmp_path, capsys):
     assert set(KEYS) <= set(report) and report["n_frames"] == 30
     assert main(["score", str(path), "--frames", "0"]) == 2
     assert "--frames: expected a positive number of frames, got 0" in capsys.readouterr().err
+
+
+# ------------------------------------------------- the causal labeler (layoutopt score --online)
+def test_every_score_reports_the_causal_labeler_of_the_same_run(layout, body):
+    kw = dict(motion="walk", frames=60, dropout=0.2, ghosts=3, noise_mm=1.0, sta_mm=0.0, cameras=0, seed=2)
+    s = score_layout(layout, body, **kw)
+    live = score_layout(layout, body, online=True, **kw)
+    assert set(s["online"]) == set(FRAME_INDEPENDENT_KEYS)
+    assert s["online"] == {k: live[k] for k in FRAME_INDEPENDENT_KEYS} == live["online"]
+    assert live["settings"]["online"] is True and live["settings"]["lag"] == 0
+    assert live["accuracy"] >= s["frame_independent"]["accuracy"]
+    lagged = score_layout(layout, body, online=True, lag=5, **kw)
+    assert lagged["settings"]["lag"] == 5 and lagged["online"] == live["online"]
+
+
+def test_score_command_online_flags(layout, tmp_path, capsys):
+    path = tmp_path / "l.yaml"
+    write_layout(path, layout)
+    argv = ["score", str(path), "--motion", "walk", "--frames", "30", "--cameras", "0", "--online", "--lag", "2"]
+    assert main(argv + ["--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["settings"]["online"] is True and out["settings"]["lag"] == 2 and "online" in out
+    assert main(argv) == 0
+    assert "causal (online, lag 2)" in capsys.readouterr().out
+    assert main(["score", str(path), "--frames", "30", "--lag", "2"]) == 2
+    assert "--lag: expected together with --online" in capsys.readouterr().err

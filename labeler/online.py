@@ -68,16 +68,18 @@ ONLINE_DEFAULTS = {
     "separation_mm": 6.0,
     "vote_power": 4.0,
     "decay": 0.8,
-    "min_vote": 0.05,
+    "min_vote": 0.2,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
     "pose_gate_mm": 25.0,
     "new_label_gate_mm": 30.0,
     "pose_vote": 0.3,
     "pose_max_age": 60,
+    "young_age": 30,
     "max_points": 2000,
     "check_anchored": 3,
     "pair_scale": 1.5,
+    "backfill_vote": 0.5,
     "rename_labeled": True,
 }
 """Default options of :class:`OnlineLabeler` (see its parameters)."""
@@ -123,11 +125,19 @@ class OnlineLabeler:
         A label new to its trajectory is refused when the pose of its group
         (fitted to the points already labeled, or carried on) puts the
         marker farther than this from the point.
+    backfill_vote : float
+        With a lag: a trajectory named or renamed since frame t gives frame
+        t its new label when its vote for it is at least this (and frame t
+        gave the point no label, or its own search agreed).
     pose_vote : float
         The vote of a naming by the group pose.
     pose_max_age : int
         Frames a group's pose is carried on (by its velocity, 1–2 labeled
         markers and joints) since it was last fitted to 3 labeled markers.
+    young_age : int
+        A pose held by joints and its prediction only (no labeled marker of
+        the group in the frame) names a point, within half ``pose_gate_mm``,
+        only up to this many frames since it was fitted to 3 markers.
     max_points : int
         Frames with more finite points than this are linked by their first
         ``max_points`` only (the search still sees them all): bounded time.
@@ -161,13 +171,13 @@ class OnlineLabeler:
             raise LabelerError(f"OnlineLabeler: unknown options {sorted(unknown)}; expected some of "
                                f"{sorted(ONLINE_DEFAULTS)}")
         opt = {**ONLINE_DEFAULTS, **options}
-        for name in ("max_gap", "pose_max_age", "max_points"):
+        for name in ("max_gap", "pose_max_age", "young_age", "max_points"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale"):
+                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -317,6 +327,7 @@ class OnlineLabeler:
     def _unlabeled_entry(self, pts):
         k = len(pts)
         return {"k": k, "ids": np.full(k, -1, np.int64), "labels": np.full(k, -1, np.int64),
+                "search": np.full(k, -1, np.int64),
                 "track_label": np.full(k, -1, np.int64), "points": pts,
                 "est": np.full((self._m, 3), np.nan), "est_conf": np.zeros(self._m),
                 "status": np.full(self._m, STATUS_MISSING, np.int8), "conf": np.zeros(self._m)}
@@ -356,7 +367,7 @@ class OnlineLabeler:
         track_label[finite] = self._tr_label[row]
         # the search's own statuses where nothing was labeled (ambiguous stays ambiguous)
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
-                "est": est, "est_conf": est_conf, "status": fl.status,
+                "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
 
     def _vote_confidence(self, row, out, labels, finite):
@@ -578,10 +589,14 @@ class OnlineLabeler:
             hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
             cand = np.flatnonzero(free)
             # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
-            may = hidden_all.any(axis=1) & (strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1))
+            # (unless it is young and the point sits close to where it puts the marker)
+            held = strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1)
+            gate = np.where(held, self.pose_gate_mm,
+                            np.where(self._pose_age[gp] <= self.young_age, 0.5 * self.pose_gate_mm, -1.0))
+            may = hidden_all.any(axis=1) & (gate >= 0)
             if len(cand) and may.any():
                 gr, sr = np.nonzero(hidden_all & may[:, None])
-                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= self.pose_gate_mm
+                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= gate[gr]
                 for a in np.unique(gr[near]):
                     gi = gp[a]
                     mem = self._members[gi]
@@ -591,8 +606,8 @@ class OnlineLabeler:
                         break
                     where = where_all[a, : len(mem)]
                     d = cdist(where[hidden], x[cand])
-                    if d.min() <= self.pose_gate_mm:
-                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d)
+                    if d.min() <= gate[a]:
+                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[a])
                 hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
             n_seen = ((slots >= 0) & ~hidden_all).sum(axis=1)
             conf_g = n_seen / self._n_g[gp] * np.where(strong_mask[gp], 0.5, 0.25)
@@ -637,9 +652,9 @@ class OnlineLabeler:
         w = np.concatenate([np.ones(len(am)), np.full(len(model), 0.05)])
         return _kabsch(mm, xx, w)
 
-    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d):
+    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate_mm):
         hm = np.flatnonzero(hidden)
-        cost = np.where(d <= self.pose_gate_mm, d, _BIG)
+        cost = np.where(d <= gate_mm, d, _BIG)
         r, c = linear_sum_assignment(cost)
         keep = cost[r, c] < _BIG
         if not keep.any():
@@ -698,7 +713,10 @@ class OnlineLabeler:
             ids = e["ids"]
             known = ids >= 0
             now, vote = self._labels_now(ids)
-            changed = known & (now != e["track_label"]) & (now != labels)
+            # a trajectory named or renamed since: its new label where frame t gave none, or where frame t's
+            # own search said so too (a label frame t gave on its evidence is not overwritten by hindsight)
+            changed = known & (now != e["track_label"]) & (now != labels) & ((labels < 0) | (e["search"] == now)) \
+                & (vote >= self.backfill_vote)
             if changed.any():
                 labels[changed] = now[changed]
                 ok = np.flatnonzero(labels >= 0)

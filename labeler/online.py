@@ -69,6 +69,7 @@ ONLINE_DEFAULTS = {
     "vote_power": 4.0,
     "decay": 0.8,
     "min_vote": 0.2,
+    "min_vote_small": 0.05,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
     "pose_gate_mm": 25.0,
@@ -78,7 +79,7 @@ ONLINE_DEFAULTS = {
     "young_age": 30,
     "max_points": 2000,
     "check_anchored": 3,
-    "pair_scale": 1.5,
+    "pair_scale": 1.0,
     "backfill_vote": 0.5,
     "rename_labeled": True,
 }
@@ -104,10 +105,12 @@ class OnlineLabeler:
     separation, separation_mm : float
         A link at distance d needs every other candidate at least
         ``max(separation * d, d + separation_mm)`` away.
-    vote_power, decay, min_vote : float
+    vote_power, decay, min_vote, min_vote_small : float
         A frame's label votes ``confidence ** vote_power``; earlier votes are
         multiplied by ``decay`` at each new vote; a trajectory takes the
-        label of its largest vote once that reaches ``min_vote``.
+        label of its largest vote once that reaches ``min_vote``
+        (``min_vote_small`` for a marker of a group of 1 or 2: the search
+        finds those from their neighbours, with less confidence).
     contradict_confidence : float
         A trajectory's label is withheld in a frame whose search gives its
         point another label with at least this confidence.
@@ -118,9 +121,10 @@ class OnlineLabeler:
         An unlabeled point within this distance of a hidden marker of a
         posed group (and clear of other points) is named that marker.
     pair_scale : float
-        Two labeled points of one group whose distance is off the learned
-        one by more than this many tolerances (the labeler's) break the
-        pair: the one in most broken pairs loses its label in the frame.
+        Two labeled points of one group whose distance is outside the
+        learned range (``distance_min``..``distance_max``) by more than this
+        many tolerances (the labeler's) break the pair: the one in most
+        broken pairs loses its label in the frame.
     new_label_gate_mm : float, mm
         A label new to its trajectory is refused when the pose of its group
         (fitted to the points already labeled, or carried on) puts the
@@ -177,7 +181,7 @@ class OnlineLabeler:
                 raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote"):
+                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -209,6 +213,9 @@ class OnlineLabeler:
         self._model = np.where(np.isfinite(pos), pos, 0.0)
         self._mean = ms.distance_mean
         self._marker_group = ms.marker_group
+        self._dmin, self._dmax = ms.distance_min, ms.distance_max
+        # the search finds a marker of a group of 1-2 from its neighbours, with a lower confidence
+        self._min_vote_m = np.where(self._n_g[ms.marker_group] >= 3, self.min_vote, self.min_vote_small)
         self._tol = ms.tolerance_mm(scale=self.labeler.tolerance_scale, floor_mm=self.labeler.tolerance_floor_mm)
         # learned joints: (group, neighbour, centre in the group's frame, centre in the neighbour's frame)
         joints = []
@@ -353,7 +360,7 @@ class OnlineLabeler:
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
         out[contra] = -1
         out = self._exclusive(row, out)
-        self._check_pairs(x, row, out)
+        self._check_pairs(x, row, out, before)
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
         est_conf = np.zeros(self._m)
@@ -447,7 +454,7 @@ class OnlineLabeler:
         best = np.argmax(sc, axis=1)
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
-        change = (top >= self.min_vote) & (best != cur)
+        change = (top >= self._min_vote_m[best]) & (best != cur)
         if change.any():
             self._tr_label[row[change]] = best[change]
 
@@ -472,9 +479,9 @@ class OnlineLabeler:
         return out
 
     # ----------------------------------------------------------- group poses
-    def _check_pairs(self, x, row, out):
-        """Two labeled points of one group must keep their learned distance: the point in most broken pairs
-        (then the less supported) loses its label in this frame, and half its vote for it."""
+    def _check_pairs(self, x, row, out, before):
+        """A label new to its trajectory must keep the learned distances to the group's labeled points: a new
+        label in most broken pairs (then the less supported) loses its label in this frame."""
         ok = np.flatnonzero(out >= 0)
         if len(ok) < 2:
             return
@@ -484,17 +491,19 @@ class OnlineLabeler:
         if not same.any():
             return
         d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
-        bad = same & (np.abs(d - self._mean[np.ix_(lab, lab)]) > self.pair_scale * self._tol[np.ix_(lab, lab)])
+        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
+        bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
+        new = lab != before[ok]
+        bad &= new[:, None] | new[None, :]
         if not bad.any():
             return
         vote = self._tr_score[row[ok], lab]
         while bad.any():
-            n_bad = bad.sum(axis=1)
+            n_bad = np.where(new, bad.sum(axis=1), -1)
             worst = np.flatnonzero(n_bad == n_bad.max())
             i = worst[np.argmin(vote[worst])]
             p = ok[i]
             out[p] = -1
-            self._tr_score[row[p], lab[i]] *= 0.5
             bad[i, :] = False
             bad[:, i] = False
 

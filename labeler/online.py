@@ -486,6 +486,9 @@ class OnlineLabeler:
         if len(ok) < 2:
             return
         lab = out[ok]
+        new = lab != before[ok]
+        if not new.any():
+            return
         mg = self._marker_group[lab]
         same = mg[:, None] == mg[None, :]
         if not same.any():
@@ -493,7 +496,6 @@ class OnlineLabeler:
         d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
         tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
         bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        new = lab != before[ok]
         bad &= new[:, None] | new[None, :]
         if not bad.any():
             return

@@ -1,89 +1,18 @@
-"""Real-time labeling: one frame at a time, from the frames pushed so far only.
+"""Real-time labeling: push frames one at a time, get each frame's labels from the frames so far only.
 
-:class:`OnlineLabeler` wraps the per-frame polyhedron search
-(:meth:`labeler.search.Labeler.label_frame`) with what a live system
-carries from frame to frame, all of it causal:
-
-1. **Trajectories.** Each new frame's points are linked to the trajectories
-   of the previous frames by a constant-velocity prediction and an optimal
-   one-to-one assignment (``scipy.optimize.linear_sum_assignment``), only
-   where the link is unmistakable (as :func:`labeler.trajectories.link_points`
-   does for a whole trial); a trajectory survives a gap of up to ``max_gap``
-   frames (its prediction carried on). Every point starts or continues one.
-2. **A label per trajectory, with its evidence.** Each frame's own answer
-   votes for the label of the trajectory of each point it labels, with its
-   confidence to the power ``vote_power``; older votes decay by ``decay`` at
-   each new vote, so the label persists while the trajectory does and
-   follows the evidence when it changes (a label is corrected within a few
-   frames of consistent contradiction). A label contradicted in the current
-   frame by a confident answer of the search (``contradict_confidence``) is
-   withheld at once: no wrong streak while the votes turn.
-3. **A rigid pose per group, with its velocity.** Each rigid group (3 or
-   more markers) is fitted (Kabsch, :func:`labeler.rigid.rigid_poses`) to
-   its labeled points; a labeled point far from where the fit puts it
-   (``pose_check_mm``) loses its label in that frame. A group that shows 1
-   or 2 labeled markers is posed from them, its predicted pose (last pose
-   moved by its velocity) and the learned joint centres its posed
-   neighbours place (``MarkerSet.joint_in_parent``/``joint_in_group``). A
-   marker that appears unlabeled where a posed group puts one of its hidden
-   markers (within ``pose_gate_mm``, clear of every other point, at its
-   learned distances to the group's labeled markers) is named so.
-4. **Lag.** With ``lag=L`` the answer for frame t comes when frame t + L is
-   pushed: a trajectory whose label was given or corrected in between gives
-   its new label to its points of frame t.
-
-After a gap longer than ``max_gap`` frames, a jump (no link), or
-:meth:`OnlineLabeler.reset`, trajectories start again from the per-frame
-search; poses older than ``pose_max_age`` frames are forgotten. The state is
-bounded: the trajectories alive in the last ``max_gap`` frames, one pose per
-group and the last ``lag`` frames; a trial of any length runs in constant
-memory. :meth:`OnlineLabeler.push` never raises because of a frame's content
-(empty frames, NaN rows, duplicated points, many ghosts).
+:class:`OnlineLabeler` is the streaming interface of the causal labeler;
+:func:`label_trial_online` (also ``Labeler.label_trial(points, online=True,
+lag=L)``) pushes a whole trial through it. How it labels (trajectories
+linked causally, a voted label per trajectory, a rigid pose and velocity
+per group, recovery, bounded state) is described in :mod:`labeler.streaming`,
+its engine.
 """
 from __future__ import annotations
 
-import logging
-import time
-from collections import deque
-
-import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial.distance import cdist
-
-from labeler.markerset import MarkerSet
-from labeler.rigid import rigid_poses
-from labeler.search import (STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED, FrameLabels,
-                            Labeler, LabelerError, TrialLabels)
+from labeler.search import FrameLabels, Labeler, LabelerError, TrialLabels
+from labeler.streaming import ONLINE_DEFAULTS, LabelStream, StreamError, stream_trial
 
 __all__ = ["OnlineLabeler", "label_trial_online", "ONLINE_DEFAULTS"]
-
-_log = logging.getLogger(__name__)
-_BIG = 1e12
-
-ONLINE_DEFAULTS = {
-    "max_gap": 3,
-    "link_gate_mm": 20.0,
-    "start_gate_mm": 40.0,
-    "separation": 2.0,
-    "separation_mm": 6.0,
-    "vote_power": 4.0,
-    "decay": 0.8,
-    "min_vote": 0.2,
-    "min_vote_small": 0.05,
-    "contradict_confidence": 0.9,
-    "pose_check_mm": 25.0,
-    "pose_gate_mm": 25.0,
-    "new_label_gate_mm": 30.0,
-    "pose_vote": 0.3,
-    "pose_max_age": 60,
-    "young_age": 30,
-    "max_points": 2000,
-    "check_anchored": 3,
-    "pair_scale": 1.0,
-    "backfill_vote": 0.5,
-    "rename_labeled": True,
-}
-"""Default options of :class:`OnlineLabeler` (see its parameters)."""
 
 
 class OnlineLabeler:
@@ -96,55 +25,11 @@ class OnlineLabeler:
         marker set(s) to build one with its defaults.
     lag : int
         Answer for frame t when frame t + ``lag`` arrives (0: at once).
-    max_gap : int
-        Frames a trajectory may go unseen and still continue.
-    link_gate_mm, start_gate_mm : float, mm
-        Largest distance of a point from the prediction of a moving
-        trajectory (per frame of its gap, plus one), or from the last point
-        of a trajectory seen once.
-    separation, separation_mm : float
-        A link at distance d needs every other candidate at least
-        ``max(separation * d, d + separation_mm)`` away.
-    vote_power, decay, min_vote, min_vote_small : float
-        A frame's label votes ``confidence ** vote_power``; earlier votes are
-        multiplied by ``decay`` at each new vote; a trajectory takes the
-        label of its largest vote once that reaches ``min_vote``
-        (``min_vote_small`` for a marker of a group of 1 or 2: the search
-        finds those from their neighbours, with less confidence).
-    contradict_confidence : float
-        A trajectory's label is withheld in a frame whose search gives its
-        point another label with at least this confidence.
-    pose_check_mm : float, mm
-        A labeled point farther than this from where its group's fitted pose
-        puts its marker loses its label in that frame.
-    pose_gate_mm : float, mm
-        An unlabeled point within this distance of a hidden marker of a
-        posed group (and clear of other points) is named that marker.
-    pair_scale : float
-        Two labeled points of one group whose distance is outside the
-        learned range (``distance_min``..``distance_max``) by more than this
-        many tolerances (the labeler's) break the pair: the one in most
-        broken pairs loses its label in the frame.
-    new_label_gate_mm : float, mm
-        A label new to its trajectory is refused when the pose of its group
-        (fitted to the points already labeled, or carried on) puts the
-        marker farther than this from the point.
-    backfill_vote : float
-        With a lag: a trajectory named or renamed since frame t gives frame
-        t its new label when its vote for it is at least this (and frame t
-        gave the point no label, or its own search agreed).
-    pose_vote : float
-        The vote of a naming by the group pose.
-    pose_max_age : int
-        Frames a group's pose is carried on (by its velocity, 1–2 labeled
-        markers and joints) since it was last fitted to 3 labeled markers.
-    young_age : int
-        A pose held by joints and its prediction only (no labeled marker of
-        the group in the frame) names a point, within half ``pose_gate_mm``,
-        only up to this many frames since it was fitted to 3 markers.
-    max_points : int
-        Frames with more finite points than this are linked by their first
-        ``max_points`` only (the search still sees them all): bounded time.
+    **options
+        Options of the engine, :class:`labeler.streaming.LabelStream`
+        (defaults in :data:`ONLINE_DEFAULTS`): ``max_gap``,
+        ``link_gate_mm``, ``vote_power``, ``decay``, ``min_vote``,
+        ``contradict_confidence``, ``pose_gate_mm``, ...
 
     Examples
     --------
@@ -163,106 +48,11 @@ class OnlineLabeler:
     """
 
     def __init__(self, labeler, *, lag: int = 0, **options):
-        if isinstance(labeler, Labeler):
-            self.labeler = labeler
-        else:
-            self.labeler = Labeler(labeler)
-        if isinstance(lag, bool) or not isinstance(lag, (int, np.integer)) or lag < 0:
-            raise LabelerError(f"OnlineLabeler(lag=...): expected a non-negative integer, got {lag!r}")
-        self.lag = int(lag)
-        unknown = set(options) - set(ONLINE_DEFAULTS)
-        if unknown:
-            raise LabelerError(f"OnlineLabeler: unknown options {sorted(unknown)}; expected some of "
-                               f"{sorted(ONLINE_DEFAULTS)}")
-        opt = {**ONLINE_DEFAULTS, **options}
-        for name in ("max_gap", "pose_max_age", "young_age", "max_points"):
-            v = opt[name]
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
-                raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
-            setattr(self, name, int(v))
-        for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote"):
-            try:
-                v = float(opt[name])
-            except (TypeError, ValueError):
-                raise LabelerError(f"OnlineLabeler({name}=...): expected a number, got {opt[name]!r}") from None
-            if not np.isfinite(v) or v < 0:
-                raise LabelerError(f"OnlineLabeler({name}=...): expected a non-negative finite number, got {v!r}")
-            setattr(self, name, v)
-        if not 0 < self.decay <= 1:
-            raise LabelerError(f"OnlineLabeler(decay=...): expected a number in (0, 1], got {self.decay!r}")
-        self.check_anchored = int(opt["check_anchored"])
-        self.rename_labeled = bool(opt["rename_labeled"])
-        self._tables(self.labeler.markerset)
-        self.reset()
-
-    # ------------------------------------------------------------------ setup
-    def _tables(self, ms: MarkerSet) -> None:
-        """Group tables computed once from the marker set (no state)."""
-        m, g = ms.n_markers, ms.n_groups
-        members = [ms.group_members(i) for i in range(g)]
-        s = max(len(x) for x in members)
-        table = np.full((g, s), -1, dtype=np.int64)
-        for i, mem in enumerate(members):
-            table[i, : len(mem)] = mem
-        self._members = members
-        self._table = table
-        self._n_g = np.array([len(x) for x in members])
-        self._rigid = np.flatnonzero(self._n_g >= 3)
-        pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
-        self._model = np.where(np.isfinite(pos), pos, 0.0)
-        self._mean = ms.distance_mean
-        self._marker_group = ms.marker_group
-        self._dmin, self._dmax = ms.distance_min, ms.distance_max
-        # the search finds a marker of a group of 1-2 from its neighbours, with a lower confidence
-        self._min_vote_m = np.where(self._n_g[ms.marker_group] >= 3, self.min_vote, self.min_vote_small)
-        self._tol = ms.tolerance_mm(scale=self.labeler.tolerance_scale, floor_mm=self.labeler.tolerance_floor_mm)
-        # learned joints: (group, neighbour, centre in the group's frame, centre in the neighbour's frame)
-        joints = []
-        if ms.joint_in_group is not None and ms.joint_spread_mm is not None:
-            for c in range(g):
-                p = ms.parent_index(c)
-                if p < 0 or not np.isfinite(ms.joint_spread_mm[c]) or self._n_g[c] < 3 or self._n_g[p] < 3:
-                    continue
-                jg, jp = ms.joint_in_group[c], ms.joint_in_parent[c]
-                if np.all(np.isfinite(jg)) and np.all(np.isfinite(jp)):
-                    joints.append((c, p, jg, jp))
-                    joints.append((p, c, jp, jg))
-        self._joints = {i: [(nb, a, b) for gi, nb, a, b in joints if gi == i] for i in range(g)}
-        # rigid groups in parent-first order (a group posed from a joint needs its neighbour posed first)
-        depth = np.zeros(g, dtype=np.int64)
-        for i in range(g):
-            p, d = ms.parent_index(i), 0
-            while p >= 0 and d < g:
-                p, d = ms.parent_index(p), d + 1
-            depth[i] = d
-        self._rigid_order = self._rigid[np.argsort(depth[self._rigid], kind="stable")]
-        self._m = m
-
-    def reset(self) -> None:
-        """Forget every trajectory, pose and pending frame (call :meth:`flush` first to keep them)."""
-        m, g = self._m, len(self._n_g)
-        self._tr_id = np.zeros(0, dtype=np.int64)
-        self._tr_pos = np.zeros((0, 3))
-        self._tr_vel = np.zeros((0, 3))
-        self._tr_moving = np.zeros(0, dtype=bool)
-        self._tr_age = np.zeros(0, dtype=np.int64)
-        self._tr_label = np.zeros(0, dtype=np.int64)
-        self._tr_score = np.zeros((0, m))
-        self._next_id = 0
-        self._pose_r = np.tile(np.eye(3), (g, 1, 1))
-        self._pose_t = np.zeros((g, 3))
-        self._pose_v = np.zeros((g, 3))
-        self._pose_age = np.full(g, -1, dtype=np.int64)  # frames since fitted to 3+ markers; -1: no pose
-        self._pose_seen = np.zeros(g, dtype=np.int64)  # frames since the pose was last updated
-        self._pending: deque = deque()
-        # trajectories ended while frames that show them are pending (lag > 0): id, label, vote, frame
-        self._ended_id = np.zeros(0, dtype=np.int64)
-        self._ended_label = np.zeros(0, dtype=np.int64)
-        self._ended_vote = np.zeros(0)
-        self._ended_frame = np.zeros(0, dtype=np.int64)
-        self._frame = 0
-        self.labeler.reset()
+        self.labeler = labeler if isinstance(labeler, Labeler) else Labeler(labeler)
+        try:
+            self._stream = LabelStream(self.labeler, lag=lag, **options)
+        except StreamError as exc:
+            raise LabelerError(str(exc)) from None
 
     @property
     def names(self) -> tuple:
@@ -270,11 +60,19 @@ class OnlineLabeler:
         return self.labeler.markerset.names
 
     @property
+    def lag(self) -> int:
+        """Frames an answer waits for."""
+        return self._stream.lag
+
+    @property
     def n_pending(self) -> int:
         """Frames pushed whose answer has not been returned yet (at most ``lag``)."""
-        return len(self._pending)
+        return self._stream.n_pending
 
-    # ------------------------------------------------------------ interface
+    def reset(self) -> None:
+        """Forget every trajectory, pose and pending frame (call :meth:`flush` first to keep them)."""
+        self._stream.reset()
+
     def push(self, points, *, search: FrameLabels | None = None) -> FrameLabels | None:
         """Label one more frame.
 
@@ -292,23 +90,20 @@ class OnlineLabeler:
         FrameLabels or None
             The answer for the frame pushed ``lag`` frames ago (this one when
             ``lag`` is 0); None while fewer than ``lag + 1`` frames were
-            pushed since the start or the last :meth:`reset`.
+            pushed since the start or the last :meth:`reset`. Never raises
+            because of a frame's content.
+
+        Raises
+        ------
+        LabelerError
+            ``points`` is not a (K, 3) array, or ``search`` is not the answer
+            for these points.
         """
-        pts = _as_points(points)
-        if search is not None and not (isinstance(search, FrameLabels) and len(search.labels) == len(pts)
-                                       and len(search.status) == self._m):
-            raise LabelerError(f"push(search=...): expected the FrameLabels of these {len(pts)} points, "
-                               f"got {type(search).__name__}")
         try:
-            self._pending.append(self._step(pts, search))
-        except Exception:  # never raise because of a frame's content
-            _log.exception("online labeling failed for a frame of %d points; starting again", len(pts))
-            self._drop_state()
-            self._pending.append(self._unlabeled_entry(pts))
-        self._frame += 1
-        if len(self._pending) > self.lag:
-            return self._emit_safe(self._pending.popleft())
-        return None
+            a = self._stream.push(points, search=search)
+        except StreamError as exc:
+            raise LabelerError(str(exc)) from None
+        return None if a is None else self._frame_labels(a)
 
     def flush(self) -> list:
         """The answers of the frames still pending (the last ``lag``), oldest first.
@@ -319,484 +114,10 @@ class OnlineLabeler:
         -------
         list of FrameLabels
         """
-        out = []
-        while self._pending:
-            out.append(self._emit_safe(self._pending.popleft()))
-        return out
+        return [self._frame_labels(a) for a in self._stream.flush()]
 
-    # ------------------------------------------------------------ one frame
-    def _drop_state(self):
-        pending = self._pending
-        frame = self._frame
-        self.reset()
-        self._pending, self._frame = pending, frame
-
-    def _unlabeled_entry(self, pts):
-        k = len(pts)
-        return {"k": k, "ids": np.full(k, -1, np.int64), "labels": np.full(k, -1, np.int64),
-                "search": np.full(k, -1, np.int64),
-                "track_label": np.full(k, -1, np.int64), "points": pts,
-                "est": np.full((self._m, 3), np.nan), "est_conf": np.zeros(self._m),
-                "status": np.full(self._m, STATUS_MISSING, np.int8), "conf": np.zeros(self._m)}
-
-    def _step(self, pts: np.ndarray, fl: FrameLabels | None) -> dict:
-        if fl is None:
-            fl = self.labeler.label_frame(pts)
-        k = len(pts)
-        finite = np.flatnonzero(np.all(np.isfinite(pts), axis=1))[: self.max_points]
-        x = pts[finite]
-        row = self._link(x)  # track row of each finite point
-        # votes of the search's answer
-        flab = fl.labels[finite]
-        has = flab >= 0
-        lab_conf = np.where(has, fl.confidence[np.maximum(flab, 0)], 0.0)
-        rows = row[has]
-        if len(rows):
-            self._tr_score[rows] *= self.decay
-            self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
-        before = self._tr_label[row].copy()
-        self._relabel(row)
-        out = self._tr_label[row].copy()
-        contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
-        out[contra] = -1
-        out = self._exclusive(row, out)
-        self._check_pairs(x, row, out, before)
-        # group poses: check the labels, name what a pose puts at a hidden marker
-        est = np.full((self._m, 3), np.nan)
-        est_conf = np.zeros(self._m)
-        self._check_new_labels(x, row, out, before)
-        out = self._poses(x, row, out, est, est_conf, contra)
-        labels = np.full(k, -1, dtype=np.int64)
-        labels[finite] = out
-        ids = np.full(k, -1, dtype=np.int64)
-        ids[finite] = self._tr_id[row]
-        track_label = np.full(k, -1, dtype=np.int64)
-        track_label[finite] = self._tr_label[row]
-        # the search's own statuses where nothing was labeled (ambiguous stays ambiguous)
-        return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
-                "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
-                "conf": self._vote_confidence(row, out, labels, finite)}
-
-    def _vote_confidence(self, row, out, labels, finite):
-        conf = np.zeros(self._m)
-        ok = out >= 0
-        if ok.any():
-            sc = self._tr_score[row[ok]]
-            total = np.maximum(sc.sum(axis=1), 1e-12)
-            mine = sc[np.arange(len(sc)), out[ok]]
-            conf[out[ok]] = np.clip(mine / total * np.minimum(1.0, mine / max(self.min_vote * 10, 1e-12)), 0, 1)
-        return conf
-
-    def _link(self, x: np.ndarray) -> np.ndarray:
-        """Link the frame's points to the trajectories; returns each point's track row."""
-        self._tr_age += 1
-        alive = self._tr_age <= self.max_gap + 1
-        if self.lag:
-            keep = self._ended_frame >= self._frame - self.lag - self.max_gap - 2
-            if not keep.all():
-                self._ended_id, self._ended_label = self._ended_id[keep], self._ended_label[keep]
-                self._ended_vote, self._ended_frame = self._ended_vote[keep], self._ended_frame[keep]
-        if not alive.all():
-            if self.lag:
-                dead = np.flatnonzero(~alive)
-                lab = self._tr_label[dead]
-                self._ended_id = np.concatenate([self._ended_id, self._tr_id[dead]])
-                self._ended_label = np.concatenate([self._ended_label, lab])
-                self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
-                self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
-            for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score"):
-                setattr(self, name, getattr(self, name)[alive])
-        n, kx = len(self._tr_id), len(x)
-        row = np.full(kx, -1, dtype=np.int64)
-        if n and kx:
-            age = self._tr_age
-            pred = self._tr_pos + self._tr_vel * age[:, None]
-            d = cdist(pred, x)
-            gate = np.where(self._tr_moving, self.link_gate_mm * age, self.start_gate_mm + self.link_gate_mm * (age - 1))
-            cost = np.where(d <= gate[:, None], d, _BIG)
-            r, c = linear_sum_assignment(cost)
-            keep = cost[r, c] < _BIG
-            r, c = r[keep], c[keep]
-            if len(r):
-                dd = d[r, c]
-                i = np.arange(len(r))
-                rows_d = d[r]
-                rows_d[i, c] = np.inf
-                cols_d = d[:, c]
-                cols_d[r, i] = np.inf
-                second = np.minimum(rows_d.min(axis=1, initial=np.inf), cols_d.min(axis=0, initial=np.inf))
-                good = second >= np.maximum(self.separation * dd, dd + self.separation_mm)
-                r, c = r[good], c[good]
-                row[c] = r
-                self._tr_vel[r] = (x[c] - self._tr_pos[r]) / age[r, None]
-                self._tr_moving[r] = True
-                self._tr_pos[r] = x[c]
-                self._tr_age[r] = 0
-        fresh = np.flatnonzero(row < 0)
-        if len(fresh):
-            nf = len(fresh)
-            row[fresh] = np.arange(n, n + nf)
-            self._tr_id = np.concatenate([self._tr_id, np.arange(self._next_id, self._next_id + nf)])
-            self._next_id += nf
-            self._tr_pos = np.concatenate([self._tr_pos, x[fresh]])
-            self._tr_vel = np.concatenate([self._tr_vel, np.zeros((nf, 3))])
-            self._tr_moving = np.concatenate([self._tr_moving, np.zeros(nf, bool)])
-            self._tr_age = np.concatenate([self._tr_age, np.zeros(nf, np.int64)])
-            self._tr_label = np.concatenate([self._tr_label, np.full(nf, -1, np.int64)])
-            self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
-        return row
-
-    def _relabel(self, row):
-        """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""
-        if not len(row):
-            return
-        sc = self._tr_score[row]
-        best = np.argmax(sc, axis=1)
-        top = sc[np.arange(len(row)), best]
-        cur = self._tr_label[row]
-        change = (top >= self._min_vote_m[best]) & (best != cur)
-        if change.any():
-            self._tr_label[row[change]] = best[change]
-
-    def _exclusive(self, row, out):
-        """One point per marker: the one with the largest vote for it; none when two tie."""
-        ok = np.flatnonzero(out >= 0)
-        if len(ok) < 2:
-            return out
-        lab = out[ok]
-        if len(np.unique(lab)) == len(lab):
-            return out
-        vote = self._tr_score[row[ok], lab]
-        order = np.lexsort((-vote, lab))
-        lab_o, vote_o = lab[order], vote[order]
-        first = np.r_[True, lab_o[1:] != lab_o[:-1]]
-        tie = np.zeros(len(order), dtype=bool)
-        nxt_same = np.r_[lab_o[1:] == lab_o[:-1], False]
-        tie[first & nxt_same] = vote_o[np.flatnonzero(first & nxt_same) + 1] >= vote_o[first & nxt_same]
-        drop = ~first | tie
-        out = out.copy()
-        out[ok[order[drop]]] = -1
-        return out
-
-    # ----------------------------------------------------------- group poses
-    def _check_pairs(self, x, row, out, before):
-        """A label new to its trajectory must keep the learned distances to the group's labeled points: a new
-        label in most broken pairs (then the less supported) loses its label in this frame."""
-        ok = np.flatnonzero(out >= 0)
-        if len(ok) < 2:
-            return
-        lab = out[ok]
-        new = lab != before[ok]
-        if not new.any():
-            return
-        mg = self._marker_group[lab]
-        same = mg[:, None] == mg[None, :]
-        if not same.any():
-            return
-        d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
-        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
-        bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        bad &= new[:, None] | new[None, :]
-        if not bad.any():
-            return
-        vote = self._tr_score[row[ok], lab]
-        while bad.any():
-            n_bad = np.where(new, bad.sum(axis=1), -1)
-            worst = np.flatnonzero(n_bad == n_bad.max())
-            i = worst[np.argmin(vote[worst])]
-            p = ok[i]
-            out[p] = -1
-            bad[i, :] = False
-            bad[:, i] = False
-
-    def _check_new_labels(self, x, row, out, before):
-        """A label new to its trajectory must sit where its group's pose (from the labels it had) puts it."""
-        refused = np.zeros(len(out), dtype=bool)
-        new = np.flatnonzero((out >= 0) & (out != before))
-        if not len(new):
-            return refused
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        old = np.flatnonzero((out >= 0) & (out == before))
-        point_of[out[old]] = old
-        mg = self.labeler.markerset.marker_group
-        new_lab = out[new].copy()
-        no_joints = np.zeros(len(self._n_g), dtype=bool)
-        for gi in np.unique(mg[new_lab]):
-            if self._n_g[gi] < 3:
-                continue
-            mem = self._members[gi]
-            have = point_of[mem] >= 0
-            if have.sum() >= 3:
-                r, t = _kabsch(self._model[gi, : len(mem)][have], x[point_of[mem[have]]], np.ones(int(have.sum())))
-            elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
-                pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
-                if pose is None:
-                    continue
-                r, t = pose
-            else:
-                continue
-            slot = {int(mk): s for s, mk in enumerate(mem)}
-            for p, mk in zip(new[mg[new_lab] == gi], new_lab[mg[new_lab] == gi]):
-                mk = int(mk)
-                where = self._model[gi, slot[mk]] @ r.T + t
-                if np.linalg.norm(x[p] - where) > self.new_label_gate_mm:
-                    out[p] = -1
-                    refused[p] = True
-                    self._tr_score[row[p], mk] = 0.0
-                    self._tr_label[row[p]] = before[p]
-        return refused
-
-    def _poses(self, x, row, out, est, est_conf, contra):
-        self._pose_age[self._pose_age >= 0] += 1
-        self._pose_seen += 1
-        stale = self._pose_age > self.pose_max_age
-        self._pose_age[stale] = -1
-        n_s = self._table.shape[1]
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        ok = np.flatnonzero(out >= 0)
-        point_of[out[ok]] = ok
-        posed = np.zeros(len(self._n_g), dtype=bool)
-        cur_r = self._pose_r.copy()
-        cur_t = self._pose_t.copy()
-        # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
-        for _ in range(2):
-            assign = np.where(self._table >= 0, point_of[np.maximum(self._table, 0)], -1)
-            n_lab = (assign >= 0).sum(axis=1)
-            strong = self._rigid[n_lab[self._rigid] >= 3]
-            if not len(strong):
-                break
-            w = (assign[strong] >= 0).astype(np.float64)
-            obs = x[np.maximum(assign[strong], 0)]
-            r, t = rigid_poses(self._model[strong], obs, w)
-            fit = np.matmul(self._model[strong], r.transpose(0, 2, 1)) + t[:, None]
-            res = np.where(w > 0, np.linalg.norm(fit - obs, axis=2), 0.0)
-            worst = np.argmax(res, axis=1)
-            bad = res[np.arange(len(strong)), worst] > self.pose_check_mm
-            cur_r[strong], cur_t[strong] = r, t
-            posed[strong] = True
-            if not bad.any():
-                break
-            for gi, s in zip(strong[bad], worst[bad]):
-                p = assign[gi, s]
-                out[p] = -1
-                point_of[self._table[gi, s]] = -1
-                self._tr_score[row[p], self._table[gi, s]] *= 0.5
-            posed[strong[bad]] = False  # refitted next round
-        strong_mask = posed.copy()
-        free = (out < 0) & ~contra
-        if not self.rename_labeled:
-            free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
-        for gi in self._rigid_order:  # parent first: a group held by a joint needs its neighbour posed
-            if posed[gi] or self._pose_age[gi] < 0:
-                continue
-            pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
-            if pose is not None:
-                cur_r[gi], cur_t[gi] = pose
-                posed[gi] = True
-        gp = np.flatnonzero(posed)
-        if len(gp):
-            where_all = np.matmul(self._model[gp], cur_r[gp].transpose(0, 2, 1)) + cur_t[gp][:, None]
-            slots = self._table[gp]
-            hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            cand = np.flatnonzero(free)
-            # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
-            # (unless it is young and the point sits close to where it puts the marker)
-            held = strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1)
-            gate = np.where(held, self.pose_gate_mm,
-                            np.where(self._pose_age[gp] <= self.young_age, 0.5 * self.pose_gate_mm, -1.0))
-            may = hidden_all.any(axis=1) & (gate >= 0)
-            if len(cand) and may.any():
-                gr, sr = np.nonzero(hidden_all & may[:, None])
-                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= gate[gr]
-                for a in np.unique(gr[near]):
-                    gi = gp[a]
-                    mem = self._members[gi]
-                    hidden = point_of[mem] < 0
-                    cand = np.flatnonzero(free)
-                    if not len(cand):
-                        break
-                    where = where_all[a, : len(mem)]
-                    d = cdist(where[hidden], x[cand])
-                    if d.min() <= gate[a]:
-                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[a])
-                hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            n_seen = ((slots >= 0) & ~hidden_all).sum(axis=1)
-            conf_g = n_seen / self._n_g[gp] * np.where(strong_mask[gp], 0.5, 0.25)
-            r_, s_ = np.nonzero(hidden_all)
-            est[slots[r_, s_]] = where_all[r_, s_]
-            est_conf[slots[r_, s_]] = conf_g[r_]
-        # remember the poses (velocity from fits to 3 or more markers)
-        for gi in np.flatnonzero(posed):
-            if strong_mask[gi]:
-                if self._pose_age[gi] >= 0:
-                    self._pose_v[gi] = (cur_t[gi] - self._pose_t[gi]) / max(int(self._pose_seen[gi]), 1)
-                else:
-                    self._pose_v[gi] = 0.0
-                self._pose_age[gi] = 0
-            self._pose_r[gi], self._pose_t[gi] = cur_r[gi], cur_t[gi]
-            self._pose_seen[gi] = 0
-        return out
-
-    def _anchored_pose(self, gi, x, point_of, posed, cur_r, cur_t):
-        """The pose of a group with fewer than 3 labeled points from them, its prediction and its joints."""
-        if self._pose_age[gi] < 0:
-            return None
-        mem = self._members[gi]
-        model = self._model[gi, : len(mem)]
-        lab = point_of[mem] >= 0
-        anchors_m, anchors_x = [model[lab]], [x[point_of[mem[lab]]]]
-        for nb, c_here, c_there in self._joints[gi]:
-            if posed[nb]:
-                anchors_m.append(c_here[None])
-                anchors_x.append((cur_r[nb] @ c_there + cur_t[nb])[None])
-        am, ax = np.concatenate(anchors_m), np.concatenate(anchors_x)
-        if len(am) == 0:
-            return None
-        r0 = self._pose_r[gi]
-        t0 = self._pose_t[gi] + self._pose_v[gi] * self._pose_seen[gi]
-        pred = model @ r0.T + t0
-        # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
-        if np.max(np.linalg.norm(am @ r0.T + t0 - ax, axis=1)) > 2 * self.pose_check_mm:
-            return None
-        mm = np.concatenate([am, model])
-        xx = np.concatenate([ax, pred])
-        w = np.concatenate([np.ones(len(am)), np.full(len(model), 0.05)])
-        return _kabsch(mm, xx, w)
-
-    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate_mm):
-        hm = np.flatnonzero(hidden)
-        cost = np.where(d <= gate_mm, d, _BIG)
-        r, c = linear_sum_assignment(cost)
-        keep = cost[r, c] < _BIG
-        if not keep.any():
-            return
-        dall = cdist(where[hm], x)
-        lab_m = mem[~hidden]
-        lab_x = x[point_of[lab_m]]
-        for a, b in zip(r[keep], c[keep]):
-            p = cand[b]
-            dd = d[a, b]
-            others = np.delete(dall[a], p)
-            if len(others) and others.min() < max(self.separation * dd, dd + self.separation_mm):
-                continue
-            mk = mem[hm[a]]
-            if len(lab_m):
-                err = np.abs(np.linalg.norm(lab_x - x[p], axis=1) - self._mean[mk, lab_m])
-                if np.any(err > self._tol[mk, lab_m]):
-                    continue
-            out[p] = mk
-            point_of[mk] = p
-            free[p] = False
-            j = row[p]
-            self._tr_score[j] *= self.decay
-            self._tr_score[j, mk] += self.pose_vote
-            lab = self._tr_label[j]
-            if self._tr_score[j, mk] >= self.min_vote and (lab < 0 or self._tr_score[j, mk] > self._tr_score[j, lab]):
-                self._tr_label[j] = mk
-
-    # ------------------------------------------------------------------ lag
-    def _labels_now(self, ids):
-        """The current label and its vote of each trajectory id (-1, 0 when unknown)."""
-        now = np.full(len(ids), -1, dtype=np.int64)
-        vote = np.zeros(len(ids))
-        for tid, tlab, tvote in ((self._tr_id, self._tr_label, None), (self._ended_id, self._ended_label,
-                                                                      self._ended_vote)):
-            if not len(tid):
-                continue
-            order = np.argsort(tid, kind="stable")
-            at = np.minimum(np.searchsorted(tid, ids, sorter=order), len(tid) - 1)
-            hit = (ids >= 0) & (tid[order[at]] == ids)
-            rows = order[at[hit]]
-            now[hit] = tlab[rows]
-            vote[hit] = (self._tr_score[rows, np.maximum(tlab[rows], 0)] if tvote is None else tvote[rows])
-        return now, vote
-
-    def _emit_safe(self, e: dict) -> FrameLabels:
-        try:
-            return self._emit(e)
-        except Exception:  # never raise because of a frame's content
-            _log.exception("online labeling failed to answer a frame of %d points; returning it unlabeled", e["k"])
-            return self._assemble(self._unlabeled_entry(e["points"]), np.full(e["k"], -1, np.int64), refit=False)
-
-    def _emit(self, e: dict) -> FrameLabels:
-        labels = e["labels"].copy()
-        if self.lag and len(labels):
-            ids = e["ids"]
-            known = ids >= 0
-            now, vote = self._labels_now(ids)
-            # a trajectory named or renamed since: its new label where frame t gave none, or where frame t's
-            # own search said so too (a label frame t gave on its evidence is not overwritten by hindsight)
-            changed = known & (now != e["track_label"]) & (now != labels) & ((labels < 0) | (e["search"] == now)) \
-                & (vote >= self.backfill_vote)
-            if changed.any():
-                labels[changed] = now[changed]
-                ok = np.flatnonzero(labels >= 0)
-                lab = labels[ok]
-                if len(np.unique(lab)) < len(lab):  # one point per marker: the best supported
-                    order = np.lexsort((-vote[ok], lab))
-                    dup = np.r_[False, lab[order][1:] == lab[order][:-1]]
-                    labels[ok[order[dup]]] = -1
-        return self._assemble(e, labels, refit=not np.array_equal(labels, e["labels"]))
-
-    def _assemble(self, e, labels, refit: bool) -> FrameLabels:
-        m = self._m
-        pts = e["points"]
-        positions = np.full((m, 3), np.nan)
-        status = np.full(m, STATUS_MISSING, dtype=np.int8)
-        confidence = np.zeros(m)
-        ok = np.flatnonzero(labels >= 0)
-        positions[labels[ok]] = pts[ok]
-        status[labels[ok]] = STATUS_OBSERVED
-        confidence[labels[ok]] = np.maximum(e["conf"][labels[ok]], 0.05)
-        seen = status == STATUS_OBSERVED
-        # hidden markers of the rigid groups: refit where 3 or more are labeled, else the frame's pose
-        est = e["est"].copy()
-        est_conf = e["est_conf"].copy()
-        assign = np.where(self._table >= 0, seen[np.maximum(self._table, 0)], False)
-        n_lab = assign.sum(axis=1)
-        refit = self._rigid[(n_lab[self._rigid] >= 3) & (n_lab[self._rigid] < self._n_g[self._rigid])] if refit \
-            else self._rigid[:0]
-        if len(refit):
-            w = assign[refit].astype(np.float64)
-            obs = np.where(assign[refit][..., None], positions[np.maximum(self._table[refit], 0)], 0.0)
-            r, t = rigid_poses(self._model[refit], obs, w)
-            fit = np.matmul(self._model[refit], r.transpose(0, 2, 1)) + t[:, None]
-            for gi, f, n in zip(refit, fit, n_lab[refit]):
-                mem = self._members[gi]
-                est[mem] = f[: len(mem)]
-                est_conf[mem] = 0.5 * n / len(mem)
-        hide = ~seen & np.all(np.isfinite(est), axis=1)
-        positions[hide] = est[hide]
-        status[hide] = STATUS_ESTIMATED
-        confidence[hide] = est_conf[hide]
-        amb = ~seen & ~hide & (e["status"] == STATUS_AMBIGUOUS)
-        status[amb] = STATUS_AMBIGUOUS
-        return FrameLabels(labels, positions, status, confidence, self.names)
-
-
-def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
-    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, faster)."""
-    w = weight / max(weight.sum(), 1e-12)
-    cp = w @ model
-    cq = w @ observed
-    h = ((model - cp) * w[:, None]).T @ (observed - cq)
-    u, _, vt = np.linalg.svd(h)
-    d = np.eye(3)
-    d[2, 2] = -1.0 if np.linalg.det(u @ vt) < 0 else 1.0
-    r = vt.T @ d @ u.T
-    return r, cq - r @ cp
-
-
-def _as_points(points) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise LabelerError(f"push(points): expected a (K, 3) float array, got {type(points).__name__}") from None
-    if pts.size == 0:
-        pts = pts.reshape(0, 3)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise LabelerError(f"push(points): expected shape (K, 3), got {pts.shape}")
-    return pts
+    def _frame_labels(self, a) -> FrameLabels:
+        return FrameLabels(a.labels, a.positions, a.status, a.confidence, self.names)
 
 
 def label_trial_online(labeler, points, *, lag: int = 0, search: TrialLabels | None = None,
@@ -805,12 +126,12 @@ def label_trial_online(labeler, points, *, lag: int = 0, search: TrialLabels | N
 
     Parameters
     ----------
-    labeler : Labeler, MarkerSet or sequence of MarkerSet
+    labeler : Labeler, MarkerSet, sequence of MarkerSet, or OnlineLabeler
+        An :class:`OnlineLabeler` is reset first and keeps its own lag and
+        options (``lag`` and ``options`` are then ignored).
     points : (T, K, 3) float, mm, or sequence of (K_t, 3) arrays
         Ragged frames are padded with NaN rows to the largest K.
     lag : int
-        As :class:`OnlineLabeler`'s (ignored when ``labeler`` is an
-        :class:`OnlineLabeler`: its own).
     search : TrialLabels, optional
         Each frame's own search answer, already computed
         (``Labeler.label_trial(points, trajectories=False)`` with the same
@@ -826,42 +147,11 @@ def label_trial_online(labeler, points, *, lag: int = 0, search: TrialLabels | N
         (then :meth:`OnlineLabeler.flush`) returns, after a reset;
         ``elapsed_ms[t]`` is the wall time of the push of frame t.
     """
-    if isinstance(points, np.ndarray):
-        if points.size == 0 and points.ndim != 3:
-            points = points.reshape(0, 0, 3)
-        if points.ndim != 3 or points.shape[2] != 3:
-            raise LabelerError(f"label_trial(points): expected shape (T, K, 3), got {points.shape}")
-        frames = points
-        k = points.shape[1]
-    else:
-        frames = [_as_points(f) for f in points]
-        k = max([len(f) for f in frames] + [0])
     online = labeler if isinstance(labeler, OnlineLabeler) else OnlineLabeler(labeler, lag=lag, **options)
-    online.reset()
-    t = len(frames)
-    m = len(online.names)
-    labels = np.full((t, k), -1, dtype=np.int64)
-    positions = np.full((t, m, 3), np.nan)
-    status = np.full((t, m), STATUS_MISSING, dtype=np.int8)
-    confidence = np.zeros((t, m))
-    elapsed = np.zeros(t)
-    answers = []
-    if search is not None and (not isinstance(search, TrialLabels) or len(search.labels) != t):
-        raise LabelerError(f"label_trial(search=...): expected the TrialLabels of these {t} frames, "
-                           f"got {type(search).__name__}")
-    for i, f in enumerate(frames):
-        given = None
-        if search is not None:
-            kf = len(f)
-            given = FrameLabels(search.labels[i, :kf], search.positions[i], search.status[i],
-                                search.confidence[i], search.names)
-        t0 = time.perf_counter()
-        r = online.push(f, search=given)
-        elapsed[i] = (time.perf_counter() - t0) * 1e3 + (search.elapsed_ms[i] if search is not None else 0.0)
-        if r is not None:
-            answers.append(r)
-    answers += online.flush()
-    for i, r in enumerate(answers):
-        labels[i, : len(r.labels)] = r.labels
-        positions[i], status[i], confidence[i] = r.positions, r.status, r.confidence
+    if search is not None and not isinstance(search, TrialLabels):
+        raise LabelerError(f"label_trial(search=...): expected a TrialLabels, got {type(search).__name__}")
+    try:
+        labels, positions, status, confidence, elapsed = stream_trial(online._stream, points, search=search)
+    except StreamError as exc:
+        raise LabelerError(str(exc)) from None
     return TrialLabels(labels, positions, status, confidence, online.names, elapsed)

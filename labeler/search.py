@@ -736,10 +736,11 @@ class Labeler(NeighbourPlacement):
         -------
         TrialLabels
         """
-        if online:  # labeler.online builds on this module: imported here, not at the top
-            from labeler.online import label_trial_online
+        if online:  # the causal labeler (labeler.streaming, which does not import this module)
+            from labeler.streaming import stream_trial
 
-            return label_trial_online(self, points, lag=lag)
+            labels, positions, status, confidence, elapsed = stream_trial(self, points, lag=lag)
+            return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
         if isinstance(points, np.ndarray):
             if points.ndim != 3 or points.shape[2] != 3:
                 if points.size == 0:

@@ -184,9 +184,10 @@ def test_recovery_from_swapped_trajectory_labels():
     for i in range(20):
         online.push(truth[i])
     g = ms.group_members(1)
-    rows = [int(np.flatnonzero(online._tr_label == g[0])[0]), int(np.flatnonzero(online._tr_label == g[1])[0])]
-    online._tr_label[rows] = online._tr_label[rows[::-1]]  # corrupt the state: two labels swapped
-    online._tr_score[rows] = online._tr_score[rows[::-1]]
+    state = online._stream  # corrupt the state: two trajectories' labels (and votes) swapped
+    rows = [int(np.flatnonzero(state._tr_label == g[0])[0]), int(np.flatnonzero(state._tr_label == g[1])[0])]
+    state._tr_label[rows] = state._tr_label[rows[::-1]]
+    state._tr_score[rows] = state._tr_score[rows[::-1]]
     wrong, back = _resume_clean(ms, truth, online, 20)
     assert wrong < 10 and back <= 10
 
@@ -197,9 +198,10 @@ def test_recovery_from_a_teleported_group_pose_and_trajectories():
     for i in range(20):
         online.push(truth[i])
     g = 2
-    online._pose_t[g] += [400.0, -250.0, 100.0]  # corrupt the state: the group's pose and trajectories elsewhere
-    rows = np.isin(online._tr_label, ms.group_members(g))
-    online._tr_pos[rows] += [400.0, -250.0, 100.0]
+    # corrupt the state: the group's pose and trajectories elsewhere
+    online._stream._pose_t[g] += [400.0, -250.0, 100.0]
+    rows = np.isin(online._stream._tr_label, ms.group_members(g))
+    online._stream._tr_pos[rows] += [400.0, -250.0, 100.0]
     wrong, back = _resume_clean(ms, truth, online, 20)
     assert wrong < 10 and back <= 10
 
@@ -254,8 +256,8 @@ def test_state_stays_bounded_over_a_long_trial():
             online.push(pts[rng.permutation(len(pts))])
             if i in (300, 1499):
                 sizes.append(tracemalloc.get_traced_memory()[0])
-            assert len(online._tr_id) <= (online.max_gap + 2) * len(pts)
-            assert len(online._ended_id) <= (online.lag + online.max_gap + 4) * len(pts)
+            assert len(online._stream._tr_id) <= (online._stream.max_gap + 2) * len(pts)
+            assert len(online._stream._ended_id) <= (online.lag + online._stream.max_gap + 4) * len(pts)
             assert online.n_pending <= online.lag
     finally:
         tracemalloc.stop()

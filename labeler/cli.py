@@ -177,6 +177,12 @@ def _cmd_label(args) -> int:
     return 0
 
 
+def _mode(args) -> str:
+    if args.online:
+        return f"causal, online, lag {args.lag}"
+    return "each frame on its own" if args.frame_independent else "labels agreed along trajectories"
+
+
 def _check_lag(args) -> None:
     from .search import LabelerError
 
@@ -228,7 +234,7 @@ def _cmd_evaluate(args) -> int:
     lines = [
         f"{args.trial}: fitted on {ev.fit_frames} frames, labeled {ev.test_frames} "
         f"(dropout {args.dropout}, ghosts {args.ghosts}, noise {args.noise_mm} mm, seed {args.seed}; "
-        f"{'each frame on its own' if args.frame_independent else 'labels agreed along trajectories'})",
+        f"{_mode(args)})",
         f"  accuracy              {pct(s.accuracy)}",
         f"  precision / recall    {pct(s.precision)} / {pct(s.recall)}   F1 {pct(s.f1)}",
         f"  frames fully correct  {pct(s.frames_fully_correct)}",

@@ -61,6 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--frame-independent", action="store_true",
                      help="keep each frame's own labels (no agreement along trajectories)")
     lab.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    lab.add_argument("--online", action="store_true",
+                     help="label causally, as a live system would (frames one at a time, no future frames)")
+    lab.add_argument("--lag", type=int, default=0, metavar="L",
+                     help="with --online: each frame's answer may wait for L more frames (default 0)")
 
     e = sub.add_parser("evaluate", help="fit on the first part of a labeled trial, label the rest, score it")
     e.add_argument("trial", help="labeled trial (.c3d or .trc)")
@@ -73,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--tracking", action="store_true", help="use the labeler's tracking mode")
     e.add_argument("--frame-independent", action="store_true",
                    help="score each frame's own labels (no agreement along trajectories)")
+    e.add_argument("--online", action="store_true",
+                   help="score the causal labeler (frames one at a time, as a live system labels them)")
+    e.add_argument("--lag", type=int, default=0, metavar="L",
+                   help="with --online: each frame's answer may wait for L more frames (default 0)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--per-group", action="store_true",
                    help="also give, per group, what became of the marker points (correct, wrong, ambiguous, ...)")
@@ -151,7 +159,8 @@ def _refuse_duplicated_labels(labels, used, source, error) -> None:
                     + (f" (and {len(dup) - 1} more duplicated label(s))" if len(dup) > 1 else ""))
 
 
-def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True):
+def label_points(markerset, points, *, tracking: bool = False, trajectories: bool = True, online: bool = False,
+                 lag: int = 0):
     """Label every frame of (T, K, 3) points; return labels, positions, status, times.
 
     Returns
@@ -163,7 +172,7 @@ def label_points(markerset, points, *, tracking: bool = False, trajectories: boo
     """
     from .search import Labeler
 
-    res = Labeler(markerset, tracking=tracking).label_trial(points, trajectories=trajectories)
+    res = Labeler(markerset, tracking=tracking).label_trial(points, trajectories=trajectories, online=online, lag=lag)
     return res.labels, res.positions, res.status, res.elapsed_ms
 
 
@@ -184,8 +193,10 @@ def _cmd_label(args) -> int:
     ms = read_markerset(args.markers)  # refuses more than markerset_file.MAX_MARKERS markers
     trial = read_trial(args.input)
     pts = np.array(trial.points)
+    _check_lag(args)
     labels, positions, status, frame_ms = label_points(ms, pts, tracking=args.tracking,
-                                                      trajectories=not args.frame_independent)
+                                                      trajectories=not args.frame_independent,
+                                                      online=args.online, lag=args.lag)
     finite = np.all(np.isfinite(pts), axis=2)
     ghost_mask = finite & (labels < 0)
     n_g = int(ghost_mask.sum(axis=1).max()) if trial.n_frames else 0
@@ -221,6 +232,8 @@ def _cmd_label(args) -> int:
         "output_frame": {"up": trial.file_up, "unit": trial.file_unit, "first_frame": trial.first_frame},
         "fit": fit.as_dict(),
         "warnings": warnings,
+        "online": bool(args.online),
+        "lag": int(args.lag),
     }
     report = {k: _json_value(v) for k, v in report.items()}
     if args.report:
@@ -237,11 +250,27 @@ def _cmd_label(args) -> int:
     return 0
 
 
+def _mode(args) -> str:
+    if args.online:
+        return f"causal, online, lag {args.lag}"
+    return "each frame on its own" if args.frame_independent else "labels agreed along trajectories"
+
+
+def _check_lag(args) -> None:
+    from .search import LabelerError
+
+    if args.lag < 0:
+        raise LabelerError(f"--lag: expected a non-negative number of frames, got {args.lag}")
+    if args.lag and not args.online:
+        raise LabelerError(f"--lag: expected together with --online, got --lag {args.lag} alone")
+
+
 def _cmd_evaluate(args) -> int:
     from .evaluate import evaluate_trial
     from .groups import load_groups
     from .trials import read_trial
 
+    _check_lag(args)
     trial = read_trial(args.trial)
     spec = load_groups(args.groups, labels=trial.labels)
     ev = evaluate_trial(
@@ -253,12 +282,15 @@ def _cmd_evaluate(args) -> int:
         noise_mm=args.noise_mm,
         tracking=args.tracking,
         trajectories=not args.frame_independent,
+        online=args.online,
+        lag=args.lag,
         rng=args.seed,
     )
     d = {k: _json_value(v) for k, v in ev.score.as_dict().items()}
     d.update(fit_frames=ev.fit_frames, test_frames=ev.test_frames, trial=str(args.trial), groups=str(args.groups),
              dropout=args.dropout, ghosts=args.ghosts, noise_mm=args.noise_mm, seed=args.seed,
-             tracking=bool(args.tracking), trajectories=not args.frame_independent, notes=list(trial.notes))
+             tracking=bool(args.tracking), trajectories=not args.frame_independent, online=bool(args.online),
+             lag=int(args.lag), notes=list(trial.notes))
     if args.per_group:
         d["per_group"] = ev.outcomes
     if args.json:
@@ -275,7 +307,7 @@ def _cmd_evaluate(args) -> int:
     lines = [
         f"{args.trial}: fitted on {ev.fit_frames} frames, labeled {ev.test_frames} "
         f"(dropout {args.dropout}, ghosts {args.ghosts}, noise {args.noise_mm} mm, seed {args.seed}; "
-        f"{'each frame on its own' if args.frame_independent else 'labels agreed along trajectories'})",
+        f"{_mode(args)})",
         f"  accuracy              {pct(s.accuracy)}  (of {s.n_marker_points} marker samples; "
         f"all points, SOMA's figure: {pct(s.accuracy_all_points)})",
         f"  ghost rejection       {pct(s.ghost_rejection)}  ({s.n_ghosts_labeled} of {s.n_ghost_points} ghosts named)",

@@ -625,7 +625,7 @@ class Labeler(NeighbourPlacement):
                 labels[table.index[p]] = mk
         return FrameLabels(labels, positions, status, confidence, ms.names)
 
-    def label_trial(self, points, *, trajectories: bool = True) -> TrialLabels:
+    def label_trial(self, points, *, trajectories: bool = True, online: bool = False, lag: int = 0) -> TrialLabels:
         """Label every frame of a trial, then agree the labels along trajectories.
 
         Parameters
@@ -639,11 +639,20 @@ class Labeler(NeighbourPlacement):
             positions and statuses follow the new labels. ``False``: the
             frames' own answers, untouched. The time of this pass is shared
             out equally over the frames' ``elapsed_ms``.
+        online, lag
+            ``online=True``: the causal labeler instead, the frames pushed one
+            by one to a :class:`labeler.online.OnlineLabeler` with this ``lag``
+            (``trajectories`` is then ignored).
 
         Returns
         -------
         TrialLabels
         """
+        if online:  # the causal labeler (labeler.streaming, which does not import this module)
+            from labeler.streaming import stream_trial
+
+            labels, positions, status, confidence, elapsed = stream_trial(self, points, lag=lag)
+            return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
         if isinstance(points, np.ndarray):
             if points.ndim != 3 or points.shape[2] != 3:
                 if points.size == 0:

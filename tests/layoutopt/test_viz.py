@@ -49,7 +49,9 @@ def test_view_basis_is_a_right_handed_orthonormal_frame(direction):
     np.testing.assert_allclose(frame @ frame.T, np.eye(3), atol=1e-9)
     assert np.linalg.det(frame) == pytest.approx(1.0)
     np.testing.assert_allclose(d, np.asarray(direction) / np.linalg.norm(direction), atol=1e-12)
-    assert up[2] >= -1e-12  # world up stays up in the picture
+    # world up stays up in the picture; near a vertical view up is made from a vector of norm
+    # down to 1e-6, so its rounding reaches 1e-16 / 1e-6 (hypothesis found -3.1e-12)
+    assert up[2] >= -1e-9
 
 
 def test_projection_is_linear_and_centred():

@@ -50,9 +50,9 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
 from body_models.files import write_text_atomic
+from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml
 
 __all__ = [
     "SCHEMA",
@@ -637,30 +637,8 @@ def build_layout(body, group_names: Sequence[str], marker_group, positions, *, s
 # --------------------------------------------------------------------------- writing
 
 
-class _Flow(list):
-    """A list written in flow style: ``[x, y, z]``."""
-
-
-class _Dumper(yaml.SafeDumper):
-    pass
-
-
-_Dumper.add_representer(_Flow, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True))
-_LINE_BREAKS = frozenset("\n\r\x85\u2028\u2029")
-
-
-def _represent_str(dumper, value: str):
-    # PyYAML writes NEL (U+0085) raw in single-quoted scalars and then reads it
-    # as a line break; double quotes escape every line break exactly.
-    style = '"' if _LINE_BREAKS.intersection(value) else None
-    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
-
-
-_Dumper.add_representer(str, _represent_str)
-
-
-def _vec(a) -> _Flow:
-    return _Flow(float(x) for x in a)
+def _vec(a) -> Flow:
+    return Flow(float(x) for x in a)
 
 
 def layout_to_yaml(layout: Layout) -> str:
@@ -710,7 +688,7 @@ def layout_to_yaml(layout: Layout) -> str:
             "scale": dict(layout.body.scale),
         },
         "groups": groups,
-        "neighbour_pairs": [_Flow(p) for p in layout.neighbour_pairs],
+        "neighbour_pairs": [Flow(p) for p in layout.neighbour_pairs],
         "settings": dict(layout.settings),
         "margins": dict(layout.margins),
         "markers": markers,
@@ -719,7 +697,7 @@ def layout_to_yaml(layout: Layout) -> str:
         f"# asymmark marker layout ({SCHEMA}): {layout.n_markers} markers on {layout.n_groups} groups.\n"
         "# Units mm; position_mm in the group frame; surface in the world rest pose. See docs/layout-format.md.\n"
     )
-    return header + yaml.dump(doc, Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=4096)
+    return dump_yaml(doc, header=header)
 
 
 def write_layout(path, layout: Layout) -> Path:
@@ -743,101 +721,6 @@ _TOP_REQUIRED = ("schema", "body", "groups", "markers")
 _TOP_OPTIONAL = ("software_version", "created", "neighbour_pairs", "settings", "margins")
 
 
-class _Reader:
-    """Walks a composed YAML node tree, with line numbers for every error."""
-
-    def __init__(self, source: str):
-        self.source = source
-        self._constructor = yaml.SafeLoader("")
-        # Position of each marker's entry, for errors found after reading.
-        self.marker_lines: list[int] = []
-
-    def fail(self, node, path: str, message: str):
-        line = node.start_mark.line + 1 if node is not None else 1
-        where = f"{path}: " if path else ""
-        raise LayoutFileError(f"{self.source} line {line}: {where}{message}")
-
-    def value(self, node, path):
-        try:
-            return self._constructor.construct_object(node, deep=True)
-        except yaml.YAMLError as exc:
-            self.fail(node, path, f"cannot read value: {exc}")
-
-    def mapping(self, node, path, required, optional=()) -> dict:
-        if not isinstance(node, yaml.MappingNode):
-            self.fail(node, path, f"expected a mapping with fields {list(required) + list(optional)}, "
-                                  f"got {self._kind(node)}")
-        out = {}
-        for key_node, value_node in node.value:
-            key = self.value(key_node, path)
-            sub = f"{path}.{key}" if path else str(key)
-            if not isinstance(key, str):
-                self.fail(key_node, path, f"expected string keys, got {key!r}")
-            if key in out:
-                self.fail(key_node, sub, "duplicate field")
-            if key not in required and key not in optional and not key.startswith("x_"):
-                self.fail(key_node, sub, f"unknown field (expected one of {list(required) + list(optional)}, "
-                                         "or an 'x_' extension)")
-            out[key] = value_node
-        for key in required:
-            if key not in out:
-                self.fail(node, path, f"missing field '{key}'")
-        return out
-
-    def mapping_any(self, node, path) -> dict:
-        if not isinstance(node, yaml.MappingNode):
-            self.fail(node, path, f"expected a mapping, got {self._kind(node)}")
-        out = {}
-        for key_node, value_node in node.value:
-            key = self.value(key_node, path)
-            if not isinstance(key, str):
-                self.fail(key_node, path, f"expected string keys, got {key!r}")
-            if key in out:
-                self.fail(key_node, f"{path}.{key}", "duplicate field")
-            out[key] = value_node
-        return out
-
-    def sequence(self, node, path, what) -> list:
-        if not isinstance(node, yaml.SequenceNode):
-            self.fail(node, path, f"expected a list of {what}, got {self._kind(node)}")
-        return list(node.value)
-
-    def _kind(self, node) -> str:
-        if isinstance(node, yaml.MappingNode):
-            return "a mapping"
-        if isinstance(node, yaml.SequenceNode):
-            return f"a list of {len(node.value)} items"
-        v = self.value(node, "")
-        return "nothing (null)" if v is None else f"{type(v).__name__} {v!r}"
-
-    def string(self, node, path, allow_empty=False) -> str:
-        v = self.value(node, path) if isinstance(node, yaml.ScalarNode) else None
-        if not isinstance(v, str) or (not v and not allow_empty):
-            self.fail(node, path, f"expected {'a' if allow_empty else 'a non-empty'} string, got {self._kind(node)}")
-        return v
-
-    def number(self, node, path, what="a number") -> float:
-        v = self.value(node, path) if isinstance(node, yaml.ScalarNode) else None
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(node, path, f"expected {what}, got {self._kind(node)}")
-        return float(v)
-
-    def integer(self, node, path, what="an integer") -> int:
-        v = self.value(node, path) if isinstance(node, yaml.ScalarNode) else None
-        if isinstance(v, bool) or not isinstance(v, int):
-            self.fail(node, path, f"expected {what}, got {self._kind(node)}")
-        return v
-
-    def vector3(self, node, path, what="3 numbers") -> list[float]:
-        items = node.value if isinstance(node, yaml.SequenceNode) else None
-        if items is None or len(items) != 3:
-            self.fail(node, path, f"expected {what} [x, y, z], got {self._kind(node)}")
-        out = []
-        for k, item in enumerate(items):
-            out.append(self.number(item, f"{path}[{k}]"))
-        return out
-
-
 def layout_from_yaml(text: str, *, source: str = "<string>", body=None, tol_mm: float = 2.0) -> Layout:
     """Read a layout from YAML text.
 
@@ -859,38 +742,74 @@ def layout_from_yaml(text: str, *, source: str = "<string>", body=None, tol_mm: 
         On a YAML syntax error, a missing or unknown field, a wrong type, an
         unknown group, or a marker off the body; the message names the line.
     """
-    reader = _Reader(source)
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else 1
-        problem = "; ".join(p for p in (exc.context, exc.problem) if p)
-        raise LayoutFileError(f"{source} line {line}: YAML syntax error: {problem}") from None
-    except yaml.YAMLError as exc:
-        raise LayoutFileError(f"{source}: YAML error: {exc}") from None
+    reader = YamlReader(source, LayoutFileError)
+    root = load_yaml(text, source=source, error=LayoutFileError)
     if root is None:
         raise LayoutFileError(f"{source} line 1: expected a layout ({SCHEMA}), got an empty document")
     top = reader.mapping(root, "", _TOP_REQUIRED, _TOP_OPTIONAL)
     schema = reader.string(top["schema"], "schema")
     if schema != SCHEMA:
         reader.fail(top["schema"], "schema", f"unsupported schema {schema!r} (expected {SCHEMA!r})")
-
     version = "unknown"  # not recorded in the file: do not claim this version
     if "software_version" in top:
         version = reader.string(top["software_version"], "software_version", allow_empty=True)
-    created = None
-    if "created" in top:
-        v = reader.value(top["created"], "created")
-        if isinstance(v, _dt.datetime):
-            created = v.isoformat()
-        elif v is None or isinstance(v, str):
-            created = v
-        else:
-            reader.fail(top["created"], "created", f"expected an ISO 8601 time string, got {reader._kind(top['created'])}")
+    created = _read_created(reader, top["created"]) if "created" in top else None
+    body_info = _read_body_info(reader, top["body"])
+    groups = _read_groups(reader, top["groups"])
+    neighbours = _read_neighbour_pairs(reader, top.get("neighbour_pairs"), groups.names)
+    settings = _read_settings(reader, top.get("settings"))
+    margins = {}
+    if not reader.is_null(top.get("margins"), "margins"):
+        for k, vnode in reader.mapping_any(top["margins"], "margins").items():
+            margins[k] = reader.number(vnode, f"margins.{k}", "a number (mm)")
+    marker_nodes = reader.sequence(top["markers"], "markers", "markers {name, group, position_mm, ...}")
+    if not marker_nodes:
+        reader.fail(top["markers"], "markers", "expected at least one marker, got an empty list")
+    markers, name_lines = [], {}
+    for i, mnode in enumerate(marker_nodes):
+        markers.append(_read_marker(reader, mnode, f"markers[{i}]", groups.names, name_lines))
+    mgroup = [m["group"] for m in markers]
+    _check_group_counts(reader, groups, mgroup)
 
-    bnode = top["body"]
-    b = reader.mapping(bnode, "body", ("name", "height_mm"), ("source", "scale"))
+    def column(key, dtype):
+        return np.asarray([m[key] for m in markers], dtype=dtype)
+
+    try:
+        layout = Layout(
+            names=tuple(m["name"] for m in markers), group_names=tuple(groups.names),
+            group_parents=tuple(groups.parents), marker_group=column("group", np.int64),
+            positions=column("position", np.float64), body=body_info, surface_face=column("face", np.int64),
+            surface_barycentric=column("barycentric", np.float64), surface_point=column("point", np.float64),
+            surface_normal=column("normal", np.float64), surface_offset_mm=column("offset", np.float64),
+            marker_diameter_mm=column("diameter", np.float64), descriptions=tuple(m["description"] for m in markers),
+            group_tolerance_mm=np.asarray(groups.tolerances, dtype=np.float64), neighbour_pairs=tuple(neighbours),
+            settings=settings, margins=margins, software_version=version, created=created,
+        )
+    except LayoutFileError:
+        raise
+    except LayoutError as exc:  # consistency across fields (e.g. a parent cycle)
+        raise LayoutFileError(f"{source} line {line_of(root)}: {exc}") from None
+    if body is not None:
+        problems = _surface_problems(layout, body, tol_mm)
+        if problems:
+            i, message = problems[0]
+            more = f" ({len(problems) - 1} more markers off the surface)" if len(problems) > 1 else ""
+            raise LayoutFileError(f"{source} line {line_of(marker_nodes[i])}: markers[{i}] ({layout.names[i]}): "
+                                  f"{message}{more}")
+    return layout
+
+
+def _read_created(reader: YamlReader, node) -> str | None:
+    v = reader.value(node, "created")
+    if isinstance(v, _dt.datetime):
+        return v.isoformat()
+    if v is None or isinstance(v, str):
+        return v
+    reader.fail(node, "created", f"expected an ISO 8601 time string, got {reader.kind(node)}")
+
+
+def _read_body_info(reader: YamlReader, node) -> BodyInfo:
+    b = reader.mapping(node, "body", ("name", "height_mm"), ("source", "scale"))
     scale = {}
     if "scale" in b:
         for k, vnode in reader.mapping_any(b["scale"], "body.scale").items():
@@ -898,24 +817,35 @@ def layout_from_yaml(text: str, *, source: str = "<string>", body=None, tol_mm: 
     height = reader.number(b["height_mm"], "body.height_mm", "a positive number (mm)")
     if not (math.isfinite(height) and height > 0):
         reader.fail(b["height_mm"], "body.height_mm", f"expected a positive number (mm), got {height!r}")
-    body_info = BodyInfo(
+    return BodyInfo(
         name=reader.string(b["name"], "body.name"),
         source=reader.string(b["source"], "body.source", allow_empty=True) if "source" in b else "",
         height_mm=height,
         scale=scale,
     )
 
-    group_nodes = reader.sequence(top["groups"], "groups", "groups {name, parent?}")
+
+@dataclass(frozen=True)
+class _FileGroups:
+    names: list
+    parents: list
+    tolerances: list
+    nodes: list
+    count_nodes: list
+
+
+def _read_groups(reader: YamlReader, node) -> _FileGroups:
+    group_nodes = reader.sequence(node, "groups", "groups {name, parent?}")
     if not group_nodes:
-        reader.fail(top["groups"], "groups", "expected at least one group, got an empty list")
-    group_names, parent_nodes, count_nodes, tolerances = [], [], [], []
+        reader.fail(node, "groups", "expected at least one group, got an empty list")
+    names, parent_nodes, count_nodes, tolerances = [], [], [], []
     for gi, gnode in enumerate(group_nodes):
         path = f"groups[{gi}]"
         g = reader.mapping(gnode, path, ("name",), ("parent", "n_markers", "tolerance_mm"))
         name = reader.string(g["name"], f"{path}.name")
-        if name in group_names:
+        if name in names:
             reader.fail(g["name"], f"{path}.name", f"duplicate group {name!r}")
-        group_names.append(name)
+        names.append(name)
         parent_nodes.append(g.get("parent"))
         tol = np.nan
         if "tolerance_mm" in g:
@@ -927,139 +857,107 @@ def layout_from_yaml(text: str, *, source: str = "<string>", body=None, tol_mm: 
     parents = []
     for gi, pnode in enumerate(parent_nodes):
         path = f"groups[{gi}].parent"
-        if pnode is None or reader.value(pnode, path) is None:
+        if reader.is_null(pnode, path):
             parents.append(None)
             continue
         p = reader.string(pnode, path)
-        if p not in group_names or p == group_names[gi]:
-            reader.fail(pnode, path, f"unknown parent group {p!r} (expected another of {', '.join(group_names)})")
+        if p not in names or p == names[gi]:
+            reader.fail(pnode, path, f"unknown parent group {p!r} (expected another of {', '.join(names)})")
         parents.append(p)
+    return _FileGroups(names, parents, tolerances, group_nodes, count_nodes)
 
-    neighbours = []
-    if "neighbour_pairs" in top and reader.value(top["neighbour_pairs"], "neighbour_pairs") is not None:
-        for k, pnode in enumerate(reader.sequence(top["neighbour_pairs"], "neighbour_pairs", "group pairs [a, b]")):
-            path = f"neighbour_pairs[{k}]"
-            items = reader.sequence(pnode, path, "2 group names")
-            if len(items) != 2:
-                reader.fail(pnode, path, f"expected 2 group names [a, b], got {len(items)} items")
-            pair = tuple(reader.string(item, f"{path}[{j}]") for j, item in enumerate(items))
-            for j, name in enumerate(pair):
-                if name not in group_names:
-                    reader.fail(items[j], f"{path}[{j}]",
-                                f"unknown group {name!r} (expected one of {', '.join(group_names)})")
-            if pair[0] == pair[1]:
-                reader.fail(pnode, path, f"expected two different groups, got {pair[0]!r} twice")
-            neighbours.append(pair)
 
+def _read_neighbour_pairs(reader: YamlReader, node, group_names) -> list[tuple[str, str]]:
+    if reader.is_null(node, "neighbour_pairs"):
+        return []
+    pairs = []
+    for k, pnode in enumerate(reader.sequence(node, "neighbour_pairs", "group pairs [a, b]")):
+        path = f"neighbour_pairs[{k}]"
+        items = reader.sequence(pnode, path, "2 group names")
+        if len(items) != 2:
+            reader.fail(pnode, path, f"expected 2 group names [a, b], got {len(items)} items")
+        pair = tuple(reader.string(item, f"{path}[{j}]") for j, item in enumerate(items))
+        for j, name in enumerate(pair):
+            if name not in group_names:
+                reader.fail(items[j], f"{path}[{j}]",
+                            f"unknown group {name!r} (expected one of {', '.join(group_names)})")
+        if pair[0] == pair[1]:
+            reader.fail(pnode, path, f"expected two different groups, got {pair[0]!r} twice")
+        pairs.append(pair)
+    return pairs
+
+
+def _read_settings(reader: YamlReader, node) -> dict:
     settings = {}
-    if "settings" in top and reader.value(top["settings"], "settings") is not None:
-        for k, vnode in reader.mapping_any(top["settings"], "settings").items():
-            v = reader.value(vnode, f"settings.{k}")
-            if not _is_scalar(v):
-                reader.fail(vnode, f"settings.{k}", f"expected a number, string, bool or null, got {reader._kind(vnode)}")
-            settings[k] = v
-    margins = {}
-    if "margins" in top and reader.value(top["margins"], "margins") is not None:
-        for k, vnode in reader.mapping_any(top["margins"], "margins").items():
-            margins[k] = reader.number(vnode, f"margins.{k}", "a number (mm)")
+    if reader.is_null(node, "settings"):
+        return settings
+    for k, vnode in reader.mapping_any(node, "settings").items():
+        v = reader.value(vnode, f"settings.{k}")
+        if not _is_scalar(v):
+            reader.fail(vnode, f"settings.{k}", f"expected a number, string, bool or null, got {reader.kind(vnode)}")
+        settings[k] = v
+    return settings
 
-    marker_nodes = reader.sequence(top["markers"], "markers", "markers {name, group, position_mm, ...}")
-    if not marker_nodes:
-        reader.fail(top["markers"], "markers", "expected at least one marker, got an empty list")
-    names, mgroup, pos, diam, desc = [], [], [], [], []
-    face, bary, point, normal, offset = [], [], [], [], []
-    name_lines = {}
-    for i, mnode in enumerate(marker_nodes):
-        path = f"markers[{i}]"
-        mk = reader.mapping(mnode, path, ("name", "group", "position_mm"),
-                            ("marker_diameter_mm", "surface", "description"))
-        reader.marker_lines.append(mnode.start_mark.line + 1)
-        name = reader.string(mk["name"], f"{path}.name")
-        if name in name_lines:
-            reader.fail(mk["name"], f"{path}.name", f"duplicate marker name {name!r} (first on line {name_lines[name]})")
-        name_lines[name] = mk["name"].start_mark.line + 1
-        path = f"markers[{i}]"
-        group = reader.string(mk["group"], f"{path}.group")
-        if group not in group_names:
-            reader.fail(mk["group"], f"{path}.group",
-                        f"unknown group {group!r} (expected one of {', '.join(group_names)})")
-        p = reader.vector3(mk["position_mm"], f"{path}.position_mm", "3 numbers (mm)")
-        if not all(math.isfinite(x) for x in p):
-            reader.fail(mk["position_mm"], f"{path}.position_mm", f"expected 3 finite numbers (mm), got {p}")
-        d = 14.0
-        if "marker_diameter_mm" in mk:
-            d = reader.number(mk["marker_diameter_mm"], f"{path}.marker_diameter_mm", "a positive number (mm)")
-            if not (math.isfinite(d) and d > 0):
-                reader.fail(mk["marker_diameter_mm"], f"{path}.marker_diameter_mm",
-                            f"expected a positive number (mm), got {d!r}")
-        text_desc = ""
-        if "description" in mk:
-            text_desc = reader.string(mk["description"], f"{path}.description", allow_empty=True)
-        f, bc, pt, nm, off = -1, [np.nan] * 3, [np.nan] * 3, [np.nan] * 3, np.nan
-        if "surface" in mk and reader.value(mk["surface"], f"{path}.surface") is not None:
-            sp = f"{path}.surface"
-            s = reader.mapping(mk["surface"], sp, ("face", "barycentric", "point_mm", "normal", "offset_mm"))
-            f = reader.integer(s["face"], f"{sp}.face", "a face index >= 0")
-            if f < 0:
-                reader.fail(s["face"], f"{sp}.face", f"expected a face index >= 0, got {f}")
-            bc = reader.vector3(s["barycentric"], f"{sp}.barycentric", "3 barycentric coordinates")
-            if not (all(math.isfinite(x) and x >= -_BARYCENTRIC_TOL for x in bc)
-                    and abs(sum(bc) - 1.0) <= _BARYCENTRIC_TOL):
-                reader.fail(s["barycentric"], f"{sp}.barycentric",
-                            f"expected 3 numbers >= 0 summing to 1, got {bc}")
-            pt = reader.vector3(s["point_mm"], f"{sp}.point_mm", "3 numbers (mm)")
-            if not all(math.isfinite(x) for x in pt):
-                reader.fail(s["point_mm"], f"{sp}.point_mm", f"expected 3 finite numbers (mm), got {pt}")
-            nm = reader.vector3(s["normal"], f"{sp}.normal", "a unit vector of 3 numbers")
-            if not (all(math.isfinite(x) for x in nm) and abs(math.sqrt(sum(x * x for x in nm)) - 1) <= _SURFACE_NORMAL_TOL):
-                reader.fail(s["normal"], f"{sp}.normal", f"expected a unit vector of 3 numbers, got {nm}")
-            off = reader.number(s["offset_mm"], f"{sp}.offset_mm", "a number >= 0 (mm)")
-            if not (math.isfinite(off) and off >= 0):
-                reader.fail(s["offset_mm"], f"{sp}.offset_mm", f"expected a number >= 0 (mm), got {off!r}")
-        names.append(name)
-        mgroup.append(group_names.index(group))
-        pos.append(p)
-        diam.append(d)
-        desc.append(text_desc)
-        face.append(f)
-        bary.append(bc)
-        point.append(pt)
-        normal.append(nm)
-        offset.append(off)
 
-    counts = np.bincount(np.asarray(mgroup, dtype=np.int64), minlength=len(group_names))
-    for gi, cnode in enumerate(count_nodes):
+def _read_marker(reader: YamlReader, node, path: str, group_names, name_lines: dict) -> dict:
+    """One entry of ``markers``: its fields, the group as an index, NaN/-1 where no surface."""
+    mk = reader.mapping(node, path, ("name", "group", "position_mm"), ("marker_diameter_mm", "surface", "description"))
+    name = reader.string(mk["name"], f"{path}.name")
+    if name in name_lines:
+        reader.fail(mk["name"], f"{path}.name", f"duplicate marker name {name!r} (first on line {name_lines[name]})")
+    name_lines[name] = line_of(mk["name"])
+    group = reader.string(mk["group"], f"{path}.group")
+    if group not in group_names:
+        reader.fail(mk["group"], f"{path}.group", f"unknown group {group!r} (expected one of {', '.join(group_names)})")
+    p = reader.vector(mk["position_mm"], f"{path}.position_mm", "3 numbers (mm)")
+    if not all(math.isfinite(x) for x in p):
+        reader.fail(mk["position_mm"], f"{path}.position_mm", f"expected 3 finite numbers (mm), got {p}")
+    d = 14.0
+    if "marker_diameter_mm" in mk:
+        d = reader.number(mk["marker_diameter_mm"], f"{path}.marker_diameter_mm", "a positive number (mm)")
+        if not (math.isfinite(d) and d > 0):
+            reader.fail(mk["marker_diameter_mm"], f"{path}.marker_diameter_mm", f"expected a positive number (mm), got {d!r}")
+    description = ""
+    if "description" in mk:
+        description = reader.string(mk["description"], f"{path}.description", allow_empty=True)
+    out = dict(name=name, group=group_names.index(group), position=p, diameter=d, description=description,
+               face=-1, barycentric=[np.nan] * 3, point=[np.nan] * 3, normal=[np.nan] * 3, offset=np.nan)
+    if "surface" in mk and not reader.is_null(mk["surface"], f"{path}.surface"):
+        out.update(_read_surface(reader, mk["surface"], f"{path}.surface"))
+    return out
+
+
+def _read_surface(reader: YamlReader, node, sp: str) -> dict:
+    s = reader.mapping(node, sp, ("face", "barycentric", "point_mm", "normal", "offset_mm"))
+    f = reader.integer(s["face"], f"{sp}.face", "a face index >= 0")
+    if f < 0:
+        reader.fail(s["face"], f"{sp}.face", f"expected a face index >= 0, got {f}")
+    bc = reader.vector(s["barycentric"], f"{sp}.barycentric", "3 barycentric coordinates")
+    if not (all(math.isfinite(x) and x >= -_BARYCENTRIC_TOL for x in bc) and abs(sum(bc) - 1.0) <= _BARYCENTRIC_TOL):
+        reader.fail(s["barycentric"], f"{sp}.barycentric", f"expected 3 numbers >= 0 summing to 1, got {bc}")
+    pt = reader.vector(s["point_mm"], f"{sp}.point_mm", "3 numbers (mm)")
+    if not all(math.isfinite(x) for x in pt):
+        reader.fail(s["point_mm"], f"{sp}.point_mm", f"expected 3 finite numbers (mm), got {pt}")
+    nm = reader.vector(s["normal"], f"{sp}.normal", "a unit vector of 3 numbers")
+    if not (all(math.isfinite(x) for x in nm) and abs(math.sqrt(sum(x * x for x in nm)) - 1) <= _SURFACE_NORMAL_TOL):
+        reader.fail(s["normal"], f"{sp}.normal", f"expected a unit vector of 3 numbers, got {nm}")
+    off = reader.number(s["offset_mm"], f"{sp}.offset_mm", "a number >= 0 (mm)")
+    if not (math.isfinite(off) and off >= 0):
+        reader.fail(s["offset_mm"], f"{sp}.offset_mm", f"expected a number >= 0 (mm), got {off!r}")
+    return dict(face=f, barycentric=bc, point=pt, normal=nm, offset=off)
+
+
+def _check_group_counts(reader: YamlReader, groups: _FileGroups, marker_group) -> None:
+    counts = np.bincount(np.asarray(marker_group, dtype=np.int64), minlength=len(groups.names))
+    for gi, cnode in enumerate(groups.count_nodes):
         if counts[gi] == 0:
-            reader.fail(group_nodes[gi], f"groups[{gi}]", f"group {group_names[gi]!r} has no markers "
-                                                          "(expected at least one)")
+            reader.fail(groups.nodes[gi], f"groups[{gi}]", f"group {groups.names[gi]!r} has no markers "
+                                                           "(expected at least one)")
         if cnode is not None:
             n = reader.integer(cnode, f"groups[{gi}].n_markers")
             if n != counts[gi]:
                 reader.fail(cnode, f"groups[{gi}].n_markers",
-                            f"says {n} markers but the file lists {counts[gi]} in group {group_names[gi]!r}")
-    try:
-        layout = Layout(
-            names=tuple(names), group_names=tuple(group_names), group_parents=tuple(parents),
-            marker_group=np.asarray(mgroup, dtype=np.int64), positions=np.asarray(pos, dtype=np.float64),
-            body=body_info, surface_face=np.asarray(face, dtype=np.int64),
-            surface_barycentric=np.asarray(bary, dtype=np.float64), surface_point=np.asarray(point, dtype=np.float64),
-            surface_normal=np.asarray(normal, dtype=np.float64), surface_offset_mm=np.asarray(offset, dtype=np.float64),
-            marker_diameter_mm=np.asarray(diam, dtype=np.float64), descriptions=tuple(desc),
-            group_tolerance_mm=np.asarray(tolerances, dtype=np.float64), neighbour_pairs=tuple(neighbours),
-            settings=settings, margins=margins, software_version=version, created=created,
-        )
-    except LayoutFileError:
-        raise
-    except LayoutError as exc:  # consistency across fields (e.g. a parent cycle)
-        raise LayoutFileError(f"{source} line {root.start_mark.line + 1}: {exc}") from None
-    if body is not None:
-        problems = _surface_problems(layout, body, tol_mm)
-        if problems:
-            i, message = problems[0]
-            more = f" ({len(problems) - 1} more markers off the surface)" if len(problems) > 1 else ""
-            raise LayoutFileError(f"{source} line {reader.marker_lines[i]}: markers[{i}] ({layout.names[i]}): "
-                                  f"{message}{more}")
-    return layout
+                            f"says {n} markers but the file lists {counts[gi]} in group {groups.names[gi]!r}")
 
 
 def read_layout(path, *, body=None, tol_mm: float = 2.0) -> Layout:

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from body_models.yamlfiles import load_yaml_data
+
 
 GROUP_NAMES = (
     "head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
@@ -183,8 +185,6 @@ def load_group_definitions(path: str | Path | None = None) -> GroupDefinitions:
     >>> len(definitions.group_names), definitions.group_names[0]
     (11, 'head')
     """
-    import yaml
-
     if path is None:
         text = resources.files("body_models").joinpath("data/groups.yaml").read_text(encoding="utf-8")
         source = "body_models/data/groups.yaml"
@@ -195,8 +195,6 @@ def load_group_definitions(path: str | Path | None = None) -> GroupDefinitions:
         except OSError as exc:
             raise GroupDefinitionError(f"{path}: expected a readable groups YAML file, got {exc.strerror}") from None
         source = str(path)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise GroupDefinitionError(f"{source}: expected valid YAML, got a parse error: {exc}") from None
+    data, _ = load_yaml_data(text, source=source, error=GroupDefinitionError,
+                             syntax_message="{source}: expected valid YAML, got a parse error: line {line}: {problem}")
     return parse_group_definitions(data, source)

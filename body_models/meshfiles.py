@@ -17,7 +17,9 @@ import numpy as np
 
 from body_models import segments as _segments
 from body_models.errors import BodyModelError
+from body_models.files import write_text_atomic
 from body_models.skeleton import REQUIRED_JOINTS
+from body_models.yamlfiles import dump_yaml, load_yaml_data
 
 UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "dm": 100.0, "m": 1000.0}
 """Length of one unit in millimetres, for mesh and joint files."""
@@ -185,20 +187,13 @@ def read_joint_file(path, *, default_units=None, default_up=None) -> dict:
         Unreadable or invalid YAML (with the line), a joint not three numbers,
         or a required joint missing (all listed).
     """
-    import yaml
-
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise BodyModelError(f"{path}: expected a readable joint-centre YAML file, got {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise BodyModelError(f"{path}:{where}: expected valid YAML, got a parse error: {problem}") from None
+    data, _ = load_yaml_data(text, source=str(path), error=BodyModelError,
+                             syntax_message="{source}: line {line}: expected valid YAML, got a parse error: {problem}")
     if not isinstance(data, dict) or not isinstance(data.get("joints"), dict):
         got = type(data).__name__ if not isinstance(data, dict) else f"keys {sorted(map(str, data))}"
         raise BodyModelError(f"{path}: expected a mapping with 'joints: {{name: [x, y, z]}}' (and optional 'units'), got {got}")
@@ -335,8 +330,6 @@ def write_joint_file(path, joint_centres: dict, *, units: str = "mm") -> None:
     units : {'mm', 'cm', 'dm', 'm'}
         Units written (the coordinates are converted).
     """
-    import yaml
-
     factor = _units_factor(units, "units")
     data = {"units": units, "up": "z", "joints": {k: [round(float(x) / factor, 6) for x in v] for k, v in joint_centres.items()}}
-    Path(path).write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    write_text_atomic(path, dump_yaml(data, width=80, allow_unicode=False), option="joint-centre file")

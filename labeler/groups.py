@@ -44,6 +44,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from body_models.files import write_text_atomic
+from body_models.yamlfiles import dump_yaml, key_node_at, line_of, load_yaml_data
+
 __all__ = ["GroupSpec", "GroupSpecError", "PRESETS", "load_groups", "groups_from_mapping", "write_groups"]
 
 _log = logging.getLogger(__name__)
@@ -203,8 +206,8 @@ def _validate(groups: dict, parents: dict, where: str) -> None:
 
 
 def _mark(node) -> str:
-    m = getattr(node, "start_mark", None)
-    return f"line {m.line + 1}: " if m is not None else ""
+    line = line_of(node)
+    return f"line {line}: " if line is not None else ""
 
 
 def groups_from_mapping(data, *, source: str = "", nodes=None) -> GroupSpec:
@@ -220,7 +223,9 @@ def groups_from_mapping(data, *, source: str = "", nodes=None) -> GroupSpec:
         The composed YAML node of ``data``, so that errors name their line.
     """
     where = f"groups {source}: " if source else "groups: "
-    node_of = _node_lookup(nodes)
+    def node_of(*keys):
+        return key_node_at(nodes, *keys)
+
     if not isinstance(data, Mapping) or "groups" not in data:
         got = type(data).__name__ if not isinstance(data, Mapping) else f"keys {sorted(map(str, data))}"
         raise GroupSpecError(f"{where}expected a mapping with a 'groups' key, got {got}")
@@ -269,39 +274,6 @@ def _add_line(msg: str, node_of, groups) -> str:
     return msg
 
 
-def _node_lookup(root):
-    """A function (*keys) -> the YAML key node of a nested key, or None."""
-
-    def find(*keys):
-        node, key_node = root, None
-        for k in keys:
-            items = getattr(node, "value", None)
-            if not isinstance(items, list):
-                return None
-            for kn, vn in (it for it in items if isinstance(it, tuple)):
-                if getattr(kn, "value", None) == str(k):
-                    key_node, node = kn, vn
-                    break
-            else:
-                return None
-        return key_node
-
-    return find
-
-
-def _load_yaml(text: str, source: str):
-    import yaml
-
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f"line {mark.line + 1}: " if mark is not None else ""
-        raise GroupSpecError(f"groups {source}: {line}not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    return data, node
-
-
 def load_groups(source, *, labels: Sequence[str] | None = None) -> GroupSpec:
     """Load a preset (``cmu41``, ``pig``, ``gait2392``) or a groups YAML file.
 
@@ -345,7 +317,8 @@ def load_groups(source, *, labels: Sequence[str] | None = None) -> GroupSpec:
                 )
             text = path.read_text(encoding="utf-8")
             label = str(path)
-        data, node = _load_yaml(text, label)
+        data, node = load_yaml_data(text, source=label, error=GroupSpecError,
+                                    syntax_message="groups {source}: line {line}: not valid YAML ({problem})")
         spec = groups_from_mapping(data, source=label, nodes=node)
     if labels is not None:
         spec.marker_columns(labels)
@@ -354,6 +327,5 @@ def load_groups(source, *, labels: Sequence[str] | None = None) -> GroupSpec:
 
 def write_groups(path, spec: GroupSpec) -> None:
     """Write a :class:`GroupSpec` as a groups YAML file (read back by :func:`load_groups`)."""
-    import yaml
-
-    Path(path).write_text(yaml.safe_dump(spec.as_mapping(), sort_keys=False, default_flow_style=None), encoding="utf-8")
+    text = dump_yaml(spec.as_mapping(), width=80, allow_unicode=False, default_flow_style=None)
+    write_text_atomic(path, text, option="groups")

@@ -48,6 +48,7 @@ from typing import Mapping
 import numpy as np
 
 from body_models.files import write_text_atomic
+from body_models.yamlfiles import line_of, load_yaml_data, node_at
 
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
@@ -157,40 +158,24 @@ def write_markerset(path, markerset: MarkerSet) -> None:
 
 
 class _Doc:
-    """A parsed YAML document with its node tree, for error lines."""
+    """A YAML document read through :mod:`body_models.yamlfiles`: its data and node tree, for error lines."""
 
     def __init__(self, path: Path):
-        import yaml
-
         self.path = path
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise MarkerSetFileError(f"{path}: cannot read ({exc})") from None
-        try:
-            self.node = yaml.compose(text, Loader=yaml.SafeLoader)
-            self.data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f", line {mark.line + 1}" if mark is not None else ""
-            raise MarkerSetFileError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        self.data, self.node = load_yaml_data(text, source=str(path), error=MarkerSetFileError,
+                                              syntax_message="{source}, line {line}: not valid YAML ({problem})")
 
     def fail(self, node, msg: str):
-        mark = getattr(node, "start_mark", None)
-        line = f", line {mark.line + 1}" if mark is not None else ""
-        raise MarkerSetFileError(f"{self.path}{line}: {msg}")
+        line = line_of(node)
+        raise MarkerSetFileError(f"{self.path}{'' if line is None else f', line {line}'}: {msg}")
 
     def child(self, node, key):
         """Value node of ``key`` in a mapping node (or item ``key`` of a sequence node)."""
-        items = getattr(node, "value", None)
-        if not isinstance(items, list):
-            return None
-        if isinstance(key, int):
-            return items[key] if 0 <= key < len(items) else None
-        for kn, vn in (it for it in items if isinstance(it, tuple)):
-            if getattr(kn, "value", None) == key:
-                return vn
-        return None
+        return node_at(node, key)
 
 
 def _entries(doc: _Doc, key: str, required: tuple, *, allow_empty=False):

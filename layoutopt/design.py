@@ -20,6 +20,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from body_models.yamlfiles import load_yaml_data
 from layoutopt.layout_file import Layout, build_layout
 from layoutopt.margins import build_layout_structure
 from layoutopt.objective import LayoutProblem, ObjectiveSettings
@@ -139,17 +140,14 @@ def split_marker_count(n_markers: int, groups=tuple(DEFAULT_PER_GROUP)) -> dict[
 
 def read_per_group_file(path) -> dict[str, int]:
     """Read a per-group marker count file: YAML ``{group: count}`` (or ``per_group: {...}``)."""
-    import yaml
-
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DesignError(f"{path}: expected a readable YAML file of marker counts, got {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        raise DesignError(f"{path}{where}: expected YAML `group: count`, got a syntax error") from None
+    data, _ = load_yaml_data(text, source=str(path), error=DesignError,
+                             syntax_message="{source} line {line}: expected YAML `group: count`, got a syntax error "
+                                            "({problem})")
     if isinstance(data, dict) and set(data) == {"per_group"}:
         data = data["per_group"]
     if not isinstance(data, dict) or not data:

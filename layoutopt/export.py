@@ -39,10 +39,10 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-import yaml
 
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
+from body_models.yamlfiles import load_yaml_data
 
 __all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_mapping",
            "model_joint_frames", "opensim_markers", "opensim_markerset_xml", "write_opensim_markers",
@@ -110,11 +110,11 @@ def read_mapping(path) -> dict:
     """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ExportError(f"{path}: expected a readable mapping file, got {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ExportError(f"{path}: expected YAML, got {exc}") from None
+    data, _ = load_yaml_data(text, source=str(path), error=ExportError,
+                             syntax_message="{source}: expected YAML, got a syntax error at line {line}: {problem}")
     if not isinstance(data, Mapping):
         raise ExportError(f"{path}: expected a mapping group -> {{body, from, to}}, got {type(data).__name__}")
     out = dict(RAJAGOPAL_MAPPING)

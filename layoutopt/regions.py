@@ -65,6 +65,7 @@ import numpy as np
 from scipy import ndimage
 
 from body_models.groups import GROUP_NAMES
+from body_models.yamlfiles import load_yaml_data
 
 __all__ = [
     "RegionError",
@@ -361,8 +362,6 @@ def load_regions(path: str | Path | None = None, *, group_names=GROUP_NAMES) -> 
         The file is unreadable, not YAML (the message gives the line), or a key
         is missing, unknown or of the wrong type (the message names it).
     """
-    import yaml
-
     if path is None:
         text = resources.files("layoutopt").joinpath("data/regions.yaml").read_text(encoding="utf-8")
         source = "layoutopt/data/regions.yaml"
@@ -373,12 +372,8 @@ def load_regions(path: str | Path | None = None, *, group_names=GROUP_NAMES) -> 
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise RegionError(f"{source}: expected a readable regions YAML file, got {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise RegionError(f"{source}: expected valid YAML, got a parse error{line}: {exc}") from None
+    data, _ = load_yaml_data(text, source=source, error=RegionError,
+                             syntax_message="{source}: expected valid YAML, got a parse error at line {line}: {problem}")
     return parse_regions(data, source, group_names=group_names)
 
 

@@ -48,14 +48,14 @@ from typing import Mapping
 import numpy as np
 
 from body_models.files import write_text_atomic
-from body_models.yamlfiles import line_of, load_yaml_data, node_at
+from body_models.yamlfiles import Flow, FlowMapping, Scalar, dump_yaml, line_of, load_yaml_data, node_at
 
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
 MAX_MARKERS = 1000
 """Most markers a marker-set or layout file may hold for the labeler."""
 
-__all__ = ["MarkerSetFileError", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
+__all__ = ["MarkerSetFileError", "markerset_to_yaml", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
 
 _log = logging.getLogger(__name__)
 
@@ -67,16 +67,16 @@ class MarkerSetFileError(ValueError):
     """A marker-set or layout file is malformed (the message names file and line)."""
 
 
-def _num(v: float) -> str:
-    """A float as YAML reads it back (YAML 1.1 needs a dot: never ``1e-06``)."""
+def _num(v: float) -> Scalar:
+    """A float rounded to 6 decimals, as YAML reads it back (YAML 1.1 needs a dot: never ``1e-06``)."""
     if not math.isfinite(v):
-        return ".nan"
-    return np.format_float_positional(round(float(v), 6), precision=6, trim="0")
+        return Scalar(".nan")
+    return Scalar(np.format_float_positional(round(float(v), 6), precision=6, trim="0"))
 
 
-def _vec_text(v) -> str:
+def _vec_text(v) -> Flow:
     """A flow-style YAML list of numbers."""
-    return "[" + ", ".join(_num(x) for x in v) + "]"
+    return Flow(_num(x) for x in v)
 
 
 def _number(v):
@@ -91,12 +91,6 @@ def _number(v):
         except ValueError:
             return None
     return None
-
-
-def _name(s: str) -> str:
-    import yaml
-
-    return yaml.safe_dump(str(s), default_flow_style=True).strip().removesuffix("\n...").removesuffix("...").strip()
 
 
 def write_markerset(path, markerset: MarkerSet) -> None:
@@ -125,36 +119,38 @@ def write_markerset(path, markerset: MarkerSet) -> None:
     """
     if not isinstance(markerset, MarkerSet):
         raise MarkerSetFileError(f"markerset: expected a MarkerSet, got {type(markerset).__name__}")
+    write_text_atomic(path, markerset_to_yaml(markerset), option="marker set")
+
+
+def markerset_to_yaml(markerset: MarkerSet) -> str:
+    """The YAML text of a marker set (schema ``asymmark-markerset/1``), numbers rounded to 6 decimals.
+
+    One flow-style line per group, marker, known pair and known joint.
+    """
     ms = markerset
-    out = [f"schema: {MARKERSET_SCHEMA}", "groups:"]
-    for g, p in zip(ms.group_names, ms.group_parents):
-        out.append(f"- {{name: {_name(g)}, parent: {'null' if p is None else _name(p)}}}")
-    out.append("markers:")
+    groups = [FlowMapping(name=str(g), parent=None if p is None else str(p))
+              for g, p in zip(ms.group_names, ms.group_parents)]
+    markers = []
     for i, n in enumerate(ms.names):
         pos = ms.positions[i]
-        ptxt = "null" if not np.all(np.isfinite(pos)) else _vec_text(pos)
-        out.append(f"- {{name: {_name(n)}, group: {_name(ms.group_names[ms.marker_group[i]])}, position_mm: {ptxt}}}")
-    out.append("pairs:")
+        markers.append(FlowMapping(name=str(n), group=str(ms.group_names[ms.marker_group[i]]),
+                                   position_mm=_vec_text(pos) if np.all(np.isfinite(pos)) else None))
+    pairs = []
     m = ms.n_markers
     for i in range(m):
         for j in range(i + 1, m):
             mu = ms.distance_mean[i, j]
-            if not np.isfinite(mu):
-                continue
-            out.append(
-                f"- {{a: {_name(ms.names[i])}, b: {_name(ms.names[j])}, mean: {_num(mu)}, "
-                f"std: {_num(ms.distance_std[i, j])}, min: {_num(ms.distance_min[i, j])}, "
-                f"max: {_num(ms.distance_max[i, j])}}}"
-            )
-    if out[-1] == "pairs:":
-        out[-1] = "pairs: []"
+            if np.isfinite(mu):
+                pairs.append(FlowMapping(a=str(ms.names[i]), b=str(ms.names[j]), mean=_num(mu),
+                                         std=_num(ms.distance_std[i, j]), min=_num(ms.distance_min[i, j]),
+                                         max=_num(ms.distance_max[i, j])))
+    doc = {"schema": MARKERSET_SCHEMA, "groups": groups, "markers": markers, "pairs": pairs}
     known = np.flatnonzero(np.isfinite(ms.joint_spread_mm))
     if len(known):
-        out.append("joints:")
-        for gi in known.tolist():
-            out.append(f"- {{group: {_name(ms.group_names[gi])}, in_parent_mm: {_vec_text(ms.joint_in_parent[gi])}, "
-                       f"in_group_mm: {_vec_text(ms.joint_in_group[gi])}, spread_mm: {_num(ms.joint_spread_mm[gi])}}}")
-    write_text_atomic(path, "\n".join(out) + "\n", option="marker set")
+        doc["joints"] = [FlowMapping(group=str(ms.group_names[gi]), in_parent_mm=_vec_text(ms.joint_in_parent[gi]),
+                                     in_group_mm=_vec_text(ms.joint_in_group[gi]), spread_mm=_num(ms.joint_spread_mm[gi]))
+                         for gi in known.tolist()]
+    return dump_yaml(doc, allow_unicode=False)
 
 
 class _Doc:

@@ -55,12 +55,13 @@ from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, marke
 MAX_MARKERS = 1000
 """Most markers a marker-set or layout file may hold for the labeler."""
 
-__all__ = ["MarkerSetFileError", "markerset_to_yaml", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
+__all__ = ["MarkerSetFileError", "markerset_from_layout", "markerset_to_yaml", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
 
 _log = logging.getLogger(__name__)
 
 MARKERSET_SCHEMA = "asymmark-markerset/1"
 LAYOUT_SCHEMA = "asymmark-layout/1"
+"""Schema tag of a layout file (written by :mod:`layoutopt.layout_file`, read here too): its one home."""
 
 
 class MarkerSetFileError(ValueError):
@@ -298,17 +299,46 @@ def _read_markerset_doc(doc: _Doc) -> MarkerSet:
 def _read_layout_doc(doc: _Doc) -> MarkerSet:
     gnames, parents, tol = _groups(doc)
     names, mg, pos, nodes = _markers(doc, gnames, allow_null=False)
-    groups = {g: [names[i] for i in np.flatnonzero(mg == gi)] for gi, g in enumerate(gnames)}
-    for g in gnames:
-        if not groups[g]:
+    for gi, g in enumerate(gnames):
+        if not np.any(mg == gi):
             doc.fail(doc.child(doc.node, "groups"), f"group {g!r}: expected at least one marker, got none")
-    spread = {g: tol[g] / DEFAULT_TOLERANCE_SCALE if g in tol else 1.0 for g in gnames}
     try:
-        ms = markerset_from_positions(names, groups, pos,
-                                      parents=dict(zip(gnames, parents)), spread_mm=spread)
+        return markerset_from_layout(names, gnames, parents, mg, pos, [tol.get(g, np.nan) for g in gnames])
     except MarkerSetError as exc:
         raise MarkerSetFileError(f"{doc.path}: {exc}") from None
-    return ms
+
+
+def markerset_from_layout(names, group_names, group_parents, marker_group, positions,
+                          group_tolerance_mm) -> MarkerSet:
+    """The labeler's marker set of a layout: the one rule, for layout files and ``layoutopt`` alike.
+
+    Each group's distance spread is its tolerance over
+    :data:`labeler.markerset.DEFAULT_TOLERANCE_SCALE` (so the labeler's
+    default tolerance is the layout's), or 1 mm when the group gives none.
+
+    Parameters
+    ----------
+    names : (M,) sequence of str
+    group_names : (G,) sequence of str
+    group_parents : (G,) sequence of str or None
+    marker_group : (M,) int
+        Index into ``group_names`` of each marker.
+    positions : (M, 3) float, mm
+        Marker centres in their group's frame.
+    group_tolerance_mm : (G,) float, mm
+        NaN where the layout gives no tolerance.
+
+    Raises
+    ------
+    labeler.markerset.MarkerSetError
+        Inconsistent input (see :func:`labeler.markerset.markerset_from_positions`).
+    """
+    mg = np.asarray(marker_group)
+    groups = {g: [names[i] for i in np.flatnonzero(mg == gi)] for gi, g in enumerate(group_names)}
+    spread = {g: float(t) / DEFAULT_TOLERANCE_SCALE if math.isfinite(t) else 1.0
+              for g, t in zip(group_names, np.asarray(group_tolerance_mm, dtype=float))}
+    return markerset_from_positions(names, groups, positions, parents=dict(zip(group_names, group_parents)),
+                                    spread_mm=spread)
 
 
 def read_markerset(path) -> MarkerSet:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from layoutopt.cli import CommandLineError
+from layoutopt.layout_file import layout_body
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -48,8 +49,12 @@ def add_body_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--up", choices=["z", "y"], help="up axis of --mesh (default z)")
 
 
-def load_body(args):
-    """The body that :func:`add_body_arguments`'s options name: the default one, scaled, or a mesh."""
+def load_body(args, *, layout=None):
+    """The body that :func:`add_body_arguments`'s options name: the default one, scaled, or a mesh.
+
+    With a ``layout`` and no ``--mesh``, the default body is the layout's
+    (:func:`layoutopt.layout_file.layout_body`), at ``--height-mm`` when given.
+    """
     from body_models.mesh import load_body_mesh, load_default_body, scale_body
 
     if args.mesh is None:
@@ -58,6 +63,8 @@ def load_body(args):
             raise CommandLineError(f"{'/'.join(given)}: expected together with --mesh, got {' '.join(given)} alone")
         if args.units is not None or args.up is not None:
             raise CommandLineError("--units/--up: expected together with --mesh (they describe its file), got no --mesh")
+        if layout is not None:
+            return layout_body(layout, height_mm=args.height_mm)
         return load_default_body(args.height_mm)
     if args.joints is None and (args.rig is None or args.weights is None):
         raise CommandLineError(f"--mesh {args.mesh}: expected a joint-centre file with --joints (or --rig and --weights), got none")

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from labeler.rigid import rigid_align
-from layoutopt.layout_file import Layout, LayoutError, read_layout
+from layoutopt.layout_file import Layout, LayoutError, layout_body, read_layout
 from layoutopt.margins import build_layout_structure, layout_margins
 
 __all__ = ["add_parser", "check_layout", "layout_rest_transforms", "run"]
@@ -99,11 +99,7 @@ def layout_rest_transforms(layout: Layout, body=None) -> tuple[np.ndarray, str]:
             raise LayoutError(
                 f"body.name: the rest pose needs every marker's surface record or the default body; "
                 f"got body {layout.body.name!r} and {int((~layout.has_surface).sum())} markers without surface")
-        from body_models.mesh import load_default_body
-
-        segment = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("segment_scale.")}
-        girth = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("girth_scale.")}
-        body = load_default_body(layout.body.height_mm, segment_scale=segment or None, girth_scale=girth or None)
+        body = layout_body(layout)
     names = [str(s) for s in body.skeleton.segment_names]
     missing = [g for g in layout.group_names if g not in names]
     if missing:

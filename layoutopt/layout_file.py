@@ -52,7 +52,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from body_models.files import write_text_atomic
+from body_models.mesh import load_default_body
 from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml
+from labeler.markerset_file import LAYOUT_SCHEMA
 
 __all__ = [
     "SCHEMA",
@@ -61,6 +63,7 @@ __all__ = [
     "Layout",
     "LayoutError",
     "LayoutFileError",
+    "layout_body",
     "layout_from_yaml",
     "layout_to_yaml",
     "marker_names_for_groups",
@@ -73,8 +76,8 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-SCHEMA = "asymmark-layout/1"
-"""The schema tag written as the file's top-level ``schema`` field."""
+SCHEMA = LAYOUT_SCHEMA
+"""The schema tag written as the file's top-level ``schema`` field (its home: ``labeler.markerset_file``)."""
 
 _SEGMENT_CODES = {
     "head": "HEAD",
@@ -958,6 +961,32 @@ def _check_group_counts(reader: YamlReader, groups: _FileGroups, marker_group) -
             if n != counts[gi]:
                 reader.fail(cnode, f"groups[{gi}].n_markers",
                             f"says {n} markers but the file lists {counts[gi]} in group {groups.names[gi]!r}")
+
+
+def layout_body(layout: Layout, *, height_mm: float | None = None):
+    """The default body of a layout: the one place a layout's body is rebuilt.
+
+    The embedded MakeHuman body scaled to the layout's ``body.height_mm``
+    (or ``height_mm``), and by its ``body.scale`` entries
+    ``segment_scale.<segment>`` and ``girth_scale.<segment>`` when it has any
+    (layoutopt writes only ``height``). The caller decides what to do with a
+    layout designed on another body (``body.name`` not ``default``).
+
+    Parameters
+    ----------
+    layout : Layout
+    height_mm : float, optional, mm
+        Overrides the layout's height.
+
+    Returns
+    -------
+    body_models.mesh.Body
+    """
+    scale = layout.body.scale
+    segment = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("segment_scale.")}
+    girth = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("girth_scale.")}
+    return load_default_body(layout.body.height_mm if height_mm is None else height_mm,
+                             segment_scale=segment or None, girth_scale=girth or None)
 
 
 def read_layout(path, *, body=None, tol_mm: float = 2.0) -> Layout:

@@ -105,9 +105,7 @@ def run(args) -> int:
     if args.baseline and args.plot is None:
         raise ValueError("--baseline: expected together with --plot, got no --plot")
     layout = read_layout(args.layout)
-    if args.mesh is None and args.height_mm is None:
-        args.height_mm = layout.body.height_mm
-    body = load_body(args)
+    body = load_body(args, layout=layout)
     score = score_layout(layout, body, motion=args.motion, frames=args.frames, dropout=args.dropout,
                          ghosts=args.ghosts, noise_mm=args.noise_mm, sta_mm=args.sta_mm,
                          cameras=args.cameras, seed=args.seed, tracking=args.tracking,

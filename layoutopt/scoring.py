@@ -32,7 +32,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from layoutopt.layout_file import Layout
+from layoutopt.layout_file import Layout, layout_body
 
 __all__ = [
     "FRAME_INDEPENDENT_KEYS",
@@ -67,19 +67,15 @@ class ScoringError(ValueError):
 def layout_markerset(layout: Layout):
     """The labeler's marker set of a layout (marker centres in the group frames).
 
-    The distance spread of each group is the layout's tolerance over 3 (the
-    labeler accepts 3 spreads), or 1 mm when the layout gives none.
+    The distance spread of each group is the layout's tolerance over
+    ``DEFAULT_TOLERANCE_SCALE`` (3: the labeler accepts 3 spreads), or 1 mm when
+    the layout gives none: :func:`labeler.markerset_file.markerset_from_layout`,
+    the rule a layout file read by the labeler follows too.
     """
-    from labeler.markerset import markerset_from_positions
+    from labeler.markerset_file import markerset_from_layout
 
-    groups = {g: [layout.names[i] for i in layout.group_members(g)] for g in layout.group_names}
-    parents = dict(zip(layout.group_names, layout.group_parents))
-    spread = 1.0
-    if layout.group_tolerance_mm is not None:
-        tol = np.asarray(layout.group_tolerance_mm, dtype=float)
-        spread = {g: float(t) / 3.0 if np.isfinite(t) else 1.0 for g, t in zip(layout.group_names, tol)}
-    return markerset_from_positions(layout.names, groups, layout.positions, parents=parents,
-                                    spread_mm=spread)
+    return markerset_from_layout(layout.names, layout.group_names, layout.group_parents, layout.marker_group,
+                                 layout.positions, layout.group_tolerance_mm)
 
 
 def _library_counts(frames: int) -> np.ndarray:
@@ -264,9 +260,7 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     if int(cameras) != cameras or cameras < 0:
         raise ScoringError(f"cameras: expected a non-negative integer, got {cameras}")
     if body is None:
-        from body_models.mesh import load_default_body
-
-        body = load_default_body(height_mm=layout.body.height_mm)
+        body = layout_body(layout)
     if scene is None:
         if skinning not in ("rigid", "surface"):
             raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
@@ -347,9 +341,7 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     curves = {}
     for name, layout in layouts.items():
         if body is None:
-            from body_models.mesh import load_default_body
-
-            body = load_default_body(height_mm=layout.body.height_mm)
+            body = layout_body(layout)
         per_axis = {}
         for axis, values in axes.items():
             if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):

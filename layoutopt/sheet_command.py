@@ -76,10 +76,10 @@ def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
     LayoutError
         No body for a layout not on the default body, or markers off the body's skin.
     """
-    from body_models.mesh import load_body_mesh, load_default_body, scale_body
+    from body_models.mesh import load_body_mesh, scale_body
 
     from layoutopt.cli import CommandLineError
-    from layoutopt.layout_file import LayoutError, validate_layout_on_body
+    from layoutopt.layout_file import LayoutError, layout_body, validate_layout_on_body
 
     if mesh is None:
         if joints is not None or units is not None or up is not None:
@@ -87,10 +87,7 @@ def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
         if layout.body.name != "default":
             raise LayoutError(f"body.name: the layout was designed on {layout.body.name!r}; expected --mesh and "
                               "--joints for that body, got none (only the default body is built in)")
-        scale = layout.body.scale
-        segment = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("segment_scale.")}
-        girth = {k.split(".", 1)[1]: v for k, v in scale.items() if k.startswith("girth_scale.")}
-        body = load_default_body(layout.body.height_mm, segment_scale=segment or None, girth_scale=girth or None)
+        body = layout_body(layout)
     else:
         if joints is None:
             raise CommandLineError(f"--mesh {mesh}: expected a joint-centre file with --joints, got none")

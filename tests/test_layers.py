@@ -11,6 +11,7 @@ EDGE_LIBRARIES = {
     "pyvista": {"body_models/viz.py", "layoutopt/viz.py", "layoutopt/sheet.py"},
     "nlopt": {"layoutopt/optimize.py"},
     "ezc3d": {"labeler/trials.py"},
+    "yaml": {"body_models/yamlfiles.py"},  # the one YAML layer: every YAML file is read and written there
 }
 
 

@@ -74,19 +74,22 @@ def _construct(node) -> Any:
     return yaml.SafeLoader("").construct_document(node)
 
 
-def _key_text(key_node) -> Any:
-    if isinstance(key_node, yaml.ScalarNode):
-        try:
-            return _construct(key_node)
-        except yaml.YAMLError:
-            return key_node.value
-    return None  # a mapping or list as key: left to the readers
+def _key_value(key_node, constructor) -> Any:
+    if not isinstance(key_node, yaml.ScalarNode):
+        return None  # a mapping or list as key: left to the readers
+    if key_node.tag == "tag:yaml.org,2002:str":
+        return key_node.value
+    try:
+        return constructor.construct_object(key_node)
+    except yaml.YAMLError:
+        return key_node.value
 
 
 def _check_duplicates(root, source: str, error) -> None:
     """Refuse a mapping that gives the same key twice, anywhere in the tree."""
     stack = [(root, "")]
     seen_nodes = set()
+    constructor = yaml.SafeLoader("")
     while stack:
         node, path = stack.pop()
         if id(node) in seen_nodes:  # aliases may share nodes
@@ -95,7 +98,7 @@ def _check_duplicates(root, source: str, error) -> None:
         if isinstance(node, yaml.MappingNode):
             first: dict = {}
             for key_node, value_node in node.value:
-                key = _key_text(key_node)
+                key = _key_value(key_node, constructor)
                 sub = f"{path}.{key}" if path else str(key)
                 if key is not None and not (key_node.tag == "tag:yaml.org,2002:merge"):
                     try:

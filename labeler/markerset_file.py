@@ -48,34 +48,36 @@ from typing import Mapping
 import numpy as np
 
 from body_models.files import write_text_atomic
+from body_models.yamlfiles import Flow, FlowMapping, Scalar, dump_yaml, line_of, load_yaml_data, node_at
 
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
 MAX_MARKERS = 1000
 """Most markers a marker-set or layout file may hold for the labeler."""
 
-__all__ = ["MarkerSetFileError", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
+__all__ = ["MarkerSetFileError", "markerset_from_layout", "markerset_to_yaml", "read_markerset", "write_markerset", "MARKERSET_SCHEMA", "LAYOUT_SCHEMA"]
 
 _log = logging.getLogger(__name__)
 
 MARKERSET_SCHEMA = "asymmark-markerset/1"
 LAYOUT_SCHEMA = "asymmark-layout/1"
+"""Schema tag of a layout file (written by :mod:`layoutopt.layout_file`, read here too): its one home."""
 
 
 class MarkerSetFileError(ValueError):
     """A marker-set or layout file is malformed (the message names file and line)."""
 
 
-def _num(v: float) -> str:
-    """A float as YAML reads it back (YAML 1.1 needs a dot: never ``1e-06``)."""
+def _num(v: float) -> Scalar:
+    """A float rounded to 6 decimals, as YAML reads it back (YAML 1.1 needs a dot: never ``1e-06``)."""
     if not math.isfinite(v):
-        return ".nan"
-    return np.format_float_positional(round(float(v), 6), precision=6, trim="0")
+        return Scalar(".nan")
+    return Scalar(np.format_float_positional(round(float(v), 6), precision=6, trim="0"))
 
 
-def _vec_text(v) -> str:
+def _vec_text(v) -> Flow:
     """A flow-style YAML list of numbers."""
-    return "[" + ", ".join(_num(x) for x in v) + "]"
+    return Flow(_num(x) for x in v)
 
 
 def _number(v):
@@ -90,12 +92,6 @@ def _number(v):
         except ValueError:
             return None
     return None
-
-
-def _name(s: str) -> str:
-    import yaml
-
-    return yaml.safe_dump(str(s), default_flow_style=True).strip().removesuffix("\n...").removesuffix("...").strip()
 
 
 def write_markerset(path, markerset: MarkerSet) -> None:
@@ -124,73 +120,59 @@ def write_markerset(path, markerset: MarkerSet) -> None:
     """
     if not isinstance(markerset, MarkerSet):
         raise MarkerSetFileError(f"markerset: expected a MarkerSet, got {type(markerset).__name__}")
+    write_text_atomic(path, markerset_to_yaml(markerset), option="marker set")
+
+
+def markerset_to_yaml(markerset: MarkerSet) -> str:
+    """The YAML text of a marker set (schema ``asymmark-markerset/1``), numbers rounded to 6 decimals.
+
+    One flow-style line per group, marker, known pair and known joint.
+    """
     ms = markerset
-    out = [f"schema: {MARKERSET_SCHEMA}", "groups:"]
-    for g, p in zip(ms.group_names, ms.group_parents):
-        out.append(f"- {{name: {_name(g)}, parent: {'null' if p is None else _name(p)}}}")
-    out.append("markers:")
+    groups = [FlowMapping(name=str(g), parent=None if p is None else str(p))
+              for g, p in zip(ms.group_names, ms.group_parents)]
+    markers = []
     for i, n in enumerate(ms.names):
         pos = ms.positions[i]
-        ptxt = "null" if not np.all(np.isfinite(pos)) else _vec_text(pos)
-        out.append(f"- {{name: {_name(n)}, group: {_name(ms.group_names[ms.marker_group[i]])}, position_mm: {ptxt}}}")
-    out.append("pairs:")
+        markers.append(FlowMapping(name=str(n), group=str(ms.group_names[ms.marker_group[i]]),
+                                   position_mm=_vec_text(pos) if np.all(np.isfinite(pos)) else None))
+    pairs = []
     m = ms.n_markers
     for i in range(m):
         for j in range(i + 1, m):
             mu = ms.distance_mean[i, j]
-            if not np.isfinite(mu):
-                continue
-            out.append(
-                f"- {{a: {_name(ms.names[i])}, b: {_name(ms.names[j])}, mean: {_num(mu)}, "
-                f"std: {_num(ms.distance_std[i, j])}, min: {_num(ms.distance_min[i, j])}, "
-                f"max: {_num(ms.distance_max[i, j])}}}"
-            )
-    if out[-1] == "pairs:":
-        out[-1] = "pairs: []"
+            if np.isfinite(mu):
+                pairs.append(FlowMapping(a=str(ms.names[i]), b=str(ms.names[j]), mean=_num(mu),
+                                         std=_num(ms.distance_std[i, j]), min=_num(ms.distance_min[i, j]),
+                                         max=_num(ms.distance_max[i, j])))
+    doc = {"schema": MARKERSET_SCHEMA, "groups": groups, "markers": markers, "pairs": pairs}
     known = np.flatnonzero(np.isfinite(ms.joint_spread_mm))
     if len(known):
-        out.append("joints:")
-        for gi in known.tolist():
-            out.append(f"- {{group: {_name(ms.group_names[gi])}, in_parent_mm: {_vec_text(ms.joint_in_parent[gi])}, "
-                       f"in_group_mm: {_vec_text(ms.joint_in_group[gi])}, spread_mm: {_num(ms.joint_spread_mm[gi])}}}")
-    write_text_atomic(path, "\n".join(out) + "\n", option="marker set")
+        doc["joints"] = [FlowMapping(group=str(ms.group_names[gi]), in_parent_mm=_vec_text(ms.joint_in_parent[gi]),
+                                     in_group_mm=_vec_text(ms.joint_in_group[gi]), spread_mm=_num(ms.joint_spread_mm[gi]))
+                         for gi in known.tolist()]
+    return dump_yaml(doc, allow_unicode=False)
 
 
 class _Doc:
-    """A parsed YAML document with its node tree, for error lines."""
+    """A YAML document read through :mod:`body_models.yamlfiles`: its data and node tree, for error lines."""
 
     def __init__(self, path: Path):
-        import yaml
-
         self.path = path
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise MarkerSetFileError(f"{path}: cannot read ({exc})") from None
-        try:
-            self.node = yaml.compose(text, Loader=yaml.SafeLoader)
-            self.data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f", line {mark.line + 1}" if mark is not None else ""
-            raise MarkerSetFileError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        self.data, self.node = load_yaml_data(text, source=str(path), error=MarkerSetFileError,
+                                              syntax_message="{source}, line {line}: not valid YAML ({problem})")
 
     def fail(self, node, msg: str):
-        mark = getattr(node, "start_mark", None)
-        line = f", line {mark.line + 1}" if mark is not None else ""
-        raise MarkerSetFileError(f"{self.path}{line}: {msg}")
+        line = line_of(node)
+        raise MarkerSetFileError(f"{self.path}{'' if line is None else f', line {line}'}: {msg}")
 
     def child(self, node, key):
         """Value node of ``key`` in a mapping node (or item ``key`` of a sequence node)."""
-        items = getattr(node, "value", None)
-        if not isinstance(items, list):
-            return None
-        if isinstance(key, int):
-            return items[key] if 0 <= key < len(items) else None
-        for kn, vn in (it for it in items if isinstance(it, tuple)):
-            if getattr(kn, "value", None) == key:
-                return vn
-        return None
+        return node_at(node, key)
 
 
 def _entries(doc: _Doc, key: str, required: tuple, *, allow_empty=False):
@@ -317,17 +299,46 @@ def _read_markerset_doc(doc: _Doc) -> MarkerSet:
 def _read_layout_doc(doc: _Doc) -> MarkerSet:
     gnames, parents, tol = _groups(doc)
     names, mg, pos, nodes = _markers(doc, gnames, allow_null=False)
-    groups = {g: [names[i] for i in np.flatnonzero(mg == gi)] for gi, g in enumerate(gnames)}
-    for g in gnames:
-        if not groups[g]:
+    for gi, g in enumerate(gnames):
+        if not np.any(mg == gi):
             doc.fail(doc.child(doc.node, "groups"), f"group {g!r}: expected at least one marker, got none")
-    spread = {g: tol[g] / DEFAULT_TOLERANCE_SCALE if g in tol else 1.0 for g in gnames}
     try:
-        ms = markerset_from_positions(names, groups, pos,
-                                      parents=dict(zip(gnames, parents)), spread_mm=spread)
+        return markerset_from_layout(names, gnames, parents, mg, pos, [tol.get(g, np.nan) for g in gnames])
     except MarkerSetError as exc:
         raise MarkerSetFileError(f"{doc.path}: {exc}") from None
-    return ms
+
+
+def markerset_from_layout(names, group_names, group_parents, marker_group, positions,
+                          group_tolerance_mm) -> MarkerSet:
+    """The labeler's marker set of a layout: the one rule, for layout files and ``layoutopt`` alike.
+
+    Each group's distance spread is its tolerance over
+    :data:`labeler.markerset.DEFAULT_TOLERANCE_SCALE` (so the labeler's
+    default tolerance is the layout's), or 1 mm when the group gives none.
+
+    Parameters
+    ----------
+    names : (M,) sequence of str
+    group_names : (G,) sequence of str
+    group_parents : (G,) sequence of str or None
+    marker_group : (M,) int
+        Index into ``group_names`` of each marker.
+    positions : (M, 3) float, mm
+        Marker centres in their group's frame.
+    group_tolerance_mm : (G,) float, mm
+        NaN where the layout gives no tolerance.
+
+    Raises
+    ------
+    labeler.markerset.MarkerSetError
+        Inconsistent input (see :func:`labeler.markerset.markerset_from_positions`).
+    """
+    mg = np.asarray(marker_group)
+    groups = {g: [names[i] for i in np.flatnonzero(mg == gi)] for gi, g in enumerate(group_names)}
+    spread = {g: float(t) / DEFAULT_TOLERANCE_SCALE if math.isfinite(t) else 1.0
+              for g, t in zip(group_names, np.asarray(group_tolerance_mm, dtype=float))}
+    return markerset_from_positions(names, groups, positions, parents=dict(zip(group_names, group_parents)),
+                                    spread_mm=spread)
 
 
 def read_markerset(path) -> MarkerSet:

@@ -346,7 +346,7 @@ def table_rows(layout, measurements=None) -> list[tuple[str, ...]]:
         p = layout.positions[i]
         desc = layout.descriptions[i] or "—"
         if measurements is not None:
-            desc = f"{desc} {measurement_text(measurements[i])}"
+            desc = f"{desc.rstrip('.')}. {measurement_text(measurements[i])}"
         rows.append((str(number), layout.names[i], layout.group_names[layout.marker_group[i]],
                      desc, *(f"{c:.1f}" for c in p),
                      f"{layout.marker_diameter_mm[i]:g}"))

@@ -308,7 +308,8 @@ def scale_body(body: Body, *, height_mm: float | None = None, segment_scale=None
     Raises
     ------
     BodyModelError
-        A factor or height is not positive, or names an unknown segment.
+        A factor or height is not positive, a height is not a person's (500 to 2500 mm),
+        or a factor names an unknown segment.
 
     Examples
     --------
@@ -319,6 +320,13 @@ def scale_body(body: Body, *, height_mm: float | None = None, segment_scale=None
     """
     if height_mm is not None and not (np.isfinite(height_mm) and height_mm > 0):
         raise BodyModelError(f"height_mm: expected a positive height in mm, got {height_mm!r}")
+    if height_mm is not None:
+        low, high = _files.PLAUSIBLE_HEIGHT_MM
+        if not low <= height_mm <= high:
+            hint = next((f" (in {unit}? {height_mm:g} {unit} is {height_mm * f:g} mm)" for unit, f in
+                         (("m", 1000.0), ("cm", 10.0)) if low <= height_mm * f <= high), "")
+            raise BodyModelError(f"height_mm: expected a person's height, {low:.0f} to {high:.0f} mm, "
+                                 f"got {height_mm:g} mm{hint}")
     skeleton = body.skeleton
     names = [str(s) for s in skeleton.segment_names]
     length = _per_segment(segment_scale, names, "segment_scale")

@@ -370,3 +370,11 @@ def load_body_mesh_cached(body):
             write_joint_file(Path(folder) / "b.yaml", body.joint_centres)
             _REFERENCE["body"] = load_body_mesh(Path(folder) / "b.ply", joints=Path(folder) / "b.yaml")
     return _REFERENCE["body"]
+
+
+@pytest.mark.parametrize("height, hint", [(10.0, ""), (1.75, r" \(in m\? 1.75 m is 1750 mm\)"),
+                                          (175.0, r" \(in cm\? 175 cm is 1750 mm\)"), (90000.0, "")])
+def test_a_height_that_is_no_persons_is_refused_naming_the_parameter(height, hint):
+    """--height-mm 10 used to fail deep in the regions file; now the height itself is refused."""
+    with pytest.raises(BodyModelError, match=rf"^height_mm: expected a person's height, 500 to 2500 mm, got {height:g} mm{hint}$"):
+        load_default_body(height)

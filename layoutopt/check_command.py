@@ -26,6 +26,7 @@ import logging
 import math
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from labeler.rigid import rigid_align
 from layoutopt.layout_file import Layout, LayoutError, layout_body, read_layout
@@ -83,7 +84,13 @@ def layout_rest_transforms(layout: Layout, body=None) -> tuple[np.ndarray, str]:
                 r, t = rigid_align(p, w)
                 x = np.eye(4)
                 x[:3, :3], x[:3, 3] = r, t
-            else:  # too few markers to fix a rotation: keep the translation of the mean
+            elif len(members) >= 2:  # the markers lie on a line: the rotation that turns its direction
+                # (the turn about the line is free and moves no marker)
+                i = int(np.argmax(np.linalg.norm(p - p[0], axis=1)))
+                r = Rotation.align_vectors(w[i] - w[0], p[i] - p[0])[0].as_matrix()
+                x = np.eye(4)
+                x[:3, :3], x[:3, 3] = r, (w - p @ r.T).mean(axis=0)
+            else:  # one marker: its translation
                 x = np.eye(4)
                 x[:3, 3] = (w - p).mean(axis=0)
             residual = np.linalg.norm(p @ x[:3, :3].T + x[:3, 3] - w, axis=1).max()

@@ -153,3 +153,23 @@ def test_without_surface_records_the_default_body_gives_the_rest_pose():
     np.testing.assert_allclose(x, body.skeleton.rest_transforms[[names.index(g) for g in GROUPS]], atol=1e-9)
     report = check_layout(layout)
     assert report["rest_pose_from"] == "body" and REQUIRED_KEYS <= set(report)
+
+
+@pytest.mark.parametrize("keep", [1, 2])
+def test_a_group_of_one_or_two_markers_fits_its_surface_records(keep):
+    """1 or 2 markers fix no rotation: the fit turns their line (it used to report a 180 mm residual)."""
+    full = consistent_layout()
+    members = np.flatnonzero(full.marker_group == 1)
+    drop = members[keep:]
+    keep_idx = np.setdiff1d(np.arange(full.n_markers), drop)
+    arrays = {f.name: getattr(full, f.name) for f in dataclasses.fields(full)}
+    for name, value in arrays.items():
+        if isinstance(value, np.ndarray) and value.shape[:1] == (full.n_markers,):
+            arrays[name] = value[keep_idx]
+        elif isinstance(value, tuple) and len(value) == full.n_markers:
+            arrays[name] = tuple(value[i] for i in keep_idx)
+    x, source = layout_rest_transforms(Layout(**arrays))
+    layout = Layout(**arrays)
+    world = np.einsum("mij,mj->mi", x[layout.marker_group, :3, :3], layout.positions) + x[layout.marker_group, :3, 3]
+    np.testing.assert_allclose(world, layout.surface_centres_world(), atol=1e-9)
+    np.testing.assert_allclose(x[[0, 2]], rest_transforms()[[0, 2]], atol=1e-9)

@@ -266,13 +266,14 @@ class Budget:
 
 @dataclass(frozen=True)
 class Progress:
-    """Passed to the callback after each evaluation."""
+    """Passed to the callback after each evaluation (and, with ``n_tasks_done`` set, after each start)."""
 
     start_index: int
     n_evals: int
     best_margin_mm: float
     current_margin_mm: float
     elapsed_s: float
+    n_tasks_done: int | None = None
 
 
 @dataclass(frozen=True)
@@ -511,6 +512,24 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
 
 # --------------------------------------------------------------------------- multi-start
 @dataclass(frozen=True)
+class _StartTask:
+    """One start of a wave, as sent to a worker."""
+
+    x0: np.ndarray
+    seed: int
+    budget: Budget
+    algorithm: str
+    formulation: str
+    start_index: int
+
+
+def _run_start_task(problem: LayoutProblem, task: _StartTask) -> StartResult:
+    """:func:`run_start` of one :class:`_StartTask` (a module-level function, so it pickles)."""
+    return run_start(problem, task.x0, task.seed, task.budget, algorithm=task.algorithm,
+                     formulation=task.formulation, start_index=task.start_index)
+
+
+@dataclass(frozen=True)
 class DesignCheckpoint:
     """State to resume a design: the starts, how far it got and the best so far.
 
@@ -581,7 +600,7 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
                   budget: Budget = Budget(), max_total_evals=None, seed=0, time_limit_s=None,
                   algorithm="LD_SLSQP",
                   formulation="epigraph", callback=None, checkpoint_path=None,
-                  resume=None) -> DesignResult:
+                  resume=None, runner=None, refine_batch=1) -> DesignResult:
     """Multi-start design: the best of independent :func:`run_start` runs.
 
     First ``n_starts`` starts from well-spread layouts (:func:`initial_layouts`),
@@ -619,6 +638,16 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
         Continue a previous run from its checkpoint (its seed, starts, ``n_refine``,
         ``perturb`` and generator state are used; the interrupted start is rerun,
         so a resumed run ends as the uninterrupted one would).
+    runner : layoutopt.tasks.TaskRunner, optional
+        Runs the starts of a wave as independent tasks (default: one after the
+        other in this process, with ``callback`` after each evaluation; on a
+        cluster ``callback`` is called as each start finishes).
+    refine_batch : int
+        Refinement starts per wave. The starts run as one wave, then waves of
+        ``refine_batch`` refinements, each perturbed from the best layout of the
+        waves before: the layout depends on ``refine_batch`` but not on the
+        number of workers, so the same seed gives the same layout serially, on
+        1 worker or on 2.
 
     Returns
     -------
@@ -663,42 +692,101 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
 
     n_tasks = len(starts) + n_refine
     k = first
+    tasks_done = [0]
     try:
         while k < n_tasks:
-            start_budget = budget
-            if max_total_evals is not None:
-                left_evals = int(max_total_evals) - n_evals
-                if left_evals <= 0:
-                    break
-                start_budget = replace(budget, max_evals=min(budget.max_evals, left_evals))
+            # one wave: the starts not yet run, or ``refine_batch`` refinements of the best so far;
+            # each task's budget and start point are fixed before the wave runs, so the wave gives the
+            # same results serially and on any number of workers
+            wave_end = len(starts) if k < len(starts) else min(n_tasks, k + max(int(refine_batch), 1))
             if time_limit_s is not None:
                 left = time_limit_s - (time.perf_counter() - t0)
                 if left <= 0:
                     stopped_by = "time"
                     break
-                start_budget = replace(budget, time_limit_s=min(left, budget.time_limit_s or math.inf))
-            if k < len(starts):
-                x0 = starts[k]
-            else:
-                base = done[2] if np.all(np.isfinite(done[2])) else starts[0]
-                x0 = np.clip(base + rng.normal(size=n_params) * perturb * (upper - lower), lower, upper)
-            result = run_start(problem, x0, seed * 1000 + k, start_budget, algorithm=algorithm,
-                               formulation=formulation, callback=progress, start_index=k)
-            results.append(result)
-            n_evals += result.n_evals
-            if rank(result.score, result.violation_mm) > rank(*best[:2]):
-                best = (result.score, result.violation_mm, result.x)
-            if result.interrupted:
-                interrupted, stopped_by = True, "interrupt"
-                break                       # rng_state is still the one before this start's step
-            scores.append(result.score)
-            done = best
-            rng_state = json.dumps(rng.bit_generator.state)
-            k += 1
-            if result.stopped_by == "time":
-                stopped_by = "time"
+            tasks = []
+            left_evals = None if max_total_evals is None else int(max_total_evals) - n_evals
+            for j in range(k, wave_end):
+                start_budget = budget
+                if left_evals is not None:
+                    if left_evals <= 0:
+                        break
+                    start_budget = replace(budget, max_evals=min(budget.max_evals, left_evals))
+                    left_evals -= start_budget.max_evals
+                if time_limit_s is not None:
+                    start_budget = replace(start_budget,
+                                           time_limit_s=min(left, budget.time_limit_s or math.inf))
+                if j < len(starts):
+                    x0 = starts[j]
+                else:
+                    base = done[2] if np.all(np.isfinite(done[2])) else starts[0]
+                    x0 = np.clip(base + rng.normal(size=n_params) * perturb * (upper - lower), lower, upper)
+                tasks.append(_StartTask(x0=x0, seed=seed * 1000 + j, budget=start_budget,
+                                        algorithm=algorithm, formulation=formulation, start_index=j))
+            if not tasks:
                 break
-            if checkpoint_path is not None:
+
+            stop_requested = False
+            if runner is None or runner.client is None:
+                wave = []
+                for task in tasks:
+                    task_budget = task.budget
+                    if time_limit_s is not None:   # one after the other: each gets what is left
+                        left = time_limit_s - (time.perf_counter() - t0)
+                        if left <= 0:
+                            stopped_by = "time"
+                            break
+                        task_budget = replace(task_budget, time_limit_s=min(left, task_budget.time_limit_s))
+                    wave.append(run_start(problem, task.x0, task.seed, task_budget, algorithm=algorithm,
+                                          formulation=formulation, callback=progress,
+                                          start_index=task.start_index))
+                    tasks_done[0] += 1
+                    if wave[-1].interrupted:
+                        break
+                    try:
+                        progress(Progress(task.start_index, wave[-1].n_evals, wave[-1].score,
+                                          wave[-1].score, 0.0, n_tasks_done=tasks_done[0]))
+                    except KeyboardInterrupt:      # the start is finished: keep it, stop after it
+                        stop_requested = True
+                        break
+            else:
+                def finished(index, result):
+                    tasks_done[0] += 1
+                    progress(Progress(tasks[index].start_index, result.n_evals, result.score,
+                                      result.score, 0.0, n_tasks_done=tasks_done[0]))
+
+                wave = runner.map(_run_start_task, tasks, shared=problem, on_done=finished)
+            initial = k < len(starts)
+            for result in wave:       # in start order: the same best whatever order tasks finished in
+                results.append(result)
+                n_evals += result.n_evals
+                if rank(result.score, result.violation_mm) > rank(*best[:2]):
+                    best = (result.score, result.violation_mm, result.x)
+                if result.interrupted:
+                    interrupted, stopped_by = True, "interrupt"
+                    break
+                scores.append(result.score)
+                if result.stopped_by == "time":
+                    stopped_by = "time"
+                if initial:           # the starts do not depend on each other: resume after any of them
+                    done = best
+                    k += 1
+                    if checkpoint_path is not None and stopped_by != "time":
+                        save_checkpoint(checkpoint(k), checkpoint_path)
+            complete = len(wave) == len(tasks)
+            if interrupted or stop_requested or (not initial and not complete):
+                if not initial:       # a refinement wave is rerun whole: its steps came from rng_state
+                    del scores[len(scores) - len([r for r in wave if not r.interrupted]):]
+                if stop_requested:
+                    interrupted, stopped_by = True, "interrupt"
+                break
+            if not initial:
+                done = best
+                rng_state = json.dumps(rng.bit_generator.state)
+                k += len(wave)
+            if stopped_by == "time":
+                break
+            if checkpoint_path is not None and not initial:
                 save_checkpoint(checkpoint(k), checkpoint_path)
     except KeyboardInterrupt:    # between starts (a start catches its own)
         interrupted, stopped_by = True, "interrupt"

@@ -34,7 +34,10 @@ __all__ = [
     "DesignOutcome",
     "DesignSetup",
     "build_design_problem",
+    "choose_marker_counts",
     "design_layout_on_body",
+    "group_show_probability",
+    "measured_group_spreads",
     "layout_from_params",
     "neighbour_group_pairs",
     "read_per_group_file",
@@ -86,6 +89,19 @@ FOLD_POSES = (
 )
 #: Least distance between markers of adjacent groups in the :data:`FOLD_POSES`, mm.
 DEFAULT_POSED_SPACING_MM = 25.0
+
+#: Least fraction of library frames in which the scoring cameras must see each marker.
+DEFAULT_MIN_VISIBILITY = 0.85
+
+#: Candidate layouts of the multi-start scored by simulated labeling.
+DEFAULT_SHORTLIST = 3
+
+#: Seeds and frames of the shortlist's simulated labeling (std condition).
+DEFAULT_SHORTLIST_SEEDS = (0, 1)
+DEFAULT_SHORTLIST_FRAMES = 300
+
+#: The scoring mode of the shortlist: each frame alone until the causal labeler lands, then ``"online"``.
+DEFAULT_SHORTLIST_MODE = "frame_independent"
 
 
 class DesignError(ValueError):
@@ -222,7 +238,8 @@ class DesignSetup:
 def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
                          min_spacing_mm: float = 40.0, marker_diameter_mm: float = 14.0,
                          regions=None, spread_mm: Mapping[str, float] | None = None,
-                         settings: ObjectiveSettings | None = None) -> DesignSetup:
+                         settings: ObjectiveSettings | None = None, visibility=None,
+                         min_visibility: float = DEFAULT_MIN_VISIBILITY) -> DesignSetup:
     """The design problem of a layout on ``body``.
 
     Parameters
@@ -240,6 +257,10 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
         Expected within-group distance spread per group (default :data:`DEFAULT_SPREAD_MM`).
     settings : ObjectiveSettings, optional
         Default: ``ObjectiveSettings(min_spacing_mm=min_spacing_mm)``.
+    visibility : layoutopt.visibility.VisibilityMap or True, optional
+        Keep every marker where the scoring cameras see it in at least
+        ``min_visibility`` of the library frames (hard rows); True: the body's
+        map from :func:`layoutopt.visibility.load_visibility` (cached).
 
     Returns
     -------
@@ -278,7 +299,17 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
         settings = ObjectiveSettings(min_spacing_mm=float(min_spacing_mm) + _PLACEMENT_SLACK_MM,
                                      min_altitude_mm=15.0 + _PLACEMENT_SLACK_MM, p_norm=16.0,
                                      min_posed_spacing_mm=DEFAULT_POSED_SPACING_MM + _PLACEMENT_SLACK_MM)
-    problem = LayoutProblem(structure=structure, parameterization=param, settings=settings)
+    vis_rows = None
+    if visibility is not None and visibility is not False:
+        from layoutopt.objective import VisibilityRows
+        from layoutopt.visibility import VisibilityField, load_visibility
+
+        vmap = load_visibility(body, param.charts) if visibility is True else visibility
+        vis_rows = VisibilityRows(field=VisibilityField(vmap),
+                                  group_of_marker=tuple(group_names[g] for g in marker_group),
+                                  min_fraction=float(min_visibility))
+    problem = LayoutProblem(structure=structure, parameterization=param, settings=settings,
+                            visibility=vis_rows)
     return DesignSetup(body=body, group_names=group_names, marker_group=marker_group, problem=problem,
                        parameterization=param, neighbour_pairs=neighbours,
                        marker_diameter_mm=float(marker_diameter_mm),
@@ -333,7 +364,13 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                           n_refine: int | None = None, max_total_evals: int | None = None,
                           regions=None, callback: Callable | None = None,
                           checkpoint_path=None, resume=None, setup: DesignSetup | None = None,
-                          body_name: str = "default", body_scale: Mapping | None = None) -> DesignOutcome:
+                          body_name: str = "default", body_scale: Mapping | None = None,
+                          runner=None, refine_batch: int = 2, shortlist: int = DEFAULT_SHORTLIST,
+                          shortlist_seeds=DEFAULT_SHORTLIST_SEEDS,
+                          shortlist_frames: int = DEFAULT_SHORTLIST_FRAMES,
+                          score_mode: str = DEFAULT_SHORTLIST_MODE,
+                          on_task_done: Callable | None = None, counts_from: str | None = None,
+                          spread_from: str | None = None) -> DesignOutcome:
     """Design an asymmetric layout on ``body`` with nlopt, multi-start, within a time limit.
 
     Parameters
@@ -348,7 +385,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     time_limit_s : float or None
         Wall-clock limit of the whole run.
     n_starts : int, optional
-        Independent starts from well-spread layouts (default 3).
+        Independent starts from well-spread layouts (default 4: one wave, run in parallel).
     max_evals_per_start : int, optional
         Default :data:`DEFAULT_EVALS_PER_START`.
     n_refine : int, optional
@@ -365,6 +402,19 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     resume : path or DesignCheckpoint, optional
     setup : DesignSetup, optional
         A prebuilt problem (from :func:`build_design_problem`).
+    runner : layoutopt.tasks.TaskRunner, optional
+        Runs the starts and the shortlist's scoring runs as independent tasks
+        (default: in this process). The layout does not depend on it.
+    refine_batch : int
+        Refinement starts per wave (:func:`layoutopt.optimize.design_layout`).
+    shortlist : int
+        The best distinct layouts of the multi-start scored by simulated labeling
+        (the std condition, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
+        ``score_mode`` of :data:`layoutopt.scoring.MODES`); the best by accuracy minus
+        wrong-label rate is written, and the file's settings record every score.
+        0 or 1: the best margin is written.
+    on_task_done : callable, optional
+        Called with no argument as each shortlist scoring run finishes.
 
     Returns
     -------
@@ -373,7 +423,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
-    n_starts = 3 if n_starts is None else int(n_starts)
+    n_starts = 4 if n_starts is None else int(n_starts)
     max_evals_per_start = DEFAULT_EVALS_PER_START if max_evals_per_start is None else int(max_evals_per_start)
     n_refine = 200 if n_refine is None else int(n_refine)
     max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
@@ -381,7 +431,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,
                            max_total_evals=max_total_evals, seed=int(seed), time_limit_s=time_limit_s,
                            algorithm=ALGORITHM, callback=callback, checkpoint_path=checkpoint_path,
-                           resume=resume)
+                           resume=resume, runner=runner, refine_batch=refine_batch)
     settings = {"seed": int(seed), "time_limit_s": time_limit_s, "n_starts": n_starts,
                 "max_evals_per_start": int(max_evals_per_start),
                 "min_spacing_mm": float(setup.problem.settings.min_spacing_mm) - _PLACEMENT_SLACK_MM,
@@ -390,6 +440,173 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                 "n_refine": n_refine, "max_total_evals": max_total_evals,
                 "algorithm": f"nlopt {ALGORITHM}, epigraph form", "stopped_by": result.stopped_by,
                 "n_evals": int(result.n_evals)}
-    layout = layout_from_params(setup, result.x, settings=settings, body_name=body_name,
-                                body_scale=body_scale)
+    settings["refine_batch"] = int(refine_batch)
+    if counts_from is not None:
+        settings["per_group_from"] = str(counts_from)
+    if spread_from is not None:
+        settings["spread_from"] = str(spread_from)
+    if setup.problem.visibility is not None:
+        settings["min_visibility"] = float(setup.problem.visibility.min_fraction)
+    x = result.x
+    if shortlist and shortlist > 1 and not result.interrupted:
+        x, recorded = _pick_from_shortlist(setup, result, int(shortlist), body_name=body_name,
+                                           body_scale=body_scale, seeds=tuple(shortlist_seeds),
+                                           frames=int(shortlist_frames), mode=score_mode, runner=runner,
+                                           on_task_done=on_task_done)
+        settings.update(recorded)
+    layout = layout_from_params(setup, x, settings=settings, body_name=body_name, body_scale=body_scale)
     return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))
+
+
+def _shortlist_params(result: DesignResult, n: int) -> list:
+    """The ``n`` best feasible distinct layouts met by the starts, best margin first: [(start, x, score)]."""
+    feasible = [(k, s) for k, s in enumerate(result.starts)
+                if s.x is not None and s.violation_mm <= 1e-2 and np.all(np.isfinite(s.x))]
+    feasible.sort(key=lambda ks: -ks[1].score)
+    out = []
+    for k, s in feasible:
+        if all(np.max(np.abs(s.x - x)) > 1e-6 for _, x, _ in out):
+            out.append((k, s.x, float(s.score)))
+        if len(out) == n:
+            break
+    return out
+
+
+def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, body_name, body_scale,
+                         seeds, frames, mode, runner, on_task_done):
+    """Score the shortlist by simulated labeling; the best parameters and the settings to record."""
+    from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
+
+    candidates = _shortlist_params(result, n)
+    if len(candidates) < 2:
+        return result.x, {}
+    layouts = [layout_from_params(setup, x, body_name=body_name, body_scale=body_scale)
+               for _, x, _ in candidates]
+    tasks = [ScoringTask(layout=lay, seed=int(seed), frames=frames,
+                         settings=tuple(CONDITIONS["std"].items()), tag=(c, int(seed)))
+             for c, lay in enumerate(layouts) for seed in seeds]
+    runs = score_tasks(tasks, setup.body, runner=runner,
+                       on_done=None if on_task_done is None else (lambda k, r: on_task_done()))
+    recorded = {"shortlist_mode": mode, "shortlist_condition": "std",
+                "shortlist_seeds": ",".join(str(int(s)) for s in seeds), "shortlist_frames": frames,
+                "shortlist_size": len(candidates)}
+    keys = []
+    for c, (start, _, margin) in enumerate(candidates):
+        blocks = [mode_scores(r, mode) for r, t in zip(runs, tasks) if t.tag[0] == c]
+        acc = float(np.mean([b["accuracy"] for b in blocks]))
+        wrong = float(np.mean([b["wrong_label_rate"] for b in blocks]))
+        keys.append(acc - wrong)
+        recorded.update({f"shortlist_{c + 1}_start": int(start), f"shortlist_{c + 1}_margin_mm": margin,
+                         f"shortlist_{c + 1}_accuracy": acc, f"shortlist_{c + 1}_wrong_label_rate": wrong})
+    best = int(np.argmax(keys))   # ties: the larger margin (earlier in the list)
+    recorded["shortlist_selected"] = best + 1
+    recorded["selected_start"] = int(candidates[best][0])
+    log.info("shortlist: %s, selected %d", keys, best + 1)
+    return candidates[best][1], recorded
+
+
+def measured_group_spreads(body, per_group: Mapping[str, int] | None = None, *, sta_mm: float = 5.0,
+                           seed: int = 0, regions=None) -> dict[str, float]:
+    """Each group's distance spread (mm) under the soft-tissue model ``layoutopt score`` simulates.
+
+    A random allowed layout of ``per_group`` markers is placed on ``body`` and moved
+    through the motion library with the soft-tissue artifact
+    (:func:`layoutopt.spreads.pair_distance_spreads`); a group's spread is the median
+    of its within-group distance spreads. These replace :data:`DEFAULT_SPREAD_MM`
+    (guesses from the literature) as the design's tolerance weights.
+
+    Returns
+    -------
+    dict of str -> float, mm
+    """
+    from layoutopt.spreads import pair_distance_spreads
+
+    setup = build_design_problem(body, per_group, regions=regions)
+    x = setup.parameterization.random_params(seed)
+    layout = layout_from_params(setup, x)
+    spread = pair_distance_spreads(layout, body, sta_mm=sta_mm, seeds=(int(seed), int(seed) + 1))
+    out = {}
+    for g, name in enumerate(setup.group_names):
+        m = np.flatnonzero(setup.marker_group == g)
+        out[name] = float(np.median(spread[np.ix_(m, m)][np.triu_indices(len(m), 1)]))
+    for name in list(out):   # one draw per side: a left and right limb share their twin's mean
+        twin = name[:-2] + "_r" if name.endswith("_l") else None
+        if twin in out:
+            out[name] = out[twin] = 0.5 * (out[name] + out[twin])
+    return out
+
+
+def group_show_probability(vmap, group: str, n: int, *, min_fraction: float = DEFAULT_MIN_VISIBILITY,
+                           draws: int = 40, rng=None, min_markers: int = 3) -> float:
+    """Fraction of library frames in which a group of ``n`` markers shows ``min_markers`` or more.
+
+    The markers are put at ``n`` random grid places among those the cameras see in at
+    least ``min_fraction`` of the frames (the design's visibility rows); the mean over
+    ``draws`` such placements. Frames are kept together, so places hidden together
+    (the inner side of an arm behind the trunk) count as such.
+    """
+    rng = np.random.default_rng(rng)
+    k = vmap.group_names.index(group)
+    seen = vmap.seen[k].reshape(-1, vmap.n_frames)
+    good = np.flatnonzero(seen.mean(axis=1) >= min_fraction)
+    if len(good) < n:
+        good = np.argsort(-seen.mean(axis=1), kind="stable")[:max(n, len(good))]
+    shows = [(seen[rng.choice(good, size=n, replace=False)].sum(axis=0) >= min_markers).mean()
+             for _ in range(int(draws))]
+    return float(np.mean(shows))
+
+
+def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), *,
+                         min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int = 5,
+                         rng=0) -> dict[str, int]:
+    """Markers per group chosen so that every group shows 3 or more markers as often as possible.
+
+    Every group starts with 3; each further marker (two at once for a left/right
+    pair, so the suit stays balanced) goes where it raises
+    ``sum over groups of log P(group shows >= 3)`` most per marker, P from
+    :func:`group_show_probability` (ties: the group with more markers in
+    :data:`DEFAULT_PER_GROUP`). At most ``max_per_group`` per group: more markers
+    make more triangles to tell apart.
+
+    Returns
+    -------
+    dict of str -> int
+        Summing to ``n_markers``.
+    """
+    groups = tuple(groups)
+    if int(n_markers) != n_markers or not 3 * len(groups) <= n_markers <= max_per_group * len(groups):
+        raise DesignError(f"--markers: expected an integer in [{3 * len(groups)}, {max_per_group * len(groups)}] "
+                          f"(3 to {max_per_group} per group for {len(groups)} groups), got {n_markers}")
+    covered = [g for g in groups if g in vmap.group_names]
+    if len(covered) < len(groups):
+        return split_marker_count(n_markers, groups)
+    gen = np.random.default_rng(rng)
+    prob = {(g, n): max(group_show_probability(vmap, g, n, min_fraction=min_fraction, rng=gen), 1e-6)
+            for g in groups for n in range(3, max_per_group + 1)}
+    counts = {g: 3 for g in groups}
+    left = int(n_markers) - 3 * len(groups)
+
+    def twin(g):
+        if g[-2:] in ("_l", "_r"):
+            t = g[:-2] + ("_r" if g.endswith("_l") else "_l")
+            return t if t in counts else None
+        return None
+
+    while left > 0:
+        best = None
+        for g in groups:
+            members = [g] if twin(g) is None else sorted([g, twin(g)])
+            if len(members) > left or any(counts[m] >= max_per_group for m in members):
+                continue
+            gain = sum(np.log(prob[(m, counts[m] + 1)]) - np.log(prob[(m, counts[m])]) for m in members)
+            key = (gain / len(members), DEFAULT_PER_GROUP.get(g, 0), -groups.index(g))
+            if best is None or key > best[0]:
+                best = (key, members)
+        if best is None:   # only paired groups left and one marker to place: the best unpaired-size step
+            g = max((g for g in groups if counts[g] < max_per_group),
+                    key=lambda g: (DEFAULT_PER_GROUP.get(g, 0), -groups.index(g)))
+            best = (None, [g])
+        for m in best[1]:
+            counts[m] += 1
+            left -= 1
+    return counts

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from layoutopt.body_command import add_body_arguments, load_body
+from layoutopt.tasks import add_task_arguments, runner_from_args
 
 __all__ = ["add_parser", "run"]
 
@@ -27,7 +28,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_body_arguments(p)
     counts = p.add_mutually_exclusive_group()
     counts.add_argument("--markers", type=int, default=None, metavar="N",
-                        help="total number of markers, shared over the 11 groups (default 48)")
+                        help="total number of markers (default 48); the design chooses how many each "
+                             "group carries (3 to 5), so that groups show 3 or more markers to the cameras")
     counts.add_argument("--per-group", type=Path, default=None, metavar="FILE",
                         help="YAML file `group: count` (groups not named get no markers)")
     p.add_argument("--min-spacing-mm", type=float, default=40.0, metavar="D",
@@ -37,7 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--regions", type=Path, default=None, metavar="FILE",
                    help="where markers may go (default: the package's regions.yaml)")
     p.add_argument("--seed", type=int, default=0, help="random seed: the same seed gives the same layout")
-    p.add_argument("--starts", type=int, default=None, metavar="N", help="independent starts (default 6)")
+    p.add_argument("--starts", type=int, default=None, metavar="N", help="independent starts, run in parallel (default 4)")
     p.add_argument("--evals-per-start", type=int, default=None, metavar="N",
                    help="objective evaluations per start (default 1500; the whole run stops after "
                         "6000); a run that ends by its budget rather than the time limit is "
@@ -48,6 +50,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="continue a run from its checkpoint file")
     p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
                    help="where to keep the checkpoint (default: OUT with .checkpoint.npz)")
+    p.add_argument("--shortlist", type=int, default=None, metavar="K",
+                   help="the K best layouts of the starts are scored by simulated labeling and the best "
+                        "is written (default 3; 1: the best margin, no simulation)")
+    p.add_argument("--shortlist-mode", choices=("frame_independent", "trial", "online"), default=None,
+                   help="scoring mode of the shortlist (default: each frame alone, frame_independent)")
+    p.add_argument("--no-visibility", action="store_true",
+                   help="do not keep markers where the scoring cameras see them (no visibility rows; "
+                        "--markers then splits the counts in proportion to the default layout)")
+    add_task_arguments(p)
     p.add_argument("--out", type=Path, required=True, metavar="layout.yaml", help="layout file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -55,27 +66,33 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 class _ProgressBar:
-    """tqdm bar over the run's time limit showing the best margin so far."""
+    """tqdm bar counting finished tasks (starts, then the shortlist's scoring runs), best margin so far."""
 
-    def __init__(self, total_s, quiet):
+    def __init__(self, total_tasks, quiet):
         self.bar = None
         if not quiet:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=round(total_s) if total_s else None, unit="s", file=sys.stderr,
-                            bar_format="{desc} {bar} {n_fmt}/{total_fmt} s", dynamic_ncols=True)
-        self.last = 0.0
+            self.bar = tqdm(total=total_tasks, unit="task", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{desc} {bar} {n_fmt}/{total_fmt} tasks {elapsed}")
+        self.margin = float("nan")
 
     def __call__(self, progress):
         if self.bar is None:
             return
+        self.margin = progress.best_margin_mm
         self.bar.set_description_str(
-            f"start {progress.start_index + 1}  evals {progress.n_evals:5d}  "
-            f"margin {progress.best_margin_mm:6.2f} mm", refresh=False)
-        step = int(progress.elapsed_s) - int(self.last)
-        if step > 0:
-            self.bar.update(step)
-            self.last = progress.elapsed_s
+            f"start {progress.start_index + 1}  margin {progress.best_margin_mm:6.2f} mm", refresh=False)
+        if progress.n_tasks_done is not None:
+            self.bar.update(1)
+        else:
+            self.bar.refresh()
+
+    def task_done(self):
+        """A shortlist scoring run finished."""
+        if self.bar is not None:
+            self.bar.set_description_str(f"shortlist  margin {self.margin:6.2f} mm", refresh=False)
+            self.bar.update(1)
 
     def close(self):
         if self.bar is not None:
@@ -84,7 +101,9 @@ class _ProgressBar:
 
 def run(args) -> int:
     """Run ``layoutopt design``; returns the exit status (130 when interrupted)."""
-    from layoutopt.design import (build_design_problem, design_layout_on_body, read_per_group_file,
+    from layoutopt.design import (DEFAULT_EVALS_PER_START, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
+                                  DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
+                                  design_layout_on_body, measured_group_spreads, read_per_group_file,
                                   split_marker_count)
     from layoutopt.layout_file import write_layout
     from layoutopt.check_command import check_layout, format_summary
@@ -100,25 +119,48 @@ def run(args) -> int:
         raise ValueError(f"--out {out}: expected a file in an existing folder, got no folder {out.parent}")
     body = load_body(args)
     body_name = "default" if args.mesh is None else str(args.mesh)
+    if args.shortlist is not None and args.shortlist < 1:
+        raise ValueError(f"--shortlist: expected a positive number of layouts, got {args.shortlist}")
+    groups = tuple(str(g) for g in body.group_names)
+    visibility = None
+    if not args.no_visibility:
+        from layoutopt.surface import build_charts
+        from layoutopt.visibility import load_visibility
+
+        visibility = load_visibility(body, build_charts(body, list(groups)))
+    counts_from = "per-group file"
     if args.per_group is not None:
         per_group = read_per_group_file(args.per_group)
+    elif visibility is not None:
+        per_group = choose_marker_counts(visibility, 48 if args.markers is None else args.markers, groups)
+        counts_from = "visibility"
     else:
-        per_group = split_marker_count(48 if args.markers is None else args.markers,
-                                       tuple(str(g) for g in body.group_names))
+        per_group = split_marker_count(48 if args.markers is None else args.markers, groups)
+        counts_from = "default proportions"
+    spreads = measured_group_spreads(body, per_group, regions=args.regions)
     setup = build_design_problem(body, per_group, min_spacing_mm=args.min_spacing_mm,
-                                 marker_diameter_mm=args.marker_diameter_mm, regions=args.regions)
+                                 marker_diameter_mm=args.marker_diameter_mm, regions=args.regions,
+                                 spread_mm=spreads, visibility=visibility)
     checkpoint = args.checkpoint or out.with_name(out.name + ".checkpoint.npz")
-    bar = _ProgressBar(args.time_limit_s, args.quiet)
+    shortlist = DEFAULT_SHORTLIST if args.shortlist is None else args.shortlist
+    n_starts = 4 if args.starts is None else args.starts
+    evals = DEFAULT_EVALS_PER_START if args.evals_per_start is None else args.evals_per_start
+    planned = max(n_starts, -(-6000 // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
+    bar = _ProgressBar(planned, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:
         from body_models.mesh import load_default_body
 
         scale = {"height": float(body.height_mm) / float(load_default_body().height_mm)}
+    runner = runner_from_args(args)
     try:
-        outcome = design_layout_on_body(body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s,
-                                        n_starts=args.starts, max_evals_per_start=args.evals_per_start,
-                                        callback=bar, checkpoint_path=checkpoint,
-                                        resume=args.resume, body_name=body_name, body_scale=scale)
+        with runner:
+            outcome = design_layout_on_body(
+                body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s, n_starts=n_starts,
+                max_evals_per_start=args.evals_per_start, callback=bar, checkpoint_path=checkpoint,
+                resume=args.resume, body_name=body_name, body_scale=scale, runner=runner,
+                shortlist=shortlist, score_mode=args.shortlist_mode or DEFAULT_SHORTLIST_MODE,
+                on_task_done=bar.task_done, counts_from=counts_from, spread_from="soft-tissue simulation")
     finally:
         bar.close()
     write_layout(out, outcome.layout)

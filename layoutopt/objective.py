@@ -47,6 +47,8 @@ __all__ = [
     "ProblemValues",
     "SOFT_KINDS",
     "HARD_KINDS",
+    "VisibilityRows",
+    "visibility_rows",
     "POSITION_HARD_KINDS",
     "region_rows",
     "constraint_terms",
@@ -58,7 +60,7 @@ SOFT_KINDS = ("congruence", "isosceles", "mirror")
 #: Hard rows computed from marker positions (:func:`constraint_terms`).
 POSITION_HARD_KINDS = ("spacing", "altitude", "rms_spread")
 #: All hard row kinds; ``region`` rows come from the parameterization (:func:`region_rows`).
-HARD_KINDS = POSITION_HARD_KINDS + ("region",)
+HARD_KINDS = POSITION_HARD_KINDS + ("region", "visibility")
 _TINY = 1e-12
 
 
@@ -299,6 +301,8 @@ class LayoutProblem:
     structure: LayoutStructure
     parameterization: Parameterization
     settings: ObjectiveSettings = field(default_factory=ObjectiveSettings)
+    #: Optional :class:`VisibilityRows`: keep every marker where the cameras see it.
+    visibility: object = None
 
     def __post_init__(self):
         if not isinstance(self.parameterization, Parameterization):
@@ -363,6 +367,48 @@ def region_rows(param, x, *, with_jacobian=True):
     return values, jac
 
 
+@dataclass(frozen=True, eq=False)
+class VisibilityRows:
+    """Hard rows ``VISIBILITY_SCALE_MM * (seen(u, v) - min_fraction) >= 0``, one per marker.
+
+    ``field`` is a :class:`layoutopt.visibility.VisibilityField` (seen fraction
+    over each group's chart, with its gradient); ``group_of_marker (M,)`` names
+    each marker's group.
+    """
+
+    field: object
+    group_of_marker: tuple
+    min_fraction: float = 0.85
+
+
+#: A marker's seen fraction (0..1) is scaled to mm-like rows by this.
+VISIBILITY_SCALE_MM = 50.0
+
+
+def visibility_rows(problem: LayoutProblem, x, *, with_jacobian=True):
+    """The :class:`VisibilityRows` of ``problem`` at ``x``: None, or (values (M,), jacobian (M, n_params))."""
+    vis = problem.visibility
+    if vis is None:
+        return None
+    param = problem.parameterization
+    uv = np.asarray(x, dtype=float).reshape(-1, 2)
+    groups = np.asarray(vis.group_of_marker)
+    values = np.empty(len(uv))
+    grad = np.empty((len(uv), 2))
+    for name in dict.fromkeys(vis.group_of_marker):
+        idx = np.flatnonzero(groups == name)
+        values[idx], grad[idx, 0], grad[idx, 1] = vis.field(name, uv[idx, 0], uv[idx, 1])
+    values = VISIBILITY_SCALE_MM * (values - vis.min_fraction)
+    if not with_jacobian:
+        return values, np.zeros((len(values), 0))
+    index = np.asarray(param.param_index)
+    jac = np.zeros((len(values), param.n_params))
+    rows = np.arange(len(values))
+    jac[rows, index[:, 0]] = VISIBILITY_SCALE_MM * grad[:, 0]
+    jac[rows, index[:, 1]] = VISIBILITY_SCALE_MM * grad[:, 1]
+    return values, jac
+
+
 def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows=None,
                      hard_rows=None) -> ProblemValues:
     """Rows of ``problem`` at parameters ``x (n_params,)`` and their Jacobians.
@@ -375,6 +421,14 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     x = np.asarray(x, dtype=float)
     terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings)
     region = region_rows(param, x, with_jacobian=with_jacobian)  # hard rows after the position ones
+    seen = visibility_rows(problem, x, with_jacobian=with_jacobian)
+    if seen is not None:       # after the region rows, as one block of per-marker rows
+        kinds = np.concatenate([np.full(0 if region is None else len(region[0]), HARD_KINDS.index("region")),
+                                np.full(len(seen[0]), HARD_KINDS.index("visibility"))]).astype(np.int8)
+        region = seen if region is None else (np.concatenate([region[0], seen[0]]),
+                                              np.concatenate([region[1], seen[1]]))
+    else:
+        kinds = None if region is None else np.full(len(region[0]), HARD_KINDS.index("region"), np.int8)
     soft_index, hard_index = np.flatnonzero(terms.soft), np.flatnonzero(~terms.soft)
     n_position_hard = len(hard_index)
     n_hard = n_position_hard + (0 if region is None else len(region[0]))
@@ -400,7 +454,7 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     if region is not None:
         values, rjac = region
         hard = np.concatenate([hard, values])
-        hard_kind = np.concatenate([hard_kind, np.full(len(values), HARD_KINDS.index("region"), np.int8)])
+        hard_kind = np.concatenate([hard_kind, kinds])
         if with_jacobian:
             hard_jac = np.concatenate([hard_jac, rjac[hard_rows[hard_rows >= n_position_hard] - n_position_hard]])
     return ProblemValues(

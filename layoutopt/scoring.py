@@ -35,9 +35,15 @@ import numpy as np
 from layoutopt.layout_file import Layout
 
 __all__ = [
+    "CONDITIONS",
     "FRAME_INDEPENDENT_KEYS",
     "LIBRARY",
+    "MODES",
     "ScoringError",
+    "ScoringTask",
+    "mode_scores",
+    "run_scoring_task",
+    "score_tasks",
     "layout_markerset",
     "robustness_curves",
     "score_layout",
@@ -369,3 +375,62 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
             per_axis[axis] = row
         curves[name] = per_axis
     return curves
+
+
+#: Scoring modes: labels agreed over the whole trial, the causal (online) labeler of
+#: ``labeler.online`` (issue 12; its block of :func:`score_layout`), and each frame alone.
+MODES = ("trial", "online", "frame_independent")
+
+#: The conditions of the benchmark and of the design's shortlist: std and hard.
+CONDITIONS = {
+    "std": {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0},
+    "hard": {"dropout": 0.3, "ghosts": 10.0, "noise_mm": 1.0, "sta_mm": 10.0},
+}
+
+
+def mode_scores(score: dict, mode: str) -> dict:
+    """The block of a :func:`score_layout` result that scores ``mode`` (one of :data:`MODES`).
+
+    ``"trial"``: the top level (labels agreed along trajectories); ``"frame_independent"``:
+    each frame's own labels; ``"online"``: the ``online`` block the causal labeler adds.
+
+    Raises
+    ------
+    ScoringError
+        The mode is unknown, or the result has no block for it (no causal labeler).
+    """
+    if mode not in MODES:
+        raise ScoringError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "trial":
+        return score
+    block = score.get(mode)
+    if not isinstance(block, dict):
+        raise ScoringError(f"mode {mode!r}: expected a {mode!r} block in the score, got none "
+                           + ("(the causal labeler, labeler.online, is not available)" if mode == "online" else
+                              "(score with trajectories=True)"))
+    return block
+
+
+@dataclass(frozen=True)
+class ScoringTask:
+    """One independent scoring run: a layout, a seed, the simulation settings (see :func:`score_layout`)."""
+
+    layout: Layout
+    seed: int
+    frames: int = 1000
+    settings: tuple = ()
+    tag: tuple = ()
+
+
+def run_scoring_task(body, task: ScoringTask) -> dict:
+    """:func:`score_layout` of one :class:`ScoringTask` on ``body`` (module level, so it pickles to workers)."""
+    return score_layout(task.layout, body, frames=task.frames, seed=task.seed, **dict(task.settings))
+
+
+def score_tasks(tasks: Sequence[ScoringTask], body, *, runner=None, on_done=None) -> list:
+    """Run scoring tasks, serially or on a :class:`layoutopt.tasks.TaskRunner`; results in task order."""
+    if runner is None:
+        from layoutopt.tasks import TaskRunner
+
+        runner = TaskRunner(workers=0)
+    return runner.map(run_scoring_task, list(tasks), shared=body, on_done=on_done)

@@ -82,6 +82,9 @@ class TaskRunner:
                 raise TaskError(f"--scheduler {self.scheduler}: expected a reachable dask scheduler, "
                                 f"got {exc}") from None
             return
+        for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
+                     "distributed.worker", "distributed.http.proxy"):
+            logging.getLogger(name).setLevel(logging.WARNING)   # the CLI's INFO level is for our own logs
         n = self.requested if self.requested is not None else (os.cpu_count() or 1)
         self.cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
                                     dashboard_address=None, silence_logs=logging.ERROR)

@@ -93,7 +93,7 @@ def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
 
 def test_design_command_bad_input(tmp_path, capsys):
     assert main(["design", "--markers", "12", "--out", str(tmp_path / "l.yaml")]) == 2
-    assert "error: --markers: expected an integer of at least 33" in capsys.readouterr().err
+    assert "error: --markers: expected an integer in [33, 55] (3 to 5 per group" in capsys.readouterr().err
     assert main(["design", "--resume", str(tmp_path / "none.npz"), "--out", str(tmp_path / "l.yaml")]) == 2
     assert "expected a checkpoint file, got no such file" in capsys.readouterr().err
 

@@ -1,114 +1,232 @@
-"""Layout quality: the optimized layout against its baselines, margins and labeling scores.
+"""Layout quality: the optimized layout against its baselines, paired over seeds, in every scoring mode.
 
-Designs a layout on the default body (48 markers, seed 0) and compares it with
+Designs a layout on the default body (48 markers, seed 0, ``layoutopt design``'s
+defaults: visibility rows, counts per group from visibility, spreads from the
+soft-tissue model, shortlist scored by simulated labeling) and compares it with
 
-(a) the best of N random layouts at the optimizer's number of objective evaluations,
-(b) the symmetric layout (left limbs mirrored from right, as classic marker sets do),
-(c) the optimizer's own starting layout;
+- ``symmetric``: the same layout with the left limbs mirrored from the right
+  (:func:`layoutopt.baselines.symmetric_layout`), as classic marker sets do;
+- ``random_best_of_n``: the best of N random layouts by the exact objective, N the
+  optimizer's number of objective evaluations (:func:`layoutopt.baselines.best_random_params`);
+- ``start``: the optimizer's own starting layout (of its best start).
 
-each with its margins (``layoutopt check``) and its labeling score (``layoutopt score``
-with dropout 0.2, 5 ghosts, 1 mm noise, 5 mm soft tissue, 8 cameras). One 1,000-frame run
-moves by about half a point of accuracy from seed to seed, so each layout is scored on
-``--score-seeds`` seeds: ``score`` holds the means, ``score_per_seed`` every run, and
-``frame_independent`` the means of each frame's own answers (before the trajectory pass,
-which hides much of a layout's weakness).
+Each layout is scored by ``layoutopt score`` (the motion library) at the ``std``
+condition (dropout 0.2, 5 ghosts, 1 mm noise, 5 mm soft tissue) and the ``hard``
+one (dropout 0.3, 10 ghosts, 10 mm soft tissue), on ``--seeds`` seeds each, in the
+three modes (``trial``: labels agreed along trajectories; ``online``: the causal
+labeler; ``frame_independent``: each frame alone); every scoring run is an
+independent task (``--workers`` / ``--scheduler``, dask.distributed). A mode the
+installed labeler cannot score (``online`` before ``labeler.online`` lands) is
+``null``, and ``unavailable_modes`` says why.
 
-    python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000] [--score-seeds 3]
+The JSON object (``--json``) holds ``layouts[NAME][CONDITION][MODE]`` =
+``{"accuracy", "wrong_label_rate", "ambiguous_rate", "per_seed": [{"seed",
+"accuracy", "wrong_label_rate"}, ...], "paired": {BASELINE: {"accuracy_diff",
+"accuracy_diff_se", "wrong_label_rate_diff", "wrong_label_rate_diff_se"}}}``
+(``paired``: the optimized layout minus each baseline, seed by seed, mean and
+standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
+``layoutopt check --json`` keys, sigma margins and visibility included), and
+``design_s``, ``n_evals``, ``workers``, ``frames``, ``seeds``, ``targets``.
+
+    python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000] [--seeds 5]
+                                        [--workers N | --scheduler ADDRESS] [--layout FILE]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+from pathlib import Path
 
+NAMES = ("optimized", "symmetric", "random_best_of_n", "start")
+BASELINES = ("symmetric", "random_best_of_n", "start")
 MARGIN_KEYS = ("congruence_margin_mm", "polyhedron_margin_mm", "mirror_margin_mm", "isosceles_margin_mm",
-               "min_spacing_mm", "left_right_margin_mm", "min_altitude_mm")
-SCORE_KEYS = ("accuracy", "f1", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct",
-              "missing_error_mm_median", "median_ms_per_frame")
+               "min_spacing_mm", "left_right_margin_mm", "min_altitude_mm", "congruence_margin_sigma",
+               "polyhedron_margin_sigma", "mirror_margin_sigma", "isosceles_margin_sigma",
+               "group_3_visible_fraction", "verdict_ok")
 
 
-def _mean(runs, keys):
-    """Mean of each key over the runs (None when a run has no number for it)."""
-    return {k: (sum(r[k] for r in runs) / len(runs) if all(isinstance(r.get(k), (int, float)) for r in runs)
-                else None) for k in keys}
+def _mean_se(values):
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, None
+    var = sum((v - mean) ** 2 for v in values) / (n - 1)
+    return mean, math.sqrt(var / n)
+
+
+def _design(args, runner):
+    """The optimized layout, its setup and result, as ``layoutopt design`` makes it."""
+    from body_models.mesh import load_default_body
+    from layoutopt.design import (DEFAULT_SHORTLIST, build_design_problem, choose_marker_counts,
+                                  design_layout_on_body, measured_group_spreads)
+    from layoutopt.surface import build_charts
+    from layoutopt.visibility import load_visibility
+
+    body = load_default_body()
+    t0 = time.perf_counter()
+    groups = tuple(str(g) for g in body.group_names)
+    vmap = load_visibility(body, build_charts(body, list(groups)))
+    per_group = choose_marker_counts(vmap, 48, groups)
+    spreads = measured_group_spreads(body, per_group)
+    setup = build_design_problem(body, per_group, spread_mm=spreads, visibility=vmap)
+    outcome = design_layout_on_body(body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s,
+                                    runner=runner, shortlist=DEFAULT_SHORTLIST, counts_from="visibility",
+                                    spread_from="soft-tissue simulation")
+    return body, setup, outcome, time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="design seed; scoring seeds are seed, seed+1, ...")
     parser.add_argument("--time-limit-s", type=float, default=300.0)
-    parser.add_argument("--frames", type=int, default=1000, help="frames scored per layout")
-    parser.add_argument("--score-seeds", type=int, default=3, help="scoring runs per layout (seeds seed, seed+1, ...)")
+    parser.add_argument("--frames", type=int, default=1000, help="library frames per scoring run")
+    parser.add_argument("--seeds", type=int, default=5, help="scoring runs per layout and condition")
+    parser.add_argument("--modes", default="trial,online,frame_independent",
+                        help="comma-separated scoring modes (default all three)")
     parser.add_argument("--out", default=None, help="also write the optimized layout here")
-    args = parser.parse_args(argv)
+    from layoutopt.tasks import add_task_arguments, runner_from_args
 
-    from body_models.mesh import load_default_body
+    add_task_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error(f"--seeds: expected a positive number of runs, got {args.seeds}")
+
     from layoutopt.baselines import best_random_params, symmetric_layout
     from layoutopt.check_command import check_layout
-    from layoutopt.design import build_design_problem, design_layout_on_body, layout_from_params
+    from layoutopt.design import layout_from_params
     from layoutopt.layout_file import write_layout
-    from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, score_layout
+    from layoutopt.scoring import CONDITIONS, MODES, ScoringError, ScoringTask, mode_scores, score_tasks
 
-    body = load_default_body()
-    setup = build_design_problem(body)
-    t0 = time.perf_counter()
-    outcome = design_layout_on_body(body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s)
-    design_s = time.perf_counter() - t0
-    result = outcome.result
-    if args.out:
-        write_layout(args.out, outcome.layout)
-    t0 = time.perf_counter()
-    x_random, _, _ = best_random_params(setup.problem, result.n_evals, rng=args.seed)
-    random_s = time.perf_counter() - t0
-    start_x = min(result.starts, key=lambda s: -s.score).x0 if result.starts else result.x
-    layouts = {
-        "optimized": outcome.layout,
-        "random_best_of_n": layout_from_params(setup, x_random, settings={"baseline": "random"}),
-        "symmetric": symmetric_layout(outcome.layout, body),
-        "start": layout_from_params(setup, start_x, settings={"baseline": "optimizer start"}),
-    }
-    if args.score_seeds < 1:
-        parser.error(f"--score-seeds: expected a positive number of runs, got {args.score_seeds}")
-    seeds = [args.seed + i for i in range(args.score_seeds)]
-    report = {"design_s": round(design_s, 1), "n_evals": int(result.n_evals), "random_s": round(random_s, 1),
-              "stopped_by": result.stopped_by, "frames": args.frames, "score_seeds": seeds, "layouts": {}}
-    for name, layout in layouts.items():
-        margins = check_layout(layout, body=body)
-        runs = [score_layout(layout, body, frames=args.frames, dropout=0.2, ghosts=5, noise_mm=1.0,
-                             sta_mm=5.0, seed=s) for s in seeds]
-        per_seed = [{k: r.get(k) for k in SCORE_KEYS} for r in runs]
-        alone = [r["frame_independent"] for r in runs]
-        report["layouts"][name] = {"margins": {k: margins.get(k) for k in MARGIN_KEYS},
-                                   "score": _mean(per_seed, SCORE_KEYS), "score_per_seed": per_seed,
-                                   "frame_independent": _mean(alone, FRAME_INDEPENDENT_KEYS),
-                                   "frame_independent_per_seed": alone}
-    opt = report["layouts"]["optimized"]["margins"]
-    rnd = report["layouts"]["random_best_of_n"]["margins"]
-    report["targets"] = {
-        "congruence_ge_10": opt["congruence_margin_mm"] >= 10,
-        "isosceles_ge_10": opt["isosceles_margin_mm"] >= 10,
-        "mirror_ge_10": opt["mirror_margin_mm"] >= 10,
-        "spacing_ge_40": opt["min_spacing_mm"] >= 40,
-        "congruence_ge_2x_random": opt["congruence_margin_mm"] >= 2 * max(rnd["congruence_margin_mm"], 1e-9),
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        parser.error(f"--modes: expected names among {', '.join(MODES)}, got {', '.join(unknown)}")
+    runner = runner_from_args(args)
+    with runner:
+        runner.start()
+        workers = runner.n_workers
+        body, setup, outcome, design_s = _design(args, runner)
+        result = outcome.result
+        if args.out:
+            write_layout(args.out, outcome.layout)
+        t0 = time.perf_counter()
+        x_random, _, _ = best_random_params(setup.problem, result.n_evals, rng=args.seed)
+        random_s = time.perf_counter() - t0
+        best_start = max(result.starts, key=lambda s: s.score) if result.starts else None
+        layouts = {
+            "optimized": outcome.layout,
+            "symmetric": symmetric_layout(outcome.layout, body),
+            "random_best_of_n": layout_from_params(setup, x_random, settings={"baseline": "random"}),
+            "start": layout_from_params(setup, best_start.x0 if best_start else result.x,
+                                        settings={"baseline": "optimizer start"}),
+        }
+        seeds = [args.seed + i for i in range(args.seeds)]
+        tasks = [ScoringTask(layout=layouts[name], seed=s, frames=args.frames,
+                             settings=tuple(CONDITIONS[cond].items()), tag=(name, cond, s))
+                 for name in NAMES for cond in CONDITIONS for s in seeds]
+        t0 = time.perf_counter()
+        runs = score_tasks(tasks, body, runner=runner)
+        score_s = time.perf_counter() - t0
+
+    report = {"design_s": round(design_s, 1), "n_evals": int(result.n_evals), "workers": workers,
+              "random_s": round(random_s, 1), "score_s": round(score_s, 1), "stopped_by": result.stopped_by,
+              "frames": args.frames, "seeds": seeds, "conditions": CONDITIONS, "modes": modes,
+              "shortlist": {k: v for k, v in outcome.layout.settings.items()
+                            if k.startswith(("shortlist", "selected"))},
+              "unavailable_modes": {}, "layouts": {}}
+    for name in NAMES:
+        margins = check_layout(layouts[name], body=body, simulate=True)
+        entry = {"margins": {k: margins.get(k) for k in MARGIN_KEYS}}
+        for cond in CONDITIONS:
+            entry[cond] = {}
+            for mode in modes:
+                per_seed = []
+                for task, run in zip(tasks, runs):
+                    if task.tag[:2] != (name, cond):
+                        continue
+                    try:
+                        block = mode_scores(run, mode)
+                    except ScoringError as exc:
+                        report["unavailable_modes"][mode] = str(exc)
+                        per_seed = None
+                        break
+                    per_seed.append({"seed": task.seed, "accuracy": block["accuracy"],
+                                     "wrong_label_rate": block["wrong_label_rate"],
+                                     "ambiguous_rate": block.get("ambiguous_rate")})
+                if per_seed is None:
+                    entry[cond][mode] = None
+                    continue
+                mean = lambda key: sum(p[key] for p in per_seed) / len(per_seed)  # noqa: E731
+                amb = [p["ambiguous_rate"] for p in per_seed]
+                entry[cond][mode] = {
+                    "accuracy": mean("accuracy"), "wrong_label_rate": mean("wrong_label_rate"),
+                    "ambiguous_rate": (sum(amb) / len(amb)) if all(a is not None for a in amb) else None,
+                    "per_seed": [{k: p[k] for k in ("seed", "accuracy", "wrong_label_rate")} for p in per_seed]}
+        report["layouts"][name] = entry
+    opt = report["layouts"]["optimized"]
+    for cond in CONDITIONS:
+        for mode in modes:
+            if opt[cond][mode] is None:
+                continue
+            paired = {}
+            for base in BASELINES:
+                other = report["layouts"][base][cond][mode]
+                da, sa = _mean_se([a["accuracy"] - b["accuracy"]
+                                   for a, b in zip(opt[cond][mode]["per_seed"], other["per_seed"])])
+                dw, sw = _mean_se([a["wrong_label_rate"] - b["wrong_label_rate"]
+                                   for a, b in zip(opt[cond][mode]["per_seed"], other["per_seed"])])
+                paired[base] = {"accuracy_diff": da, "accuracy_diff_se": sa,
+                                "wrong_label_rate_diff": dw, "wrong_label_rate_diff_se": sw}
+            opt[cond][mode]["paired"] = paired
+    m = opt["margins"]
+    causal = "online" if opt["hard"].get("online") else None
+    targets = {
+        "congruence_ge_12_mm_and_3_sigma": m["congruence_margin_mm"] >= 12 and (m["congruence_margin_sigma"] or 0) >= 3,
+        "polyhedron_ge_12_mm_and_3_sigma": m["polyhedron_margin_mm"] >= 12 and (m["polyhedron_margin_sigma"] or 0) >= 3,
+        "mirror_ge_10_mm": m["mirror_margin_mm"] >= 10,
+        "isosceles_ge_10_mm": m["isosceles_margin_mm"] >= 10,
+        "spacing_ge_40_mm": m["min_spacing_mm"] >= 40,
         "design_within_300_s": design_s <= 300,
     }
+    if causal:
+        hard = opt["hard"][causal]
+        for base in ("symmetric", "random_best_of_n"):
+            p, b = hard["paired"][base], report["layouts"][base]["hard"][causal]
+            targets[f"hard_online_wrong_le_half_{base}"] = hard["wrong_label_rate"] <= 0.5 * b["wrong_label_rate"]
+            targets[f"hard_online_accuracy_plus_1_point_{base}"] = (
+                p["accuracy_diff"] >= 0.01 and p["accuracy_diff_se"] is not None
+                and p["accuracy_diff"] > 2 * p["accuracy_diff_se"])
+    report["targets"] = targets
     if args.json:
         print(json.dumps(report, default=lambda v: None))
         return 0
-    print(f"design: {report['design_s']} s, {report['n_evals']} evaluations ({report['stopped_by']})")
-    cols = list(layouts)
-    print(f"{'':28s}" + "".join(f"{c:>18s}" for c in cols))
+    print(f"design: {report['design_s']} s on {workers} workers, {report['n_evals']} evaluations "
+          f"({report['stopped_by']}); scoring {report['score_s']} s; seeds {seeds}, {args.frames} frames")
+    print(f"{'':28s}" + "".join(f"{c:>18s}" for c in NAMES))
     for k in MARGIN_KEYS:
-        print(f"{k:28s}" + "".join(f"{report['layouts'][c]['margins'][k]:18.2f}" for c in cols))
-    print(f"scores: means over seeds {seeds}")
-    for k in SCORE_KEYS:
-        print(f"{k:28s}" + "".join(f"{report['layouts'][c]['score'][k]:18.4f}" for c in cols))
-    print("each frame on its own (before the trajectory pass):")
-    for k in FRAME_INDEPENDENT_KEYS:
-        print(f"{k:28s}" + "".join(f"{report['layouts'][c]['frame_independent'][k]:18.4f}" for c in cols))
-    for k, v in report["targets"].items():
+        if k == "group_3_visible_fraction":
+            continue
+        row = [report["layouts"][c]["margins"][k] for c in NAMES]
+        print(f"{k:28s}" + "".join(f"{'-' if v is None else float(v):>18}" if not isinstance(v, float)
+                                   else f"{v:18.2f}" for v in row))
+    for cond in CONDITIONS:
+        for mode in modes:
+            if opt[cond][mode] is None:
+                print(f"{cond} {mode}: unavailable ({report['unavailable_modes'].get(mode)})")
+                continue
+            print(f"{cond} {mode}:" + "".join(
+                f"  {c} {report['layouts'][c][cond][mode]['accuracy']:.4f}/"
+                f"{report['layouts'][c][cond][mode]['wrong_label_rate']:.5f}" for c in NAMES))
+            for base, p in opt[cond][mode]["paired"].items():
+                se = "-" if p["accuracy_diff_se"] is None else f"{p['accuracy_diff_se']:.4f}"
+                sew = "-" if p["wrong_label_rate_diff_se"] is None else f"{p['wrong_label_rate_diff_se']:.5f}"
+                print(f"    optimized - {base}: accuracy {p['accuracy_diff']:+.4f} (se {se}), "
+                      f"wrong {p['wrong_label_rate_diff']:+.5f} (se {sew})")
+    for k, v in targets.items():
         print(f"target {k}: {'met' if v else 'SHORT'}")
     return 0
 

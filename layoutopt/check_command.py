@@ -17,7 +17,12 @@ With ``--json`` one JSON object is printed, with keys ``n_markers``,
 ``{kind, value_mm, groups, markers}``) and the other fields of
 :class:`layoutopt.margins.Margins`, plus ``layout`` (the file),
 ``n_groups``, ``rest_pose_from`` (``"surface"`` or ``"body"``) and
-``recorded_margins`` (the margins written in the file).
+``recorded_margins`` (the margins written in the file); unless
+``--no-simulation``, also the margins in soft-tissue spreads
+(``congruence_margin_sigma``, ``polyhedron_margin_sigma``, ``mirror_margin_sigma``,
+``isosceles_margin_sigma``), ``group_spread_mm``, ``group_3_visible_fraction``,
+``verdict``, ``verdict_ok``, ``soft_tissue`` and ``visibility`` (see
+:func:`simulation_report`).
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ from labeler.rigid import rigid_align
 from layoutopt.layout_file import Layout, LayoutError, read_layout
 from layoutopt.margins import build_layout_structure, layout_margins
 
-__all__ = ["add_parser", "check_layout", "layout_rest_transforms", "run"]
+__all__ = ["add_parser", "check_layout", "layout_rest_transforms", "run", "simulation_report"]
 
 _log = logging.getLogger(__name__)
 
@@ -118,7 +123,85 @@ def _neighbour_pairs(layout: Layout) -> list[tuple[str, str]]:
     return [(p, g) for g, p in zip(layout.group_names, layout.group_parents) if p is not None]
 
 
-def check_layout(layout: Layout, *, body=None, n_worst: int = 3) -> dict:
+def _check_body(layout: Layout, body=None):
+    """The body a layout is simulated on: ``body``, or the default body at the layout's height and scale."""
+    if body is not None:
+        return body
+    if layout.body.name != "default":
+        raise LayoutError(f"body.name: the soft-tissue and visibility checks need the default body or "
+                          f"--no-simulation, got body {layout.body.name!r}")
+    from body_models.mesh import load_default_body
+
+    segment = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("segment_scale.")}
+    girth = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("girth_scale.")}
+    return load_default_body(layout.body.height_mm, segment_scale=segment or None, girth_scale=girth or None)
+
+
+def simulation_report(layout: Layout, body=None, *, sta_mm: float = 5.0, seeds=(0, 1)) -> dict:
+    """Margins in soft-tissue spreads, visibility per group, and the verdict against the labeler's tolerance.
+
+    Parameters
+    ----------
+    layout : Layout
+    body : body_models.mesh.Body, optional
+        Default: the embedded body at the layout's height.
+    sta_mm : float, mm
+        Soft-tissue amplitude of the simulation (``layoutopt score --sta-mm``).
+    seeds : sequence of int
+        Draws of the soft-tissue field pooled.
+
+    Returns
+    -------
+    dict
+        ``congruence_margin_sigma``, ``polyhedron_margin_sigma``, ``mirror_margin_sigma``,
+        ``isosceles_margin_sigma`` (margins over the spreads of the distances they
+        compare, :mod:`layoutopt.spreads`); ``group_spread_mm`` (median within-group
+        distance spread per group); ``group_3_visible_fraction`` (per group, the
+        fraction of library frames with 3 or more markers seen by 2 or more cameras,
+        occlusion alone, :mod:`layoutopt.visibility`); ``verdict``: per margin,
+        ``{"margin_mm", "margin_sigma", "tolerance_sigma", "ok"}`` with
+        ``tolerance_sigma`` the labeler's acceptance (3 spreads,
+        :data:`labeler.markerset.DEFAULT_TOLERANCE_SCALE`) and ``ok`` whether the
+        margin exceeds it; ``verdict_ok``; ``soft_tissue`` (the settings).
+    """
+    from labeler.markerset import DEFAULT_TOLERANCE_SCALE
+    from layoutopt.spreads import DEFAULT_SPREAD_FRAMES, SIGMA_KEYS, pair_distance_spreads, sigma_margins
+    from layoutopt.surface import build_charts
+    from layoutopt.visibility import group_visibility, load_visibility
+
+    body = _check_body(layout, body)
+    spreads = pair_distance_spreads(layout, body, sta_mm=sta_mm, seeds=tuple(seeds))
+    structure = build_layout_structure(layout.group_names, layout.marker_group, marker_names=layout.names)
+    report = sigma_margins(layout.positions, structure, spreads)
+    report["group_spread_mm"] = {}
+    for g, name in enumerate(layout.group_names):
+        m = layout.group_members(g)
+        v = spreads[np.ix_(m, m)][np.triu_indices(len(m), 1)]
+        report["group_spread_mm"][name] = float(np.median(v)) if v.size else None
+    charts = build_charts(body, [str(g) for g in body.group_names])
+    vmap = load_visibility(body, charts)
+    vis = group_visibility(vmap, layout.group_names, layout.marker_group, layout.positions)
+    report["group_3_visible_fraction"] = vis["group_3_visible_fraction"]
+    report["soft_tissue"] = {"sta_mm": float(sta_mm), "frames": DEFAULT_SPREAD_FRAMES, "seeds": list(seeds),
+                             "motion": "library", "skinning": "rigid"}
+    report["visibility"] = {"cameras": 8, "min_cameras": 2, "frames": vmap.n_frames, "motion": "library"}
+    return report
+
+
+def _verdict(report: dict) -> dict:
+    from labeler.markerset import DEFAULT_TOLERANCE_SCALE
+
+    out = {}
+    for kind in ("congruence", "polyhedron", "mirror", "isosceles"):
+        sigma = report.get(f"{kind}_margin_sigma")
+        out[kind] = {"margin_mm": report.get(f"{kind}_margin_mm"), "margin_sigma": sigma,
+                     "tolerance_sigma": float(DEFAULT_TOLERANCE_SCALE),
+                     "ok": None if sigma is None else bool(sigma >= DEFAULT_TOLERANCE_SCALE)}
+    return out
+
+
+def check_layout(layout: Layout, *, body=None, n_worst: int = 3, simulate: bool = False,
+                 sta_mm: float = 5.0) -> dict:
     """The margins of a layout as a JSON-ready dict (the keys of ``check --json``).
 
     Parameters
@@ -159,6 +242,11 @@ def check_layout(layout: Layout, *, body=None, n_worst: int = 3) -> dict:
     report["rest_pose_from"] = rest_from
     report["neighbour_pairs"] = [list(p) for p in pairs]
     report["recorded_margins"] = {k: (None if math.isnan(v) else v) for k, v in layout.margins.items()}
+    if simulate:
+        extra = simulation_report(layout, body, sta_mm=sta_mm)
+        report.update({k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in extra.items()})
+        report["verdict"] = _verdict(report)
+        report["verdict_ok"] = all(v["ok"] is not False for v in report["verdict"].values())
     return report
 
 
@@ -182,6 +270,21 @@ def format_summary(path: str, layout: Layout, report: dict) -> str:
     if isinstance(setting, (int, float)) and report["min_spacing_mm"] is not None:
         status = "ok" if report["min_spacing_mm"] >= setting - 1e-6 else "BELOW the setting"
         lines.append(f"  spacing setting min_spacing_mm = {setting:g}: {status}")
+    if "verdict" in report:
+        st = report["soft_tissue"]
+        lines.append(f"in soft-tissue spreads (library, soft tissue {st['sta_mm']:g} mm; the labeler accepts "
+                     f"distances within {report['verdict']['congruence']['tolerance_sigma']:g} spreads):")
+        for kind, v in report["verdict"].items():
+            sigma = "-" if v["margin_sigma"] is None else f"{v['margin_sigma']:6.2f}"
+            mm = "-" if v["margin_mm"] is None else f"{v['margin_mm']:.2f} mm"
+            state = "-" if v["ok"] is None else ("ok" if v["ok"] else "BELOW the labeler's tolerance")
+            lines.append(f"  {kind + '_margin_sigma':32s}{sigma:>8s}   ({mm}): {state}")
+        lines.append("  group distance spreads (median, mm): " + ", ".join(
+            f"{g} {v:.1f}" for g, v in report["group_spread_mm"].items() if v is not None))
+        lines.append("frames with 3 or more markers seen (occlusion alone, 8 cameras, 2 needed):")
+        vis = report["group_3_visible_fraction"]
+        lines.append("  " + ", ".join(f"{g} {'-' if v is None else f'{v:.3f}'}" for g, v in vis.items()))
+        lines.append(f"verdict: {'every margin beyond the labeler tolerance' if report['verdict_ok'] else 'SOME MARGINS WITHIN the labeler tolerance'}")
     lines.append("worst cases:")
     for w in report["worst"]:
         lines.append(f"  {w['kind']:12s}{w['value_mm']:8.2f} mm  groups {'/'.join(w['groups'])}: "
@@ -197,6 +300,10 @@ def add_parser(subparsers):
     parser.add_argument("layout", help="layout YAML file (asymmark-layout/1)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     parser.add_argument("--n-worst", type=int, default=3, metavar="N", help="closest cases kept per margin (default 3)")
+    parser.add_argument("--sta-mm", type=float, default=5.0, metavar="A",
+                        help="soft-tissue amplitude of the sigma margins' simulation (default 5, as layoutopt score)")
+    parser.add_argument("--no-simulation", action="store_true",
+                        help="only the millimetre margins: no soft-tissue spreads, visibility or verdict")
     parser.set_defaults(func=run)
     return parser
 
@@ -206,7 +313,9 @@ def run(args) -> int:
     if args.n_worst < 1:
         raise LayoutError(f"--n-worst: expected a positive integer, got {args.n_worst}")
     layout = read_layout(args.layout)
-    report = check_layout(layout, n_worst=args.n_worst)
+    if not (np.isfinite(args.sta_mm) and 0 < args.sta_mm <= 100):
+        raise LayoutError(f"--sta-mm: expected a soft-tissue amplitude in (0, 100] mm, got {args.sta_mm}")
+    report = check_layout(layout, n_worst=args.n_worst, simulate=not args.no_simulation, sta_mm=args.sta_mm)
     if args.json:
         print(json.dumps({"layout": str(args.layout), **report}, allow_nan=False))
     else:

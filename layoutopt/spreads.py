@@ -12,12 +12,14 @@ congruence, polyhedron, mirror and isosceles margins by it:
 - the spread of a within-group pair ``(i, j)`` is the standard deviation of
   its distance over the library frames, pooled over several draws of the
   soft-tissue field (``seeds``), mm;
-- a difference of two distances ``d1 - d2`` spreads by ``sqrt(s1**2 + s2**2)``:
-  congruence (per sorted side), isosceles and polyhedron (per matched pair)
-  values are each difference over its own spread, the largest over the sides
-  or pairs compared (the same max-min structure as the mm margins, but in
-  spreads); the mirror height of ``D`` over the plane ``ABC`` moves like
-  ``D``'s distances to ``A, B, C``: its spread is their RMS.
+- the labeler takes a distance ``d1`` for a model distance ``d2`` when it lies
+  within 3 spreads of it: two distances compared are told apart by
+  ``|d1 - d2| / max(s1, s2)`` spreads (the larger spread: the wider of the two
+  acceptance windows). Congruence (per sorted side), isosceles and polyhedron
+  (per matched pair) values are each difference over that spread, the largest
+  over the sides or pairs compared (the same max-min structure as the mm
+  margins, in spreads); the mirror height of ``D`` over the plane ``ABC``
+  moves like ``D``'s distances to ``A, B, C``: its spread is their RMS.
 """
 from __future__ import annotations
 
@@ -98,7 +100,7 @@ def _polyhedron_sigma(dist_a, dist_b, spread_a, spread_b, drop_one=True) -> floa
         s = np.array(sub)
         da, sa = dist_a[s[pi], s[pj]], spread_a[s[pi], s[pj]]
         db, sb = dist_b[maps[:, pi], maps[:, pj]], spread_b[maps[:, pi], maps[:, pj]]
-        ratio = np.abs(db - da) / np.maximum(np.sqrt(sa ** 2 + sb ** 2), 1e-9)
+        ratio = np.abs(db - da) / np.maximum(np.maximum(sa, sb), 1e-9)
         best = min(best, float(ratio.max(axis=1).min()))
     return best
 
@@ -124,7 +126,7 @@ def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
     >>> from layoutopt.margins import build_layout_structure
     >>> s = build_layout_structure(["a"], [0, 0, 0])
     >>> sigma_margins([[0, 0, 0], [30, 0, 0], [0, 40, 0]], s, np.full((3, 3), 2.0))["isosceles_margin_sigma"]
-    3.5355339059327373
+    5.0
     """
     p = check_positions(positions, structure)
     spreads = np.asarray(spreads, dtype=float)
@@ -137,12 +139,12 @@ def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
     out = {}
     ta, tb = structure.triangle_pairs.T
     if ta.size:
-        ratio = np.abs(sides[ta] - sides[tb]) / np.sqrt(side_spread[ta] ** 2 + side_spread[tb] ** 2)
+        ratio = np.abs(sides[ta] - sides[tb]) / np.maximum(side_spread[ta], side_spread[tb])
         out["congruence_margin_sigma"] = float(ratio.max(axis=1).min())
     else:
         out["congruence_margin_sigma"] = math.nan
-    iso = np.minimum((sides[:, 1] - sides[:, 0]) / np.hypot(side_spread[:, 1], side_spread[:, 0]),
-                     (sides[:, 2] - sides[:, 1]) / np.hypot(side_spread[:, 2], side_spread[:, 1]))
+    iso = np.minimum((sides[:, 1] - sides[:, 0]) / np.maximum(side_spread[:, 1], side_spread[:, 0]),
+                     (sides[:, 2] - sides[:, 1]) / np.maximum(side_spread[:, 2], side_spread[:, 1]))
     out["isosceles_margin_sigma"] = float(iso.min()) if iso.size else math.nan
     mc = structure.mirror_combos
     if mc.size:

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from layoutopt.body_command import add_body_arguments, load_body
+from layoutopt.tasks import add_task_arguments, runner_from_args
 
 __all__ = ["add_parser", "run"]
 
@@ -49,6 +50,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="with --plot: draw the symmetric baseline (left mirrored from right) beside it")
     p.add_argument("--curve-frames", type=int, default=300, metavar="N",
                    help="frames per point of a curve (default 300)")
+    p.add_argument("--curve-mode", choices=("online", "trial", "frame_independent"), default=None,
+                   help="scoring mode of the --plot curves (default: the causal labeler, online, when it is "
+                        "installed, else labels agreed over the trial; --frame-independent: each frame alone)")
+    add_task_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_body_arguments(p)
     p.set_defaults(func=run)
@@ -90,6 +95,29 @@ def format_score(path, score: dict) -> str:
     return "\n".join(lines)
 
 
+_MODE_TITLE = {"online": "causal labeling (each frame as it arrives)",
+               "trial": "labels agreed over the whole trial",
+               "frame_independent": "each frame labeled alone"}
+
+
+def curve_mode(args) -> str:
+    """The scoring mode of the ``--plot`` curves: ``--curve-mode``, ``--frame-independent``, or the default
+    (``online`` when the causal labeler ``labeler.online`` is installed, else ``trial``)."""
+    if getattr(args, "curve_mode", None):
+        return args.curve_mode
+    if args.frame_independent:
+        return "frame_independent"
+    import importlib.util
+
+    return "online" if importlib.util.find_spec("labeler.online") is not None else "trial"
+
+
+def curve_title(layout_name: str, mode: str, frames: int, motion: str, seed: int) -> str:
+    """The title of the robustness curves: which layout, scoring mode, frames and seed they show."""
+    return (f"{layout_name}: {_MODE_TITLE.get(mode, mode)}; {frames} frames of {motion} per point, "
+            f"seed {seed}")
+
+
 def run(args) -> int:
     """Run ``layoutopt score``; returns the exit status."""
     from layoutopt.layout_file import read_layout
@@ -117,10 +145,14 @@ def run(args) -> int:
             layouts["symmetric baseline"] = symmetric_layout(layout, body)
         base = {"dropout": args.dropout, "ghosts": args.ghosts, "noise_mm": args.noise_mm,
                 "sta_mm": args.sta_mm, "cameras": args.cameras}
-        curves = robustness_curves(layouts, body, frames=args.curve_frames, motion=args.motion,
-                                   base=base, seed=args.seed, trajectories=not args.frame_independent)
-        plot_robustness(curves, args.plot)
+        mode = curve_mode(args)
+        with runner_from_args(args) as runner:
+            curves = robustness_curves(layouts, body, frames=args.curve_frames, motion=args.motion,
+                                       base=base, seed=args.seed, mode=mode, runner=runner)
+        plot_robustness(curves, args.plot, title=curve_title(Path(args.layout).name, mode, args.curve_frames,
+                                                             args.motion, args.seed))
         score["plot"] = str(args.plot)
+        score["plot_mode"] = mode
     if args.json:
         print(json.dumps(score, allow_nan=False, default=lambda v: None))
     else:

@@ -322,7 +322,8 @@ DEFAULT_AXES = {
 
 def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping[str, Sequence] | None = None,
                       frames: int = 300, motion: str = LIBRARY, base: Mapping | None = None,
-                      seed: int = 0, trajectories: bool = True) -> dict:
+                      seed: int = 0, trajectories: bool = True, mode: str | None = None,
+                      runner=None) -> dict:
     """Accuracy and wrong-label rate against dropout, ghost count and soft-tissue amplitude.
 
     Parameters
@@ -340,6 +341,10 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     trajectories : bool
         As :func:`score_layout`: labels agreed along trajectories (default), or
         ``False``, each frame's own labels, where a layout's asymmetry shows most.
+    mode : str, optional
+        One of :data:`MODES`; overrides ``trajectories`` (``"online"``: the causal labeler's block).
+    runner : layoutopt.tasks.TaskRunner, optional
+        Each point of a curve is an independent scoring run (default: in this process).
 
     Returns
     -------
@@ -349,31 +354,35 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     """
     axes = dict(DEFAULT_AXES if axes is None else axes)
     base = {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0, "cameras": 8, **(base or {})}
-    curves = {}
-    for name, layout in layouts.items():
-        if body is None:
-            from body_models.mesh import load_default_body
+    if mode is None:
+        mode = "trial" if trajectories else "frame_independent"
+    if mode not in MODES:
+        raise ScoringError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    for axis in axes:
+        if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):
+            raise ScoringError(f"axes: expected dropout, ghosts, sta_mm or noise_mm, got {axis!r}")
+    if body is None:
+        from body_models.mesh import load_default_body
 
-            body = load_default_body(height_mm=layout.body.height_mm)
-        per_axis = {}
+        body = load_default_body(height_mm=next(iter(layouts.values())).body.height_mm)
+    tasks = []
+    for name, layout in layouts.items():
         for axis, values in axes.items():
-            if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):
-                raise ScoringError(f"axes: expected dropout, ghosts, sta_mm or noise_mm, got {axis!r}")
-            row = {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
-            scene = None
             for value in values:
-                settings = dict(base, **{axis: value})
-                if axis not in ("sta_mm", "noise_mm") and scene is None:
-                    moving = scoring_motion(body, motion, frames=frames, rng=seed)
-                    scene = _scene(layout, body, moving, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
-                                   seed=seed)
-                s = score_layout(layout, body, motion=motion, frames=frames, seed=seed, trajectories=trajectories,
-                                 scene=scene if axis not in ("sta_mm", "noise_mm") else None, **settings)
-                row["x"].append(float(value))
-                for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):
-                    row[key].append(float(s[key]))
-            per_axis[axis] = row
-        curves[name] = per_axis
+                settings = dict(base, **{axis: value}, motion=motion, trajectories=mode != "frame_independent")
+                tasks.append(ScoringTask(layout=layout, seed=int(seed), frames=int(frames),
+                                         settings=tuple(settings.items()), tag=(name, axis, float(value))))
+    runs = score_tasks(tasks, body, runner=runner)
+    curves = {name: {axis: {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
+                     for axis in axes} for name in layouts}
+    for task, run in zip(tasks, runs):
+        name, axis, value = task.tag
+        block = run if mode in ("trial", "frame_independent") else mode_scores(run, mode)  # each frame alone:
+        # scored with trajectories=False, whose top level is each frame's own labels
+        row = curves[name][axis]
+        row["x"].append(value)
+        for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):
+            row[key].append(float(block[key]))
     return curves
 
 

@@ -153,3 +153,26 @@ def test_without_surface_records_the_default_body_gives_the_rest_pose():
     np.testing.assert_allclose(x, body.skeleton.rest_transforms[[names.index(g) for g in GROUPS]], atol=1e-9)
     report = check_layout(layout)
     assert report["rest_pose_from"] == "body" and REQUIRED_KEYS <= set(report)
+
+
+def test_check_reports_spreads_visibility_and_the_verdict(tmp_path, capsys):
+    path = write_layout(tmp_path / "l.yaml", consistent_layout())
+    assert main(["check", str(path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for kind in ("congruence", "polyhedron", "mirror", "isosceles"):
+        verdict = report["verdict"][kind]
+        assert verdict["margin_sigma"] == report[f"{kind}_margin_sigma"]
+        assert verdict["margin_mm"] == report[f"{kind}_margin_mm"] and verdict["tolerance_sigma"] == 3.0
+        assert verdict["ok"] == (verdict["margin_sigma"] >= 3.0)
+    assert report["verdict_ok"] == all(v["ok"] for v in report["verdict"].values())
+    assert set(report["group_3_visible_fraction"]) == set(GROUPS)
+    assert all(0.0 <= v <= 1.0 for v in report["group_3_visible_fraction"].values())
+    assert report["group_spread_mm"]["thigh_l"] > 0 and \
+        report["soft_tissue"]["sta_mm"] == 5.0
+    assert main(["check", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "congruence_margin_sigma" in text and "frames with 3 or more markers seen" in text and "verdict:" in text
+    assert main(["check", str(path), "--json", "--no-simulation"]) == 0
+    assert "verdict" not in json.loads(capsys.readouterr().out)
+    assert main(["check", str(path), "--sta-mm", "-1"]) == 2
+    assert "--sta-mm: expected a soft-tissue amplitude in (0, 100] mm, got -1" in capsys.readouterr().err

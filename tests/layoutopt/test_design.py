@@ -141,3 +141,30 @@ def test_region_rows_keep_markers_allowed_and_their_gradient_is_exact(body):
     region = v.hard_kind == HARD_KINDS.index("region")
     assert region.sum() == 9 and v.hard_jac.shape == (len(v.hard_values), param.n_params)
     np.testing.assert_allclose(v.hard_values[region], values)
+
+
+def test_visibility_rows_follow_the_field_and_their_gradient_is_exact(body):
+    from scipy.optimize import check_grad
+
+    from layoutopt.objective import HARD_KINDS, VISIBILITY_SCALE_MM, evaluate_problem, visibility_rows
+    from layoutopt.visibility import compute_visibility
+
+    plain = build_design_problem(body, TINY)
+    vmap = compute_visibility(body, plain.parameterization.charts, frames=64, every=16, n_u=4, n_v=8)
+    setup = build_design_problem(body, TINY, visibility=vmap, min_visibility=0.5)
+    x = setup.parameterization.random_params(5)
+    values, jac = visibility_rows(setup.problem, x)
+    assert values.shape == (9,) and jac.shape == (9, setup.parameterization.n_params)
+    for m in range(0, 9, 4):
+        err = check_grad(lambda y: visibility_rows(setup.problem, y)[0][m],
+                         lambda y: visibility_rows(setup.problem, y)[1][m], x, epsilon=1e-6)
+        assert err < 1e-3 * max(1.0, np.abs(jac[m]).max())
+    v = evaluate_problem(setup.problem, x)
+    seen = v.hard_kind == HARD_KINDS.index("visibility")
+    assert seen.sum() == 9 and (v.hard_kind == HARD_KINDS.index("region")).sum() == 9
+    np.testing.assert_allclose(v.hard_values[seen], values)
+    np.testing.assert_allclose(v.hard_jac[seen], jac)
+    # the same problem without the rows: the other rows unchanged
+    w = evaluate_problem(plain.problem, x)
+    np.testing.assert_allclose(v.hard_values[~seen], w.hard_values)
+    assert float(values.min()) >= -0.5 * VISIBILITY_SCALE_MM

@@ -158,3 +158,15 @@ def test_score_command_prints_the_evaluate_keys(layout, tmp_path, capsys):
     assert set(KEYS) <= set(report) and report["n_frames"] == 30
     assert main(["score", str(path), "--frames", "0"]) == 2
     assert "--frames: expected a positive number of frames, got 0" in capsys.readouterr().err
+
+
+def test_mode_scores_picks_the_block_of_each_mode():
+    from layoutopt.scoring import MODES, mode_scores
+
+    score = {"accuracy": 0.9, "frame_independent": {"accuracy": 0.8}}
+    assert MODES == ("trial", "online", "frame_independent")
+    assert mode_scores(score, "trial") is score and mode_scores(score, "frame_independent") == {"accuracy": 0.8}
+    with pytest.raises(ScoringError, match="mode 'online': expected a 'online' block in the score, got none"):
+        mode_scores(score, "online")
+    with pytest.raises(ScoringError, match="mode: expected one of trial, online, frame_independent, got 'x'"):
+        mode_scores(score, "x")

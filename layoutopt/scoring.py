@@ -372,7 +372,24 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
                 settings = dict(base, **{axis: value}, motion=motion, trajectories=mode != "frame_independent")
                 tasks.append(ScoringTask(layout=layout, seed=int(seed), frames=int(frames),
                                          settings=tuple(settings.items()), tag=(name, axis, float(value))))
-    runs = score_tasks(tasks, body, runner=runner)
+    if runner is None or getattr(runner, "client", None) is None:
+        # in this process: the dropout and ghost points of a layout share one capture session (the
+        # calibration and its model), as score_layout would build it for each of them
+        runs, scenes = [], {}
+        for task in tasks:
+            name, axis, _ = task.tag
+            settings = dict(task.settings)
+            scene = None
+            if axis not in ("sta_mm", "noise_mm"):
+                if name not in scenes:
+                    moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+                    scenes[name] = _scene(task.layout, body, moving, noise_mm=settings["noise_mm"],
+                                          sta_mm=settings["sta_mm"], seed=int(seed))
+                scene = scenes[name]
+            runs.append(score_layout(task.layout, body, frames=task.frames, seed=task.seed, scene=scene,
+                                     **settings))
+    else:
+        runs = score_tasks(tasks, body, runner=runner)
     curves = {name: {axis: {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
                      for axis in axes} for name in layouts}
     for task, run in zip(tasks, runs):

@@ -39,6 +39,7 @@ TIME_LIMIT_S = 20        # seconds the optimizer may run
 FRAMES = 200             # simulated frames per point of the robustness curves
 HEIGHT_MM = 1750.0       # the subject's standing height, mm
 SEED = 0                 # the same seed gives the same design
+SHORTLIST = 1            # best layouts scored by simulated labeling before one is kept (3 for a real suit)
 MIN_SPACING_MM = 40.0    # least distance between two markers, centre to centre
 OUT_DIR = "session_output"
 
@@ -113,7 +114,7 @@ def show_progress(progress):
 
 scale = {"height": body.height_mm / load_default_body().height_mm}
 outcome = design_layout_on_body(body, setup=setup, seed=SEED, time_limit_s=TIME_LIMIT_S,
-                                callback=show_progress, body_scale=scale)
+                                callback=show_progress, body_scale=scale, shortlist=SHORTLIST)
 bar.close()
 layout = outcome.layout
 margins = check_layout(layout)
@@ -171,17 +172,29 @@ print("kept the moved marker" if keep else "went back to the optimizer's place")
 #
 # The suit is put on a virtual subject who walks, runs and turns in front of 8 cameras.
 # The captures are made worse step by step: more markers lost, more stray points (ghosts),
-# more skin sliding over the bone (soft-tissue artifact). Each frame is labeled on its own,
-# which is where the suit's asymmetry shows; labeling whole trials (trajectories, as
-# `layoutopt score` and `labeler label` do) recovers most of what a frame alone misses.
-# The same is done for a classic **symmetric** suit (left side a mirror copy of the right).
+# more skin sliding over the bone (soft-tissue artifact). The labeling is the **causal**
+# one of a live capture: each frame labeled as it arrives, with what came before it and
+# nothing after (`online`). Until the causal labeler is installed, each frame is labeled
+# on its own, which is stricter still; the title of the plot says which.
+# Two baselines go beside the suit: a classic **symmetric** suit (left side a mirror copy
+# of the right) and the best of as many **random** suits as the optimizer evaluated.
 
 # %%
+import importlib.util
+
+from layoutopt.baselines import best_random_params
+
+CURVE_MODE = "online" if importlib.util.find_spec("labeler.online") else "frame_independent"
 baseline = symmetric_layout(final, body)
+x_random, _, _ = best_random_params(setup.problem, max(outcome.result.n_evals, 1), rng=SEED)
+random_suit = layout_from_params(setup, x_random, settings={"baseline": "random"}, body_scale=scale)
 axes = {"dropout": (0.0, 0.2, 0.4), "ghosts": (0, 10, 30), "sta_mm": (2.0, 5.0, 10.0)}
-curves = robustness_curves({"optimized": final, "symmetric": baseline}, body, axes=axes, frames=FRAMES, seed=SEED,
-                           trajectories=False)
-fig = plot_robustness(curves, out / "curves.png", title="optimized suit against a symmetric suit")
+curves = robustness_curves({"optimized": final, "symmetric": baseline, "random": random_suit}, body, axes=axes,
+                           frames=FRAMES, seed=SEED, mode=CURVE_MODE)
+mode_words = {"online": "causal labeling", "frame_independent": "each frame labeled alone"}[CURVE_MODE]
+fig = plot_robustness(curves, out / "curves.png",
+                      title=f"optimized suit against symmetric and random suits: {mode_words}, "
+                            f"{FRAMES} frames per point, seed {SEED}")
 for axis in axes:
     for suit in curves:
         row = curves[suit][axis]

@@ -82,11 +82,18 @@ class _ProgressBar:
             return
         self.margin = progress.best_margin_mm
         self.bar.set_description_str(
-            f"start {progress.start_index + 1}  margin {progress.best_margin_mm:6.2f} mm", refresh=False)
+            f"start {progress.start_index + 1}  evals {progress.n_evals:5d}  "
+            f"margin {progress.best_margin_mm:6.2f} mm", refresh=False)
         if progress.n_tasks_done is not None:
             self.bar.update(1)
         else:
             self.bar.refresh()
+
+    def started(self, n_workers):
+        """The tasks are about to run (on ``n_workers`` workers, 0: in this process)."""
+        if self.bar is not None:
+            where = f"{n_workers} workers" if n_workers else "this process"
+            self.bar.set_description_str(f"starts on {where}  evals     0", refresh=True)
 
     def task_done(self):
         """A shortlist scoring run finished."""
@@ -155,6 +162,7 @@ def run(args) -> int:
     runner = runner_from_args(args)
     try:
         with runner:
+            bar.started(runner.n_workers)
             outcome = design_layout_on_body(
                 body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s, n_starts=n_starts,
                 max_evals_per_start=args.evals_per_start, callback=bar, checkpoint_path=checkpoint,

@@ -80,7 +80,7 @@ def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
     out = tmp_path / "l.yaml"
     counts = tmp_path / "counts.yaml"
     counts.write_text("head: 3\nshank_l: 3\nshank_r: 3\n", encoding="utf-8")
-    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30",
+    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30", "--workers", "0",
             "--seed", "1", "--quiet", "--out", str(out)]
     assert main(args) == 0
     first = out.read_bytes()
@@ -104,7 +104,7 @@ def test_ctrl_c_writes_the_best_layout_so_far(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # as from a terminal: Ctrl-C delivered (a test run started in the background inherits SIGINT ignored)
     proc = subprocess.Popen([sys.executable, "-m", "layoutopt.cli", "design", "--time-limit-s", "120",
-                             "--starts", "2", "--out", str(out)], env=env,
+                             "--starts", "2", "--workers", "0", "--out", str(out)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 90
@@ -168,3 +168,18 @@ def test_visibility_rows_follow_the_field_and_their_gradient_is_exact(body):
     w = evaluate_problem(plain.problem, x)
     np.testing.assert_allclose(v.hard_values[~seen], w.hard_values)
     assert float(values.min()) >= -0.5 * VISIBILITY_SCALE_MM
+
+
+def test_shortlist_keeps_the_best_distinct_feasible_starts():
+    from types import SimpleNamespace
+
+    from layoutopt.design import _shortlist_params
+
+    def start(score, x, violation=0.0):
+        return SimpleNamespace(score=score, x=np.array(x, float), violation_mm=violation)
+
+    result = SimpleNamespace(starts=(start(5.0, [0, 0]), start(9.0, [1, 0]), start(9.0, [1, 0]),
+                                     start(20.0, [2, 0], violation=3.0), start(7.0, [3, 0])))
+    picked = _shortlist_params(result, 3)
+    assert [(k, s) for k, _, s in picked] == [(1, 9.0), (4, 7.0), (0, 5.0)]   # the twin and the infeasible left out
+    assert len(_shortlist_params(result, 1)) == 1

@@ -34,6 +34,7 @@ standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -114,7 +115,10 @@ def main(argv=None) -> int:
         if args.out:
             write_layout(args.out, outcome.layout)
         t0 = time.perf_counter()
-        x_random, _, _ = best_random_params(setup.problem, result.n_evals, rng=args.seed)
+        # judged by the margins and the spacing, as random layouts were before visibility rows existed: most
+        # random places break a visibility row, which would make the draw with the least breach the "best"
+        plain = dataclasses.replace(setup.problem, visibility=None)
+        x_random, _, _ = best_random_params(plain, result.n_evals, rng=args.seed)
         random_s = time.perf_counter() - t0
         best_start = max(result.starts, key=lambda s: s.score) if result.starts else None
         layouts = {

@@ -172,7 +172,7 @@ def run(args) -> int:
     finally:
         bar.close()
     write_layout(out, outcome.layout)
-    print(format_summary(str(out), outcome.layout, check_layout(outcome.layout, body=body)))
+    print(format_summary(str(out), outcome.layout, check_layout(outcome.layout, body=body, simulate=True)))
     print(f"wrote {out} ({outcome.layout.n_markers} markers); checkpoint {checkpoint}")
     if outcome.interrupted:
         print("interrupted: the layout written is the best found so far; "

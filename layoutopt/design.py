@@ -558,15 +558,15 @@ def group_show_probability(vmap, group: str, n: int, *, min_fraction: float = DE
 
 def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), *,
                          min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int = 5,
-                         rng=0) -> dict[str, int]:
+                         min_gain: float = 0.01, rng=0) -> dict[str, int]:
     """Markers per group chosen so that every group shows 3 or more markers as often as possible.
 
-    Every group starts with 3; each further marker (two at once for a left/right
-    pair, so the suit stays balanced) goes where it raises
-    ``sum over groups of log P(group shows >= 3)`` most per marker, P from
-    :func:`group_show_probability` (ties: the group with more markers in
-    :data:`DEFAULT_PER_GROUP`). At most ``max_per_group`` per group: more markers
-    make more triangles to tell apart.
+    Starts from :func:`split_marker_count` (the paper's proportions) and moves
+    markers between groups (two at once for a left/right pair, so the suit stays
+    balanced) while a move raises ``sum over groups of log P(group shows >= 3)``
+    by more than ``min_gain``, P from :func:`group_show_probability`. Every group
+    keeps 3 to ``max_per_group`` markers: more markers make more triangles to
+    tell apart, so a marker moves only where the cameras' view asks for it.
 
     Returns
     -------
@@ -577,36 +577,47 @@ def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), 
     if int(n_markers) != n_markers or not 3 * len(groups) <= n_markers <= max_per_group * len(groups):
         raise DesignError(f"--markers: expected an integer in [{3 * len(groups)}, {max_per_group * len(groups)}] "
                           f"(3 to {max_per_group} per group for {len(groups)} groups), got {n_markers}")
-    covered = [g for g in groups if g in vmap.group_names]
-    if len(covered) < len(groups):
-        return split_marker_count(n_markers, groups)
+    counts = split_marker_count(n_markers, groups)
+    if any(g not in vmap.group_names for g in groups):
+        return counts
+    while max(counts.values()) > max_per_group:      # the split may give a large group more than the cap
+        big = max(counts, key=counts.get)
+        small = min(counts, key=counts.get)
+        counts[big] -= 1
+        counts[small] += 1
     gen = np.random.default_rng(rng)
     prob = {(g, n): max(group_show_probability(vmap, g, n, min_fraction=min_fraction, rng=gen), 1e-6)
             for g in groups for n in range(3, max_per_group + 1)}
-    counts = {g: 3 for g in groups}
-    left = int(n_markers) - 3 * len(groups)
 
-    def twin(g):
+    def unit(g):
         if g[-2:] in ("_l", "_r"):
             t = g[:-2] + ("_r" if g.endswith("_l") else "_l")
-            return t if t in counts else None
-        return None
+            if t in counts:
+                return tuple(sorted((g, t)))
+        return (g,)
 
-    while left > 0:
-        best = None
-        for g in groups:
-            members = [g] if twin(g) is None else sorted([g, twin(g)])
-            if len(members) > left or any(counts[m] >= max_per_group for m in members):
-                continue
-            gain = sum(np.log(prob[(m, counts[m] + 1)]) - np.log(prob[(m, counts[m])]) for m in members)
-            key = (gain / len(members), DEFAULT_PER_GROUP.get(g, 0), -groups.index(g))
-            if best is None or key > best[0]:
-                best = (key, members)
-        if best is None:   # only paired groups left and one marker to place: the best unpaired-size step
-            g = max((g for g in groups if counts[g] < max_per_group),
-                    key=lambda g: (DEFAULT_PER_GROUP.get(g, 0), -groups.index(g)))
-            best = (None, [g])
-        for m in best[1]:
-            counts[m] += 1
-            left -= 1
+    units = list(dict.fromkeys(unit(g) for g in groups))
+
+    def value(c):
+        return sum(np.log(prob[(g, c[g])]) for g in groups)
+
+    for _ in range(4 * len(groups)):
+        best, current = None, value(counts)
+        for give in units:
+            for take in units:
+                if give == take or len(give) != len(take):
+                    continue
+                if any(counts[g] >= max_per_group for g in give) or any(counts[g] <= 3 for g in take):
+                    continue
+                trial = dict(counts)
+                for g in give:
+                    trial[g] += 1
+                for g in take:
+                    trial[g] -= 1
+                gain = value(trial) - current
+                if gain > min_gain and (best is None or gain > best[0]):
+                    best = (gain, trial)
+        if best is None:
+            break
+        counts = best[1]
     return counts

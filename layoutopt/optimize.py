@@ -193,7 +193,7 @@ def _hard_conflicts(problem: LayoutProblem, x) -> np.ndarray:
 
 
 def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarray:
-    """A random ``x`` in bounds, re-drawing markers that break spacing or altitude.
+    """A random ``x`` in bounds, re-drawing markers that break spacing, altitude or visibility.
 
     A parameterization with a ``random_params(rng)`` method (allowed regions)
     draws its markers, and redraws, only where they are allowed.
@@ -206,6 +206,10 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarra
     index = np.asarray(param.param_index)
     for _ in range(repairs):
         bad = _hard_conflicts(problem, x)
+        if getattr(problem, "visibility", None) is not None:   # and markers where the cameras do not look
+            from layoutopt.objective import visibility_rows
+
+            bad = np.union1d(bad, np.flatnonzero(visibility_rows(problem, x, with_jacobian=False)[0] < 0))
         if not bad.size:
             break
         cols = index[bad].ravel()

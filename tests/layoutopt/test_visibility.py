@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from body_models.mesh import load_default_body
-from layoutopt.design import choose_marker_counts, group_show_probability
+from layoutopt.design import choose_marker_counts, group_show_probability, split_marker_count
 from layoutopt.surface import build_charts
 from layoutopt.visibility import (VisibilityField, VisibilityMap, _MEMORY, compute_visibility,
                                   group_visibility, load_visibility)
@@ -91,9 +91,12 @@ def test_counts_go_where_groups_hide_and_stay_balanced():
     assert group_show_probability(vmap, "thorax", 3, min_fraction=0.5) == 1.0
     assert group_show_probability(vmap, "upperarm_l", 5, min_fraction=0.5, rng=1) > \
         group_show_probability(vmap, "upperarm_l", 3, min_fraction=0.5, rng=1)
-    counts = choose_marker_counts(vmap, 19, groups, min_fraction=0.5)
-    assert sum(counts.values()) == 19 and min(counts.values()) >= 3
-    assert counts["upperarm_l"] == counts["upperarm_r"] == 5 and counts["thigh_l"] == counts["thigh_r"]
+    counts = choose_marker_counts(vmap, 23, groups, min_fraction=0.5)
+    assert sum(counts.values()) == 23 and min(counts.values()) >= 3
+    # the paper's split gives the thighs more; the hidden upper arms take them
+    assert split_marker_count(23, groups)["thigh_l"] > split_marker_count(23, groups)["upperarm_l"]
+    assert counts["upperarm_l"] == counts["upperarm_r"] > counts["thigh_l"] == counts["thigh_r"]
+    assert choose_marker_counts(vmap, 23, groups, min_fraction=0.5, min_gain=1e6) == split_marker_count(23, groups)
     from layoutopt.design import DesignError
 
     with pytest.raises(DesignError, match=r"--markers: expected an integer in \[15, 25\]"):

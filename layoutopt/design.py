@@ -408,7 +408,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     refine_batch : int
         Refinement starts per wave (:func:`layoutopt.optimize.design_layout`).
     shortlist : int
-        The best distinct layouts of the multi-start scored by simulated labeling
+        The best distinct layouts of the multi-start (within
+        :data:`SHORTLIST_MARGIN_SLACK_MM` of the best margin) scored by simulated labeling
         (the std condition, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
         ``score_mode`` of :data:`layoutopt.scoring.MODES`); the best by accuracy minus
         wrong-label rate is written, and the file's settings record every score.
@@ -458,11 +459,20 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))
 
 
-def _shortlist_params(result: DesignResult, n: int) -> list:
-    """The ``n`` best feasible distinct layouts met by the starts, best margin first: [(start, x, score)]."""
+#: Shortlisted layouts are within this much of the best margin (mm at the reference spread): the
+#: simulation chooses among layouts that all keep the margins, it does not trade them away.
+SHORTLIST_MARGIN_SLACK_MM = 1.0
+
+
+def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_MARGIN_SLACK_MM) -> list:
+    """The ``n`` best feasible distinct layouts met by the starts, best margin first, each within
+    ``slack_mm`` of the best margin: [(start, x, score)]."""
     feasible = [(k, s) for k, s in enumerate(result.starts)
                 if s.x is not None and s.violation_mm <= 1e-2 and np.all(np.isfinite(s.x))]
     feasible.sort(key=lambda ks: -ks[1].score)
+    if feasible:
+        top = feasible[0][1].score
+        feasible = [(k, s) for k, s in feasible if s.score >= top - slack_mm]
     out = []
     for k, s in feasible:
         if all(np.max(np.abs(s.x - x)) > 1e-6 for _, x, _ in out):

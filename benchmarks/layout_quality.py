@@ -61,7 +61,7 @@ def _mean_se(values):
 def _design(args, runner):
     """The optimized layout, its setup and result, as ``layoutopt design`` makes it."""
     from body_models.mesh import load_default_body
-    from layoutopt.design import (DEFAULT_SHORTLIST, build_design_problem, choose_marker_counts,
+    from layoutopt.design import (DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, build_design_problem, choose_marker_counts,
                                   design_layout_on_body, measured_group_spreads)
     from layoutopt.surface import build_charts
     from layoutopt.visibility import load_visibility
@@ -70,11 +70,12 @@ def _design(args, runner):
     t0 = time.perf_counter()
     groups = tuple(str(g) for g in body.group_names)
     vmap = load_visibility(body, build_charts(body, list(groups)))
-    per_group = choose_marker_counts(vmap, 48, groups)
+    per_group = dict(DEFAULT_PER_GROUP) if args.markers is None else choose_marker_counts(vmap, args.markers, groups)
     spreads = measured_group_spreads(body, per_group)
     setup = build_design_problem(body, per_group, spread_mm=spreads, visibility=vmap)
     outcome = design_layout_on_body(body, setup=setup, seed=args.seed, time_limit_s=args.time_limit_s,
-                                    runner=runner, shortlist=DEFAULT_SHORTLIST, counts_from="visibility",
+                                    runner=runner, shortlist=DEFAULT_SHORTLIST,
+                                    counts_from="default layout" if args.markers is None else "visibility",
                                     spread_from="soft-tissue simulation")
     return body, setup, outcome, time.perf_counter() - t0
 
@@ -89,6 +90,9 @@ def main(argv=None) -> int:
     parser.add_argument("--modes", default="trial,online,frame_independent",
                         help="comma-separated scoring modes (default all three)")
     parser.add_argument("--out", default=None, help="also write the optimized layout here")
+    parser.add_argument("--markers", type=int, default=None,
+                        help="as layoutopt design --markers: the design chooses the counts per group "
+                             "(default: the paper's 48-marker layout)")
     from layoutopt.tasks import add_task_arguments, runner_from_args
 
     add_task_arguments(parser)

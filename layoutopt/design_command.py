@@ -28,8 +28,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_body_arguments(p)
     counts = p.add_mutually_exclusive_group()
     counts.add_argument("--markers", type=int, default=None, metavar="N",
-                        help="total number of markers (default 48); the design chooses how many each "
-                             "group carries (3 to 5), so that groups show 3 or more markers to the cameras")
+                        help="total number of markers; the design chooses how many each group carries "
+                             "(3 to 5), so that groups show 3 or more markers to the cameras (default: the "
+                             "paper's 48-marker layout, 4 or 5 per group)")
     counts.add_argument("--per-group", type=Path, default=None, metavar="FILE",
                         help="YAML file `group: count` (groups not named get no markers)")
     p.add_argument("--min-spacing-mm", type=float, default=40.0, metavar="D",
@@ -108,7 +109,7 @@ class _ProgressBar:
 
 def run(args) -> int:
     """Run ``layoutopt design``; returns the exit status (130 when interrupted)."""
-    from layoutopt.design import (DEFAULT_EVALS_PER_START, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
+    from layoutopt.design import (DEFAULT_EVALS_PER_START, DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
                                   DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
                                   design_layout_on_body, measured_group_spreads, read_per_group_file,
                                   split_marker_count)
@@ -138,8 +139,11 @@ def run(args) -> int:
     counts_from = "per-group file"
     if args.per_group is not None:
         per_group = read_per_group_file(args.per_group)
+    elif args.markers is None:
+        per_group = dict(DEFAULT_PER_GROUP)   # the paper's 48-marker layout
+        counts_from = "default layout"
     elif visibility is not None:
-        per_group = choose_marker_counts(visibility, 48 if args.markers is None else args.markers, groups)
+        per_group = choose_marker_counts(visibility, args.markers, groups)
         counts_from = "visibility"
     else:
         per_group = split_marker_count(48 if args.markers is None else args.markers, groups)

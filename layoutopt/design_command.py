@@ -94,7 +94,7 @@ class _ProgressBar:
         """The tasks are about to run (on ``n_workers`` workers, 0: in this process)."""
         if self.bar is not None:
             where = f"{n_workers} workers" if n_workers else "this process"
-            self.bar.set_description_str(f"starts on {where}  evals     0", refresh=True)
+            self.bar.set_description_str(f"starts on {where}", refresh=True)
 
     def task_done(self):
         """A shortlist scoring run finished."""

@@ -488,8 +488,8 @@ def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, bo
     from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
 
     candidates = _shortlist_params(result, n)
-    if len(candidates) < 2:
-        return result.x, {}
+    if len(candidates) < 2:   # nothing to choose between: the best margin, and the file says so
+        return result.x, {"shortlist_size": len(candidates), "shortlist_mode": mode}
     layouts = [layout_from_params(setup, x, body_name=body_name, body_scale=body_scale)
                for _, x, _ in candidates]
     tasks = [ScoringTask(layout=lay, seed=int(seed), frames=frames,

@@ -51,8 +51,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--curve-frames", type=int, default=300, metavar="N",
                    help="frames per point of a curve (default 300)")
     p.add_argument("--curve-mode", choices=("online", "trial", "frame_independent"), default=None,
-                   help="scoring mode of the --plot curves (default: the causal labeler, online, when it is "
-                        "installed, else labels agreed over the trial; --frame-independent: each frame alone)")
+                   help="scoring mode of the --plot curves (default: the causal labeler, online, when the score "
+                        "has it, else labels agreed over the trial; --frame-independent: each frame alone)")
     add_task_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_body_arguments(p)
@@ -102,14 +102,14 @@ _MODE_TITLE = {"online": "causal labeling (each frame as it arrives)",
 
 def curve_mode(args) -> str:
     """The scoring mode of the ``--plot`` curves: ``--curve-mode``, ``--frame-independent``, or the default
-    (``online`` when the causal labeler ``labeler.online`` is installed, else ``trial``)."""
+    (``online`` when :func:`layoutopt.scoring.causal_mode_available`, else ``trial``)."""
     if getattr(args, "curve_mode", None):
         return args.curve_mode
     if args.frame_independent:
         return "frame_independent"
-    import importlib.util
+    from layoutopt.scoring import causal_mode_available
 
-    return "online" if importlib.util.find_spec("labeler.online") is not None else "trial"
+    return "online" if causal_mode_available() else "trial"
 
 
 def curve_title(layout_name: str, mode: str, frames: int, motion: str, seed: int) -> str:

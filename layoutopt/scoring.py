@@ -40,7 +40,9 @@ __all__ = [
     "LIBRARY",
     "MODES",
     "ScoringError",
+    "SCORED_MODES",
     "ScoringTask",
+    "causal_mode_available",
     "mode_scores",
     "run_scoring_task",
     "score_tasks",
@@ -412,6 +414,16 @@ CONDITIONS = {
     "std": {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0},
     "hard": {"dropout": 0.3, "ghosts": 10.0, "noise_mm": 1.0, "sta_mm": 10.0},
 }
+
+
+#: The modes :func:`score_layout` scores today. The causal labeler's block (issue 12) adds
+#: ``"online"`` here when it lands; :func:`causal_mode_available` reads it.
+SCORED_MODES = ("trial", "frame_independent")
+
+
+def causal_mode_available() -> bool:
+    """Whether :func:`score_layout` scores the causal (online) labeler, so curves and shortlists can use it."""
+    return "online" in SCORED_MODES
 
 
 def mode_scores(score: dict, mode: str) -> dict:

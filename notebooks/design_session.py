@@ -180,11 +180,10 @@ print("kept the moved marker" if keep else "went back to the optimizer's place")
 # of the right) and the best of as many **random** suits as the optimizer evaluated.
 
 # %%
-import importlib.util
-
 from layoutopt.baselines import best_random_params
+from layoutopt.scoring import causal_mode_available
 
-CURVE_MODE = "online" if importlib.util.find_spec("labeler.online") else "frame_independent"
+CURVE_MODE = "online" if causal_mode_available() else "frame_independent"
 baseline = symmetric_layout(final, body)
 x_random, _, _ = best_random_params(setup.problem, max(outcome.result.n_evals, 1), rng=SEED)
 random_suit = layout_from_params(setup, x_random, settings={"baseline": "random"}, body_scale=scale)

@@ -100,6 +100,9 @@ DEFAULT_SHORTLIST = 3
 DEFAULT_SHORTLIST_SEEDS = (0, 1)
 DEFAULT_SHORTLIST_FRAMES = 300
 
+#: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
+SHORTLIST_TIME_SHARE = 0.2
+
 #: The scoring mode of the shortlist: each frame alone until the causal labeler lands, then ``"online"``.
 DEFAULT_SHORTLIST_MODE = "frame_independent"
 
@@ -383,7 +386,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         The same seed gives the same layout when the run ends by its evaluation
         budget rather than by the clock.
     time_limit_s : float or None
-        Wall-clock limit of the whole run.
+        Wall-clock limit of the whole run: the starts stop at ``1 - SHORTLIST_TIME_SHARE``
+        of it when a shortlist is scored (each start, on any worker, by a wall-clock deadline).
     n_starts : int, optional
         Independent starts from well-spread layouts (default 4: one wave, run in parallel).
     max_evals_per_start : int, optional
@@ -429,8 +433,12 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     n_refine = 200 if n_refine is None else int(n_refine)
     max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
     budget = Budget(max_evals=int(max_evals_per_start))
+    starts_limit_s = time_limit_s
+    if time_limit_s is not None and shortlist and shortlist > 1:
+        # the shortlist's simulated labeling is part of the run: the starts leave it a share of the time
+        starts_limit_s = (1.0 - SHORTLIST_TIME_SHARE) * float(time_limit_s)
     result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,
-                           max_total_evals=max_total_evals, seed=int(seed), time_limit_s=time_limit_s,
+                           max_total_evals=max_total_evals, seed=int(seed), time_limit_s=starts_limit_s,
                            algorithm=ALGORITHM, callback=callback, checkpoint_path=checkpoint_path,
                            resume=resume, runner=runner, refine_batch=refine_batch)
     settings = {"seed": int(seed), "time_limit_s": time_limit_s, "n_starts": n_starts,

@@ -525,11 +525,20 @@ class _StartTask:
     algorithm: str
     formulation: str
     start_index: int
+    deadline: float | None = None
 
 
 def _run_start_task(problem: LayoutProblem, task: _StartTask) -> StartResult:
-    """:func:`run_start` of one :class:`_StartTask` (a module-level function, so it pickles)."""
-    return run_start(problem, task.x0, task.seed, task.budget, algorithm=task.algorithm,
+    """:func:`run_start` of one :class:`_StartTask` (a module-level function, so it pickles).
+
+    ``deadline`` is a wall-clock time (``time.time()``): a task queued behind others gets what is
+    left of the run's time limit when it starts, not the whole of it.
+    """
+    budget = task.budget
+    if task.deadline is not None:
+        budget = replace(budget, time_limit_s=max(min(budget.time_limit_s or math.inf,
+                                                      task.deadline - time.time()), 1e-3))
+    return run_start(problem, task.x0, task.seed, budget, algorithm=task.algorithm,
                      formulation=task.formulation, start_index=task.start_index)
 
 
@@ -725,8 +734,10 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
                 else:
                     base = done[2] if np.all(np.isfinite(done[2])) else starts[0]
                     x0 = np.clip(base + rng.normal(size=n_params) * perturb * (upper - lower), lower, upper)
+                deadline = None if time_limit_s is None else time.time() + left
                 tasks.append(_StartTask(x0=x0, seed=seed * 1000 + j, budget=start_budget,
-                                        algorithm=algorithm, formulation=formulation, start_index=j))
+                                        algorithm=algorithm, formulation=formulation, start_index=j,
+                                        deadline=deadline))
             if not tasks:
                 break
 

@@ -53,3 +53,13 @@ def test_design_is_byte_identical_serially_on_one_and_on_two_workers():
     assert len(serial.starts) == 4 and serial.n_evals == parallel.n_evals
     # the progress counts finished tasks
     assert [p.n_tasks_done for p in done if p.n_tasks_done is not None] == [1, 2, 3, 4]
+
+
+def test_starts_queued_on_a_cluster_share_the_time_limit():
+    problem = _problem()
+    with TaskRunner(workers=1) as one:
+        result = design_layout(problem, n_starts=3, budget=Budget(max_evals=10 ** 6, round_evals=40), seed=0,
+                               time_limit_s=2.0, runner=one)
+    # three starts queued on one worker: each stops at the run's deadline, not 2 s after it began
+    assert result.elapsed_s < 5.0 and len(result.starts) == 3
+    assert sum(s.elapsed_s for s in result.starts) < 4.0

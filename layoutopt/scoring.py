@@ -35,9 +35,17 @@ import numpy as np
 from layoutopt.layout_file import Layout, layout_body
 
 __all__ = [
+    "CONDITIONS",
     "FRAME_INDEPENDENT_KEYS",
     "LIBRARY",
+    "MODES",
     "ScoringError",
+    "SCORED_MODES",
+    "ScoringTask",
+    "causal_mode_available",
+    "mode_scores",
+    "run_scoring_task",
+    "score_tasks",
     "layout_markerset",
     "robustness_curves",
     "score_layout",
@@ -325,7 +333,8 @@ DEFAULT_AXES = {
 
 def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping[str, Sequence] | None = None,
                       frames: int = 300, motion: str = LIBRARY, base: Mapping | None = None,
-                      seed: int = 0, trajectories: bool = True) -> dict:
+                      seed: int = 0, trajectories: bool = True, mode: str | None = None,
+                      runner=None) -> dict:
     """Accuracy and wrong-label rate against dropout, ghost count and soft-tissue amplitude.
 
     Parameters
@@ -343,6 +352,10 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     trajectories : bool
         As :func:`score_layout`: labels agreed along trajectories (default), or
         ``False``, each frame's own labels, where a layout's asymmetry shows most.
+    mode : str, optional
+        One of :data:`MODES`; overrides ``trajectories`` (``"online"``: the causal labeler's block).
+    runner : layoutopt.tasks.TaskRunner, optional
+        Each point of a curve is an independent scoring run (default: in this process).
 
     Returns
     -------
@@ -352,27 +365,117 @@ def robustness_curves(layouts: Mapping[str, Layout], body=None, *, axes: Mapping
     """
     axes = dict(DEFAULT_AXES if axes is None else axes)
     base = {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0, "cameras": 8, **(base or {})}
-    curves = {}
+    if mode is None:
+        mode = "trial" if trajectories else "frame_independent"
+    if mode not in MODES:
+        raise ScoringError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    for axis in axes:
+        if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):
+            raise ScoringError(f"axes: expected dropout, ghosts, sta_mm or noise_mm, got {axis!r}")
+    if body is None:
+        body = layout_body(next(iter(layouts.values())))
+    tasks = []
     for name, layout in layouts.items():
-        if body is None:
-            body = layout_body(layout)
-        per_axis = {}
         for axis, values in axes.items():
-            if axis not in ("dropout", "ghosts", "sta_mm", "noise_mm"):
-                raise ScoringError(f"axes: expected dropout, ghosts, sta_mm or noise_mm, got {axis!r}")
-            row = {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
-            scene = None
             for value in values:
-                settings = dict(base, **{axis: value})
-                if axis not in ("sta_mm", "noise_mm") and scene is None:
-                    moving = scoring_motion(body, motion, frames=frames, rng=seed)
-                    scene = _scene(layout, body, moving, noise_mm=settings["noise_mm"], sta_mm=settings["sta_mm"],
-                                   seed=seed)
-                s = score_layout(layout, body, motion=motion, frames=frames, seed=seed, trajectories=trajectories,
-                                 scene=scene if axis not in ("sta_mm", "noise_mm") else None, **settings)
-                row["x"].append(float(value))
-                for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):
-                    row[key].append(float(s[key]))
-            per_axis[axis] = row
-        curves[name] = per_axis
+                settings = dict(base, **{axis: value}, motion=motion, trajectories=mode != "frame_independent")
+                tasks.append(ScoringTask(layout=layout, seed=int(seed), frames=int(frames),
+                                         settings=tuple(settings.items()), tag=(name, axis, float(value))))
+    if runner is None or getattr(runner, "client", None) is None:
+        # in this process: the dropout and ghost points of a layout share one capture session (the
+        # calibration and its model), as score_layout would build it for each of them
+        runs, scenes = [], {}
+        for task in tasks:
+            name, axis, _ = task.tag
+            settings = dict(task.settings)
+            scene = None
+            if axis not in ("sta_mm", "noise_mm"):
+                if name not in scenes:
+                    moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+                    scenes[name] = _scene(task.layout, body, moving, noise_mm=settings["noise_mm"],
+                                          sta_mm=settings["sta_mm"], seed=int(seed))
+                scene = scenes[name]
+            runs.append(score_layout(task.layout, body, frames=task.frames, seed=task.seed, scene=scene,
+                                     **settings))
+    else:
+        runs = score_tasks(tasks, body, runner=runner)
+    curves = {name: {axis: {"x": [], "accuracy": [], "wrong_label_rate": [], "f1": [], "ambiguous_rate": []}
+                     for axis in axes} for name in layouts}
+    for task, run in zip(tasks, runs):
+        name, axis, value = task.tag
+        block = run if mode in ("trial", "frame_independent") else mode_scores(run, mode)  # each frame alone:
+        # scored with trajectories=False, whose top level is each frame's own labels
+        row = curves[name][axis]
+        row["x"].append(value)
+        for key in ("accuracy", "wrong_label_rate", "f1", "ambiguous_rate"):
+            row[key].append(float(block[key]))
     return curves
+
+
+#: Scoring modes: labels agreed over the whole trial, the causal (online) labeler of
+#: ``labeler.online`` (issue 12; its block of :func:`score_layout`), and each frame alone.
+MODES = ("trial", "online", "frame_independent")
+
+#: The conditions of the benchmark and of the design's shortlist: std and hard.
+CONDITIONS = {
+    "std": {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0},
+    "hard": {"dropout": 0.3, "ghosts": 10.0, "noise_mm": 1.0, "sta_mm": 10.0},
+}
+
+
+#: The modes :func:`score_layout` scores: every score has the causal labeler's ``online`` block
+#: (lag 0, the same run); :func:`causal_mode_available` reads this.
+SCORED_MODES = ("trial", "online", "frame_independent")
+
+
+def causal_mode_available() -> bool:
+    """Whether :func:`score_layout` scores the causal (online) labeler, so curves and shortlists can use it."""
+    return "online" in SCORED_MODES
+
+
+def mode_scores(score: dict, mode: str) -> dict:
+    """The block of a :func:`score_layout` result that scores ``mode`` (one of :data:`MODES`).
+
+    ``"trial"``: the top level (labels agreed along trajectories); ``"frame_independent"``:
+    each frame's own labels; ``"online"``: the ``online`` block the causal labeler adds.
+
+    Raises
+    ------
+    ScoringError
+        The mode is unknown, or the result has no block for it (no causal labeler).
+    """
+    if mode not in MODES:
+        raise ScoringError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "trial":
+        return score
+    block = score.get(mode)
+    if not isinstance(block, dict):
+        raise ScoringError(f"mode {mode!r}: expected a {mode!r} block in the score, got none "
+                           + ("(the causal labeler, labeler.online, is not available)" if mode == "online" else
+                              "(score with trajectories=True)"))
+    return block
+
+
+@dataclass(frozen=True)
+class ScoringTask:
+    """One independent scoring run: a layout, a seed, the simulation settings (see :func:`score_layout`)."""
+
+    layout: Layout
+    seed: int
+    frames: int = 1000
+    settings: tuple = ()
+    tag: tuple = ()
+
+
+def run_scoring_task(body, task: ScoringTask) -> dict:
+    """:func:`score_layout` of one :class:`ScoringTask` on ``body`` (module level, so it pickles to workers)."""
+    return score_layout(task.layout, body, frames=task.frames, seed=task.seed, **dict(task.settings))
+
+
+def score_tasks(tasks: Sequence[ScoringTask], body, *, runner=None, on_done=None) -> list:
+    """Run scoring tasks, serially or on a :class:`layoutopt.tasks.TaskRunner`; results in task order."""
+    if runner is None:
+        from layoutopt.tasks import TaskRunner
+
+        runner = TaskRunner(workers=0)
+    return runner.map(run_scoring_task, list(tasks), shared=body, on_done=on_done)

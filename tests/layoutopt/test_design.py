@@ -80,7 +80,7 @@ def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
     out = tmp_path / "l.yaml"
     counts = tmp_path / "counts.yaml"
     counts.write_text("head: 3\nshank_l: 3\nshank_r: 3\n", encoding="utf-8")
-    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30",
+    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30", "--workers", "0",
             "--seed", "1", "--quiet", "--out", str(out)]
     assert main(args) == 0
     first = out.read_bytes()
@@ -93,7 +93,7 @@ def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
 
 def test_design_command_bad_input(tmp_path, capsys):
     assert main(["design", "--markers", "12", "--out", str(tmp_path / "l.yaml")]) == 2
-    assert "error: --markers: expected an integer of at least 33" in capsys.readouterr().err
+    assert "error: --markers: expected an integer in [33, 55] (3 to 5 per group" in capsys.readouterr().err
     assert main(["design", "--resume", str(tmp_path / "none.npz"), "--out", str(tmp_path / "l.yaml")]) == 2
     assert "expected a checkpoint file, got no such file" in capsys.readouterr().err
 
@@ -104,7 +104,7 @@ def test_ctrl_c_writes_the_best_layout_so_far(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # as from a terminal: Ctrl-C delivered (a test run started in the background inherits SIGINT ignored)
     proc = subprocess.Popen([sys.executable, "-m", "layoutopt.cli", "design", "--time-limit-s", "120",
-                             "--starts", "2", "--out", str(out)], env=env,
+                             "--starts", "2", "--workers", "0", "--out", str(out)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 90
@@ -141,3 +141,46 @@ def test_region_rows_keep_markers_allowed_and_their_gradient_is_exact(body):
     region = v.hard_kind == HARD_KINDS.index("region")
     assert region.sum() == 9 and v.hard_jac.shape == (len(v.hard_values), param.n_params)
     np.testing.assert_allclose(v.hard_values[region], values)
+
+
+def test_visibility_rows_follow_the_field_and_their_gradient_is_exact(body):
+    from scipy.optimize import check_grad
+
+    from layoutopt.objective import HARD_KINDS, VISIBILITY_SCALE_MM, evaluate_problem, visibility_rows
+    from layoutopt.visibility import compute_visibility
+
+    plain = build_design_problem(body, TINY)
+    vmap = compute_visibility(body, plain.parameterization.charts, frames=64, every=16, n_u=4, n_v=8)
+    setup = build_design_problem(body, TINY, visibility=vmap, min_visibility=0.5)
+    x = setup.parameterization.random_params(5)
+    values, jac = visibility_rows(setup.problem, x)
+    assert values.shape == (9,) and jac.shape == (9, setup.parameterization.n_params)
+    for m in range(0, 9, 4):
+        err = check_grad(lambda y: visibility_rows(setup.problem, y)[0][m],
+                         lambda y: visibility_rows(setup.problem, y)[1][m], x, epsilon=1e-6)
+        assert err < 1e-3 * max(1.0, np.abs(jac[m]).max())
+    v = evaluate_problem(setup.problem, x)
+    seen = v.hard_kind == HARD_KINDS.index("visibility")
+    assert seen.sum() == 9 and (v.hard_kind == HARD_KINDS.index("region")).sum() == 9
+    np.testing.assert_allclose(v.hard_values[seen], values)
+    np.testing.assert_allclose(v.hard_jac[seen], jac)
+    # the same problem without the rows: the other rows unchanged
+    w = evaluate_problem(plain.problem, x)
+    np.testing.assert_allclose(v.hard_values[~seen], w.hard_values)
+    assert float(values.min()) >= -0.5 * VISIBILITY_SCALE_MM
+
+
+def test_shortlist_keeps_the_best_distinct_feasible_starts():
+    from types import SimpleNamespace
+
+    from layoutopt.design import _shortlist_params
+
+    def start(score, x, violation=0.0):
+        return SimpleNamespace(score=score, x=np.array(x, float), violation_mm=violation)
+
+    result = SimpleNamespace(starts=(start(5.0, [0, 0]), start(9.0, [1, 0]), start(9.0, [1, 0]),
+                                     start(20.0, [2, 0], violation=3.0), start(7.0, [3, 0])))
+    picked = _shortlist_params(result, 3, slack_mm=5.0)
+    assert [(k, s) for k, _, s in picked] == [(1, 9.0), (4, 7.0), (0, 5.0)]   # the twin and the infeasible left out
+    assert len(_shortlist_params(result, 1)) == 1
+    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=2.5)] == [1, 4]   # far below the best: out

@@ -63,7 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the K best layouts of the starts are scored by simulated labeling and the best "
                         "is written (default 3; 1: the best margin, no simulation)")
     p.add_argument("--shortlist-mode", choices=("frame_independent", "trial", "online"), default=None,
-                   help="scoring mode of the shortlist (default: each frame alone, frame_independent)")
+                   help="scoring mode of the shortlist (default: the causal labeler, online)")
     p.add_argument("--no-visibility", action="store_true",
                    help="do not keep markers where the scoring cameras see them (no visibility rows; "
                         "--markers then splits the counts in proportion to the default layout)")

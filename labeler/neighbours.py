@@ -304,15 +304,21 @@ class NeighbourPlacement:
         if cands is None:
             return
         grp, assign, n_conf, pen, res, _ = cands
-        rows_all = [tuple(r) for r in assign.tolist()]
-        by_g: dict[int, list] = {}
-        for i, g in enumerate(grp.tolist()):
-            by_g.setdefault(g, []).append(i)
+        todo = sorted(set(assigned) | set(ambiguous))
+        if not todo:
+            return
+        # the candidates of each group (in their order), as tuples, only for groups with 2 or more
+        n_per = np.bincount(grp, minlength=self.tables.n_groups)
+        todo = [g for g in todo if n_per[g] >= 2]
+        if not todo:
+            return
+        order = np.argsort(grp, kind="stable")
+        start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
+        order_l = order.tolist()
         chi = max(self.tolerance_scale, 1.0) ** 2
-        for g in sorted(set(assigned) | set(ambiguous)):
-            idx = by_g.get(g, [])
-            if len(idx) < 2:
-                continue
+        for g in todo:
+            idx = order_l[start[g]:start[g + 1]]
+            rows_g = assign[idx].tolist()
             if g in assigned:
                 current = [assigned[g][0]]
             else:
@@ -322,9 +328,9 @@ class NeighbourPlacement:
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
             picked, seen = [], set()
-            for i in idx:
-                a = rows_all[i]
-                pts = set(p for p in a if p >= 0)
+            for i, a in zip(idx, rows_g):
+                a = tuple(a)
+                pts = {p for p in a if p >= 0}
                 if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
                     continue
                 seen.add(a)
@@ -526,32 +532,31 @@ class NeighbourPlacement:
         mk_of = child[rows].tolist()
         pt_of = free[cols].tolist()
         n_cols = len(cols)
-        taken = {}
-        for r, c in zip(r_.tolist(), c_.tolist()):
-            if c < n_cols and ok_l[r][c]:
-                taken[r] = c
-        assigned_cols = set(taken.values())
+        inside = c_ < n_cols
+        r_, c_ = r_[inside], c_[inside]
+        inside = sub_ok[r_, c_]
+        tr_, tc_ = r_[inside], c_[inside]  # the rows taken, in order, and their columns
         margin = self.neighbour_margin
-        results = {}
-        for r, c in taken.items():
-            mk = mk_of[r]
-            alt = [c2 for c2 in range(n_cols) if ok_l[r][c2] and c2 != c and c2 not in assigned_cols]
-            n_c = nk[r]
-            # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-            if any(sub_l[r][c2] - sub_l[r][c] <= margin / n_c for c2 in alt):
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + [pt_of[c2] for c2 in alt])
-            else:
-                results[mk] = (pt_of[c], STATUS_OBSERVED, float(np.exp(-0.5 * sub_l[r][c])), None)
+        nk_a = n_known[rows]
+        free_col = np.ones(n_cols, dtype=bool)
+        free_col[tc_] = False
+        own = sub[tr_, tc_]
+        # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
+        alt_ok = sub_ok[tr_] & free_col[None]
+        near_alt = np.any(alt_ok & (sub[tr_] - own[:, None] <= margin / nk_a[tr_][:, None]), axis=1)
         # a point that another marker would take about as well: ambiguous
-        for r, c in taken.items():
+        rival = sub_ok[:, tc_] & (np.arange(len(rows))[:, None] != tr_[None])
+        near_rival = np.any(rival & (sub[:, tc_] * nk_a[:, None] - (own * nk_a[tr_])[None] <= margin), axis=0)
+        conf = [float(np.exp(-0.5 * v)) for v in own.tolist()]
+        results = {}
+        for i, (r, c) in enumerate(zip(tr_.tolist(), tc_.tolist())):
             mk = mk_of[r]
-            if mk not in results or results[mk][0] < 0:
-                continue
-            n_r = nk[r]
-            for r2 in range(len(rows)):
-                if ok_l[r2][c] and r2 != r and sub_l[r2][c] * nk[r2] - sub_l[r][c] * n_r <= margin:
-                    results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [results[mk][0]])
-                    break
+            if near_alt[i]:
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + free[cols[np.flatnonzero(alt_ok[i])]].tolist())
+            elif near_rival[i]:
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]])
+            else:
+                results[mk] = (pt_of[c], STATUS_OBSERVED, conf[i], None)
         # two markers of one group that could trade points about as well: both ambiguous
         row_of = {m: r for r, m in enumerate(mk_of)}
         col_of = {q: c for c, q in enumerate(pt_of)}

@@ -39,6 +39,7 @@ answers, never a replacement for it.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
@@ -380,46 +381,12 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     n_traj = int(tr.max()) + 1
     labeled_traj = np.zeros(n_traj, dtype=bool)
     labeled_traj[tr[(tr >= 0) & (lab >= 0)]] = True
-    same = grp[:, None] == grp[None, :]
-    x_same = grp[:, None] == x_grp[None, :]
-    fit_rows, eval_rows = [], []
-    for t in np.flatnonzero(open_traj.any(axis=1)).tolist():
-        lk = np.flatnonzero(lab[t] >= 0)
-        vv = np.flatnonzero(np.isfinite(x_pts[t, :, 0]))
-        if len(lk) + len(vv) < min_mates:
-            continue
-        lm = lab[t, lk]
-        uk = np.flatnonzero(open_traj[t] & ~labeled_traj[np.maximum(tr[t], 0)])
-        if len(uk) == 0:
-            continue
-        # candidate markers: every marker with min_mates or more labeled mates in this frame
-        mates = np.concatenate([same[:, lm] & (np.arange(m)[:, None] != lm[None, :]), x_same[:, vv]], axis=1)
-        n_mates = mates.sum(axis=1)
-        cand = np.flatnonzero(n_mates >= min_mates)
-        if len(cand) == 0:
-            continue
-        where = np.concatenate([pts[t, lk], x_pts[t, vv]])
-        d = np.linalg.norm(pts[t, uk][:, None, :] - where[None, :, :], axis=2)  # (U, L + V)
-        want = np.concatenate([mean[cand][:, lm], x_mean[cand][:, vv]], axis=1)
-        within = np.concatenate([tol[cand][:, lm], x_tol[cand][:, vv]], axis=1)
-        err = np.abs(d[:, None, :] - want[None]) <= within[None]  # (U, C, L + V)
-        ok = np.all(err | ~mates[cand][None], axis=2)  # every labeled mate fits
-        taken = np.isin(cand, lm)  # the marker is on another point in this frame
-        ok &= ~taken[None]
-        u_i, c_i = np.repeat(np.arange(len(uk)), len(cand)), np.tile(np.arange(len(cand)), len(uk))
-        ids = tr[t, uk][u_i]
-        eval_rows.append(np.stack([ids, cand[c_i]], axis=1))
-        f_u, f_c = np.nonzero(ok)
-        fit_rows.append(np.stack([tr[t, uk][f_u], cand[f_c]], axis=1))
-    if not fit_rows:
+    n_fit, n_eval = _group_distance_counts(pts, tr, lab, open_traj, labeled_traj, grp, mean, tol,
+                                           x_pts, x_grp, x_mean, x_tol, int(min_mates))
+    uf = np.flatnonzero(n_fit)
+    if len(uf) == 0:
         return out
-    fits = np.concatenate(fit_rows)
-    evals = np.concatenate(eval_rows)
-    key_f = fits[:, 0] * m + fits[:, 1]
-    key_e = evals[:, 0] * m + evals[:, 1]
-    uf, n_fit = np.unique(key_f, return_counts=True)
-    ue, n_eval = np.unique(key_e, return_counts=True)
-    n_ev = n_eval[np.searchsorted(ue, uf)]
+    n_fit, n_ev = n_fit[uf], n_eval[uf]
     good = (n_fit >= int(min_frames)) & ((n_fit > float(min_share) * n_ev) | (n_fit == n_ev))
     gt, gm = uf[good] // m, uf[good] % m
     # one marker per trajectory: a trajectory that fits two is left alone
@@ -430,6 +397,107 @@ def label_by_group_distances(points, trajectory, labels, marker_group, distance_
     name = np.full(n_traj, -1, dtype=np.int64)
     name[gt] = gm
     return _named(tr, lab, name, m)
+
+
+@njit(cache=True, nogil=True)
+def _group_distance_counts(pts, tr, lab, open_traj, labeled_traj, grp, mean, tol, x_pts, x_grp, x_mean, x_tol,
+                           min_mates):
+    """Frame after frame, how often each (trajectory, marker) pair was checked and fitted.
+
+    The frame loop of :func:`label_by_group_distances`: in each frame with
+    ``min_mates`` or more labeled mates (markers, or the extra mates), every
+    open point of a trajectory that no frame labeled is checked against every
+    marker with ``min_mates`` labeled mates of its group; it fits when its
+    distance to each mate is within the tolerance of the learned one and the
+    marker is on no other point of the frame.
+
+    Returns
+    -------
+    n_fit, n_eval : (n_traj * M,) int64
+        Counts keyed ``trajectory * M + marker``.
+    """
+    n_t, n_k = tr.shape
+    m = len(grp)
+    n_traj = 0
+    for t in range(n_t):
+        for k in range(n_k):
+            if tr[t, k] + 1 > n_traj:
+                n_traj = tr[t, k] + 1
+    n_fit = np.zeros(n_traj * m, dtype=np.int64)
+    n_eval = np.zeros(n_traj * m, dtype=np.int64)
+    n_v = len(x_grp)
+    lk = np.empty(n_k, dtype=np.int64)
+    uk = np.empty(n_k, dtype=np.int64)
+    vv = np.empty(n_v, dtype=np.int64)
+    cand = np.empty(m, dtype=np.int64)
+    on_point = np.zeros(m, dtype=np.bool_)
+    for t in range(n_t):
+        n_l = 0
+        n_u = 0
+        for k in range(n_k):
+            if lab[t, k] >= 0:
+                lk[n_l] = k
+                n_l += 1
+            if open_traj[t, k] and not labeled_traj[max(tr[t, k], 0)]:
+                uk[n_u] = k
+                n_u += 1
+        n_vv = 0
+        for v in range(n_v):
+            if np.isfinite(x_pts[t, v, 0]):
+                vv[n_vv] = v
+                n_vv += 1
+        if n_l + n_vv < min_mates or n_u == 0:
+            continue
+        for j in range(n_l):
+            on_point[lab[t, lk[j]]] = True
+        n_c = 0
+        for c in range(m):
+            n_m = 0
+            for j in range(n_l):
+                q = lab[t, lk[j]]
+                if grp[q] == grp[c] and q != c:
+                    n_m += 1
+            for j in range(n_vv):
+                if x_grp[vv[j]] == grp[c]:
+                    n_m += 1
+            if n_m >= min_mates:
+                cand[n_c] = c
+                n_c += 1
+        for iu in range(n_u):
+            k = uk[iu]
+            key0 = tr[t, k] * m
+            for ic in range(n_c):
+                c = cand[ic]
+                n_eval[key0 + c] += 1
+                if on_point[c]:
+                    continue  # the marker is on another point in this frame
+                fit = True
+                for j in range(n_l):
+                    q = lab[t, lk[j]]
+                    if grp[q] != grp[c] or q == c:
+                        continue
+                    dx = pts[t, k, 0] - pts[t, lk[j], 0]
+                    dy = pts[t, k, 1] - pts[t, lk[j], 1]
+                    dz = pts[t, k, 2] - pts[t, lk[j], 2]
+                    if not np.abs(np.sqrt(dx * dx + dy * dy + dz * dz) - mean[c, q]) <= tol[c, q]:
+                        fit = False
+                        break
+                if fit:
+                    for j in range(n_vv):
+                        v = vv[j]
+                        if x_grp[v] != grp[c]:
+                            continue
+                        dx = pts[t, k, 0] - x_pts[t, v, 0]
+                        dy = pts[t, k, 1] - x_pts[t, v, 1]
+                        dz = pts[t, k, 2] - x_pts[t, v, 2]
+                        if not np.abs(np.sqrt(dx * dx + dy * dy + dz * dz) - x_mean[c, v]) <= x_tol[c, v]:
+                            fit = False
+                            break
+                if fit:
+                    n_fit[key0 + c] += 1
+        for j in range(n_l):
+            on_point[lab[t, lk[j]]] = False
+    return n_fit, n_eval
 
 
 def _trial_arrays(points, trajectory, labels, marker_group):

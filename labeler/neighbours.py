@@ -265,19 +265,21 @@ class NeighbourPlacement:
 
     def _located(self, assigned, child_result=None, exclude=None):
         """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
-        gs = [g for g in assigned if g != exclude]
-        if gs:
-            aa = np.array([assigned[g][0] for g in gs], dtype=np.int64)
-            ok = aa >= 0
-            lm, lp = self.tables.member_table[gs][ok], aa[ok]
-        else:
-            lm, lp = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        members = self.tables.member_lists
+        lm_l, lp_l = [], []
+        for g, v in assigned.items():
+            if g == exclude:
+                continue
+            for mk, p in zip(members[g], v[0]):
+                if p >= 0:
+                    lm_l.append(mk)
+                    lp_l.append(p)
         if child_result:
-            extra = [(mk, p) for mk, (p, st, _) in child_result.items() if p >= 0 and st == STATUS_OBSERVED]
-            if extra:
-                e = np.array(extra, dtype=np.int64)
-                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
-        return lm, lp
+            for mk, (p, st, _) in child_result.items():
+                if p >= 0 and st == STATUS_OBSERVED:
+                    lm_l.append(mk)
+                    lp_l.append(p)
+        return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64)
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""

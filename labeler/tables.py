@@ -53,6 +53,8 @@ class SearchTables:
         Parent group of each group, -1 for a root.
     members : tuple of (n_g,) int64
         Markers of each group.
+    member_lists : tuple of tuple of int
+        The same as plain Python ints (for the per-frame steps that read them one by one).
     n_g : (G,) int64
         Group sizes.
     slots : int
@@ -114,6 +116,7 @@ class SearchTables:
     marker_group: np.ndarray
     parent: np.ndarray
     members: tuple
+    member_lists: tuple
     n_g: np.ndarray
     slots: int
     member_table: np.ndarray
@@ -224,7 +227,7 @@ class SearchTables:
         )
         return cls(
             n_markers=m, n_groups=g, marker_group=np.asarray(ms.marker_group, dtype=np.int64), parent=parent,
-            members=members, n_g=n_g, slots=s, member_table=table, slot=slot, rigid=rigid,
+            members=members, member_lists=tuple(tuple(x.tolist()) for x in members), n_g=n_g, slots=s, member_table=table, slot=slot, rigid=rigid,
             need=np.minimum(n_g, 4),
             # a large group seen by its triangle only is more likely a chance triple of other points than a
             # group with all but 3 of its markers hidden: a group of n markers needs max(3, n - 3) confirmed

@@ -512,10 +512,11 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return
-        child = np.concatenate([self.tables.members[g] for g in groups])
-        child = child[[int(m) not in child_result for m in child]]
-        if len(child) == 0:
+        members = self.tables.member_lists
+        child = [m for g in groups for m in members[g] if m not in child_result]
+        if not child:
             return
+        child = np.array(child, dtype=np.int64)
         tb = self.tables
         ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
                                         child, lm, free, lp)
@@ -563,7 +564,7 @@ class NeighbourPlacement:
         row_of = {m: r for r, m in enumerate(mk_of)}
         col_of = {q: c for c, q in enumerate(pt_of)}
         for g in groups:
-            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
             for i, j in combinations(mem, 2):
                 ri, rj = row_of[i], row_of[j]
                 ci, cj = col_of[results[i][0]], col_of[results[j][0]]
@@ -577,7 +578,7 @@ class NeighbourPlacement:
                         results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
         # markers of one group must keep their learned distances to each other
         for g in groups:
-            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
             for i, j in combinations(mem, 2):
                 if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
                     if abs(table.d[results[i][0], results[j][0]] - self.tables.mean[i, j]) > self.tables.tol[i, j]:

@@ -653,32 +653,63 @@ def _edge_votes(pts, tr, open_pt, pred, edge_frames, gate_mm, separation, separa
     t_o, k_o, ids = t_o[o], k_o[o], ids[o]
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     ends = np.r_[starts[1:], len(ids)] - 1
-    out_id, out_m = [], []
-    n_t = len(pts)
-    for a, b in zip(starts.tolist(), ends.tolist()):
-        for at, nxt, step in ((a, a + 1, -1), (b, b - 1, 1)):  # the first frame looking back, the last forward
-            t0 = int(t_o[at])
-            x0 = pts[t0, k_o[at]]
-            if a != b and abs(int(t_o[nxt]) - t0) == 1:
-                v = x0 - pts[t_o[nxt], k_o[nxt]]  # per frame, outwards
+    return _edge_votes_loop(pts, pred, t_o, k_o, ids, starts, ends, int(edge_frames), float(gate_mm),
+                            float(separation), float(separation_mm))
+
+
+@njit(cache=True, nogil=True)
+def _edge_votes_loop(pts, pred, t_o, k_o, ids, starts, ends, edge_frames, gate_mm, separation, separation_mm):
+    """The trajectory loop of :func:`_edge_votes` over the open points sorted by (trajectory, frame)."""
+    n_t, n_m = pred.shape[0], pred.shape[1]
+    n_out = 2 * len(starts) * max(edge_frames, 1)
+    out_id = np.empty(n_out, dtype=np.int64)
+    out_m = np.empty(n_out, dtype=np.int64)
+    n = 0
+    x0 = np.empty(3)
+    v = np.empty(3)
+    for s_i in range(len(starts)):
+        a, b = starts[s_i], ends[s_i]
+        for side in range(2):  # the first frame looking back, the last forward
+            if side == 0:
+                at, nxt, step = a, a + 1, -1
+            else:
+                at, nxt, step = b, b - 1, 1
+            t0 = t_o[at]
+            for c in range(3):
+                x0[c] = pts[t0, k_o[at], c]
+            if a != b and abs(t_o[nxt] - t0) == 1:
+                for c in range(3):
+                    v[c] = x0[c] - pts[t_o[nxt], k_o[nxt], c]  # per frame, outwards
                 reach = edge_frames
             else:
-                v = np.zeros(3)
+                for c in range(3):
+                    v[c] = 0.0
                 reach = 1
             for j in range(1, reach + 1):
                 f = t0 + step * j
-                if not 0 <= f < n_t:
+                if not (0 <= f < n_t):
                     break
-                pm = np.flatnonzero(np.isfinite(pred[f, :, 0]))
-                if not len(pm):
+                best, second, i_best = np.inf, np.inf, -1
+                for q in range(n_m):
+                    if not np.isfinite(pred[f, q, 0]):
+                        continue
+                    dx = pred[f, q, 0] - (x0[0] + j * v[0])
+                    dy = pred[f, q, 1] - (x0[1] + j * v[1])
+                    dz = pred[f, q, 2] - (x0[2] + j * v[2])
+                    dq = np.sqrt(dx * dx + dy * dy + dz * dz)
+                    if dq < best:
+                        second = best
+                        best = dq
+                        i_best = q
+                    elif dq < second:
+                        second = dq
+                if i_best < 0:
                     continue
-                d = np.linalg.norm(pred[f, pm] - (x0 + j * v), axis=1)
-                i = int(d.argmin())
-                second = np.partition(d, 1)[1] if len(d) > 1 else np.inf
-                if d[i] <= gate_mm and second >= max(separation * d[i], d[i] + separation_mm):
-                    out_id.append(ids[at])
-                    out_m.append(pm[i])
-    return np.asarray(out_id, dtype=np.int64), np.asarray(out_m, dtype=np.int64)
+                if best <= gate_mm and second >= max(separation * best, best + separation_mm):
+                    out_id[n] = ids[at]
+                    out_m[n] = i_best
+                    n += 1
+    return out_id[:n], out_m[:n]
 
 
 def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, gate_mm: float = 10.0,

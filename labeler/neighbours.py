@@ -215,9 +215,12 @@ class NeighbourPlacement:
         """
         if not self.tables.any_ranges:
             return
+        located = None  # everything located, rebuilt after a group is dropped
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
             a = assigned[g][0]
-            lm, lp = self._located(assigned, child_result, exclude=g)
+            if located is None:
+                located = self._located_split(assigned, child_result)
+            lm, lp = self._located_but(located, g)
             if len(lm) == 0:
                 continue
             tb = self.tables
@@ -228,6 +231,7 @@ class NeighbourPlacement:
             if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and self._contested(table, used, assigned,
                                                                                       child_result, g, lm, lp)):
                 del assigned[g]
+                located = None
                 for p in a:
                     if p >= 0:
                         used[p] = False
@@ -265,6 +269,17 @@ class NeighbourPlacement:
 
     def _located(self, assigned, child_result=None, exclude=None):
         """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
+        return self._located_split(assigned, child_result, exclude)[:2]
+
+    def _located_but(self, located, g):
+        """:meth:`_located` without group ``g``, from ``located = _located_split(assigned, child_result)``."""
+        lm, lp, n_a = located
+        keep = np.ones(len(lm), dtype=bool)
+        keep[:n_a] = self.tables.marker_group[lm[:n_a]] != g
+        return lm[keep], lp[keep]
+
+    def _located_split(self, assigned, child_result=None, exclude=None):
+        """:meth:`_located` and how many of its entries come from ``assigned`` (the first ones)."""
         members = self.tables.member_lists
         lm_l, lp_l = [], []
         for g, v in assigned.items():
@@ -274,12 +289,13 @@ class NeighbourPlacement:
                 if p >= 0:
                     lm_l.append(mk)
                     lp_l.append(p)
+        n_a = len(lm_l)
         if child_result:
             for mk, (p, st, _) in child_result.items():
                 if p >= 0 and st == STATUS_OBSERVED:
                     lm_l.append(mk)
                     lp_l.append(p)
-        return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64)
+        return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
@@ -318,6 +334,7 @@ class NeighbourPlacement:
         start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
         order_l = order.tolist()
         chi = max(self.tolerance_scale, 1.0) ** 2
+        located = None  # everything located, rebuilt after a group is settled
         for g in todo:
             idx = order_l[start[g]:start[g + 1]]
             rows_g = assign[idx].tolist()
@@ -339,7 +356,9 @@ class NeighbourPlacement:
                 picked.append((a, i))
             if len(picked) < 2 or not any(a in current for a, _ in picked):
                 continue  # nothing to settle: the costs are not needed
-            lm, lp = self._located(assigned, child_result, exclude=g)
+            if located is None:
+                located = self._located_split(assigned, child_result)
+            lm, lp = self._located_but(located, g)
             options = []
             for a, i in picked:
                 c = self._option_cost(table, g, a, lm, lp)
@@ -354,6 +373,7 @@ class NeighbourPlacement:
             tied = [o for o in options if o[1] - best[1] <= self.neighbour_margin]
             for p in own:
                 used[p] = False
+            located = None
             if len(tied) == 1:
                 ambiguous.pop(g, None)
                 assigned[g] = (best[0], best[2], best[3])
@@ -383,8 +403,8 @@ class NeighbourPlacement:
         """
         if not self.tables.any_ranges:
             return
+        lm, lp = self._located(assigned, child_result)
         for level in self.tables.child_levels:
-            lm, lp = self._located(assigned, child_result)
             located_groups = np.bincount(self.tables.marker_group[lm], minlength=self.tables.n_groups)
             ready = []
             for g in level:
@@ -394,7 +414,14 @@ class NeighbourPlacement:
                 if p >= 0 and located_groups[p] >= 1 and near >= 2:
                     ready.append(g)
             if ready:
+                n_before = len(child_result)
                 self._assign_children(table, used, ready, lm, lp, child_result)
+                # placing children only adds markers (at the end of child_result): located grows by them
+                extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
+                         if p >= 0 and st == STATUS_OBSERVED]
+                if extra:
+                    e = np.array(extra, dtype=np.int64)
+                    lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
 
     def _find_by_joints(self, table, used, assigned, ambiguous, child_result, *, confidence=0.8):
         """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.

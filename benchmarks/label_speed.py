@@ -23,8 +23,9 @@ and ``markers_192_median_ms``); and ``real_trials``: the shared real trials
 with pig), fitted and corrupted as ``labeler evaluate --dropout 0.1 --ghosts 3
 --seed 0`` does, each labeled by ``label_trial`` (trajectory pass included,
 its time shared out over the frames), as a list of ``{"trial", "frames",
-"median_ms_per_frame", "p99_ms_per_frame"}`` (with ``accuracy`` and
-``wrong_label_rate``); empty, with a note, when ``/work/shared/data`` (or
+"median_ms_per_frame", "p99_ms_per_frame"}`` (with
+``cpu_mean_ms_per_frame``, the thread CPU time of the whole ``label_trial``
+per frame, ``accuracy`` and ``wrong_label_rate``); empty, with a note, when ``/work/shared/data`` (or
 ``--data``) is absent.
 """
 from __future__ import annotations
@@ -239,7 +240,9 @@ def run_real(data_dir):
             continue
         labeler, frames, truth = real_trial_case(path, groups)
         labeler.label_frame(frames[0])  # warm-up (imports, caches)
+        c0 = time.thread_time()
         res = labeler.label_trial(frames)
+        cpu_ms = (time.thread_time() - c0) * 1e3
         correct = n_points = wrong = n_marker = 0
         for i, tr in enumerate(truth):
             lab = res.labels[i, : len(tr)]
@@ -252,6 +255,7 @@ def run_real(data_dir):
             "frames": len(frames),
             "median_ms_per_frame": round(float(np.median(res.elapsed_ms)), 4),
             "p99_ms_per_frame": round(float(np.percentile(res.elapsed_ms, 99)), 4),
+            "cpu_mean_ms_per_frame": round(cpu_ms / max(len(frames), 1), 4),
             "accuracy": round(correct / max(n_points, 1), 5),
             "wrong_label_rate": round(wrong / max(n_marker, 1), 6),
         })

@@ -333,11 +333,11 @@ class NeighbourPlacement:
         order = np.argsort(grp, kind="stable")
         start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
         order_l = order.tolist()
+        n_pts = (assign >= 0).sum(axis=1).tolist()  # points of each candidate (distinct in a candidate)
         chi = max(self.tolerance_scale, 1.0) ** 2
         located = None  # everything located, rebuilt after a group is settled
         for g in todo:
             idx = order_l[start[g]:start[g + 1]]
-            rows_g = assign[idx].tolist()
             if g in assigned:
                 current = [assigned[g][0]]
             else:
@@ -346,8 +346,10 @@ class NeighbourPlacement:
                     continue  # contested with another group: the group may be absent
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
+            if sum(n_pts[i] == n_cur for i in idx) < 2:
+                continue  # one equally complete candidate at most: nothing to settle
             picked, seen = [], set()
-            for i, a in zip(idx, rows_g):
+            for i, a in zip(idx, assign[idx].tolist()):
                 a = tuple(a)
                 pts = {p for p in a if p >= 0}
                 if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:

@@ -63,7 +63,6 @@ def near_optimal_packings(
     if c == 0:
         return []
     # components of the conflict graph (same group, or a shared point): compiled union-find
-    rows_list = assign.tolist()
     grp_all = group.tolist()
     w_all = weight.tolist()
     members: dict = {}

@@ -215,9 +215,12 @@ class NeighbourPlacement:
         """
         if not self.tables.any_ranges:
             return
+        located = None  # everything located, rebuilt after a group is dropped
         for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
             a = assigned[g][0]
-            lm, lp = self._located(assigned, child_result, exclude=g)
+            if located is None:
+                located = self._located_split(assigned, child_result)
+            lm, lp = self._located_but(located, g)
             if len(lm) == 0:
                 continue
             tb = self.tables
@@ -228,6 +231,7 @@ class NeighbourPlacement:
             if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and self._contested(table, used, assigned,
                                                                                       child_result, g, lm, lp)):
                 del assigned[g]
+                located = None
                 for p in a:
                     if p >= 0:
                         used[p] = False
@@ -265,19 +269,33 @@ class NeighbourPlacement:
 
     def _located(self, assigned, child_result=None, exclude=None):
         """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
-        gs = [g for g in assigned if g != exclude]
-        if gs:
-            aa = np.array([assigned[g][0] for g in gs], dtype=np.int64)
-            ok = aa >= 0
-            lm, lp = self.tables.member_table[gs][ok], aa[ok]
-        else:
-            lm, lp = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return self._located_split(assigned, child_result, exclude)[:2]
+
+    def _located_but(self, located, g):
+        """:meth:`_located` without group ``g``, from ``located = _located_split(assigned, child_result)``."""
+        lm, lp, n_a = located
+        keep = np.ones(len(lm), dtype=bool)
+        keep[:n_a] = self.tables.marker_group[lm[:n_a]] != g
+        return lm[keep], lp[keep]
+
+    def _located_split(self, assigned, child_result=None, exclude=None):
+        """:meth:`_located` and how many of its entries come from ``assigned`` (the first ones)."""
+        members = self.tables.member_lists
+        lm_l, lp_l = [], []
+        for g, v in assigned.items():
+            if g == exclude:
+                continue
+            for mk, p in zip(members[g], v[0]):
+                if p >= 0:
+                    lm_l.append(mk)
+                    lp_l.append(p)
+        n_a = len(lm_l)
         if child_result:
-            extra = [(mk, p) for mk, (p, st, _) in child_result.items() if p >= 0 and st == STATUS_OBSERVED]
-            if extra:
-                e = np.array(extra, dtype=np.int64)
-                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
-        return lm, lp
+            for mk, (p, st, _) in child_result.items():
+                if p >= 0 and st == STATUS_OBSERVED:
+                    lm_l.append(mk)
+                    lp_l.append(p)
+        return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
 
     def _option_cost(self, table, g, a, lm, lp):
         """Sum of squared z-scores of an option's distances to located markers of other groups."""
@@ -304,15 +322,22 @@ class NeighbourPlacement:
         if cands is None:
             return
         grp, assign, n_conf, pen, res, _ = cands
-        rows_all = [tuple(r) for r in assign.tolist()]
-        by_g: dict[int, list] = {}
-        for i, g in enumerate(grp.tolist()):
-            by_g.setdefault(g, []).append(i)
+        todo = sorted(set(assigned) | set(ambiguous))
+        if not todo:
+            return
+        # the candidates of each group (in their order), as tuples, only for groups with 2 or more
+        n_per = np.bincount(grp, minlength=self.tables.n_groups)
+        todo = [g for g in todo if n_per[g] >= 2]
+        if not todo:
+            return
+        order = np.argsort(grp, kind="stable")
+        start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
+        order_l = order.tolist()
+        n_pts = (assign >= 0).sum(axis=1).tolist()  # points of each candidate (distinct in a candidate)
         chi = max(self.tolerance_scale, 1.0) ** 2
-        for g in sorted(set(assigned) | set(ambiguous)):
-            idx = by_g.get(g, [])
-            if len(idx) < 2:
-                continue
+        located = None  # everything located, rebuilt after a group is settled
+        for g in todo:
+            idx = order_l[start[g]:start[g + 1]]
             if g in assigned:
                 current = [assigned[g][0]]
             else:
@@ -321,17 +346,21 @@ class NeighbourPlacement:
                     continue  # contested with another group: the group may be absent
             own = set(p for o in current for p in o if p >= 0)
             n_cur = max(sum(p >= 0 for p in o) for o in current)
+            if sum(n_pts[i] == n_cur for i in idx) < 2:
+                continue  # one equally complete candidate at most: nothing to settle
             picked, seen = [], set()
-            for i in idx:
-                a = rows_all[i]
-                pts = set(p for p in a if p >= 0)
+            for i, a in zip(idx, assign[idx].tolist()):
+                a = tuple(a)
+                pts = {p for p in a if p >= 0}
                 if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
                     continue
                 seen.add(a)
                 picked.append((a, i))
             if len(picked) < 2 or not any(a in current for a, _ in picked):
                 continue  # nothing to settle: the costs are not needed
-            lm, lp = self._located(assigned, child_result, exclude=g)
+            if located is None:
+                located = self._located_split(assigned, child_result)
+            lm, lp = self._located_but(located, g)
             options = []
             for a, i in picked:
                 c = self._option_cost(table, g, a, lm, lp)
@@ -346,6 +375,7 @@ class NeighbourPlacement:
             tied = [o for o in options if o[1] - best[1] <= self.neighbour_margin]
             for p in own:
                 used[p] = False
+            located = None
             if len(tied) == 1:
                 ambiguous.pop(g, None)
                 assigned[g] = (best[0], best[2], best[3])
@@ -375,8 +405,8 @@ class NeighbourPlacement:
         """
         if not self.tables.any_ranges:
             return
+        lm, lp = self._located(assigned, child_result)
         for level in self.tables.child_levels:
-            lm, lp = self._located(assigned, child_result)
             located_groups = np.bincount(self.tables.marker_group[lm], minlength=self.tables.n_groups)
             ready = []
             for g in level:
@@ -386,7 +416,14 @@ class NeighbourPlacement:
                 if p >= 0 and located_groups[p] >= 1 and near >= 2:
                     ready.append(g)
             if ready:
+                n_before = len(child_result)
                 self._assign_children(table, used, ready, lm, lp, child_result)
+                # placing children only adds markers (at the end of child_result): located grows by them
+                extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
+                         if p >= 0 and st == STATUS_OBSERVED]
+                if extra:
+                    e = np.array(extra, dtype=np.int64)
+                    lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
 
     def _find_by_joints(self, table, used, assigned, ambiguous, child_result, *, confidence=0.8):
         """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
@@ -504,10 +541,11 @@ class NeighbourPlacement:
         free = np.flatnonzero(~used)
         if len(free) == 0 or len(lm) < 2:
             return
-        child = np.concatenate([self.tables.members[g] for g in groups])
-        child = child[[int(m) not in child_result for m in child]]
-        if len(child) == 0:
+        members = self.tables.member_lists
+        child = [m for g in groups for m in members[g] if m not in child_result]
+        if not child:
             return
+        child = np.array(child, dtype=np.int64)
         tb = self.tables
         ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
                                         child, lm, free, lp)
@@ -526,37 +564,36 @@ class NeighbourPlacement:
         mk_of = child[rows].tolist()
         pt_of = free[cols].tolist()
         n_cols = len(cols)
-        taken = {}
-        for r, c in zip(r_.tolist(), c_.tolist()):
-            if c < n_cols and ok_l[r][c]:
-                taken[r] = c
-        assigned_cols = set(taken.values())
+        inside = c_ < n_cols
+        r_, c_ = r_[inside], c_[inside]
+        inside = sub_ok[r_, c_]
+        tr_, tc_ = r_[inside], c_[inside]  # the rows taken, in order, and their columns
         margin = self.neighbour_margin
-        results = {}
-        for r, c in taken.items():
-            mk = mk_of[r]
-            alt = [c2 for c2 in range(n_cols) if ok_l[r][c2] and c2 != c and c2 not in assigned_cols]
-            n_c = nk[r]
-            # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-            if any(sub_l[r][c2] - sub_l[r][c] <= margin / n_c for c2 in alt):
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + [pt_of[c2] for c2 in alt])
-            else:
-                results[mk] = (pt_of[c], STATUS_OBSERVED, float(np.exp(-0.5 * sub_l[r][c])), None)
+        nk_a = n_known[rows]
+        free_col = np.ones(n_cols, dtype=bool)
+        free_col[tc_] = False
+        own = sub[tr_, tc_]
+        # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
+        alt_ok = sub_ok[tr_] & free_col[None]
+        near_alt = np.any(alt_ok & (sub[tr_] - own[:, None] <= margin / nk_a[tr_][:, None]), axis=1)
         # a point that another marker would take about as well: ambiguous
-        for r, c in taken.items():
+        rival = sub_ok[:, tc_] & (np.arange(len(rows))[:, None] != tr_[None])
+        near_rival = np.any(rival & (sub[:, tc_] * nk_a[:, None] - (own * nk_a[tr_])[None] <= margin), axis=0)
+        conf = [float(np.exp(-0.5 * v)) for v in own.tolist()]
+        results = {}
+        for i, (r, c) in enumerate(zip(tr_.tolist(), tc_.tolist())):
             mk = mk_of[r]
-            if mk not in results or results[mk][0] < 0:
-                continue
-            n_r = nk[r]
-            for r2 in range(len(rows)):
-                if ok_l[r2][c] and r2 != r and sub_l[r2][c] * nk[r2] - sub_l[r][c] * n_r <= margin:
-                    results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [results[mk][0]])
-                    break
+            if near_alt[i]:
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + free[cols[np.flatnonzero(alt_ok[i])]].tolist())
+            elif near_rival[i]:
+                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]])
+            else:
+                results[mk] = (pt_of[c], STATUS_OBSERVED, conf[i], None)
         # two markers of one group that could trade points about as well: both ambiguous
         row_of = {m: r for r, m in enumerate(mk_of)}
         col_of = {q: c for c, q in enumerate(pt_of)}
         for g in groups:
-            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
             for i, j in combinations(mem, 2):
                 ri, rj = row_of[i], row_of[j]
                 ci, cj = col_of[results[i][0]], col_of[results[j][0]]
@@ -570,7 +607,7 @@ class NeighbourPlacement:
                         results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
         # markers of one group must keep their learned distances to each other
         for g in groups:
-            mem = [int(m) for m in self.tables.members[g] if int(m) in results and results[int(m)][0] >= 0]
+            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
             for i, j in combinations(mem, 2):
                 if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
                     if abs(table.d[results[i][0], results[j][0]] - self.tables.mean[i, j]) > self.tables.tol[i, j]:

@@ -40,6 +40,9 @@ group and the last ``lag`` frames; a trial of any length runs in constant
 memory. :meth:`LabelStream.push` never raises because of a frame's content
 (empty frames, NaN rows, duplicated points, many ghosts).
 
+The pose steps (3) live in :mod:`labeler.stream_poses`, the lag and the
+assembly of each answer (4) in :mod:`labeler.stream_answers`.
+
 This module works on the search's answers and plain arrays and does not
 import :mod:`labeler.search` (which calls it for ``label_trial(online=True)``).
 """
@@ -48,15 +51,15 @@ from __future__ import annotations
 import logging
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from labeler.markerset import MarkerSet
-from labeler.metrics import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
-from labeler.rigid import rigid_poses
+from labeler.metrics import STATUS_MISSING
+from labeler.stream_answers import AnswerSteps, StreamAnswer
+from labeler.stream_poses import PoseSteps
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
 
@@ -75,7 +78,7 @@ ONLINE_DEFAULTS = {
     "min_vote_small": 0.05,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
-    "pose_gate_mm": 25.0,
+    "pose_gate_mm": 35.0,
     "new_label_gate_mm": 40.0,
     "pose_vote": 0.3,
     "pose_max_age": 60,
@@ -93,17 +96,7 @@ class StreamError(ValueError):
     """Bad arguments to the causal labeler (never raised for a frame's content)."""
 
 
-@dataclass(frozen=True, eq=False)
-class StreamAnswer:
-    """One frame's answer: ``labels (K,)``, ``positions (M, 3)`` mm, ``status (M,)``, ``confidence (M,)``."""
-
-    labels: np.ndarray
-    positions: np.ndarray
-    status: np.ndarray
-    confidence: np.ndarray
-
-
-class LabelStream:
+class LabelStream(PoseSteps, AnswerSteps):
     """The state and the per-frame step of the causal labeler (the engine of :class:`labeler.online.OnlineLabeler`).
 
     Parameters
@@ -482,311 +475,6 @@ class LabelStream:
         return out
 
     # ----------------------------------------------------------- group poses
-    def _check_pairs(self, x, row, out, before):
-        """A label new to its trajectory must keep the learned distances to the group's labeled points: a new
-        label in most broken pairs (then the less supported) loses its label in this frame."""
-        ok = np.flatnonzero(out >= 0)
-        if len(ok) < 2:
-            return
-        lab = out[ok]
-        new = lab != before[ok]
-        if not new.any():
-            return
-        mg = self._marker_group[lab]
-        same = mg[:, None] == mg[None, :]
-        if not same.any():
-            return
-        d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
-        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
-        bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        bad &= new[:, None] | new[None, :]
-        if not bad.any():
-            return
-        vote = self._tr_score[row[ok], lab]
-        while bad.any():
-            n_bad = np.where(new, bad.sum(axis=1), -1)
-            worst = np.flatnonzero(n_bad == n_bad.max())
-            i = worst[np.argmin(vote[worst])]
-            p = ok[i]
-            out[p] = -1
-            bad[i, :] = False
-            bad[:, i] = False
-
-    def _check_new_labels(self, x, row, out, before):
-        """A label new to its trajectory must sit where its group's pose (from the labels it had) puts it."""
-        refused = np.zeros(len(out), dtype=bool)
-        new = np.flatnonzero((out >= 0) & (out != before))
-        if not len(new):
-            return refused
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        old = np.flatnonzero((out >= 0) & (out == before))
-        point_of[out[old]] = old
-        mg = self.labeler.markerset.marker_group
-        new_lab = out[new].copy()
-        no_joints = np.zeros(len(self._n_g), dtype=bool)
-        for gi in np.unique(mg[new_lab]):
-            if self._n_g[gi] < 3:
-                continue
-            mem = self._members[gi]
-            have = point_of[mem] >= 0
-            if have.sum() >= 3:
-                r, t = _kabsch(self._model[gi, : len(mem)][have], x[point_of[mem[have]]], np.ones(int(have.sum())))
-            elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
-                pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
-                if pose is None:
-                    continue
-                r, t = pose
-            else:
-                continue
-            slot = {int(mk): s for s, mk in enumerate(mem)}
-            for p, mk in zip(new[mg[new_lab] == gi], new_lab[mg[new_lab] == gi]):
-                mk = int(mk)
-                where = self._model[gi, slot[mk]] @ r.T + t
-                if np.linalg.norm(x[p] - where) > self.new_label_gate_mm:
-                    out[p] = -1
-                    refused[p] = True
-                    self._tr_score[row[p], mk] = 0.0
-                    self._tr_label[row[p]] = before[p]
-        return refused
-
-    def _poses(self, x, row, out, est, est_conf, contra):
-        self._pose_age[self._pose_age >= 0] += 1
-        self._pose_seen += 1
-        stale = self._pose_age > self.pose_max_age
-        self._pose_age[stale] = -1
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        ok = np.flatnonzero(out >= 0)
-        point_of[out[ok]] = ok
-        posed = np.zeros(len(self._n_g), dtype=bool)
-        cur_r = self._pose_r.copy()
-        cur_t = self._pose_t.copy()
-        # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
-        for _ in range(2):
-            assign = np.where(self._table >= 0, point_of[np.maximum(self._table, 0)], -1)
-            n_lab = (assign >= 0).sum(axis=1)
-            strong = self._rigid[n_lab[self._rigid] >= 3]
-            if not len(strong):
-                break
-            w = (assign[strong] >= 0).astype(np.float64)
-            obs = x[np.maximum(assign[strong], 0)]
-            r, t = rigid_poses(self._model[strong], obs, w)
-            fit = np.matmul(self._model[strong], r.transpose(0, 2, 1)) + t[:, None]
-            res = np.where(w > 0, np.linalg.norm(fit - obs, axis=2), 0.0)
-            worst = np.argmax(res, axis=1)
-            bad = res[np.arange(len(strong)), worst] > self.pose_check_mm
-            cur_r[strong], cur_t[strong] = r, t
-            posed[strong] = True
-            if not bad.any():
-                break
-            for gi, s in zip(strong[bad], worst[bad]):
-                p = assign[gi, s]
-                out[p] = -1
-                point_of[self._table[gi, s]] = -1
-                self._tr_score[row[p], self._table[gi, s]] *= 0.5
-            posed[strong[bad]] = False  # refitted next round
-        strong_mask = posed.copy()
-        free = (out < 0) & ~contra
-        if not self.rename_labeled:
-            free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
-        for gi in self._rigid_order:  # parent first: a group held by a joint needs its neighbour posed
-            if posed[gi] or self._pose_age[gi] < 0:
-                continue
-            pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
-            if pose is not None:
-                cur_r[gi], cur_t[gi] = pose
-                posed[gi] = True
-        gp = np.flatnonzero(posed)
-        if len(gp):
-            where_all = np.matmul(self._model[gp], cur_r[gp].transpose(0, 2, 1)) + cur_t[gp][:, None]
-            slots = self._table[gp]
-            hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            cand = np.flatnonzero(free)
-            # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
-            # (unless it is young and the point sits close to where it puts the marker)
-            held = strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1)
-            gate = np.where(held, self.pose_gate_mm,
-                            np.where(self._pose_age[gp] <= self.young_age, 0.5 * self.pose_gate_mm, -1.0))
-            may = hidden_all.any(axis=1) & (gate >= 0)
-            if len(cand) and may.any():
-                gr, sr = np.nonzero(hidden_all & may[:, None])
-                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= gate[gr]
-                for a in np.unique(gr[near]):
-                    gi = gp[a]
-                    mem = self._members[gi]
-                    hidden = point_of[mem] < 0
-                    cand = np.flatnonzero(free)
-                    if not len(cand):
-                        break
-                    where = where_all[a, : len(mem)]
-                    d = cdist(where[hidden], x[cand])
-                    if d.min() <= gate[a]:
-                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[a])
-                hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            n_seen = ((slots >= 0) & ~hidden_all).sum(axis=1)
-            conf_g = n_seen / self._n_g[gp] * np.where(strong_mask[gp], 0.5, 0.25)
-            r_, s_ = np.nonzero(hidden_all)
-            est[slots[r_, s_]] = where_all[r_, s_]
-            est_conf[slots[r_, s_]] = conf_g[r_]
-        # remember the poses (velocity from fits to 3 or more markers)
-        for gi in np.flatnonzero(posed):
-            if strong_mask[gi]:
-                if self._pose_age[gi] >= 0:
-                    self._pose_v[gi] = (cur_t[gi] - self._pose_t[gi]) / max(int(self._pose_seen[gi]), 1)
-                else:
-                    self._pose_v[gi] = 0.0
-                self._pose_age[gi] = 0
-            self._pose_r[gi], self._pose_t[gi] = cur_r[gi], cur_t[gi]
-            self._pose_seen[gi] = 0
-        return out
-
-    def _anchored_pose(self, gi, x, point_of, posed, cur_r, cur_t):
-        """The pose of a group with fewer than 3 labeled points from them, its prediction and its joints."""
-        if self._pose_age[gi] < 0:
-            return None
-        mem = self._members[gi]
-        model = self._model[gi, : len(mem)]
-        lab = point_of[mem] >= 0
-        anchors_m, anchors_x = [model[lab]], [x[point_of[mem[lab]]]]
-        for nb, c_here, c_there in self._joints[gi]:
-            if posed[nb]:
-                anchors_m.append(c_here[None])
-                anchors_x.append((cur_r[nb] @ c_there + cur_t[nb])[None])
-        am, ax = np.concatenate(anchors_m), np.concatenate(anchors_x)
-        if len(am) == 0:
-            return None
-        r0 = self._pose_r[gi]
-        t0 = self._pose_t[gi] + self._pose_v[gi] * self._pose_seen[gi]
-        pred = model @ r0.T + t0
-        # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
-        if np.max(np.linalg.norm(am @ r0.T + t0 - ax, axis=1)) > 2 * self.pose_check_mm:
-            return None
-        mm = np.concatenate([am, model])
-        xx = np.concatenate([ax, pred])
-        w = np.concatenate([np.ones(len(am)), np.full(len(model), 0.05)])
-        return _kabsch(mm, xx, w)
-
-    def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate_mm):
-        hm = np.flatnonzero(hidden)
-        cost = np.where(d <= gate_mm, d, _BIG)
-        r, c = linear_sum_assignment(cost)
-        keep = cost[r, c] < _BIG
-        if not keep.any():
-            return
-        dall = cdist(where[hm], x)
-        lab_m = mem[~hidden]
-        lab_x = x[point_of[lab_m]]
-        for a, b in zip(r[keep], c[keep]):
-            p = cand[b]
-            dd = d[a, b]
-            others = np.delete(dall[a], p)
-            if len(others) and others.min() < max(self.separation * dd, dd + self.separation_mm):
-                continue
-            mk = mem[hm[a]]
-            if len(lab_m):
-                err = np.abs(np.linalg.norm(lab_x - x[p], axis=1) - self._mean[mk, lab_m])
-                if np.any(err > self._tol[mk, lab_m]):
-                    continue
-            out[p] = mk
-            point_of[mk] = p
-            free[p] = False
-            j = row[p]
-            self._tr_score[j] *= self.decay
-            self._tr_score[j, mk] += self.pose_vote
-            lab = self._tr_label[j]
-            if self._tr_score[j, mk] >= self.min_vote and (lab < 0 or self._tr_score[j, mk] > self._tr_score[j, lab]):
-                self._tr_label[j] = mk
-
-    # ------------------------------------------------------------------ lag
-    def _labels_now(self, ids):
-        """The current label and its vote of each trajectory id (-1, 0 when unknown)."""
-        now = np.full(len(ids), -1, dtype=np.int64)
-        vote = np.zeros(len(ids))
-        for tid, tlab, tvote in ((self._tr_id, self._tr_label, None), (self._ended_id, self._ended_label,
-                                                                      self._ended_vote)):
-            if not len(tid):
-                continue
-            order = np.argsort(tid, kind="stable")
-            at = np.minimum(np.searchsorted(tid, ids, sorter=order), len(tid) - 1)
-            hit = (ids >= 0) & (tid[order[at]] == ids)
-            rows = order[at[hit]]
-            now[hit] = tlab[rows]
-            vote[hit] = (self._tr_score[rows, np.maximum(tlab[rows], 0)] if tvote is None else tvote[rows])
-        return now, vote
-
-    def _emit_safe(self, e: dict) -> StreamAnswer:
-        try:
-            return self._emit(e)
-        except Exception:  # never raise because of a frame's content
-            _log.exception("online labeling failed to answer a frame of %d points; returning it unlabeled", e["k"])
-            return self._assemble(self._unlabeled_entry(e["points"]), np.full(e["k"], -1, np.int64), refit=False)
-
-    def _emit(self, e: dict) -> StreamAnswer:
-        labels = e["labels"].copy()
-        if self.lag and len(labels):
-            ids = e["ids"]
-            known = ids >= 0
-            now, vote = self._labels_now(ids)
-            # a trajectory named or renamed since: its new label where frame t gave none, or where frame t's
-            # own search said so too (a label frame t gave on its evidence is not overwritten by hindsight)
-            changed = known & (now != e["track_label"]) & (now != labels) & ((labels < 0) | (e["search"] == now)) \
-                & (vote >= self.backfill_vote)
-            if changed.any():
-                labels[changed] = now[changed]
-                ok = np.flatnonzero(labels >= 0)
-                lab = labels[ok]
-                if len(np.unique(lab)) < len(lab):  # one point per marker: the best supported
-                    order = np.lexsort((-vote[ok], lab))
-                    dup = np.r_[False, lab[order][1:] == lab[order][:-1]]
-                    labels[ok[order[dup]]] = -1
-        return self._assemble(e, labels, refit=not np.array_equal(labels, e["labels"]))
-
-    def _assemble(self, e, labels, refit: bool) -> StreamAnswer:
-        m = self._m
-        pts = e["points"]
-        positions = np.full((m, 3), np.nan)
-        status = np.full(m, STATUS_MISSING, dtype=np.int8)
-        confidence = np.zeros(m)
-        ok = np.flatnonzero(labels >= 0)
-        positions[labels[ok]] = pts[ok]
-        status[labels[ok]] = STATUS_OBSERVED
-        confidence[labels[ok]] = np.maximum(e["conf"][labels[ok]], 0.05)
-        seen = status == STATUS_OBSERVED
-        # hidden markers of the rigid groups: refit where 3 or more are labeled, else the frame's pose
-        est = e["est"].copy()
-        est_conf = e["est_conf"].copy()
-        assign = np.where(self._table >= 0, seen[np.maximum(self._table, 0)], False)
-        n_lab = assign.sum(axis=1)
-        refit = self._rigid[(n_lab[self._rigid] >= 3) & (n_lab[self._rigid] < self._n_g[self._rigid])] if refit \
-            else self._rigid[:0]
-        if len(refit):
-            w = assign[refit].astype(np.float64)
-            obs = np.where(assign[refit][..., None], positions[np.maximum(self._table[refit], 0)], 0.0)
-            r, t = rigid_poses(self._model[refit], obs, w)
-            fit = np.matmul(self._model[refit], r.transpose(0, 2, 1)) + t[:, None]
-            for gi, f, n in zip(refit, fit, n_lab[refit]):
-                mem = self._members[gi]
-                est[mem] = f[: len(mem)]
-                est_conf[mem] = 0.5 * n / len(mem)
-        hide = ~seen & np.all(np.isfinite(est), axis=1)
-        positions[hide] = est[hide]
-        status[hide] = STATUS_ESTIMATED
-        confidence[hide] = est_conf[hide]
-        amb = ~seen & ~hide & (e["status"] == STATUS_AMBIGUOUS)
-        status[amb] = STATUS_AMBIGUOUS
-        return StreamAnswer(labels, positions, status, confidence)
-
-
-def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
-    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, faster)."""
-    w = weight / max(weight.sum(), 1e-12)
-    cp = w @ model
-    cq = w @ observed
-    h = ((model - cp) * w[:, None]).T @ (observed - cq)
-    u, _, vt = np.linalg.svd(h)
-    d = np.eye(3)
-    d[2, 2] = -1.0 if np.linalg.det(u @ vt) < 0 else 1.0
-    r = vt.T @ d @ u.T
-    return r, cq - r @ cp
 
 
 def _as_points(points) -> np.ndarray:

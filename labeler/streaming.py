@@ -88,6 +88,9 @@ ONLINE_DEFAULTS = {
     "pair_scale": 1.0,
     "backfill_vote": 0.5,
     "rename_labeled": True,
+    "unsupported_vote": 0.6,
+    "support_mm": 20.0,
+    "prior_age": 3,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -139,6 +142,13 @@ class LabelStream(PoseSteps, AnswerSteps):
         A label new to its trajectory is refused when the pose of its group
         (fitted to the points already labeled, or carried on) puts the
         marker farther than this from the point.
+    unsupported_vote, support_mm : float, mm
+        The tracked poses as the prior: where a group's pose was fitted to 3
+        or more markers in the last ``prior_age`` frames, a label its moved-on
+        pose (velocity) puts farther than ``support_mm`` from the point needs
+        a vote of at least ``unsupported_vote`` (not ``min_vote``).
+    prior_age : int
+        Frames a fitted pose serves as that prior.
     backfill_vote : float
         With a lag: a trajectory named or renamed since frame t gives frame
         t its new label when its vote for it is at least this (and frame t
@@ -171,13 +181,14 @@ class LabelStream(PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler: unknown options {sorted(unknown)}; expected some of "
                                f"{sorted(ONLINE_DEFAULTS)}")
         opt = {**ONLINE_DEFAULTS, **options}
-        for name in ("max_gap", "pose_max_age", "young_age", "max_points"):
+        for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote"):
+                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
+                     "unsupported_vote", "support_mm"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -351,7 +362,7 @@ class LabelStream(PoseSteps, AnswerSteps):
             self._tr_score[rows] *= self.decay
             self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
         before = self._tr_label[row].copy()
-        self._relabel(row)
+        self._relabel(row, x)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
         out[contra] = -1
@@ -372,6 +383,19 @@ class LabelStream(PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _predicted_markers(self) -> np.ndarray:
+        """(M, 3) mm: where the pose of each group fitted to 3+ markers in the last ``prior_age`` frames,
+        moved on by its velocity, puts its markers now (NaN elsewhere)."""
+        pred = np.full((self._m, 3), np.nan)
+        g = self._rigid[(self._pose_age[self._rigid] >= 0) & (self._pose_age[self._rigid] < self.prior_age)]
+        if len(g):
+            t = self._pose_t[g] + self._pose_v[g] * (self._pose_seen[g] + 1)[:, None]
+            where = np.matmul(self._model[g], self._pose_r[g].transpose(0, 2, 1)) + t[:, None]
+            slots = self._table[g]
+            ok = slots >= 0
+            pred[slots[ok]] = where[ok]
+        return pred
 
     def _vote_confidence(self, row, out, labels, finite):
         conf = np.zeros(self._m)
@@ -442,7 +466,7 @@ class LabelStream(PoseSteps, AnswerSteps):
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
         return row
 
-    def _relabel(self, row):
+    def _relabel(self, row, x):
         """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""
         if not len(row):
             return
@@ -450,7 +474,13 @@ class LabelStream(PoseSteps, AnswerSteps):
         best = np.argmax(sc, axis=1)
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
-        change = (top >= self._min_vote_m[best]) & (best != cur)
+        need = self._min_vote_m[best]
+        if self.unsupported_vote > 0:
+            at = self._predicted_markers()[best]
+            known = np.all(np.isfinite(at), axis=1)
+            near = known & (np.linalg.norm(np.where(known[:, None], x - at, 0.0), axis=1) <= self.support_mm)
+            need = np.where(near | ~known, need, np.maximum(need, self.unsupported_vote))
+        change = (top >= need) & (best != cur)
         if change.any():
             self._tr_label[row[change]] = best[change]
 

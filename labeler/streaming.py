@@ -17,7 +17,12 @@ carries from frame to frame, all of it causal:
    follows the evidence when it changes (a label is corrected within a few
    frames of consistent contradiction). A label contradicted in the current
    frame by a confident answer of the search (``contradict_confidence``) is
-   withheld at once: no wrong streak while the votes turn.
+   withheld at once: no wrong streak while the votes turn. The tracked poses
+   are the prior: where a group's pose was fitted to 3 or more markers in the
+   last ``prior_age`` frames, a label that pose (moved on by its velocity)
+   puts farther than ``support_mm`` from the point needs the stronger vote
+   ``unsupported_vote``, and a contradiction it does not support does not
+   withhold a label the pose does support.
 3. **A rigid pose per group, with its velocity.** Each rigid group (3 or
    more markers) is fitted (Kabsch, :func:`labeler.rigid.rigid_poses`) to
    its labeled points; a labeled point far from where the fit puts it
@@ -88,7 +93,7 @@ ONLINE_DEFAULTS = {
     "pair_scale": 1.0,
     "backfill_vote": 0.5,
     "rename_labeled": True,
-    "unsupported_vote": 0.6,
+    "unsupported_vote": 0.4,
     "support_mm": 20.0,
     "prior_age": 3,
 }
@@ -362,9 +367,13 @@ class LabelStream(PoseSteps, AnswerSteps):
             self._tr_score[rows] *= self.decay
             self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
         before = self._tr_label[row].copy()
-        self._relabel(row, x)
+        pred = self._predicted_markers() if self.unsupported_vote > 0 else None
+        self._relabel(row, x, pred)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
+        if contra.any() and pred is not None:  # the prior: a pose-borne label outvotes a pose-free one
+            near = self._near_prediction(pred, out, x) & ~self._near_prediction(pred, flab, x)
+            contra &= ~near
         out[contra] = -1
         out = self._exclusive(row, out)
         self._check_pairs(x, row, out, before)
@@ -383,6 +392,12 @@ class LabelStream(PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _near_prediction(self, pred, lab, x):
+        """(Kx,) bool: the point sits within ``support_mm`` of where a fresh pose puts its label ``lab``."""
+        at = pred[np.maximum(lab, 0)]
+        known = (lab >= 0) & np.all(np.isfinite(at), axis=1)
+        return known & (np.linalg.norm(np.where(known[:, None], x - at, 0.0), axis=1) <= self.support_mm)
 
     def _predicted_markers(self) -> np.ndarray:
         """(M, 3) mm: where the pose of each group fitted to 3+ markers in the last ``prior_age`` frames,
@@ -466,7 +481,7 @@ class LabelStream(PoseSteps, AnswerSteps):
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
         return row
 
-    def _relabel(self, row, x):
+    def _relabel(self, row, x, pred):
         """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""
         if not len(row):
             return
@@ -475,11 +490,10 @@ class LabelStream(PoseSteps, AnswerSteps):
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
         need = self._min_vote_m[best]
-        if self.unsupported_vote > 0:
-            at = self._predicted_markers()[best]
-            known = np.all(np.isfinite(at), axis=1)
-            near = known & (np.linalg.norm(np.where(known[:, None], x - at, 0.0), axis=1) <= self.support_mm)
-            need = np.where(near | ~known, need, np.maximum(need, self.unsupported_vote))
+        if pred is not None:  # the prior: a label a fresh pose puts elsewhere needs more evidence
+            known = np.all(np.isfinite(pred[best]), axis=1)
+            need = np.where(self._near_prediction(pred, best, x) | ~known, need,
+                            np.maximum(need, self.unsupported_vote))
         change = (top >= need) & (best != cur)
         if change.any():
             self._tr_label[row[change]] = best[change]

@@ -72,8 +72,8 @@ _log = logging.getLogger(__name__)
 _BIG = 1e12
 
 ONLINE_DEFAULTS = {
-    "max_gap": 3,
-    "link_gate_mm": 20.0,
+    "max_gap": 5,
+    "link_gate_mm": 25.0,
     "start_gate_mm": 40.0,
     "separation": 2.0,
     "separation_mm": 6.0,
@@ -85,7 +85,7 @@ ONLINE_DEFAULTS = {
     "pose_check_mm": 25.0,
     "pose_gate_mm": 35.0,
     "new_label_gate_mm": 40.0,
-    "pose_vote": 0.3,
+    "pose_vote": 0.6,
     "pose_max_age": 60,
     "young_age": 30,
     "max_points": 2000,

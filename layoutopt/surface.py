@@ -97,6 +97,7 @@ __all__ = [
     "chart_points",
     "chart_jacobian",
     "chart_points_and_jacobian",
+    "chart_normals",
     "mirror_params",
     "project_to_surface",
     "marker_offset",
@@ -328,6 +329,14 @@ def chart_jacobian(chart: SurfaceChart, u, v) -> np.ndarray:
         ``[:, :, 0]`` = d point / d u (mm per unit of u), ``[:, :, 1]`` = d point / d v (mm/rad).
     """
     return chart_points_and_jacobian(chart, u, v)[1]
+
+
+def chart_normals(chart: SurfaceChart, u, v) -> np.ndarray:
+    """Outward unit normals (N, 3) of the chart's smooth surface, in the group frame."""
+    u, v = _uv(chart, u, v)
+    _, p_u, p_v = _terms(u, v, _chart_radii(chart, u, v, 1), 1, **_frame(chart))
+    _, d, _ = _rays(u, v, **_frame(chart))
+    return _normal(p_u, p_v, d)
 
 
 def _cast_outermost(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarray,

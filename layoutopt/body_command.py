@@ -64,6 +64,11 @@ def load_body(args, *, layout=None):
         if args.units is not None or args.up is not None:
             raise CommandLineError("--units/--up: expected together with --mesh (they describe its file), got no --mesh")
         if layout is not None:
+            if layout.body.name != "default":
+                raise CommandLineError(
+                    f"--mesh: expected the body the layout was designed on ({layout.body.name!r}), "
+                    f"got no --mesh: the default body is not that person (pass --mesh {layout.body.name} "
+                    "--joints ...)")
             return layout_body(layout, height_mm=args.height_mm)
         return load_default_body(args.height_mm)
     if args.joints is None and (args.rig is None or args.weights is None):

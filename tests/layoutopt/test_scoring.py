@@ -196,3 +196,16 @@ def test_mode_scores_picks_the_block_of_each_mode():
         mode_scores(score, "online")
     with pytest.raises(ScoringError, match="mode: expected one of trial, online, frame_independent, got 'x'"):
         mode_scores(score, "x")
+
+
+def test_a_layout_designed_on_another_body_is_not_scored_on_the_default_one(layout, tmp_path, capsys):
+    """It used to be scored on the default body without a word."""
+    import dataclasses
+
+    from layoutopt.layout_file import BodyInfo
+
+    path = tmp_path / "other.yaml"
+    write_layout(path, dataclasses.replace(layout, body=BodyInfo("scan.obj", "scan.obj", layout.body.height_mm)))
+    assert main(["score", str(path), "--frames", "10", "--cameras", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--mesh: expected the body the layout was designed on ('scan.obj'), got no --mesh" in err

@@ -437,6 +437,7 @@ def load_body_mesh(path, *, joints=None, rig=None, weights=None, units=None, up=
         raise BodyModelError(f"{where}: expected Z up (a standing body, tallest along Z), got extents x {extent[0]:.4g}, y {extent[1]:.4g}, z {extent[2]:.4g}; it looks Y-up: pass --up y (up='y')")
     _files.check_height(float(extent[2]), units, where)
     _files.check_single_body(vertices, faces, where)
+    faces = _files.outward_faces(vertices, faces, where)
     if joints is None:
         rig_data = _files.read_json_file(rig, "MPFB2 rig")
         if not isinstance(rig_data, dict) or not rig_data:

@@ -147,6 +147,45 @@ def read_mesh_file(path, *, units=None, up=None):
     return vertices, faces
 
 
+def outward_faces(vertices, faces, path) -> np.ndarray:
+    """The faces wound so that their normals point out of the body.
+
+    A mesh exported with its winding reversed has inward normals, and every
+    marker placed along them would sit inside the skin. The sign of the
+    enclosed volume (the divergence theorem, nearly closed meshes included)
+    tells; a negative one flips every face, with a warning naming the file.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64, mm
+    faces : (F, 3) int
+    path : str
+        The file, for the warning.
+
+    Returns
+    -------
+    faces : (F, 3) int64
+        ``faces`` or ``faces[:, ::-1]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    >>> f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    >>> outward_faces(v, f, "tet.obj").tolist() == f.tolist()
+    True
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    v = np.asarray(vertices, dtype=np.float64)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum()) / 6.0
+    if volume < 0:
+        warnings.warn(f"{path}: the faces were wound inward (enclosed volume {volume / 1e6:.3g} L); "
+                      "flipped so that their normals point out of the body", stacklevel=3)
+        return f[:, ::-1].copy()
+    return f
+
+
 def check_single_body(vertices, faces, path) -> None:
     """Raise a :class:`BodyModelError` if the triangles form more than one connected piece.
 

@@ -378,3 +378,15 @@ def test_a_height_that_is_no_persons_is_refused_naming_the_parameter(height, hin
     """--height-mm 10 used to fail deep in the regions file; now the height itself is refused."""
     with pytest.raises(BodyModelError, match=rf"^height_mm: expected a person's height, 500 to 2500 mm, got {height:g} mm{hint}$"):
         load_default_body(height)
+
+
+def test_an_inward_wound_mesh_is_turned_outward(body, exported, tmp_path):
+    """A mesh whose winding is reversed used to put every marker 7 mm inside the skin."""
+    import trimesh
+
+    inward = trimesh.Trimesh(body.vertices, body.faces[:, ::-1], process=False)
+    inward.export(tmp_path / "inward.obj")
+    with pytest.warns(UserWarning, match=r"inward.obj: the faces were wound inward .* flipped"):
+        loaded = load_body_mesh(tmp_path / "inward.obj", joints=exported / "joints.yaml")
+    np.testing.assert_array_equal(loaded.faces, body.faces)  # the default body's own outward winding
+    assert loaded.to_trimesh().volume > 0

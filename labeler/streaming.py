@@ -58,18 +58,17 @@ import time
 from collections import deque
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
+from labeler.trajectories import clear_matches
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
 
 _log = logging.getLogger(__name__)
-_BIG = 1e12
 
 ONLINE_DEFAULTS = {
     "max_gap": 5,
@@ -448,20 +447,8 @@ class LabelStream(PoseSteps, AnswerSteps):
             pred = self._tr_pos + self._tr_vel * age[:, None]
             d = cdist(pred, x)
             gate = np.where(self._tr_moving, self.link_gate_mm * age, self.start_gate_mm + self.link_gate_mm * (age - 1))
-            cost = np.where(d <= gate[:, None], d, _BIG)
-            r, c = linear_sum_assignment(cost)
-            keep = cost[r, c] < _BIG
-            r, c = r[keep], c[keep]
+            r, c, _ = clear_matches(d, gate, separation=self.separation, separation_mm=self.separation_mm)
             if len(r):
-                dd = d[r, c]
-                i = np.arange(len(r))
-                rows_d = d[r]
-                rows_d[i, c] = np.inf
-                cols_d = d[:, c]
-                cols_d[r, i] = np.inf
-                second = np.minimum(rows_d.min(axis=1, initial=np.inf), cols_d.min(axis=0, initial=np.inf))
-                good = second >= np.maximum(self.separation * dd, dd + self.separation_mm)
-                r, c = r[good], c[good]
                 row[c] = r
                 self._tr_vel[r] = (x[c] - self._tr_pos[r]) / age[r, None]
                 self._tr_moving[r] = True

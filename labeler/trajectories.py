@@ -43,7 +43,7 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-__all__ = ["TrajectoryError", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
+__all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
            "label_by_group_pose", "joint_mates"]
 
 _BIG = 1e12
@@ -58,6 +58,59 @@ def _positive(name, value):
     if not np.isfinite(v) or v <= 0:
         raise TrajectoryError(f"{name}: expected a positive finite number, got {value!r}")
     return v
+
+
+def clear_matches(d, gate, *, separation: float, separation_mm: float):
+    """The one-to-one links of a distance table that nothing else contests.
+
+    The optimal assignment (``scipy.optimize.linear_sum_assignment``) of rows
+    to columns within each row's gate, keeping a link only when every other
+    candidate of its row and of its column is at least ``separation`` times
+    and ``separation_mm`` farther: a link in doubt is no link. Used by the
+    whole-trial linker (:func:`link_points`) and the causal one
+    (:mod:`labeler.streaming`).
+
+    Parameters
+    ----------
+    d : (N, K) float, mm
+        Distances from N predictions to K points.
+    gate : (N,) float, mm
+        Largest distance each row may link over.
+    separation : float
+        Least ratio of the second-best candidate's distance to the link's.
+    separation_mm : float, mm
+        Least margin of the second-best candidate over the link.
+
+    Returns
+    -------
+    rows, cols : (L,) int64
+        The kept links.
+    dist : (L,) float, mm
+        Their distances.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.array([[1.0, 50.0], [48.0, 2.0], [3.0, 90.0]])
+    >>> r, c, dd = clear_matches(d, np.full(3, 20.0), separation=2.0, separation_mm=5.0)
+    >>> r.tolist(), c.tolist()   # row 0 and row 2 both want column 0: only row 1's link is clear
+    ([1], [1])
+    """
+    cost = np.where(d <= gate[:, None], d, _BIG)
+    r, c = linear_sum_assignment(cost)
+    keep = cost[r, c] < _BIG
+    r, c = r[keep], c[keep]
+    dd = d[r, c]
+    if len(r):
+        n = np.arange(len(r))
+        rows = d[r]
+        rows[n, c] = np.inf
+        cols = d[:, c]
+        cols[r, n] = np.inf
+        second = np.minimum(rows.min(axis=1, initial=np.inf), cols.min(axis=0, initial=np.inf))
+        good = second >= np.maximum(separation * dd, dd + separation_mm)
+        r, c, dd = r[good], c[good], dd[good]
+    return r, c, dd
 
 
 def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
@@ -124,20 +177,8 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
             if tentative.any():  # a guessed velocity: the prediction or the last position, whichever is nearer
                 d[tentative] = np.minimum(d[tentative], cdist(last[tentative], x))
             gate = np.where(moving & ~tentative, gate_mm, start_gate_mm)
-            cost = np.where(d <= gate[:, None], d, _BIG)
-            r, c = linear_sum_assignment(cost)
-            keep = cost[r, c] < _BIG
-            r, c = r[keep], c[keep]
+            r, c, dd = clear_matches(d, gate, separation=separation, separation_mm=separation_mm)
             if len(r):
-                dd = d[r, c]
-                n = np.arange(len(r))
-                rows = d[r]
-                rows[n, c] = np.inf
-                cols = d[:, c]
-                cols[r, n] = np.inf
-                second = np.minimum(rows.min(axis=1, initial=np.inf), cols.min(axis=0, initial=np.inf))
-                good = second >= np.maximum(separation * dd, dd + separation_mm)
-                r, c, dd = r[good], c[good], dd[good]
                 new_id[c] = last_id[r]
                 new_vel[c] = x[c] - last[r]
                 new_moving[c] = True

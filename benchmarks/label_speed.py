@@ -226,8 +226,8 @@ def real_trial_case(path, groups, *, dropout=0.1, ghosts=3, seed=0):
     truth_col = np.full(trial.n_markers, -1, dtype=np.int64)
     truth_col[cols] = np.arange(len(cols))
     obs = corrupt_points(trial.points[n_fit:], truth_col, dropout=dropout, ghosts=ghosts, rng=seed)
-    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
-    truth = [obs.truth[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.true_labels.shape[0])]
+    truth = [obs.true_labels[f, obs.point_mask[f]] for f in range(obs.true_labels.shape[0])]
     return Labeler(ms), frames, truth
 
 

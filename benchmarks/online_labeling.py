@@ -97,7 +97,7 @@ def _overhead(trial, spec) -> tuple[float, float]:
     truth_col = np.full(trial.n_markers, -1, dtype=np.int64)
     truth_col[cols] = np.arange(len(cols))
     obs = corrupt_points(trial.points[n_fit:], truth_col, dropout=0.1, ghosts=3, rng=0)
-    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.true_labels.shape[0])]
     lab = Labeler(ms)
     own = lab.label_trial(frames, trajectories=False)
     live = label_trial_online(lab, frames, search=own)

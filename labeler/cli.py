@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--groups", required=True, help="a preset (cmu41, pig, gait2392) or a groups YAML file")
     e.add_argument("--fit-frames", type=int, default=None, help="frames used to fit (default: first third, >= 60)")
     e.add_argument("--dropout", type=float, default=0.0, help="fraction of marker samples dropped, in bursts")
-    e.add_argument("--ghosts", type=int, default=0, help="ghost points added per frame")
+    e.add_argument("--ghosts", type=int, default=0, help="mean ghost points added per frame (Poisson)")
     e.add_argument("--noise-mm", type=float, default=0.0, help="Gaussian noise per coordinate (mm)")
     e.add_argument("--seed", type=_seed, default=0, help="random seed of corruption and shuffling")
     e.add_argument("--tracking", action="store_true", help="use the labeler's tracking mode")

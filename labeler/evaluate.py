@@ -8,9 +8,10 @@ The pipeline of ``labeler evaluate``:
    set of points whose true label is the marker it came from, or -1 for a
    point of a label that is in no group (CMU's ``RBAC-1``, Vicon's ``*39``
    slots), which the labeler must leave unlabeled like any ghost;
-3. the points are corrupted by :func:`corrupt_points` (random dropout in
-   bursts, ghost points near the body and a few stray ones, Gaussian noise)
-   and shuffled in every frame;
+3. the points are corrupted by :func:`corrupt_points`, the observation model
+   of :mod:`labeler.observations` (dropout in bursts, a Poisson number of ghost
+   points per frame, near the body and stray, Gaussian noise) and shuffled in
+   every frame;
 4. every frame is labeled by :class:`labeler.search.Labeler` and timed, then
    the labels are agreed along trajectories (``trajectories=False``, the CLI's
    ``--frame-independent``, scores each frame's own answer);
@@ -18,9 +19,10 @@ The pipeline of ``labeler evaluate``:
    file's own labels. A real gap of the file is missing truth, not an
    error: it is no point, and an estimate made there is not scored.
 
-The full body-based observation simulation (occlusion by cameras,
-soft-tissue artifact) is :mod:`labeler.simulation`; :func:`corrupt_points`
-is the small corruption of recorded data used here.
+The body simulation (:mod:`labeler.simulation`, what ``layoutopt score``
+labels) applies the same model, with its body parts too (occlusion by
+cameras, soft-tissue artifact, ghosts inside the posed body), which a
+recorded trial already carries.
 """
 from __future__ import annotations
 
@@ -32,34 +34,16 @@ import numpy as np
 from .groups import GroupSpec, load_groups
 from .markerset import MarkerSet, markerset_from_trajectories
 from .metrics import LabelingScore, point_outcomes, score_labels
+from .observations import BURST_FRAMES, GHOSTS_INSIDE_FRACTION, Observations, observe
 from .trials import Trial
 
-__all__ = ["Observations", "Evaluation", "EvaluationError", "corrupt_points", "evaluate_trial", "default_fit_frames"]
+__all__ = ["Evaluation", "EvaluationError", "corrupt_points", "evaluate_trial", "default_fit_frames"]
 
 _log = logging.getLogger(__name__)
 
 
 class EvaluationError(ValueError):
     """The trial or the options cannot be evaluated as asked."""
-
-
-@dataclass(frozen=True, eq=False)
-class Observations:
-    """Unlabeled, shuffled point sets of a trial with their ground truth.
-
-    Parameters
-    ----------
-    points : (T, K, 3) float64, mm
-        Points of each frame in random order; rows past the frame's count are NaN.
-    truth : (T, K) int64
-        True marker index of each point, -1 for a ghost or padding.
-    point_mask : (T, K) bool
-        True where a row holds a point.
-    """
-
-    points: np.ndarray
-    truth: np.ndarray
-    point_mask: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,74 +71,58 @@ class Evaluation:
     outcomes: dict
 
 
-def _rng(rng) -> np.random.Generator:
-    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-
-
-def _burst_dropout(shape, rate: float, burst_frames: float, rng) -> np.ndarray:
-    """(T, N) bool mask, True = dropped: a two-state Markov chain per column.
-
-    Bursts last ``burst_frames`` frames on average (geometric); the
-    stationary fraction of dropped samples is ``rate``.
-    """
-    t, n = shape
-    if rate <= 0 or t == 0 or n == 0:
-        return np.zeros((t, n), dtype=bool)
-    if rate >= 1:
-        return np.ones((t, n), dtype=bool)
-    p_stop = 1.0 / max(1.0, float(burst_frames))
-    p_start = min(1.0, rate * p_stop / (1.0 - rate))
-    u = rng.random((t, n))
-    out = np.empty((t, n), dtype=bool)
-    state = u[0] < rate
-    out[0] = state
-    for f in range(1, t):
-        state = np.where(state, u[f] >= p_stop, u[f] < p_start)
-        out[f] = state
-    return out
-
-
 def corrupt_points(
     points,
     truth,
     *,
     dropout: float = 0.0,
-    ghosts: int = 0,
+    ghosts: float = 0.0,
     noise_mm: float = 0.0,
-    burst_frames: float = 10.0,
-    stray_fraction: float = 0.2,
+    burst_frames=BURST_FRAMES,
+    ghosts_inside_fraction: float = GHOSTS_INSIDE_FRACTION,
+    rate_hz: float = np.nan,
     rng=None,
 ) -> Observations:
-    """Drop, add ghosts to, add noise to and shuffle labeled points.
+    """Drop, add ghosts to, add noise to and shuffle the points of a recorded, labeled trial.
+
+    The observation model of :mod:`labeler.observations` (the one the body
+    simulation uses), without its body parts: a recorded trial carries its
+    own soft-tissue motion and occlusion (its gaps).
 
     Parameters
     ----------
     points : (T, N, 3) float, mm
         Clean points (NaN where absent).
     truth : (N,) int
-        True marker index of each column, -1 for a ghost column.
-    dropout : float
-        Fraction of marker samples (truth >= 0) removed, in bursts of
-        ``burst_frames`` frames on average.
-    ghosts : int
-        Ghost points added to every frame: uniform in the bounding box of the
-        frame's points, except a ``stray_fraction`` of them uniform in that
-        box grown by 1000 mm on every side (stray reflections).
-    noise_mm : float
+        Marker index of each column (each marker once), -1 for a column of no
+        marker (delivered, never dropped, truth -1 like a ghost).
+    dropout : float in [0, 1]
+        Share of the marker samples removed, in bursts (each marker's mean
+        burst length uniform in ``burst_frames``).
+    ghosts : float
+        Mean ghost points added to each frame (Poisson): a
+        ``ghosts_inside_fraction`` uniform in the bounding box of the frame's
+        points (near the body), the others stray reflections, half in the
+        capture volume (the area the trial sweeps, widened by 1 m, up to
+        2.5 m) and half within 20 mm of the floor.
+    noise_mm : float, mm
         Standard deviation of Gaussian noise added to every coordinate.
+    rate_hz : float, Hz
+        Recorded in the result.
     rng : numpy.random.Generator, int or None
 
     Returns
     -------
     Observations
+        ``true_positions`` (T, M, 3) are the markers' clean points, M =
+        ``truth.max() + 1``.
 
     Examples
     --------
-    >>> import numpy as np
     >>> pts = np.arange(24, dtype=float).reshape(2, 4, 3)
     >>> obs = corrupt_points(pts, np.array([0, 1, 2, -1]), ghosts=2, rng=0)
-    >>> obs.points.shape, int(obs.point_mask.sum()), sorted(obs.truth[0].tolist())
-    ((2, 6, 3), 12, [-1, -1, -1, 0, 1, 2])
+    >>> obs.points.shape[1] >= 4, obs.true_positions.shape, int((obs.true_labels >= 0).sum())
+    (True, (2, 3, 3), 6)
     """
     x = np.asarray(points, dtype=np.float64)
     tr = np.asarray(truth, dtype=np.int64)
@@ -162,46 +130,22 @@ def corrupt_points(
         raise EvaluationError(f"points: expected shape (T, N, 3), got {x.shape}")
     if tr.shape != (x.shape[1],):
         raise EvaluationError(f"truth: expected shape ({x.shape[1]},), got {tr.shape}")
+    markers = tr[tr >= 0]
+    if len(np.unique(markers)) != len(markers):
+        raise EvaluationError(f"truth: expected each marker index once, got {np.sort(markers).tolist()}")
     if not 0.0 <= dropout <= 1.0:
         raise EvaluationError(f"dropout: expected a rate in [0, 1], got {dropout}")
-    if int(ghosts) != ghosts or ghosts < 0:
-        raise EvaluationError(f"ghosts: expected a non-negative integer, got {ghosts}")
+    if not (np.isfinite(ghosts) and ghosts >= 0):
+        raise EvaluationError(f"ghosts: expected a non-negative number, got {ghosts}")
     if not (np.isfinite(noise_mm) and noise_mm >= 0):
         raise EvaluationError(f"noise_mm: expected a non-negative number, got {noise_mm}")
-    ghosts = int(ghosts)
-    gen = _rng(rng)
-    t, n = x.shape[:2]
     x = np.where(np.all(np.isfinite(x), axis=2, keepdims=True), x, np.nan)
-    drop = _burst_dropout((t, n), float(dropout), burst_frames, gen) & (tr >= 0)[None, :]
-    x[drop] = np.nan
-    present = np.all(np.isfinite(x), axis=2)
-    if ghosts:
-        finite = x[present]
-        glo, ghi = (finite.min(axis=0), finite.max(axis=0)) if finite.size else (np.zeros(3), np.full(3, 1000.0))
-        g = np.empty((t, ghosts, 3))
-        for f in range(t):
-            pf = x[f][present[f]]
-            lo, hi = (pf.min(axis=0), pf.max(axis=0)) if len(pf) else (glo, ghi)
-            stray = gen.random(ghosts) < stray_fraction
-            lo_g = np.where(stray[:, None], lo - 1000.0, lo)
-            hi_g = np.where(stray[:, None], hi + 1000.0, hi)
-            g[f] = lo_g + gen.random((ghosts, 3)) * (hi_g - lo_g)
-        x = np.concatenate([x, g], axis=1)
-        tr = np.concatenate([tr, np.full(ghosts, -1, dtype=np.int64)])
-        present = np.concatenate([present, np.ones((t, ghosts), dtype=bool)], axis=1)
-    if noise_mm > 0:
-        x = x + gen.normal(0.0, noise_mm, size=x.shape)
-    k = int(present.sum(axis=1).max()) if t else 0
-    out = np.full((t, k, 3), np.nan)
-    out_truth = np.full((t, k), -1, dtype=np.int64)
-    mask = np.zeros((t, k), dtype=bool)
-    for f in range(t):
-        idx = np.flatnonzero(present[f])
-        idx = idx[gen.permutation(len(idx))]
-        out[f, : len(idx)] = x[f, idx]
-        out_truth[f, : len(idx)] = tr[idx]
-        mask[f, : len(idx)] = True
-    return Observations(out, out_truth, mask)
+    m = int(markers.max()) + 1 if len(markers) else 0
+    true_positions = np.full((x.shape[0], m, 3), np.nan)
+    true_positions[:, markers] = x[:, tr >= 0]
+    return observe(true_positions, extra_points=x[:, tr < 0], dropout=float(dropout), burst_frames=burst_frames,
+                   noise_mm=float(noise_mm), ghosts=float(ghosts), ghosts_inside_fraction=ghosts_inside_fraction,
+                   shuffle=True, rate_hz=rate_hz, rng=rng)
 
 
 def default_fit_frames(n_frames: int) -> int:
@@ -293,17 +237,18 @@ def evaluate_trial(
     truth_col = np.full(trial.n_markers, -1, dtype=np.int64)
     truth_col[cols] = np.arange(len(cols))
     test = trial.points[n_fit:]
-    obs = corrupt_points(test, truth_col, dropout=dropout, ghosts=ghosts, noise_mm=noise_mm, rng=rng)
+    obs = corrupt_points(test, truth_col, dropout=dropout, ghosts=ghosts, noise_mm=noise_mm, rate_hz=trial.rate_hz,
+                         rng=rng)
     labeler = Labeler(markerset, tracking=tracking, **dict(labeler_options or {}))
     m = markerset.n_markers
-    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.truth.shape[0])]
+    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.true_labels.shape[0])]
     result = labeler.label_trial(frames, trajectories=trajectories, online=online, lag=lag)
-    tt, k = obs.truth.shape
+    tt, k = obs.true_labels.shape
     pred = np.full((tt, k), -1, dtype=np.int64)
     pred[:, : result.labels.shape[1]] = result.labels
     status, positions, frame_ms = result.status, result.positions, result.elapsed_ms
     score = score_labels(
-        obs.truth,
+        obs.true_labels,
         pred,
         n_markers=m,
         point_mask=obs.point_mask,
@@ -312,7 +257,7 @@ def evaluate_trial(
         true_positions=test[:, cols],
         frame_ms=frame_ms,
     )
-    outcomes = point_outcomes(obs.truth, pred, status, markerset.marker_group, markerset.group_names,
+    outcomes = point_outcomes(obs.true_labels, pred, status, markerset.marker_group, markerset.group_names,
                               point_mask=obs.point_mask)
     _log.info("evaluated %s: %d fit frames, %d labeled", trial.source, n_fit, tt)
     return Evaluation(score, markerset, n_fit, tt, outcomes)

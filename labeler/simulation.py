@@ -6,17 +6,20 @@ unlabelled points of every frame, with the ground truth kept:
 
 1. :func:`place_markers` puts each marker on the rest mesh and gives it skin
    weights, so markers near joints move the way skin does.
-2. :func:`simulate_observations` poses the markers and adds, each from its own
-   random stream (switching one effect off leaves the others unchanged for
-   the same seed):
+2. :func:`simulate_observations` poses the markers and applies the
+   observation model of :mod:`labeler.observations` (the one model, also used
+   by ``labeler evaluate`` on recorded trials), each effect from its own random
+   stream (switching one effect off leaves the others unchanged for the same
+   seed):
 
    - a soft-tissue artifact (``sta_mm``), smooth and pose dependent;
    - dropout (``dropout``): bursts from a two-state Markov chain per marker;
    - self-occlusion seen from a ring of virtual cameras (``cameras``,
      :mod:`labeler.cameras`);
    - Gaussian measurement noise (``noise_mm``);
-   - ghost points (``ghosts``): inside the body, as SOMA simulates them, and
-     stray reflections in the capture volume and on the floor;
+   - ghost points (``ghosts``, Poisson per frame): inside the body, as SOMA
+     simulates them (this module's sampler, from the posed mesh), and stray
+     reflections in the capture volume and on the floor;
    - the points of each frame shuffled.
 
 Design decisions
@@ -60,16 +63,24 @@ Design decisions
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy.ndimage import gaussian_filter1d
 
 from body_models.skeleton import forward_kinematics
 from body_models.skinning import skin_points, surface_skin_weights
-from labeler.cameras import CameraRing, SimulationError, cluster_mesh, count_seeing_cameras, _fail
+from labeler.cameras import CameraRing, SimulationError, _fail
+from labeler.observations import (
+    BURST_FRAMES,
+    GHOSTS_INSIDE_FRACTION,
+    STA_SEGMENT_SCALE,
+    Observations,
+    observation_streams,
+    observe,
+    occlusion_mask,
+    soft_tissue,
+)
 
 __all__ = [
     "CameraRing",
@@ -84,33 +95,9 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-STA_SEGMENT_SCALE = {
-    "head": 0.3,
-    "thorax": 0.8,
-    "pelvis": 0.8,
-    "upperarm_l": 1.0,
-    "upperarm_r": 1.0,
-    "forearm_l": 0.8,
-    "forearm_r": 0.8,
-    "thigh_l": 2.5,
-    "thigh_r": 2.5,
-    "shank_l": 0.8,
-    "shank_r": 0.8,
-    "foot_l": 0.8,
-    "foot_r": 0.8,
-}
-"""Relative soft-tissue artifact amplitude of each segment (1.0 for others)."""
-
-_STA_JOINT_SCALE_MM = 120.0  # decay of a joint's influence on a marker's STA
-_STA_NEAR_JOINT_MM = 100.0  # width of the amplitude boost near a joint centre
-_STA_CUTOFF_HZ = 0.5  # low-pass cut-off of the random STA component
-_STA_POSE_SHARE = 0.8  # amplitude share of the pose-dependent component
-_STA_SHARED_VARIANCE = 0.5  # variance share common to the markers of a segment
 _GHOST_DEPTH_MM = (10.0, 60.0)
 _GHOST_MAX_THICKNESS_FRACTION = 0.45
 _STRAY_MARGIN_MM = 1000.0
-_STRAY_TOP_MM = 2500.0
-_FLOOR_BAND_MM = 20.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,58 +143,6 @@ class PlacedMarkers:
         """
         own = np.asarray(self.skin_index) == np.asarray(self.segment_index)[:, None]
         return np.sum(np.where(own, self.skin_weight, 0.0), axis=1)
-
-
-@dataclass(frozen=True, eq=False)
-class Observations:
-    """Simulated camera output with its ground truth.
-
-    Parameters
-    ----------
-    points : (T, K, 3) float64, mm
-        Observed points of each frame, in random order when shuffled; rows
-        after a frame's last point are NaN.
-    true_labels : (T, K) int64
-        Marker index of each point; -1 for a ghost or a NaN padding row.
-    true_positions : (T, M, 3) float64, mm
-        Physical marker centres (skin + soft-tissue artifact, no noise),
-        seen or not.
-    visible : (T, M) bool
-        Marker delivered in the frame (not dropped, not occluded).
-    occluded : (T, M) bool
-        Marker hidden from the cameras by the body (fewer than
-        ``min_cameras`` see it).
-    rate_hz : float, Hz
-        Frame rate.
-    """
-
-    points: np.ndarray
-    true_labels: np.ndarray
-    true_positions: np.ndarray
-    visible: np.ndarray
-    occluded: np.ndarray
-    rate_hz: float
-
-    @property
-    def n_frames(self) -> int:
-        """Number of frames T."""
-        return self.points.shape[0]
-
-    @property
-    def n_markers(self) -> int:
-        """Number of markers M."""
-        return self.true_positions.shape[1]
-
-    @property
-    def point_mask(self) -> np.ndarray:
-        """(T, K) bool: which rows of ``points`` hold a point (not NaN padding)."""
-        return ~np.isnan(self.points[..., 0])
-
-
-def _rng(rng) -> np.random.Generator:
-    if rng is None or isinstance(rng, (np.random.Generator, int, np.integer)):
-        return np.random.default_rng(rng)
-    _fail("rng", "a numpy Generator, an int seed or None", type(rng).__name__)
 
 
 def _number(name: str, value, lo: float = 0.0, hi: float = np.inf) -> float:
@@ -351,129 +286,6 @@ def _skin(transforms, rest, points, skin_index, skin_weight) -> np.ndarray:
     return np.asarray(skin_points(transforms, rest, points, skin_index, skin_weight), dtype=np.float64)
 
 
-def _joint_rotations(transforms: np.ndarray, rest: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``R - I`` of every non-root joint's rotation R relative to rest: (T, J, 9), and the child segments (J,).
-
-    For small rotations it is the skew matrix of the rotation vector (rad); unlike the rotation
-    vector it is smooth and bounded over all rotations (a rotation vector flips by 2 pi when a
-    shoulder passes 180 degrees, and would make the skin jump).
-    """
-    child = np.flatnonzero(parents >= 0)
-    if child.size == 0:
-        return np.zeros((transforms.shape[0], 0, 9)), child
-    par = parents[child]
-    rel = np.einsum("tjki,tjkl->tjil", transforms[:, par, :3, :3], transforms[:, child, :3, :3])
-    rel0 = np.einsum("jki,jkl->jil", rest[par, :3, :3], rest[child, :3, :3])
-    delta = np.einsum("jki,tjkl->tjil", rel0, rel)
-    t, j = delta.shape[:2]
-    return (delta - np.eye(3)).reshape(t, j, 9), child
-
-
-def _soft_tissue(transforms, rest, parents, segment_names, extra_joints, placed, sta_mm, rate_hz, rng) -> np.ndarray:
-    """Soft-tissue displacement of every marker, world frame: (T, M, 3) mm.
-
-    ``extra_joints`` (E, 3) mm: joint centres with no skeleton segment of
-    their own (the wrists), used only for the amplitude near joints.
-    """
-    n_frames, m = transforms.shape[0], placed.n_markers
-    if sta_mm == 0 or m == 0:
-        return np.zeros((n_frames, m, 3))
-    angles, child = _joint_rotations(transforms, rest, parents)  # (T, J, 9)
-    joint_centres = rest[child, :3, 3]  # proximal joint centre of each child segment
-    pos = np.asarray(placed.rest_positions)
-    dist = np.linalg.norm(pos[:, None, :] - joint_centres[None], axis=2)  # (M, J)
-    weight = np.exp(-dist / _STA_JOINT_SCALE_MM)
-    weight /= np.maximum(weight.sum(axis=1, keepdims=True), 1e-300)
-    all_joints = np.concatenate([joint_centres, np.asarray(extra_joints, dtype=np.float64).reshape(-1, 3)])
-    near = np.linalg.norm(pos[:, None, :] - all_joints[None], axis=2).min(axis=1) if len(all_joints) else np.full(m, np.inf)
-    seg = np.asarray(placed.segment_index)
-    n_seg = transforms.shape[1]
-    sigma = rate_hz / (2 * np.pi * _STA_CUTOFF_HZ)
-    pad = int(np.ceil(4 * sigma))
-
-    def field(maps, white):
-        """Unit-RMS mix of a pose-dependent and a slow random field for every marker: (T, M, 3)."""
-        pose = np.einsum("mj,mjab,tjb->tma", weight, maps, angles)
-        scale = np.median(np.sqrt(np.mean(np.sum(pose**2, axis=2), axis=0)))
-        pose = pose / scale if scale > 0 else np.zeros_like(pose)
-        slow = gaussian_filter1d(white, sigma, axis=0, mode="wrap")[pad : pad + n_frames]
-        slow /= np.maximum(np.median(np.sqrt(np.mean(np.sum(slow**2, axis=2), axis=0))), 1e-300)
-        share = _STA_POSE_SHARE if scale > 0 else 0.0
-        return share * pose + np.sqrt(1 - share**2) * slow
-
-    # mm per unit of R - I (mm per rad for small rotations) and white noise: per marker (deformation)
-    # and per segment (shared)
-    own = field(rng.standard_normal((m, child.size, 3, 9)), rng.standard_normal((n_frames + 2 * pad, m, 3)))
-    shared = field(
-        rng.standard_normal((n_seg, child.size, 3, 9))[seg], rng.standard_normal((n_frames + 2 * pad, n_seg, 3))[:, seg]
-    )
-    local = np.sqrt(_STA_SHARED_VARIANCE) * shared + np.sqrt(1 - _STA_SHARED_VARIANCE) * own
-    seg_scale = np.array([STA_SEGMENT_SCALE.get(segment_names[s], 1.0) for s in placed.segment_index])
-    amplitude = seg_scale * (1.0 + np.exp(-((near / _STA_NEAR_JOINT_MM) ** 2)))
-    local *= amplitude[None, :, None]
-    world = np.einsum("tmij,tmj->tmi", transforms[:, placed.segment_index, :3, :3], local)
-    rms = np.sqrt(np.mean(np.sum(world**2, axis=2), axis=0))
-    return world * (sta_mm / np.median(rms))
-
-
-def _burst_dropout(n_frames: int, m: int, rate: float, burst_frames, rng) -> np.ndarray:
-    """Missing mask (T, M) from a two-state Markov chain per marker.
-
-    Stationary missing rate ``rate``; each marker's mean burst length is
-    uniform in ``burst_frames``.
-    """
-    if rate == 0 or m == 0:
-        return np.zeros((n_frames, m), dtype=bool)
-    if rate == 1:
-        return np.ones((n_frames, m), dtype=bool)
-    lo, hi = burst_frames
-    mean_burst = rng.uniform(lo, hi, size=m)
-    p_end = 1.0 / mean_burst
-    p_start = rate / (1.0 - rate) * p_end
-    over = p_start > 1
-    if np.any(over):  # bursts too short for this rate: lengthen them
-        p_start[over] = 1.0
-        p_end[over] = (1.0 - rate) / rate
-    u = rng.random((n_frames, m))
-    missing = np.empty((n_frames, m), dtype=bool)
-    state = rng.random(m) < rate
-    for t in range(n_frames):
-        state = np.where(state, u[t] >= p_end, u[t] < p_start)
-        missing[t] = state
-    return missing
-
-
-def _occlusion(body, transforms, rest, positions, normals, ring, centre_xy, min_cameras, every, cell_mm) -> np.ndarray:
-    """Occluded mask (T, M): fewer than ``min_cameras`` cameras see the marker."""
-    n_frames, m = positions.shape[:2]
-    skin_index = np.asarray(body.skin_index)
-    skin_weight = np.asarray(body.skin_weight)
-    dominant = skin_index[np.arange(len(skin_index)), np.argmax(skin_weight, axis=1)]
-    occ = cluster_mesh(body.vertices, body.faces, dominant, cell_mm=cell_mm)
-    rest_v = np.asarray(body.vertices, dtype=np.float64)[occ.vertex_index]
-    cams = ring.positions_mm(centre_xy)
-    keys = np.arange(0, n_frames, every)
-    if keys[-1] != n_frames - 1:
-        keys = np.append(keys, n_frames - 1)
-    counts = np.zeros((len(keys), m))
-    chunk = 100
-    started = time.perf_counter()
-    for c0 in range(0, len(keys), chunk):
-        kk = keys[c0 : c0 + chunk]
-        posed = _skin(transforms[kk], rest, rest_v, skin_index[occ.vertex_index], skin_weight[occ.vertex_index])
-        for i, t in enumerate(kk):
-            counts[c0 + i] = count_seeing_cameras(
-                posed[i], occ.faces, positions[t], normals[t], cams, max_view_angle_deg=ring.max_view_angle_deg
-            )
-    _log.debug("occlusion: %d key frames, %d faces, %.2f s", len(keys), occ.n_faces, time.perf_counter() - started)
-    if len(keys) == n_frames:
-        full = counts
-    else:
-        frames = np.arange(n_frames)
-        full = np.stack([np.interp(frames, keys, counts[:, j]) for j in range(m)], axis=1)
-    return full < min_cameras - 0.5
-
-
 def _ghosts_inside(body, transforms, rest, frame_index, rng) -> np.ndarray:
     """Points inside the posed body, one per entry of ``frame_index``: (P, 3) mm."""
     p = len(frame_index)
@@ -509,14 +321,6 @@ def _ghosts_inside(body, transforms, rest, frame_index, rng) -> np.ndarray:
     return out
 
 
-def _ghosts_stray(low: np.ndarray, high: np.ndarray, n: int, rng) -> np.ndarray:
-    """Stray reflections: half in the capture volume, half near the floor: (n, 3) mm."""
-    xy = rng.uniform(low, high, size=(n, 2))
-    floor = rng.random(n) < 0.5
-    z = np.where(floor, rng.uniform(0, _FLOOR_BAND_MM, size=n), rng.uniform(0, _STRAY_TOP_MM, size=n))
-    return np.column_stack([xy, z])
-
-
 def simulate_from_transforms(
     body,
     placed: PlacedMarkers,
@@ -526,13 +330,13 @@ def simulate_from_transforms(
     noise_mm: float = 0.0,
     sta_mm: float = 0.0,
     dropout: float = 0.0,
-    burst_frames=(3, 15),
+    burst_frames=BURST_FRAMES,
     cameras=8,
     min_cameras: int = 2,
     occlusion_every: int = 1,
     occluder_cell_mm: float = 30.0,
     ghosts: float = 0.0,
-    ghosts_inside_fraction: float = 0.5,
+    ghosts_inside_fraction: float = GHOSTS_INSIDE_FRACTION,
     shuffle: bool = True,
     deliver_from: int = 0,
     rng=None,
@@ -553,7 +357,7 @@ def simulate_from_transforms(
     -------
     Observations
     """
-    gen = _rng(rng)
+    streams = observation_streams(rng)
     rest = np.asarray(body.skeleton.rest_transforms, dtype=np.float64)
     parents = np.asarray(body.skeleton.segment_parents, dtype=np.int64)
     segment_names = tuple(str(s) for s in body.skeleton.segment_names)
@@ -591,7 +395,6 @@ def simulate_from_transforms(
             or not 0 <= deliver_from < x.shape[0]:
         _fail("deliver_from", f"a frame index in 0..{x.shape[0] - 1}", repr(deliver_from))
 
-    rng_sta, rng_drop, rng_noise, rng_ghost, rng_shuffle = gen.spawn(5)
     m = placed.n_markers
     rest_pos = np.asarray(placed.rest_positions, dtype=np.float64)
     skin_index = np.asarray(placed.skin_index, dtype=np.int64)
@@ -599,7 +402,8 @@ def simulate_from_transforms(
     skinned = _skin(x, rest, rest_pos, skin_index, skin_weight)
     joint_centres = getattr(body, "joint_centres", None) or {}
     wrists = [joint_centres[k] for k in ("wrist_l", "wrist_r") if k in joint_centres]
-    true_positions = skinned + _soft_tissue(x, rest, parents, segment_names, wrists, placed, sta, rate, rng_sta)
+    true_positions = skinned + soft_tissue(x, rest, parents, segment_names, wrists, placed, sta, rate,
+                                           rng=streams.soft_tissue)
     # the skin moves through the whole recording; only the later frames are delivered
     start = int(deliver_from)
     x, skinned, true_positions = x[start:], skinned[start:], true_positions[start:]
@@ -608,51 +412,28 @@ def simulate_from_transforms(
     if ring is not None and m:
         tip = _skin(x, rest, rest_pos + np.asarray(placed.normals), skin_index, skin_weight)
         centre_xy = x[:, int(np.flatnonzero(parents < 0)[0]) if np.any(parents < 0) else 0, :2, 3].mean(axis=0)
-        occluded = _occlusion(
-            body, x, rest, skinned, tip - skinned, ring, centre_xy, min_cameras, int(occlusion_every), occluder_cell_mm
-        )
+        occluded = occlusion_mask(body, x, rest, skinned, tip - skinned, ring, centre_xy, min_cameras,
+                                  int(occlusion_every), occluder_cell_mm)
     else:
         occluded = np.zeros((n_frames, m), dtype=bool)
-    visible = ~occluded & ~_burst_dropout(n_frames, m, drop, tuple(bf), rng_drop)
-    noisy = true_positions + noise * rng_noise.standard_normal(true_positions.shape)
-
-    # ghosts: count per frame, then positions
-    count = rng_ghost.poisson(n_ghosts, size=n_frames) if n_ghosts > 0 else np.zeros(n_frames, dtype=np.int64)
-    inside = rng_ghost.binomial(count, inside_fraction)
-    ghost_frame_in = np.repeat(np.arange(n_frames), inside)
-    ghost_frame_out = np.repeat(np.arange(n_frames), count - inside)
-    ghost_in = _ghosts_inside(body, x, rest, ghost_frame_in, rng_ghost)
+    # stray ghosts: the area the body sweeps, widened by 1 m
     verts = np.asarray(body.vertices, dtype=np.float64)
     root_xy = x[:, :, :2, 3]
     low = np.minimum(verts[:, :2].min(axis=0), root_xy.min(axis=(0, 1))) - _STRAY_MARGIN_MM
     high = np.maximum(verts[:, :2].max(axis=0), root_xy.max(axis=(0, 1))) + _STRAY_MARGIN_MM
-    ghost_out = _ghosts_stray(low, high, len(ghost_frame_out), rng_ghost)
-    ghost_pts = np.concatenate([ghost_in, ghost_out]) + noise * rng_noise.standard_normal((len(ghost_frame_in) + len(ghost_frame_out), 3))
-    ghost_frame = np.concatenate([ghost_frame_in, ghost_frame_out])
-    order = np.argsort(ghost_frame, kind="stable")
-    ghost_pts, ghost_frame = ghost_pts[order], ghost_frame[order]
-    ghost_start = np.searchsorted(ghost_frame, np.arange(n_frames + 1))
-
-    n_points = visible.sum(axis=1) + count
-    k = int(n_points.max()) if n_frames else 0
-    points = np.full((n_frames, k, 3), np.nan)
-    labels = np.full((n_frames, k), -1, dtype=np.int64)
-    for t in range(n_frames):
-        idx = np.flatnonzero(visible[t])
-        frame_pts = np.concatenate([noisy[t, idx], ghost_pts[ghost_start[t] : ghost_start[t + 1]]])
-        frame_lab = np.concatenate([idx, np.full(count[t], -1, dtype=np.int64)])
-        if shuffle:
-            perm = rng_shuffle.permutation(len(frame_lab))
-            frame_pts, frame_lab = frame_pts[perm], frame_lab[perm]
-        points[t, : len(frame_lab)] = frame_pts
-        labels[t, : len(frame_lab)] = frame_lab
-    return Observations(
-        points=points,
-        true_labels=labels,
-        true_positions=true_positions,
-        visible=visible,
+    return observe(
+        true_positions,
         occluded=occluded,
+        dropout=drop,
+        burst_frames=tuple(bf),
+        noise_mm=noise,
+        ghosts=n_ghosts,
+        ghosts_inside_fraction=inside_fraction,
+        inside_ghosts=lambda frame_index, gen: _ghosts_inside(body, x, rest, frame_index, gen),
+        stray_xy=(low, high),
+        shuffle=shuffle,
         rate_hz=rate,
+        rng=streams,
     )
 
 
@@ -664,13 +445,13 @@ def simulate_observations(
     noise_mm: float = 0.0,
     sta_mm: float = 0.0,
     dropout: float = 0.0,
-    burst_frames=(3, 15),
+    burst_frames=BURST_FRAMES,
     cameras=8,
     min_cameras: int = 2,
     occlusion_every: int = 1,
     occluder_cell_mm: float = 30.0,
     ghosts: float = 0.0,
-    ghosts_inside_fraction: float = 0.5,
+    ghosts_inside_fraction: float = GHOSTS_INSIDE_FRACTION,
     shuffle: bool = True,
     frames=None,
     deliver_from: int = 0,

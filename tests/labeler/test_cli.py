@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from labeler.cli import main
-from labeler.evaluate import EvaluationError, corrupt_points, default_fit_frames, evaluate_trial
+from labeler.evaluate import default_fit_frames, evaluate_trial
 from labeler.groups import groups_from_mapping
 from labeler.markerset_file import read_markerset
 from labeler.metrics import SCORE_KEYS
@@ -118,45 +118,6 @@ def test_console_script_is_this_package():
 
 
 # --------------------------------------------------------------------------- evaluate internals
-
-def test_corrupt_points_rates_and_shuffle():
-    rng = np.random.default_rng(0)
-    t, n = 4000, 10
-    pts = rng.uniform(0, 1000, size=(t, n, 3))
-    truth = np.array(list(range(9)) + [-1])
-    obs = corrupt_points(pts, truth, dropout=0.2, ghosts=3, noise_mm=0.0, rng=5)
-    kept_markers = ((obs.truth >= 0) & obs.point_mask).sum()
-    assert kept_markers / (t * 9) == pytest.approx(0.8, abs=0.02)
-    assert ((obs.truth < 0) & obs.point_mask).sum() == t * 4  # the ghost column never drops, + 3 ghosts per frame
-    # bursts: drops come in runs (mean length about 10 frames), not single frames
-    f0 = np.array([0 in obs.truth[f][obs.point_mask[f]] for f in range(t)])
-    runs = np.diff(np.flatnonzero(np.diff(np.r_[1, f0.astype(int), 1]) != 0))[::2]
-    assert runs.mean() > 5
-    # the marker points are the same points, shuffled
-    f = 7
-    for k in np.flatnonzero(obs.point_mask[f] & (obs.truth[f] >= 0)):
-        np.testing.assert_array_equal(obs.points[f, k], pts[f, obs.truth[f, k]])
-    assert not all(np.array_equal(obs.truth[f][obs.point_mask[f]][:9], np.arange(9)) for f in range(20))
-    # same seed, same result
-    again = corrupt_points(pts, truth, dropout=0.2, ghosts=3, rng=5)
-    np.testing.assert_array_equal(again.truth, obs.truth)
-
-
-def test_corrupt_points_ghosts_near_the_body_and_noise():
-    pts = np.zeros((200, 5, 3)) + np.array([[0, 0, 0], [100, 0, 0], [0, 100, 0], [0, 0, 1000], [50, 50, 500]])
-    obs = corrupt_points(pts, np.arange(5), ghosts=5, noise_mm=2.0, stray_fraction=0.0, rng=1)
-    g = obs.points[(obs.truth < 0) & obs.point_mask]
-    assert g.min() >= -10 and g[:, 2].max() <= 1010 and g[:, 0].max() <= 110
-    m = obs.points[(obs.truth == 3) & obs.point_mask]
-    assert np.std(m - [0, 0, 1000]) == pytest.approx(2.0, rel=0.15)
-
-
-def test_corrupt_points_errors():
-    with pytest.raises(EvaluationError, match=r"truth: expected shape \(3,\), got \(2,\)"):
-        corrupt_points(np.zeros((2, 3, 3)), np.zeros(2, int))
-    with pytest.raises(EvaluationError, match=r"ghosts: expected a non-negative integer, got -1"):
-        corrupt_points(np.zeros((2, 3, 3)), np.zeros(3, int), ghosts=-1)
-
 
 def test_default_fit_frames():
     assert default_fit_frames(100) == 60 and default_fit_frames(2751) == 917

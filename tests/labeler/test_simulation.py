@@ -627,3 +627,16 @@ def test_default_body_decimated_occluder_agrees_with_the_full_mesh(default_body,
     full = simulate_observations(default_body, placed, walk, occluder_cell_mm=0, **kw)
     assert 0.02 < full.occluded.mean() < 0.5
     assert np.mean(fast.occluded == full.occluded) > 0.97
+
+
+def test_simulation_uses_the_one_observation_model(box_body, box_placed):
+    """The simulation's dropout and ghost counts are labeler.observations' laws on its streams
+    (the model ``labeler evaluate`` corrupts recorded trials with)."""
+    from labeler.observations import burst_dropout, ghost_counts, observation_streams
+
+    x = _box_motion(500)
+    obs = simulate_from_transforms(box_body, box_placed, x, **_quiet(dropout=0.2, ghosts=3.0, rng=11))
+    streams = observation_streams(11)
+    assert np.array_equal(obs.visible, ~burst_dropout(500, box_placed.n_markers, 0.2, rng=streams.dropout))
+    count, _ = ghost_counts(500, 3.0, rng=streams.ghosts)
+    assert np.array_equal(((obs.true_labels < 0) & obs.point_mask).sum(axis=1), count)

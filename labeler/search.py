@@ -721,6 +721,7 @@ class Labeler(NeighbourPlacement):
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
         """Labels agreed along trajectories (joined across short gaps); positions, statuses and
         confidences to match."""
+        from labeler.agreement import keep_unanimous_labels
         from labeler.trajectories import (bridge_gaps, consensus_labels, joint_mates, label_by_group_distances,
                                           label_by_group_pose, link_points)
 
@@ -732,6 +733,8 @@ class Labeler(NeighbourPlacement):
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
         new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support,
                                         exclusive=True)
+        # a unanimous trajectory too short to gather min_support keeps its frames' labels (2-frame trials)
+        new, support = keep_unanimous_labels(traj, labels, new, support, weights=vote)
         if self.group_fill_frames:
             ms = self.markerset
             extra = None

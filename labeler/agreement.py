@@ -9,8 +9,11 @@ so in a short trial the consensus unlabeled points every frame had labeled alone
 the first 2 frames of OpenSim's subject01_walk1 with the gait2392 marker set
 labeled 70 points in the trial pass against 82 frame by frame.
 
-:func:`keep_unanimous_labels` restores them: a trajectory whose labeled frames all
-gave the same label, and that the consensus left unlabeled, keeps that label in
+:func:`keep_unanimous_labels` restores them, last in the trial pass
+(:meth:`labeler.search.Labeler.agree_trajectories`): a trajectory whose labeled frames all
+gave the same label, and that the consensus and the group fills
+(``label_by_group_distances``, ``label_by_group_pose``, which extend a label to the
+trajectory's other frames) left unlabeled, keeps that label in
 the frames that gave it (only those: the support threshold still decides where a
 label spreads), where no other point holds that marker in the frame. It needs that
 label from at least ``min(min_frames, T - 1)`` frames (2 by default): in a trial
@@ -30,7 +33,7 @@ MIN_FRAMES = 2
 
 
 def keep_unanimous_labels(trajectory, own, agreed, support, *, weights=None, min_frames: int = MIN_FRAMES):
-    """Give back the frames' own labels of unanimous trajectories the consensus left unlabeled.
+    """Give back the frames' own labels of unanimous trajectories the trial pass left unlabeled.
 
     Parameters
     ----------
@@ -39,9 +42,9 @@ def keep_unanimous_labels(trajectory, own, agreed, support, *, weights=None, min
     own : (T, K) int
         Each frame's own label (marker index, -1 unlabeled).
     agreed : (T, K) int
-        The consensus labels (-1 unlabeled).
+        The trial pass's labels (-1 unlabeled).
     support : (T, K) float
-        The consensus support of each agreed label.
+        The support of each agreed label.
     weights : (T, K) float, optional
         Each frame's vote (default 1): a restored label's support is its
         trajectory's votes for it.

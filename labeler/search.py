@@ -733,8 +733,6 @@ class Labeler(NeighbourPlacement):
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
         new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support,
                                         exclusive=True)
-        # a unanimous trajectory too short to gather min_support keeps its frames' labels (2-frame trials)
-        new, support = keep_unanimous_labels(traj, labels, new, support, weights=vote)
         if self.group_fill_frames:
             ms = self.markerset
             extra = None
@@ -754,6 +752,8 @@ class Labeler(NeighbourPlacement):
                                          gate_mm=self.group_pose_gate_mm)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
+        # a unanimous trajectory too short to gather min_support, still unlabeled, keeps its frames' labels
+        new, support = keep_unanimous_labels(traj, labels, new, support, weights=vote)
         t, m = status.shape
         obs = np.full((t, m, 3), np.nan)
         ti, ki = np.nonzero(new >= 0)

@@ -43,8 +43,10 @@ import numpy as np
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
 from body_models.yamlfiles import load_yaml_data
+from labeler.markerset_file import MARKERSET_SCHEMA
+from layoutopt.layout_file import read_layout
 
-__all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_mapping",
+__all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_export_layout", "read_mapping",
            "model_joint_frames", "opensim_markers", "opensim_markerset_xml", "write_opensim_markers",
            "vsk_text", "write_vsk", "read_vsk", "read_vsk_text"]
 
@@ -125,6 +127,58 @@ def read_mapping(path) -> dict:
             raise ExportError(f"{path}: {group}: expected a mapping with body, from and to, got {entry!r:.80}")
         out[str(group)] = {"body": str(entry["body"]), "from": entry["from"], "to": entry["to"]}
     return out
+
+
+def read_export_layout(path, *, export_format: str = "opensim"):
+    """The layout to export from ``path``; a marker set fitted by ``labeler fit`` is refused, saying why.
+
+    A fitted marker set (schema ``asymmark-markerset/1``) cannot be placed on a
+    model's bodies, nor written as a skeleton template, from what it holds:
+    its group frames are the principal axes of each group's markers, not
+    anatomical frames; the joint centres it learned give a bone's axis and
+    length but not its rotation about that axis (nor the hands' and feet's
+    distal joints); and a group of fewer than 3 markers has no frame at all.
+    The message says what to use instead: the layout the suit was designed as,
+    or OpenSim's own marker placement (the Scale tool's MarkerPlacer, from a
+    model marker set of the same names) on a static trial labeled with the set.
+
+    Parameters
+    ----------
+    path : str or Path
+        A layout file (``asymmark-layout/1``).
+    export_format : {"opensim", "vsk"}
+        Named in the refusal.
+
+    Returns
+    -------
+    Layout
+
+    Raises
+    ------
+    ExportError
+        ``path`` is a fitted marker set.
+    LayoutFileError
+        Not a readable layout file.
+    """
+    path = Path(path)
+    schema = None
+    try:
+        data, _ = load_yaml_data(path.read_text(encoding="utf-8"), source=str(path), error=ExportError)
+        schema = data.get("schema") if isinstance(data, Mapping) else None
+    except (OSError, UnicodeDecodeError, ValueError):
+        pass  # read_layout says what is wrong with the file
+    if schema == MARKERSET_SCHEMA:
+        what = "an OpenSim marker set" if export_format == "opensim" else "a Vicon skeleton template (VSK)"
+        raise ExportError(
+            f"{path}: expected a layout (schema asymmark-layout/1), got a marker set fitted by labeler fit "
+            f"({MARKERSET_SCHEMA}), which cannot be exported as {what}: its group frames are the principal "
+            "axes of each group's markers, not anatomical frames, so where its markers sit on the model's bodies "
+            "is unknown (the learned joint centres give a bone's axis and length, not its rotation about the "
+            "axis, and a group of fewer than 3 markers has no frame). Export the layout the suit was designed "
+            "as (layoutopt export LAYOUT.yaml ...), or, from a model marker set with the same marker names, "
+            "move its markers with OpenSim's Scale tool (MarkerPlacer) to a static trial labeled by "
+            f"labeler label STATIC.c3d --markers {path.name} --out static.trc")
+    return read_layout(path)
 
 
 def _import_opensim():

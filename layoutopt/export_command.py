@@ -49,8 +49,8 @@ def run(args) -> int:
     from body_models.files import check_output_path
 
     from layoutopt.cli import CommandLineError
-    from layoutopt.export import RAJAGOPAL_MAPPING, read_mapping, write_opensim_markers, write_vsk
-    from layoutopt.layout_file import read_layout
+    from layoutopt.export import (RAJAGOPAL_MAPPING, read_export_layout, read_mapping, write_opensim_markers,
+                                  write_vsk)
     from layoutopt.sheet_command import body_for_layout
 
     if args.format == "opensim" and args.model is None:
@@ -58,7 +58,7 @@ def run(args) -> int:
     if args.format != "opensim" and (args.model is not None or args.mapping is not None):
         raise CommandLineError(f"--model/--mapping: expected only with --format opensim, got --format {args.format}")
     check_output_path(args.out, inputs=[args.layout, args.model, args.mapping, args.mesh, args.joints])
-    layout = read_layout(args.layout)
+    layout = read_export_layout(args.layout, export_format=args.format)
     body = body_for_layout(layout, mesh=args.mesh, joints=args.joints, units=args.units, up=args.up)
     if args.format == "opensim":
         mapping = RAJAGOPAL_MAPPING if args.mapping is None else read_mapping(args.mapping)

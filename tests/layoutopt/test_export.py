@@ -9,7 +9,7 @@ import pytest
 from body_models.mesh import load_default_body
 from layoutopt.cli import main
 from layoutopt.export import (LAYOUT_JOINTS, RAJAGOPAL_MAPPING, ExportError, opensim_markers, opensim_markerset_xml,
-                              read_vsk, read_vsk_text, vsk_text)
+                              read_export_layout, read_vsk, read_vsk_text, vsk_text)
 from layoutopt.layout_file import build_layout, write_layout
 from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
 
@@ -186,3 +186,49 @@ def test_vsk_with_an_unknown_parameter_is_refused():
 def test_layout_joints_cover_every_group():
     assert set(LAYOUT_JOINTS) == set(GROUPS) == set(RAJAGOPAL_MAPPING)
     assert "layoutopt" in vsk_text.__module__
+
+
+def _fitted_markerset_file(tmp_path):
+    """A marker set as ``labeler fit`` writes it: learned from a labeled trial of two rigid groups."""
+    from labeler.markerset import markerset_from_trajectories
+    from labeler.markerset_file import write_markerset
+
+    rng = np.random.default_rng(3)
+    pelvis = rng.uniform(-120, 120, (4, 3)) + [0, 0, 1000]
+    thigh = rng.uniform(-60, 60, (3, 3)) + [90, 0, 700]
+    frames = []
+    for a in np.linspace(0, 1.0, 80):
+        c, s = np.cos(a), np.sin(a)
+        rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])  # the thigh swings about the hip
+        hip = np.array([90.0, 0, 900])
+        frames.append(np.concatenate([pelvis, (thigh - hip) @ rot.T + hip]))
+    names = ["P1", "P2", "P3", "P4", "T1", "T2", "T3"]
+    ms = markerset_from_trajectories(np.array(frames), names, {"pelvis": names[:4], "thigh_l": names[4:]},
+                                     parents={"thigh_l": "pelvis"})
+    path = tmp_path / "fitted.yaml"
+    write_markerset(path, ms)
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["opensim", "vsk"])
+def test_a_fitted_markerset_is_refused_saying_why_and_what_to_use(tmp_path, capsys, fmt):
+    fitted = _fitted_markerset_file(tmp_path)
+    out = tmp_path / ("m.xml" if fmt == "opensim" else "m.vsk")
+    model = ["--model", str(SHARED / "opensim_core" / "Rajagopal_2015.osim")] if fmt == "opensim" else []
+    assert main(["export", str(fitted), "--format", fmt, *model, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "got a marker set fitted by labeler fit" in err and "not anatomical frames" in err
+    assert "layoutopt export LAYOUT.yaml" in err and "MarkerPlacer" in err and not out.exists()
+    with pytest.raises(ExportError, match=r"fitted\.yaml: expected a layout \(schema asymmark-layout/1\), got a "
+                                          r"marker set fitted by labeler fit"):
+        read_export_layout(fitted, export_format=fmt)
+
+
+def test_read_export_layout_reads_a_layout_and_leaves_bad_files_to_the_layout_reader(layout_file, tmp_path):
+    from layoutopt.layout_file import LayoutFileError
+
+    assert read_export_layout(layout_file).n_markers == 44
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("schema: [unclosed\n")
+    with pytest.raises(LayoutFileError):
+        read_export_layout(bad)

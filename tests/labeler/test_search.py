@@ -467,12 +467,12 @@ def test_frame_table_symmetric_zero_diagonal_sorted(seed, k):
 
 
 def test_status_codes_have_one_home():
+    import labeler.c3d_files as c3d_files
     import labeler.metrics as metrics
     import labeler.neighbours as nb
-    import labeler.trials as trials
     from labeler.status import Status
 
-    for mod in (nb, metrics, trials):
+    for mod in (nb, metrics, c3d_files):  # c3d_files: the statuses written as C3D residuals
         assert mod.STATUS_OBSERVED is Status.OBSERVED and mod.STATUS_AMBIGUOUS is Status.AMBIGUOUS
     assert STATUS_ESTIMATED is Status.ESTIMATED and STATUS_MISSING is Status.MISSING
     assert [int(s) for s in Status] == [0, 1, 2, 3]

@@ -10,7 +10,7 @@ ORDER = ["body_models", "labeler", "layoutopt"]
 EDGE_LIBRARIES = {
     "pyvista": {"body_models/viz.py", "layoutopt/viz.py", "layoutopt/sheet.py"},
     "nlopt": {"layoutopt/optimize.py"},
-    "ezc3d": {"labeler/trials.py"},
+    "ezc3d": {"labeler/c3d_files.py"},  # the C3D format module
     "yaml": {"body_models/yamlfiles.py"},  # the one YAML layer: every YAML file is read and written there
 }
 

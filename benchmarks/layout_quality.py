@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         parser.error(f"--seeds: expected a positive number of runs, got {args.seeds}")
 
     from layoutopt.baselines import best_random_params, symmetric_layout
-    from layoutopt.check_command import check_layout
+    from layoutopt.layout_check import check_layout
     from layoutopt.design import layout_from_params
     from layoutopt.layout_file import write_layout
     from layoutopt.scoring import CONDITIONS, MODES, ScoringError, ScoringTask, mode_scores, score_tasks

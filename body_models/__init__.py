@@ -9,5 +9,8 @@ of :data:`body_models.groups.GROUP_NAMES`), then :mod:`body_models.skeleton`
 :mod:`body_models.bvh` imports BVH). Other bodies come from mesh files through
 :mod:`body_models.meshfiles`; :mod:`body_models.segments` splits a mesh into the
 groups; :mod:`body_models.viz` renders. Every bad input raises
-:class:`body_models.errors.BodyModelError`.
+:class:`body_models.errors.BodyModelError` or a subclass. The package also
+holds what every layer shares: :mod:`body_models.files` (atomic writes),
+:mod:`body_models.yamlfiles` (the YAML layer) and
+:mod:`body_models.commandline` (the shape of the command lines).
 """

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from body_models.errors import BodyModelError
 from body_models import skeleton as _skeleton
 from body_models.motion import Motion
 
@@ -90,7 +91,7 @@ _REQUIRED = tuple(sorted(set(_JOINT_AT.values()) | set(_SEGMENT_DRIVER.values())
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
 
-class BVHError(ValueError):
+class BVHError(BodyModelError):
     """A BVH file is malformed or cannot be retargeted (names the file and line)."""
 
 

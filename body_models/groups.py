@@ -10,7 +10,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from body_models.yamlfiles import load_yaml_data
+from body_models.errors import BodyModelError
+from body_models.yamlfiles import load_yaml_data, load_yaml_file
 
 
 GROUP_NAMES = (
@@ -22,7 +23,7 @@ LIMB_GROUPS = tuple(g for g in GROUP_NAMES if g.endswith(("_l", "_r")))
 """The limb groups (left and right pairs)."""
 
 
-class GroupDefinitionError(ValueError):
+class GroupDefinitionError(BodyModelError):
     """A group definition file is malformed (names the file, key, expected and got)."""
 
 
@@ -185,16 +186,12 @@ def load_group_definitions(path: str | Path | None = None) -> GroupDefinitions:
     >>> len(definitions.group_names), definitions.group_names[0]
     (11, 'head')
     """
+    syntax = "{source}: expected valid YAML, got a parse error: line {line}: {problem}"
     if path is None:
-        text = resources.files("body_models").joinpath("data/groups.yaml").read_text(encoding="utf-8")
         source = "body_models/data/groups.yaml"
+        text = resources.files("body_models").joinpath("data/groups.yaml").read_text(encoding="utf-8")
+        data, _ = load_yaml_data(text, source=source, error=GroupDefinitionError, syntax_message=syntax)
     else:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise GroupDefinitionError(f"{path}: expected a readable groups YAML file, got {exc.strerror}") from None
-        source = str(path)
-    data, _ = load_yaml_data(text, source=source, error=GroupDefinitionError,
-                             syntax_message="{source}: expected valid YAML, got a parse error: line {line}: {problem}")
+        source = str(Path(path))
+        data, _ = load_yaml_file(path, error=GroupDefinitionError, what="groups YAML file", syntax_message=syntax)
     return parse_group_definitions(data, source)

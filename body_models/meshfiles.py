@@ -19,7 +19,7 @@ from body_models import segments as _segments
 from body_models.errors import BodyModelError
 from body_models.files import write_text_atomic
 from body_models.skeleton import REQUIRED_JOINTS
-from body_models.yamlfiles import dump_yaml, load_yaml_data
+from body_models.yamlfiles import dump_yaml, load_yaml_file
 
 UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "dm": 100.0, "m": 1000.0}
 """Length of one unit in millimetres, for mesh and joint files."""
@@ -227,11 +227,7 @@ def read_joint_file(path, *, default_units=None, default_up=None) -> dict:
         or a required joint missing (all listed).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise BodyModelError(f"{path}: expected a readable joint-centre YAML file, got {exc.strerror}") from None
-    data, _ = load_yaml_data(text, source=str(path), error=BodyModelError,
+    data, _ = load_yaml_file(path, error=BodyModelError, what="joint-centre YAML file",
                              syntax_message="{source}: line {line}: expected valid YAML, got a parse error: {problem}")
     if not isinstance(data, dict) or not isinstance(data.get("joints"), dict):
         got = type(data).__name__ if not isinstance(data, dict) else f"keys {sorted(map(str, data))}"

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from body_models.errors import BodyModelError
 from body_models import skeleton as _skeleton
 
 logger = logging.getLogger(__name__)
@@ -38,7 +39,7 @@ logger = logging.getLogger(__name__)
 SYNTHETIC_MOTIONS = ("walk", "run", "turn", "squat", "jump", "arm_raise", "reach", "rom")
 
 
-class MotionError(ValueError):
+class MotionError(BodyModelError):
     """Bad input to a motion function (names what was expected and what arrived)."""
 
 

@@ -71,12 +71,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from body_models.errors import BodyModelError
+
 logger = logging.getLogger(__name__)
 
 DEG = np.pi / 180.0
 
 
-class SkeletonError(ValueError):
+class SkeletonError(BodyModelError):
     """Bad input to a skeleton function (names what was expected and what arrived)."""
 
 

@@ -12,13 +12,15 @@ import logging
 
 import numpy as np
 
+from body_models.errors import BodyModelError
+
 logger = logging.getLogger(__name__)
 
 N_INFLUENCES = 4
 _CHUNK_FRAMES = 64
 
 
-class SkinningError(ValueError):
+class SkinningError(BodyModelError):
     """Bad input to a skinning function (names what was expected and what arrived)."""
 
 

@@ -34,9 +34,12 @@ at: [1.0, 2.5]
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import yaml
+
+from body_models.errors import BodyModelError
 
 __all__ = [
     "Flow",
@@ -49,6 +52,7 @@ __all__ = [
     "load_yaml",
     "key_node_at",
     "load_yaml_data",
+    "load_yaml_file",
     "node_at",
     "node_data",
 ]
@@ -57,7 +61,7 @@ SYNTAX_MESSAGE = "{source} line {line}: YAML syntax error: {problem}"
 """Default message of a YAML syntax error (fields ``source``, ``line``, ``problem``)."""
 
 
-class YamlFileError(ValueError):
+class YamlFileError(BodyModelError):
     """A YAML file is malformed (the default error class of this layer)."""
 
 
@@ -165,6 +169,37 @@ def load_yaml_data(text: str, *, source: str, error=YamlFileError, syntax_messag
     """:func:`load_yaml`, then the document's value: returns ``(data, root_node)``."""
     root = load_yaml(text, source=source, error=error, syntax_message=syntax_message)
     return node_data(root, source=source, error=error), root
+
+
+def load_yaml_file(path, *, error=YamlFileError, what: str = "YAML file", syntax_message: str = SYNTAX_MESSAGE):
+    """Read a YAML file: :func:`load_yaml_data` of its text, returns ``(data, root_node)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; its name is the ``source`` of every message.
+    error : type of Exception
+        The caller's error class, raised when the file cannot be read (also
+        on a syntax error or a duplicate key).
+    what : str
+        What the file should be, for the message of an unreadable file:
+        ``"PATH: expected a readable {what}, got No such file or directory"``.
+    syntax_message : str
+        As for :func:`load_yaml`.
+
+    Examples
+    --------
+    >>> load_yaml_file("absent.yaml", what="groups YAML file")
+    Traceback (most recent call last):
+    ...
+    body_models.yamlfiles.YamlFileError: absent.yaml: expected a readable groups YAML file, got No such file or directory
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: expected a readable {what}, got {getattr(exc, 'strerror', None) or exc}") from None
+    return load_yaml_data(text, source=str(path), error=error, syntax_message=syntax_message)
 
 
 def node_at(root, *keys):

@@ -8,5 +8,7 @@ joint centres), read and written by :mod:`labeler.markerset_file`. Captures are
 simulated by :mod:`labeler.simulation` (cameras in :mod:`labeler.cameras`),
 read and written by :mod:`labeler.trials` (C3D, TRC), scored by
 :mod:`labeler.metrics`; :mod:`labeler.evaluate` measures a real labeled trial;
-:mod:`labeler.cli` is the ``labeler`` command. Imports only ``body_models``.
+:mod:`labeler.cli` is the ``labeler`` command (one module per subcommand in
+:mod:`labeler.commands`); every error derives from
+:class:`labeler.errors.LabelerError`. Imports only ``body_models``.
 """

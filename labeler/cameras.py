@@ -24,13 +24,14 @@ Design decisions
 """
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
+
+from body_models.meshqueries import segments_blocked
+from labeler.errors import LabelerError
 
 __all__ = [
     "CameraRing",
@@ -43,7 +44,7 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 
-class SimulationError(ValueError):
+class SimulationError(LabelerError):
     """Arguments of the observation simulation are inconsistent or out of range."""
 
 
@@ -234,42 +235,6 @@ def cluster_mesh(vertices, faces, vertex_label=None, *, cell_mm: float = 20.0) -
     return OccluderMesh(rep[used], renumber[cf].astype(np.int64))
 
 
-@functools.lru_cache(maxsize=1)
-def _embree_device():
-    """One embree device for every scene (creating a device per frame costs milliseconds)."""
-    from embreex import rtcore
-
-    return rtcore.EmbreeDevice()
-
-
-def _blocked(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Whether each ray segment (origin + s * direction, 0 < s < length) crosses the mesh: (R,) bool."""
-    if len(faces) == 0 or len(origins) == 0:
-        return np.zeros(len(origins), dtype=bool)
-    try:
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:  # embreex is a dependency on x86_64 only: trimesh's numpy ray cast
-        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
-        intersector = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
-        locations, ray_index, _ = intersector.intersects_location(origins, directions, multiple_hits=False)
-        out = np.zeros(len(origins), dtype=bool)
-        ray_index = np.asarray(ray_index, dtype=np.int64)
-        locations = np.asarray(locations, dtype=np.float64).reshape(-1, 3)
-        hit = np.linalg.norm(locations - origins[ray_index], axis=1) < lengths[ray_index]
-        out[ray_index[hit]] = True
-        return out
-    scene = rtcore_scene.EmbreeScene(_embree_device())
-    TriangleMesh(scene, np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.int32))
-    result = scene.run(
-        np.ascontiguousarray(origins, dtype=np.float32),
-        np.ascontiguousarray(directions, dtype=np.float32),
-        dists=np.ascontiguousarray(lengths, dtype=np.float32),
-        query="OCCLUDED",
-    )
-    return np.asarray(result) != -1
-
-
 def count_seeing_cameras(
     mesh_vertices,
     mesh_faces,
@@ -330,6 +295,6 @@ def count_seeing_cameras(
     if pi.size:
         vertices = np.asarray(mesh_vertices, dtype=np.float64)
         faces = np.asarray(mesh_faces)
-        blocked = _blocked(vertices, faces, origin[pi], direction[pi, ci], dist[pi, ci])
+        blocked = segments_blocked(vertices, faces, origin[pi], direction[pi, ci], dist[pi, ci])
         seen[pi[blocked], ci[blocked]] = False
     return seen.sum(axis=1).astype(np.int64)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from labeler.errors import LabelerError
 from .groups import GroupSpec, load_groups
 from .markerset import MarkerSet, markerset_from_trajectories
 from .metrics import LabelingScore, point_outcomes, score_labels
@@ -39,7 +40,7 @@ __all__ = ["Observations", "Evaluation", "EvaluationError", "corrupt_points", "e
 _log = logging.getLogger(__name__)
 
 
-class EvaluationError(ValueError):
+class EvaluationError(LabelerError):
     """The trial or the options cannot be evaluated as asked."""
 
 

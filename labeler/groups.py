@@ -45,7 +45,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from body_models.files import write_text_atomic
-from body_models.yamlfiles import dump_yaml, key_node_at, line_of, load_yaml_data
+from body_models.yamlfiles import dump_yaml, key_node_at, line_of, load_yaml_data, load_yaml_file
+from labeler.errors import LabelerError
 
 __all__ = ["GroupSpec", "GroupSpecError", "PRESETS", "load_groups", "groups_from_mapping", "write_groups"]
 
@@ -57,7 +58,7 @@ PRESETS = ("cmu41", "gait2392", "pig")
 SCHEMA = "asymmark-groups/1"
 
 
-class GroupSpecError(ValueError):
+class GroupSpecError(LabelerError):
     """A groups file or preset is malformed, or does not fit a trial's labels."""
 
 
@@ -305,9 +306,11 @@ def load_groups(source, *, labels: Sequence[str] | None = None) -> GroupSpec:
         spec = groups_from_mapping(source, source="(mapping)")
     else:
         name = str(source)
+        syntax = "groups {source}: line {line}: not valid YAML ({problem})"
         if name in PRESETS:
             text = resources.files("labeler").joinpath("data", f"{name}.yaml").read_text(encoding="utf-8")
             label = f"preset {name!r}"
+            data, node = load_yaml_data(text, source=label, error=GroupSpecError, syntax_message=syntax)
         else:
             path = Path(name)
             if not path.is_file():
@@ -315,10 +318,8 @@ def load_groups(source, *, labels: Sequence[str] | None = None) -> GroupSpec:
                     f"groups: expected a preset ({', '.join(PRESETS)}) or a groups YAML file, got {name!r} "
                     "(no such preset or file)"
                 )
-            text = path.read_text(encoding="utf-8")
             label = str(path)
-        data, node = load_yaml_data(text, source=label, error=GroupSpecError,
-                                    syntax_message="groups {source}: line {line}: not valid YAML ({problem})")
+            data, node = load_yaml_file(path, error=GroupSpecError, what="groups YAML file", syntax_message=syntax)
         spec = groups_from_mapping(data, source=label, nodes=node)
     if labels is not None:
         spec.marker_columns(labels)

@@ -35,6 +35,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from labeler.errors import LabelerError
 from labeler.rigid import rigid_align, rigid_poses
 
 __all__ = [
@@ -62,7 +63,7 @@ MAX_GROUP_DISTANCE_MM = 2500.0
 """Two markers of one body segment further apart than this are not on a person (units, labels)."""
 
 
-class MarkerSetError(ValueError):
+class MarkerSetError(LabelerError):
     """A marker set, or the arguments building one, are inconsistent."""
 
 

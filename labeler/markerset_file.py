@@ -48,7 +48,8 @@ from typing import Mapping
 import numpy as np
 
 from body_models.files import write_text_atomic
-from body_models.yamlfiles import Flow, FlowMapping, Scalar, dump_yaml, line_of, load_yaml_data, node_at
+from body_models.yamlfiles import Flow, FlowMapping, Scalar, dump_yaml, line_of, load_yaml_file, node_at
+from labeler.errors import LabelerError
 
 from .markerset import DEFAULT_TOLERANCE_SCALE, MarkerSet, MarkerSetError, markerset_from_positions
 
@@ -64,7 +65,7 @@ LAYOUT_SCHEMA = "asymmark-layout/1"
 """Schema tag of a layout file (written by :mod:`layoutopt.layout_file`, read here too): its one home."""
 
 
-class MarkerSetFileError(ValueError):
+class MarkerSetFileError(LabelerError):
     """A marker-set or layout file is malformed (the message names file and line)."""
 
 
@@ -159,11 +160,7 @@ class _Doc:
 
     def __init__(self, path: Path):
         self.path = path
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise MarkerSetFileError(f"{path}: cannot read ({exc})") from None
-        self.data, self.node = load_yaml_data(text, source=str(path), error=MarkerSetFileError,
+        self.data, self.node = load_yaml_file(path, error=MarkerSetFileError, what="marker-set or layout file",
                                               syntax_message="{source}, line {line}: not valid YAML ({problem})")
 
     def fail(self, node, msg: str):

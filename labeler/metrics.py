@@ -46,6 +46,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from labeler.errors import LabelerError
 from .status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
 
 __all__ = ["LabelingScore", "MetricsError", "score_labels", "SCORE_KEYS", "OUTCOMES", "point_outcomes"]
@@ -69,7 +70,7 @@ SCORE_KEYS = (
 """The metric keys of :meth:`LabelingScore.as_dict`, in order (counts follow)."""
 
 
-class MetricsError(ValueError):
+class MetricsError(LabelerError):
     """Arrays given to the metrics have inconsistent shapes or values."""
 
 

@@ -92,6 +92,7 @@ import numpy as np
 from numba import njit
 
 from labeler.distances import FrameTable, group_candidates, frame_table, triangle_candidates
+from labeler.errors import LabelerError
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
 from labeler.tables import SearchSettings, SearchTables
 from labeler.neighbours import NeighbourPlacement
@@ -114,10 +115,6 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-
-
-class LabelerError(ValueError):
-    """Bad arguments to the labeler (never raised for a frame's content)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -60,6 +60,7 @@ from collections import deque
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from labeler.errors import LabelerError
 from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
@@ -99,7 +100,7 @@ ONLINE_DEFAULTS = {
 """Default options of :class:`LabelStream` (see its parameters)."""
 
 
-class StreamError(ValueError):
+class StreamError(LabelerError):
     """Bad arguments to the causal labeler (never raised for a frame's content)."""
 
 

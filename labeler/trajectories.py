@@ -43,13 +43,15 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
+from labeler.errors import LabelerError
+
 __all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
            "label_by_group_pose", "joint_mates"]
 
 _BIG = 1e12
 
 
-class TrajectoryError(ValueError):
+class TrajectoryError(LabelerError):
     """Bad arguments to trajectory linking or consensus (never raised for a frame's content)."""
 
 

@@ -64,6 +64,7 @@ from typing import Sequence
 import numpy as np
 
 from body_models.files import atomic_output, write_text_atomic
+from labeler.errors import LabelerError
 
 from .status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
 
@@ -92,7 +93,7 @@ _UNIT_NAME = {1.0: "mm", 10.0: "cm", 1000.0: "m"}
 _UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 
 
-class TrialFileError(ValueError):
+class TrialFileError(LabelerError):
     """A trial file (C3D or TRC) cannot be read or written as asked."""
 
 

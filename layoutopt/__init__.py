@@ -7,7 +7,9 @@ markers may go is :mod:`layoutopt.surface` (skin charts) and
 and :mod:`layoutopt.objective`. A layout is the YAML of
 :mod:`layoutopt.layout_file`; :mod:`layoutopt.scoring` scores it by simulated
 labeling, :mod:`layoutopt.sheet` prints the placement sheet, :mod:`layoutopt.viz`
-and :mod:`layoutopt.plots` draw. :mod:`layoutopt.cli` is the ``layoutopt``
-command (one ``*_command`` module per subcommand). The top layer: imports
+and :mod:`layoutopt.plots` draw. :mod:`layoutopt.layout_check`
+checks a layout's margins. :mod:`layoutopt.cli` is the ``layoutopt`` command
+(one module per subcommand in :mod:`layoutopt.commands`); every error derives
+from :class:`layoutopt.errors.LayoutoptError`. The top layer: imports
 ``labeler`` and ``body_models``.
 """

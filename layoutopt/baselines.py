@@ -10,9 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, build_layout
+from layoutopt.objective import evaluate_problem
+from layoutopt.surface import SurfaceProjection, face_groups, project_to_surface
 
-__all__ = ["best_random_params", "symmetric_layout"]
+__all__ = ["BaselineError", "best_random_params", "symmetric_layout"]
+
+
+class BaselineError(LayoutoptError):
+    """A layout that cannot be turned into its baseline (names what was expected and what arrived)."""
 
 
 def _to_group_frames(body, group_names, marker_group, world):
@@ -41,11 +48,9 @@ def symmetric_layout(layout: Layout, body) -> Layout:
     -------
     Layout
     """
-    from layoutopt.surface import SurfaceProjection, face_groups, project_to_surface
-
     if not np.all(layout.has_surface):
-        raise ValueError("layout: expected surface records for every marker (a designed layout), "
-                         f"got {int((~layout.has_surface).sum())} markers without")
+        raise BaselineError("layout: expected surface records for every marker (a designed layout), "
+                            f"got {int((~layout.has_surface).sum())} markers without")
     world = layout.surface_centres_world().copy()
     point = layout.surface_point.copy()
     normal = layout.surface_normal.copy()
@@ -58,8 +63,8 @@ def symmetric_layout(layout: Layout, body) -> Layout:
             continue
         left, right = layout.group_members(g), layout.group_members(g[:-2] + "_r")
         if len(left) != len(right):
-            raise ValueError(f"layout: expected as many markers on {g} as on its right twin, "
-                             f"got {len(left)} and {len(right)}")
+            raise BaselineError(f"layout: expected as many markers on {g} as on its right twin, "
+                                f"got {len(left)} and {len(right)}")
         mirrored = world[right] * np.array([-1.0, 1.0, 1.0])
         proj = project_to_surface(body, mirrored, faces_mask=fg == body_groups.index(g))
         offset = layout.surface_offset_mm[right]
@@ -92,8 +97,6 @@ def best_random_params(problem, n_evals: int, *, rng=None):
     score : float, mm
     violation_mm : float
     """
-    from layoutopt.objective import evaluate_problem
-
     rng = np.random.default_rng(rng)
     param = problem.parameterization
     best = (-np.inf, np.inf, None)

@@ -47,6 +47,8 @@ from typing import Sequence
 
 import numpy as np
 
+from layoutopt.errors import LayoutoptError
+
 __all__ = [
     "DescribeError",
     "bone_lengths_mm",
@@ -74,7 +76,7 @@ _MIN_BONE_MM = 1.0
 _CARDINALS = ("lateral", "anterior", "medial", "posterior")
 
 
-class DescribeError(ValueError):
+class DescribeError(LayoutoptError):
     """Arguments of a description are malformed."""
 
 

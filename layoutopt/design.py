@@ -20,7 +20,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from body_models.yamlfiles import load_yaml_data
+from body_models.yamlfiles import load_yaml_file
+from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, build_layout
 from layoutopt.margins import build_layout_structure
 from layoutopt.objective import LayoutProblem, ObjectiveSettings
@@ -108,7 +109,7 @@ SHORTLIST_TIME_SHARE = 0.2
 DEFAULT_SHORTLIST_MODE = "online"
 
 
-class DesignError(ValueError):
+class DesignError(LayoutoptError):
     """A design request that cannot be carried out (bad counts, unknown groups)."""
 
 
@@ -160,11 +161,7 @@ def split_marker_count(n_markers: int, groups=tuple(DEFAULT_PER_GROUP)) -> dict[
 def read_per_group_file(path) -> dict[str, int]:
     """Read a per-group marker count file: YAML ``{group: count}`` (or ``per_group: {...}``)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DesignError(f"{path}: expected a readable YAML file of marker counts, got {exc.strerror}") from None
-    data, _ = load_yaml_data(text, source=str(path), error=DesignError,
+    data, _ = load_yaml_file(path, error=DesignError, what="YAML file of marker counts",
                              syntax_message="{source} line {line}: expected YAML `group: count`, got a syntax error "
                                             "({problem})")
     if isinstance(data, dict) and set(data) == {"per_group"}:

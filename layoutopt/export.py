@@ -42,7 +42,8 @@ import numpy as np
 
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
-from body_models.yamlfiles import load_yaml_data
+from body_models.yamlfiles import load_yaml_file
+from layoutopt.errors import LayoutoptError
 
 __all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_mapping",
            "model_joint_frames", "opensim_markers", "opensim_markerset_xml", "write_opensim_markers",
@@ -51,7 +52,7 @@ __all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS",
 _log = logging.getLogger(__name__)
 
 
-class ExportError(ValueError):
+class ExportError(LayoutoptError):
     """A layout cannot be exported as asked (unknown model body or joint, missing mapping, bad file)."""
 
 
@@ -109,11 +110,7 @@ def read_mapping(path) -> dict:
         Not a mapping, an unknown group, or an entry without its keys.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ExportError(f"{path}: expected a readable mapping file, got {exc.strerror or exc}") from None
-    data, _ = load_yaml_data(text, source=str(path), error=ExportError,
+    data, _ = load_yaml_file(path, error=ExportError, what="mapping file",
                              syntax_message="{source}: expected YAML, got a syntax error at line {line}: {problem}")
     if not isinstance(data, Mapping):
         raise ExportError(f"{path}: expected a mapping group -> {{body, from, to}}, got {type(data).__name__}")

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from body_models.meshqueries import body_mesh, cast_rays
 from body_models.segments import segment_frames
 
 __all__ = ["LANDMARKS", "MarkerMeasurement", "palpable_landmarks", "marker_measurements", "measurement_text"]
@@ -95,7 +96,7 @@ def palpable_landmarks(body) -> dict:
     >>> bool(marks["left lateral malleolus"][0] > marks["left medial malleolus"][0])
     True
     """
-    mesh = body.to_trimesh()
+    mesh = body_mesh(body)
     jc = dict(zip(body.skeleton.joint_centre_names, np.asarray(body.skeleton.joint_centres, dtype=np.float64)))
     origins, directions, names = [], [], []
     for name, (joint, (w_up, w_ant, w_lat)) in LANDMARKS.items():
@@ -108,7 +109,7 @@ def palpable_landmarks(body) -> dict:
             origins.append(jc[key])
             directions.append(d / np.linalg.norm(d))
             names.append(f"{'left ' if side == 'l' else 'right ' if side == 'r' else ''}{name}")
-    hits, rays, _ = mesh.ray.intersects_location(np.array(origins), np.array(directions), multiple_hits=True)
+    hits, rays, _ = cast_rays(mesh, np.array(origins), np.array(directions), multiple_hits=True)
     out = {}
     for k, name in enumerate(names):
         mine = hits[rays == k]

@@ -39,7 +39,6 @@ marker radius plus its base when they are centres.
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.metadata
 import logging
 import math
 import re
@@ -51,10 +50,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from body_models.commandline import software_version
 from body_models.files import write_text_atomic
 from body_models.mesh import load_default_body
+from body_models.meshqueries import body_mesh, closest_points
 from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml
 from labeler.markerset_file import LAYOUT_SCHEMA
+from layoutopt.errors import LayoutoptError
 
 __all__ = [
     "SCHEMA",
@@ -94,7 +96,7 @@ _SURFACE_NORMAL_TOL = 1e-3
 _BARYCENTRIC_TOL = 1e-6
 
 
-class LayoutError(ValueError):
+class LayoutError(LayoutoptError):
     """A layout, or the arguments building one, are inconsistent."""
 
 
@@ -104,18 +106,6 @@ class LayoutFileError(LayoutError):
 
 def _fail(what: str, expected: str, got) -> None:
     raise LayoutError(f"{what}: expected {expected}, got {got}")
-
-
-def software_version() -> str:
-    """The installed ``asymmark`` version, or ``'unknown'`` when not installed.
-
-    >>> isinstance(software_version(), str)
-    True
-    """
-    try:
-        return importlib.metadata.version("asymmark")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def marker_names_for_groups(group_names: Sequence[str], marker_group) -> tuple[str, ...]:
@@ -1021,12 +1011,11 @@ def read_layout(path, *, body=None, tol_mm: float = 2.0) -> Layout:
 # --------------------------------------------------------------------------- body check
 
 
-def _closest_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
-    """Closest surface point, its face and the signed distance (outward positive)."""
-    import trimesh
-
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-    closest, distance, face = trimesh.proximity.closest_point(mesh, points)
+def _closest_points(body, points: np.ndarray):
+    """Closest point on the body's skin, its signed distance (outward positive) and its face."""
+    vertices = np.asarray(body.vertices, dtype=np.float64)
+    faces = np.asarray(body.faces, dtype=np.int64)
+    closest, distance, face = closest_points(body_mesh(body), points)
     tri = vertices[faces[face]]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
@@ -1048,9 +1037,7 @@ def _surface_problems(layout: Layout, body, tol_mm: float) -> list[tuple[int, st
         seg_of_group.append(seg_names.index(g))
     seg = np.asarray(seg_of_group)[layout.marker_group]
     world = np.einsum("mij,mj->mi", rest[seg, :3, :3], layout.positions) + rest[seg, :3, 3]
-    vertices = np.asarray(body.vertices, dtype=np.float64)
-    faces = np.asarray(body.faces, dtype=np.int64)
-    _, signed, _ = _closest_points(vertices, faces, world)
+    _, signed, _ = _closest_points(body, world)
     known = layout.has_surface
     expected = np.where(known, layout.surface_offset_mm, 0.0)
     # Floating (farther out than its offset) or buried markers are refused. A centre nearer the

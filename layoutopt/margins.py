@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from layoutopt.errors import LayoutoptError
+
 __all__ = [
     "LayoutStructure",
     "LayoutStructureError",
@@ -49,7 +51,7 @@ __all__ = [
 ]
 
 
-class LayoutStructureError(ValueError):
+class LayoutStructureError(LayoutoptError):
     """A layout's groups, markers or transforms are inconsistent."""
 
 

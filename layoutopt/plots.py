@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from body_models.files import atomic_output, write_text_atomic
+from layoutopt.errors import LayoutoptError
 
 __all__ = [
     "AXIS_LABELS",
@@ -67,7 +68,7 @@ MAX_PLOT_DPI = 2400.0
 _STYLES = ("-o", "--s", "-.^", ":D", "-v", "--P")
 
 
-class PlotError(ValueError):
+class PlotError(LayoutoptError):
     """Curves that cannot be drawn (wrong structure, unknown metric, unreadable file)."""
 
 

@@ -65,7 +65,8 @@ import numpy as np
 from scipy import ndimage
 
 from body_models.groups import GROUP_NAMES
-from body_models.yamlfiles import load_yaml_data
+from body_models.yamlfiles import load_yaml_data, load_yaml_file
+from layoutopt.errors import LayoutoptError
 
 __all__ = [
     "RegionError",
@@ -104,7 +105,7 @@ REGIONS_VERSION = 1
 """The ``version`` a regions file must declare."""
 
 
-class RegionError(ValueError):
+class RegionError(LayoutoptError):
     """A regions file or argument is malformed (names the file, key, expected and got)."""
 
 
@@ -362,18 +363,14 @@ def load_regions(path: str | Path | None = None, *, group_names=GROUP_NAMES) -> 
         The file is unreadable, not YAML (the message gives the line), or a key
         is missing, unknown or of the wrong type (the message names it).
     """
+    syntax = "{source}: expected valid YAML, got a parse error at line {line}: {problem}"
     if path is None:
-        text = resources.files("layoutopt").joinpath("data/regions.yaml").read_text(encoding="utf-8")
         source = "layoutopt/data/regions.yaml"
+        text = resources.files("layoutopt").joinpath("data/regions.yaml").read_text(encoding="utf-8")
+        data, _ = load_yaml_data(text, source=source, error=RegionError, syntax_message=syntax)
     else:
-        path = Path(path)
-        source = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise RegionError(f"{source}: expected a readable regions YAML file, got {exc.strerror}") from None
-    data, _ = load_yaml_data(text, source=source, error=RegionError,
-                             syntax_message="{source}: expected valid YAML, got a parse error at line {line}: {problem}")
+        source = str(Path(path))
+        data, _ = load_yaml_file(path, error=RegionError, what="regions YAML file", syntax_message=syntax)
     return parse_regions(data, source, group_names=group_names)
 
 

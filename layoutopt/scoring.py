@@ -32,6 +32,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, layout_body
 
 __all__ = [
@@ -68,7 +69,7 @@ _CALIBRATION_S = 4.0
 _NATURAL_S = 4.0
 
 
-class ScoringError(ValueError):
+class ScoringError(LayoutoptError):
     """A scoring request that cannot be carried out (bad motion name, bad counts)."""
 
 

@@ -36,6 +36,13 @@ from typing import Sequence
 import numpy as np
 
 from body_models.files import atomic_output
+from body_models.viz import group_colours
+from layoutopt import viz
+from layoutopt.errors import LayoutoptError
+from layoutopt.landmarks import marker_measurements, measurement_text
+from layoutopt.layout_check import check_layout
+from layoutopt.layout_file import LayoutError
+from layoutopt.viz import marker_numbers
 
 __all__ = [
     "DEFAULT_MARKER_SCALE",
@@ -87,7 +94,7 @@ _MARGIN_KEYS = (
 )
 
 
-class SheetError(ValueError):
+class SheetError(LayoutoptError):
     """Bad arguments for a placement sheet (paper, output type, views)."""
 
 
@@ -134,12 +141,8 @@ def _fmt_mm(value) -> str:
 
 
 def _sheet_info(layout, name: str | None) -> dict:
-    from layoutopt.layout_file import LayoutError
-
     margins, source = {}, "recomputed"
     try:
-        from layoutopt.check_command import check_layout
-
         report = check_layout(layout)
         margins = {k: report.get(k) for k, _ in _MARGIN_KEYS}
     except (LayoutError, ValueError) as exc:  # e.g. a group of fewer than 3 markers
@@ -229,8 +232,6 @@ def _draw_view(ax, view, layout, *, number_size=_FONT["number"], marker_scale=DE
     """Show a rendered view in ``ax`` with its visible markers numbered."""
     import matplotlib.patheffects as pe
 
-    from layoutopt.viz import marker_numbers
-
     ax.imshow(view.image, interpolation="lanczos")
     ax.set_xlim(-0.5, view.image.shape[1] - 0.5)
     ax.set_ylim(view.image.shape[0] - 0.5, -0.5)
@@ -257,7 +258,6 @@ def _draw_view(ax, view, layout, *, number_size=_FONT["number"], marker_scale=DE
 
 
 def _legend(page: _Page, layout, y_mm: float) -> None:
-    from body_models.viz import group_colours
     from matplotlib.patches import Rectangle
 
     colours = group_colours(layout.group_names)
@@ -337,10 +337,6 @@ def table_rows(layout, measurements=None) -> list[tuple[str, ...]]:
     >>> table_rows(lay)[2]
     ('3', 'A3', 'head', 'back', '-50.0', '-20.0', '150.2', '14')
     """
-    from layoutopt.viz import marker_numbers
-
-    from layoutopt.landmarks import measurement_text
-
     rows = []
     for i, number in enumerate(marker_numbers(layout)):
         p = layout.positions[i]
@@ -374,7 +370,6 @@ def _table_pages(paper: str, layout, top_mm: float, measurements=None) -> list[l
 
 
 def _draw_table(page: _Page, layout, rows, y_mm: float, *, first: bool, continued: bool) -> None:
-    from body_models.viz import group_colours
     from matplotlib.patches import Rectangle
 
     colours = dict(zip(layout.group_names, group_colours(layout.group_names)))
@@ -423,10 +418,7 @@ def _draw_table(page: _Page, layout, rows, y_mm: float, *, first: bool, continue
 
 
 def _closeup_cell(page: _Page, layout, views, group: str, x_mm, y_mm, w_mm, h_mm) -> None:
-    from body_models.viz import group_colours
     from matplotlib.patches import Rectangle
-
-    from layoutopt.viz import marker_numbers
 
     gi = layout.group_index(group)
     colour = group_colours(layout.group_names)[gi]
@@ -473,8 +465,6 @@ def sheet_figures(layout, body, *, paper: str = "a4", name: str | None = None,
     -------
     list of matplotlib.figure.Figure
     """
-    from layoutopt import viz
-
     paper = _check_paper(paper)
     body_views = viz._check_views(body_views)
     info = _sheet_info(layout, name)
@@ -486,7 +476,6 @@ def sheet_figures(layout, body, *, paper: str = "a4", name: str | None = None,
     group_views = {g: viz.render_group_views(body, layout, g, marker_scale=DEFAULT_MARKER_SCALE) for g in groups}
     width, height = PAPER_SIZES_MM[paper]
     table_top = _MARGIN_MM + 5.0 + 6.0
-    from layoutopt.landmarks import marker_measurements
 
     table_pages = _table_pages(paper, layout, table_top + 5.0, marker_measurements(layout, body))
     total = 1 + n_closeup_pages + len(table_pages)

@@ -80,6 +80,8 @@ from scipy import ndimage
 from scipy.interpolate import RectBivariateSpline
 
 from body_models.groups import GROUP_NAMES, LIMB_GROUPS
+from body_models.meshqueries import cast_rays, triangle_mesh
+from layoutopt.errors import LayoutoptError
 from layoutopt.regions import allowed_mask, bounds_for_group, chart_kind, region_margin, region_weight
 
 __all__ = [
@@ -112,7 +114,7 @@ _JUMP = 4.0  # a step this many times the median step between grid nodes is a ju
 _EPS = 1e-9
 
 
-class SurfaceError(ValueError):
+class SurfaceError(LayoutoptError):
     """A body, chart or parameter array does not fit a surface chart."""
 
 
@@ -342,12 +344,9 @@ def chart_normals(chart: SurfaceChart, u, v) -> np.ndarray:
 def _cast_outermost(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarray,
                     directions: np.ndarray, reach_mm: float):
     """Outermost hit on (vertices, faces) of each ray from ``origins`` along ``directions``."""
-    import trimesh
-
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
     starts = origins + reach_mm * directions
-    locations, index_ray, index_tri = mesh.ray.intersects_location(
-        starts, -directions, multiple_hits=False)
+    locations, index_ray, index_tri = cast_rays(triangle_mesh(vertices, faces), starts, -directions,
+                                                multiple_hits=False)
     n = len(origins)
     distance = np.full(n, np.nan)
     tri = np.full(n, -1, dtype=np.int64)

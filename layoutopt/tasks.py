@@ -21,12 +21,14 @@ import logging
 import os
 from typing import Callable, Sequence
 
+from layoutopt.errors import LayoutoptError
+
 __all__ = ["TaskError", "TaskRunner", "add_task_arguments", "runner_from_args"]
 
 log = logging.getLogger(__name__)
 
 
-class TaskError(ValueError):
+class TaskError(LayoutoptError):
     """Bad task settings (a worker count below 0, an unreachable scheduler)."""
 
 

@@ -37,6 +37,12 @@ from typing import Sequence
 
 import numpy as np
 
+from body_models.meshqueries import body_mesh, cast_rays
+from body_models.viz import group_colours
+from layoutopt.errors import LayoutoptError
+from layoutopt.layout_check import layout_rest_transforms
+from layoutopt.surface import face_groups
+
 __all__ = [
     "HIGHLIGHT_COLOURS",
     "LayoutView",
@@ -93,7 +99,7 @@ BODY_TINT = 0.35
 """Share of the group colour in the body's colour on sheet pictures (the rest is skin grey)."""
 
 
-class VizError(ValueError):
+class VizError(LayoutoptError):
     """Bad arguments to a layout picture (unknown view, marker name, group)."""
 
 
@@ -149,12 +155,10 @@ def marker_world_centres(layout, body=None) -> np.ndarray:
 
     From the surface records when every marker has one, otherwise from the
     group rest transforms of ``body`` (or of the default body scaled as the
-    layout says; see :func:`layoutopt.check_command.layout_rest_transforms`).
+    layout says; see :func:`layoutopt.layout_check.layout_rest_transforms`).
     """
     if layout.has_surface.all():
         return layout.surface_centres_world()
-    from layoutopt.check_command import layout_rest_transforms
-
     x, _ = layout_rest_transforms(layout, body)
     x = x[layout.marker_group]
     return np.einsum("mij,mj->mi", x[:, :3, :3], layout.positions) + x[:, :3, 3]
@@ -227,12 +231,6 @@ def project_parallel(points, focal, direction, mm_per_px: float, size) -> np.nda
     return np.stack([0.5 * w + (p @ right) / mm_per_px, 0.5 * h - (p @ up) / mm_per_px], axis=1)
 
 
-def _ray_mesh(vertices, faces):
-    import trimesh
-
-    return trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64), process=False)
-
-
 def visible_points(mesh, points, direction, *, radius=0.0, face_mask=None, partial: bool = False) -> np.ndarray:
     """Whether each point is seen by an orthographic camera looking along ``-direction``.
 
@@ -271,7 +269,7 @@ def visible_points(mesh, points, direction, *, radius=0.0, face_mask=None, parti
     reach = float(np.ptp(mesh.vertices, axis=0).max()) * 2.0 + 1000.0
     origins = pts + reach * d
     dirs = np.broadcast_to(-d, pts.shape).copy()
-    locations, ray, tri = mesh.ray.intersects_location(origins, dirs, multiple_hits=True)
+    locations, ray, tri = cast_rays(mesh, origins, dirs, multiple_hits=True)
     visible = np.ones(len(pts), dtype=bool)
     if len(ray):
         t = np.einsum("ij,ij->i", locations - origins[ray], dirs[ray])
@@ -312,8 +310,6 @@ def cutaway_face_mask(body, group: str, direction, *, cell_mm: float = 15.0, cle
     other leg in a view of the inner thigh.
     """
     from scipy import ndimage
-
-    from layoutopt.surface import face_groups
 
     groups = [str(g) for g in body.group_names]
     if group not in groups:
@@ -387,15 +383,11 @@ def _body_polydata(body, colours, face_mask=None):
 
 def _layout_colours(layout) -> np.ndarray:
     """(G, 3) float RGB of the layout's groups."""
-    from body_models.viz import group_colours
-
     return group_colours(layout.group_names)
 
 
 def _body_colours(body, *, highlight: str | None = None, tint: float = BODY_TINT) -> np.ndarray:
     """(V, 3) uint8: skin grey tinted by group colour; with ``highlight`` only that group tinted."""
-    from body_models.viz import group_colours
-
     palette = np.vstack([group_colours(body.group_names), SKIN_GREY])
     vg = np.asarray(body.vertex_group)
     group = palette[np.where(vg >= 0, vg, len(body.group_names))]
@@ -517,7 +509,7 @@ def render_layout_views(body, layout, path=None, views=("front", "back", "left",
             raise VizError(f"window_size: expected two positive pixel counts, got {window_size}")
         mm_per_px = float(max((extents[:, 0] / w).max(), (extents[:, 1] / h).max()))
         sizes = [(w, h)] * len(views)
-    mesh = _ray_mesh(vertices, body.faces)
+    mesh = body_mesh(body)
     plotter = _start_plotter(sizes[0])
     try:
         plotter.add_mesh(_body_polydata(body, _body_colours(body)), scalars="rgb", rgb=True,
@@ -600,7 +592,7 @@ def render_group_views(body, layout, group: str, *, n_views: int = 2, candidates
     if not 1 <= n_views <= len(candidates):
         raise VizError(f"n_views: expected 1..{len(candidates)}, got {n_views}")
     vertices = np.asarray(body.vertices, dtype=np.float64)
-    mesh = _ray_mesh(vertices, body.faces)
+    mesh = body_mesh(body)
     quality, masks, partly = _group_view_quality(mesh, body, layout, group, candidates, marker_scale=marker_scale)
     chosen, best = [], np.zeros(quality.shape[1])
     for _ in range(n_views):

@@ -52,7 +52,7 @@ from IPython.display import Image, display
 from body_models.mesh import load_default_body
 from body_models.viz import render_body
 from layoutopt.baselines import symmetric_layout
-from layoutopt.check_command import check_layout
+from layoutopt.layout_check import check_layout
 from layoutopt.design import DEFAULT_PER_GROUP, build_design_problem, design_layout_on_body, layout_from_params
 from layoutopt.layout_file import read_layout, write_layout
 from layoutopt.plots import plot_robustness

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from layoutopt.cli import CommandLineError
+from layoutopt.errors import CommandLineError
 from layoutopt.layout_file import layout_body
 
 
@@ -78,6 +78,54 @@ def load_body(args, *, layout=None):
     body = load_body_mesh(args.mesh, joints=args.joints, rig=args.rig, weights=args.weights, units=args.units, up=args.up)
     if args.height_mm is not None:
         body = scale_body(body, height_mm=args.height_mm)
+    return body
+
+
+def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
+    """The body a layout was designed on, checked against the layout's markers.
+
+    Parameters
+    ----------
+    layout : Layout
+    mesh, joints : path, optional
+        A user's body mesh and its joint-centre file (required when the
+        layout's ``body.name`` is not ``default``).
+    units, up : str, optional
+        As for :func:`body_models.mesh.load_body_mesh`.
+
+    Returns
+    -------
+    body_models.mesh.Body
+        Scaled to the layout's ``body.height_mm`` (and, for the default body,
+        its segment and girth scales).
+
+    Raises
+    ------
+    LayoutError
+        No body for a layout not on the default body, or markers off the body's skin.
+    """
+    from body_models.mesh import load_body_mesh, scale_body
+
+    from layoutopt.layout_file import LayoutError, validate_layout_on_body
+
+    if mesh is None:
+        if joints is not None or units is not None or up is not None:
+            raise CommandLineError("--joints/--units/--up: expected together with --mesh, got no --mesh")
+        if layout.body.name != "default":
+            raise LayoutError(f"body.name: the layout was designed on {layout.body.name!r}; expected --mesh and "
+                              "--joints for that body, got none (only the default body is built in)")
+        body = layout_body(layout)
+    else:
+        if joints is None:
+            raise CommandLineError(f"--mesh {mesh}: expected a joint-centre file with --joints, got none")
+        body = load_body_mesh(mesh, joints=joints, units=units, up=up)
+        if abs(body.height_mm - layout.body.height_mm) > 0.5:
+            body = scale_body(body, height_mm=layout.body.height_mm)
+    try:
+        validate_layout_on_body(layout, body)
+    except LayoutError as exc:
+        raise LayoutError(f"the layout does not sit on the body {body.source!r} "
+                          f"({body.height_mm:.0f} mm): {exc}") from None
     return body
 
 

@@ -15,7 +15,8 @@ import signal
 import sys
 from pathlib import Path
 
-from layoutopt.body_command import add_body_arguments, load_body
+from layoutopt.commands.body import add_body_arguments, load_body
+from layoutopt.errors import CommandLineError
 from layoutopt.tasks import add_task_arguments, runner_from_args
 
 __all__ = ["add_parser", "run"]
@@ -95,7 +96,7 @@ def check_design_arguments(args) -> None:
             return
         if not (math.isfinite(value) and value > 0):
             kind = "integer" if integer else "number"
-            raise ValueError(f"{name}: expected a positive finite {kind}, got {value}")
+            raise CommandLineError(f"{name}: expected a positive finite {kind}, got {value}")
 
     positive("--time-limit-s", args.time_limit_s)
     positive("--evals-per-start", args.evals_per_start, integer=True)
@@ -103,13 +104,13 @@ def check_design_arguments(args) -> None:
     positive("--marker-diameter-mm", args.marker_diameter_mm)
     positive("--min-spacing-mm", args.min_spacing_mm)
     if args.seed is not None and args.seed < 0:
-        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+        raise CommandLineError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.markers is not None:
         if args.markers < 3:
-            raise ValueError(f"--markers: expected at least 3 markers, got {args.markers}")
+            raise CommandLineError(f"--markers: expected at least 3 markers, got {args.markers}")
         if args.markers > MAX_DESIGN_MARKERS:
-            raise ValueError(f"--markers: expected at most {MAX_DESIGN_MARKERS} markers (the limit of what the "
-                             f"design can hold in memory and time), got {args.markers}")
+            raise CommandLineError(f"--markers: expected at most {MAX_DESIGN_MARKERS} markers (the limit of what the "
+                                   f"design can hold in memory and time), got {args.markers}")
 
 
 class _ProgressBar:
@@ -175,14 +176,15 @@ def _run(args) -> int:
                                   design_layout_on_body, measured_group_spreads, read_per_group_file,
                                   split_marker_count)
     from layoutopt.layout_file import write_layout
-    from layoutopt.check_command import check_layout, format_summary
+    from layoutopt.commands.check import format_summary
+    from layoutopt.layout_check import check_layout
 
     from body_models.files import check_output_path
     from layoutopt.optimize import load_checkpoint
 
     check_design_arguments(args)
     if args.resume is not None and not args.resume.is_file():
-        raise ValueError(f"--resume {args.resume}: expected a checkpoint file, got no such file")
+        raise CommandLineError(f"--resume {args.resume}: expected a checkpoint file, got no such file")
     out = Path(args.out)
     check_output_path(out, inputs=[args.per_group, args.regions, args.mesh, args.joints])
     seed = 0 if args.seed is None else args.seed
@@ -196,7 +198,7 @@ def _run(args) -> int:
     body = load_body(args)
     body_name = "default" if args.mesh is None else str(args.mesh)
     if args.shortlist is not None and args.shortlist < 1:
-        raise ValueError(f"--shortlist: expected a positive number of layouts, got {args.shortlist}")
+        raise CommandLineError(f"--shortlist: expected a positive number of layouts, got {args.shortlist}")
     groups = tuple(str(g) for g in body.group_names)
     visibility = None
     if not args.no_visibility:
@@ -217,8 +219,8 @@ def _run(args) -> int:
         per_group = split_marker_count(48 if args.markers is None else args.markers, groups)
         counts_from = "default proportions"
     if sum(per_group.values()) > MAX_DESIGN_MARKERS:
-        raise ValueError(f"--per-group {args.per_group}: expected at most {MAX_DESIGN_MARKERS} markers in all "
-                         f"(the limit of what the design can hold in memory and time), got {sum(per_group.values())}")
+        raise CommandLineError(f"--per-group {args.per_group}: expected at most {MAX_DESIGN_MARKERS} markers in all "
+                               f"(the limit of what the design can hold in memory and time), got {sum(per_group.values())}")
     spreads = measured_group_spreads(body, per_group, regions=args.regions)
     setup = build_design_problem(body, per_group, min_spacing_mm=args.min_spacing_mm,
                                  marker_diameter_mm=args.marker_diameter_mm, regions=args.regions,

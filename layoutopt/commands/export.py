@@ -48,10 +48,10 @@ def run(args) -> int:
     """Run ``layoutopt export``; bad input raises a ValueError/OSError subclass (printed by the CLI)."""
     from body_models.files import check_output_path
 
-    from layoutopt.cli import CommandLineError
+    from layoutopt.errors import CommandLineError
     from layoutopt.export import RAJAGOPAL_MAPPING, read_mapping, write_opensim_markers, write_vsk
     from layoutopt.layout_file import read_layout
-    from layoutopt.sheet_command import body_for_layout
+    from layoutopt.commands.body import body_for_layout
 
     if args.format == "opensim" and args.model is None:
         raise CommandLineError("--format opensim: expected --model MODEL.osim, got none")

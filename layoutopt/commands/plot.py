@@ -42,7 +42,7 @@ def run(args) -> int:
     """Run ``layoutopt plot``; bad input raises a ValueError subclass (printed by the CLI)."""
     from body_models.files import check_output_path
 
-    from layoutopt.cli import CommandLineError
+    from layoutopt.errors import CommandLineError
     from layoutopt.plots import MAX_PLOT_DPI, merge_curves, plot_robustness, read_curves
 
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):

@@ -11,7 +11,8 @@ import argparse
 import json
 from pathlib import Path
 
-from layoutopt.body_command import add_body_arguments, load_body
+from layoutopt.commands.body import add_body_arguments, load_body
+from layoutopt.errors import CommandLineError
 from layoutopt.tasks import add_task_arguments, runner_from_args
 
 __all__ = ["add_parser", "run"]
@@ -143,15 +144,15 @@ def run(args) -> int:
     from layoutopt.scoring import robustness_curves, score_layout
 
     if args.frames < 1:
-        raise ValueError(f"--frames: expected a positive number of frames, got {args.frames}")
+        raise CommandLineError(f"--frames: expected a positive number of frames, got {args.frames}")
     if args.seed < 0:
-        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+        raise CommandLineError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.lag < 0:
-        raise ValueError(f"--lag: expected a non-negative number of frames, got {args.lag}")
+        raise CommandLineError(f"--lag: expected a non-negative number of frames, got {args.lag}")
     if args.lag and not args.online:
-        raise ValueError(f"--lag: expected together with --online, got --lag {args.lag} alone")
+        raise CommandLineError(f"--lag: expected together with --online, got --lag {args.lag} alone")
     if args.baseline and args.plot is None:
-        raise ValueError("--baseline: expected together with --plot, got no --plot")
+        raise CommandLineError("--baseline: expected together with --plot, got no --plot")
     layout = read_layout(args.layout)
     body = load_body(args, layout=layout)
     score = score_layout(layout, body, motion=args.motion, frames=args.frames, dropout=args.dropout,

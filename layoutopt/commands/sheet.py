@@ -19,7 +19,10 @@ import json
 import logging
 from pathlib import Path
 
-__all__ = ["add_parser", "body_for_layout", "run"]
+from layoutopt.commands.body import body_for_layout
+from layoutopt.errors import CommandLineError
+
+__all__ = ["add_parser", "run"]
 
 _log = logging.getLogger(__name__)
 
@@ -53,60 +56,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
-    """The body a layout was designed on, checked against the layout's markers.
-
-    Parameters
-    ----------
-    layout : Layout
-    mesh, joints : path, optional
-        A user's body mesh and its joint-centre file (required when the
-        layout's ``body.name`` is not ``default``).
-    units, up : str, optional
-        As for :func:`body_models.mesh.load_body_mesh`.
-
-    Returns
-    -------
-    body_models.mesh.Body
-        Scaled to the layout's ``body.height_mm`` (and, for the default body,
-        its segment and girth scales).
-
-    Raises
-    ------
-    LayoutError
-        No body for a layout not on the default body, or markers off the body's skin.
-    """
-    from body_models.mesh import load_body_mesh, scale_body
-
-    from layoutopt.cli import CommandLineError
-    from layoutopt.layout_file import LayoutError, layout_body, validate_layout_on_body
-
-    if mesh is None:
-        if joints is not None or units is not None or up is not None:
-            raise CommandLineError("--joints/--units/--up: expected together with --mesh, got no --mesh")
-        if layout.body.name != "default":
-            raise LayoutError(f"body.name: the layout was designed on {layout.body.name!r}; expected --mesh and "
-                              "--joints for that body, got none (only the default body is built in)")
-        body = layout_body(layout)
-    else:
-        if joints is None:
-            raise CommandLineError(f"--mesh {mesh}: expected a joint-centre file with --joints, got none")
-        body = load_body_mesh(mesh, joints=joints, units=units, up=up)
-        if abs(body.height_mm - layout.body.height_mm) > 0.5:
-            body = scale_body(body, height_mm=layout.body.height_mm)
-    try:
-        validate_layout_on_body(layout, body)
-    except LayoutError as exc:
-        raise LayoutError(f"the layout does not sit on the body {body.source!r} "
-                          f"({body.height_mm:.0f} mm): {exc}") from None
-    return body
-
-
 def run(args) -> int:
     """Run ``layoutopt sheet``; bad input raises a ValueError subclass (printed by the CLI)."""
     from body_models.files import check_output_path
 
-    from layoutopt.cli import CommandLineError
     from layoutopt.layout_file import read_layout
     from layoutopt.sheet import make_sheet
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from layoutopt.check_command import check_layout, layout_rest_transforms
+from layoutopt.layout_check import check_layout, layout_rest_transforms
 from layoutopt.cli import main
 from layoutopt.layout_file import BodyInfo, Layout, LayoutError, layout_to_yaml, marker_names_for_groups, write_layout
 from layoutopt.margins import build_layout_structure, layout_margins

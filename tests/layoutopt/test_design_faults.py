@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from layoutopt.cli import main
-from layoutopt.design_command import MAX_DESIGN_MARKERS
+from layoutopt.commands.design import MAX_DESIGN_MARKERS
 from layoutopt.layout_file import read_layout
 from layoutopt.optimize import DesignCheckpoint, load_checkpoint, save_checkpoint
 

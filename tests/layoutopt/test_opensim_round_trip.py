@@ -17,7 +17,7 @@ from labeler.simulation import place_markers, simulate_observations
 from labeler.trials import write_trc
 from layoutopt.cli import main as layoutopt_main
 from layoutopt.layout_file import read_layout
-from layoutopt.sheet_command import body_for_layout
+from layoutopt.commands.body import body_for_layout
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 LAYOUT = Path(__file__).parent / "data" / "seed0_layout.yaml"

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from layoutopt import plot_command
+from layoutopt.commands import plot as plot_command
 from layoutopt.plots import AXIS_LABELS, PlotError, check_curves, merge_curves, plot_robustness, read_curves
 
 

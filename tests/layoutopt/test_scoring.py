@@ -6,7 +6,7 @@ import pytest
 
 from body_models.mesh import load_default_body
 from layoutopt.baselines import best_random_params, symmetric_layout
-from layoutopt.check_command import check_layout
+from layoutopt.layout_check import check_layout
 from layoutopt.cli import main
 from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout

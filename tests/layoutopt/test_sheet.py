@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from body_models.mesh import load_default_body
-from layoutopt import sheet, sheet_command
+from layoutopt import sheet
+from layoutopt.commands.body import body_for_layout
 from layoutopt.cli import main
 from layoutopt.layout_file import build_layout, write_layout
 from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
@@ -149,4 +150,4 @@ def test_sheet_command_refuses_a_layout_off_its_body(layout, tmp_path, capsys):
 
 
 def test_body_for_layout_rebuilds_the_scaled_default_body(body, layout):
-    assert sheet_command.body_for_layout(layout).height_mm == pytest.approx(body.height_mm)
+    assert body_for_layout(layout).height_mm == pytest.approx(body.height_mm)

@@ -31,6 +31,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 
 from body_models.errors import BodyModelError
 from body_models.meshfiles import default_body_arrays
@@ -156,8 +157,6 @@ class Body:
 
     def to_trimesh(self):
         """The rest-pose mesh as a :class:`trimesh.Trimesh` (vertices in mm, not processed)."""
-        import trimesh
-
         return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
 
 

@@ -9,11 +9,14 @@ together into a :class:`body_models.mesh.Body`.
 from __future__ import annotations
 
 import functools
+import json
 import warnings
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
 
 from body_models import segments as _segments
 from body_models.errors import BodyModelError
@@ -126,8 +129,6 @@ def read_mesh_file(path, *, units=None, up=None):
     BodyModelError
         The file cannot be read, or has no faces.
     """
-    import trimesh
-
     path = Path(path)
     if not path.is_file():
         raise BodyModelError(f"{path}: expected a mesh file, got no such file")
@@ -196,8 +197,6 @@ def check_single_body(vertices, faces, path) -> None:
     path : str
         The file, for the message.
     """
-    import trimesh
-
     used = np.unique(faces)
     components = trimesh.graph.connected_components(trimesh.geometry.faces_to_edges(faces), nodes=used, min_len=1)
     if len(components) > 1:
@@ -255,8 +254,6 @@ def _cube_transfer():
     """Affine weights placing each MakeHuman joint cube centre from nearby body vertices."""
     data = _default_arrays()
     vertices = data["vertices"].astype(np.float64)
-    from scipy.spatial import cKDTree
-
     tree = cKDTree(vertices)
     out = {}
     for name, centre in zip(data["joint_names"], data["joint_centres"].astype(np.float64)):
@@ -317,8 +314,6 @@ def rig_bone_ends(rig: dict, vertices, what: str):
 
 def read_json_file(path, what: str):
     """Parse a JSON file; a :class:`BodyModelError` names the file and line when it cannot."""
-    import json
-
     path = Path(path)
     try:
         return json.loads(path.read_text(encoding="utf-8"))

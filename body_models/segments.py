@@ -14,6 +14,7 @@ import logging
 
 import numpy as np
 import scipy.sparse
+import trimesh
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -508,12 +509,9 @@ def subdivide_body(body, max_edge_mm: float):
 
     Raises
     ------
-    ValueError
+    BodyModelError
         ``max_edge_mm`` is not positive.
     """
-    import trimesh
-
-
     if not max_edge_mm > 0:
         raise BodyModelError(f"subdivide_body: expected max_edge_mm > 0, got {max_edge_mm!r}")
     vertices, faces, face_index = trimesh.remesh.subdivide_to_size(body.vertices, body.faces, max_edge=max_edge_mm, max_iter=20, return_index=True)

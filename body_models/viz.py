@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from body_models.errors import BodyModelError
+from body_models.skinning import skin_points
 
 logger = logging.getLogger(__name__)
 
@@ -98,8 +99,6 @@ def posed_vertices(body, transforms) -> np.ndarray:
     -------
     (V, 3) or (T, V, 3) float64, mm
     """
-    from body_models.skinning import skin_points
-
     transforms = np.asarray(transforms, dtype=np.float64)
     single = transforms.ndim == 3
     posed = skin_points(transforms[None] if single else transforms, body.skeleton.rest_transforms, body.vertices, body.skin_index, body.skin_weight)

@@ -56,6 +56,7 @@ from body_models.mesh import load_default_body
 from body_models.meshqueries import body_mesh, closest_points
 from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml
 from labeler.markerset_file import LAYOUT_SCHEMA
+from layoutopt.describe import describe_layout_markers
 from layoutopt.errors import LayoutoptError
 
 __all__ = [
@@ -583,8 +584,6 @@ def build_layout(body, group_names: Sequence[str], marker_group, positions, *, s
     -------
     Layout
     """
-    from layoutopt.describe import describe_layout_markers
-
     group_names = tuple(str(g) for g in group_names)
     mg = np.asarray(marker_group, dtype=np.int64)
     positions = np.asarray(positions, dtype=np.float64)

@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
+from scipy.interpolate import RectBivariateSpline
 
 from body_models.groups import GROUP_NAMES
 from body_models.yamlfiles import load_yaml_data, load_yaml_file
@@ -533,8 +534,6 @@ def region_margin(regions: Regions, chart, u, v) -> tuple[np.ndarray, np.ndarray
 
 @functools.lru_cache(maxsize=64)
 def _mask_spline(regions: Regions, chart):
-    from scipy.interpolate import RectBivariateSpline
-
     # One node inside the mask, so that the field's 0.5 level stays within it.
     # The box is left out: the optimizer's bounds hold it exactly.
     mask = _mask(regions, chart, None, None, body=None, box=False)

@@ -76,11 +76,13 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Sequence
 
 import numpy as np
+import trimesh
 from scipy import ndimage
 from scipy.interpolate import RectBivariateSpline
+from scipy.spatial import cKDTree
 
 from body_models.groups import GROUP_NAMES, LIMB_GROUPS
-from body_models.meshqueries import cast_rays, triangle_mesh
+from body_models.meshqueries import body_mesh, cast_rays, closest_points, triangle_mesh
 from layoutopt.errors import LayoutoptError
 from layoutopt.regions import allowed_mask, bounds_for_group, chart_kind, region_margin, region_weight
 
@@ -459,8 +461,6 @@ def chart_from_mesh(vertices, faces, *, group: str, kind: str, centre, length_mm
     bary = np.full((len(distance), 3), np.nan)
     incidence = np.zeros(len(distance))
     if valid.any():
-        import trimesh
-
         corners = vertices[faces[tri[valid]]]
         bary[valid] = trimesh.triangles.points_to_barycentric(corners, loc[valid])
         face_normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -497,8 +497,6 @@ def chart_from_mesh(vertices, faces, *, group: str, kind: str, centre, length_mm
     continuous = ndimage.binary_erosion(wide, np.ones((3, 3), bool), border_value=1)[:, 1:-1]
     neighbour = np.full(n_u * n_v, np.inf)
     if neighbour_points is not None and len(neighbour_points):
-        from scipy.spatial import cKDTree
-
         neighbour, _ = cKDTree(np.asarray(neighbour_points, np.float64).reshape(-1, 3)).query(skin)
     return SurfaceChart(
         group=group, kind=kind, centre=centre, axis=axis, anterior=anterior, side=side_dir,
@@ -917,8 +915,6 @@ def project_to_surface(body, world_points, *, faces_mask=None) -> SurfaceProject
     SurfaceProjection
         ``face_index`` into ``body.faces``; ``points`` in the world frame.
     """
-    import trimesh
-
     pts = np.asarray(world_points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
         _fail("world_points", "a finite (N, 3) array", pts.shape)
@@ -927,11 +923,11 @@ def project_to_surface(body, world_points, *, faces_mask=None) -> SurfaceProject
     index = np.arange(len(faces))
     if faces_mask is not None:
         index = np.flatnonzero(np.asarray(faces_mask, dtype=bool))
-    mesh = trimesh.Trimesh(vertices, faces[index], process=False)
-    points, _, tri = mesh.nearest.on_surface(pts)
+    mesh = body_mesh(body) if faces_mask is None else triangle_mesh(vertices, faces[index])
+    points, _, tri = closest_points(mesh, pts)
     tri = np.asarray(tri, dtype=np.int64)
     bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], points)
-    full = trimesh.Trimesh(vertices, faces, process=False)
+    full = body_mesh(body)
     vn = np.asarray(full.vertex_normals)
     body_face = index[tri]
     normal = np.einsum("ij,ijk->ik", bary, vn[faces[body_face]])

@@ -29,6 +29,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import RectBivariateSpline
+from scipy.spatial import cKDTree
+
+from body_models.skeleton import forward_kinematics
+from body_models.skinning import skin_points
+from labeler.cameras import CameraRing, cluster_mesh, count_seeing_cameras
+from layoutopt.scoring import LIBRARY, scoring_motion
+from layoutopt.surface import chart_normals, chart_points
 
 __all__ = ["VISIBILITY_VERSION", "VisibilityField", "VisibilityMap", "cache_dir", "compute_visibility",
            "group_visibility", "load_visibility"]
@@ -105,12 +113,6 @@ def compute_visibility(body, charts, *, frames: int = 1000, every: int = 10, cam
     -------
     VisibilityMap
     """
-    from body_models.skinning import skin_points
-    from body_models.skeleton import forward_kinematics
-    from labeler.cameras import CameraRing, cluster_mesh, count_seeing_cameras
-    from layoutopt.scoring import LIBRARY, scoring_motion
-    from layoutopt.surface import chart_normals, chart_points
-
     names = tuple(charts)
     motion = scoring_motion(body, LIBRARY, frames=frames, rng=seed)
     x = forward_kinematics(body.skeleton, motion.q[::max(int(every), 1)])   # (T, S, 4, 4)
@@ -217,8 +219,6 @@ class VisibilityField:
     """
 
     def __init__(self, vmap: VisibilityMap):
-        from scipy.interpolate import RectBivariateSpline
-
         self.vmap = vmap
         pad = 3
         v = vmap.v_grid
@@ -260,8 +260,6 @@ def group_visibility(vmap: VisibilityMap, group_names, marker_group, positions, 
         ``{"group_3_visible_fraction": {group: fraction}, "marker_visible_fraction": (M,) list}``;
         a group the map does not cover gets None.
     """
-    from scipy.spatial import cKDTree
-
     marker_group = np.asarray(marker_group)
     positions = np.asarray(positions, dtype=float)
     per_group, per_marker = {}, [None] * len(marker_group)

@@ -29,6 +29,7 @@ point along the skin normal, so an enlarged marker still sits on the skin.
 """
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from scipy import ndimage
 
 from body_models.meshqueries import body_mesh, cast_rays
 from body_models.viz import group_colours
@@ -309,8 +311,6 @@ def cutaway_face_mask(body, group: str, direction, *, cell_mm: float = 15.0, cle
     skin there, e.g. the arm in front of the thorax in a side view, or the
     other leg in a view of the inner thigh.
     """
-    from scipy import ndimage
-
     groups = [str(g) for g in body.group_names]
     if group not in groups:
         raise VizError(f"group: expected one of {groups}, got {group!r}")
@@ -401,8 +401,6 @@ def _body_colours(body, *, highlight: str | None = None, tint: float = BODY_TINT
 
 def _start_plotter(size, off_screen=True):
     """A white plotter; off-screen ones skip multi-sampling (3x faster in software GL)."""
-    import copy
-
     import pyvista as pv
 
     theme = copy.deepcopy(pv.global_theme)

@@ -213,7 +213,7 @@ REAL_TRIALS = (
 def real_trial_case(path, groups, *, dropout=0.1, ghosts=3, seed=0):
     """(Labeler, frames as a list of (K_t, 3) arrays, truth (T, K)) as ``labeler evaluate`` builds them."""
     from labeler.evaluate import corrupt_points, default_fit_frames
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.markerset import markerset_from_trajectories
     from labeler.trials import read_trial
 

@@ -107,7 +107,7 @@ def _overhead(trial, spec) -> tuple[float, float]:
 
 def real_trials() -> list:
     from labeler.evaluate import evaluate_trial
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.trials import read_trial
 
     out = []

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from labeler.errors import LabelerError
-from .groups import GroupSpec, load_groups
+from .marker_groups import GroupSpec, load_groups
 from .markerset import MarkerSet, markerset_from_trajectories
 from .metrics import LabelingScore, point_outcomes, score_labels
 from .trials import Trial

@@ -67,7 +67,7 @@ def _num(v, unit: str) -> str:
 def run(args) -> int:
     """Run ``labeler evaluate``; bad input raises a project error (printed by the CLI)."""
     from labeler.evaluate import evaluate_trial
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.metrics import OUTCOMES
     from labeler.trials import read_trial
 

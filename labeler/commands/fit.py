@@ -32,7 +32,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     """Run ``labeler fit``; bad input raises a project error (printed by the CLI)."""
     from body_models.files import check_output_path
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.markerset import markerset_from_trajectories
     from labeler.markerset_file import write_markerset
     from labeler.plausibility import trial_warnings

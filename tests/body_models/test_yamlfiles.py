@@ -95,7 +95,7 @@ def test_typed_readers_return_values():
 
 def test_package_readers_refuse_duplicate_keys(tmp_path):
     """Issue 13: a groups YAML or a --per-group file with a key twice was merged silently."""
-    from labeler.groups import GroupSpecError, load_groups
+    from labeler.marker_groups import GroupSpecError, load_groups
     from layoutopt.design import DesignError, read_per_group_file
 
     g = tmp_path / "g.yaml"

@@ -7,7 +7,7 @@ import pytest
 
 from labeler.cli import main
 from labeler.evaluate import EvaluationError, corrupt_points, default_fit_frames, evaluate_trial
-from labeler.groups import groups_from_mapping
+from labeler.marker_groups import groups_from_mapping
 from labeler.markerset_file import read_markerset
 from labeler.metrics import SCORE_KEYS
 from labeler.trials import Trial, read_trial, write_c3d, write_trc

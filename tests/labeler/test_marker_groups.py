@@ -1,11 +1,11 @@
-"""Tests of labeler.groups: presets and groups files."""
+"""Tests of labeler.marker_groups: presets and groups files."""
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from labeler.groups import PRESETS, GroupSpec, GroupSpecError, groups_from_mapping, load_groups, write_groups
+from labeler.marker_groups import PRESETS, GroupSpec, GroupSpecError, groups_from_mapping, load_groups, write_groups
 from labeler.trials import read_trial
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"

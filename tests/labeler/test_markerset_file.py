@@ -166,7 +166,7 @@ def test_fit_of_a_real_trial_round_trips(tmp_path):
     shared = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "opensim_core" / "subject01_walk1.trc"
     if not shared.is_file():
         pytest.skip(f"../shared/data not found: {shared}")
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.trials import read_trial
 
     trial = read_trial(shared)

@@ -156,7 +156,10 @@ class Body:
         return self.vertex_group == self.group_names.index(name)
 
     def to_trimesh(self):
-        """The rest-pose mesh as a :class:`trimesh.Trimesh` (vertices in mm, not processed)."""
+        """The rest-pose mesh as a new :class:`trimesh.Trimesh` (vertices in mm, not processed).
+
+        For queries, :func:`body_models.meshqueries.body_mesh` keeps one per body.
+        """
         return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
 
 

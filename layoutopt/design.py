@@ -69,6 +69,12 @@ DEFAULT_SPREAD_MM = {
 #: Objective evaluations per start of a design (each start is one nlopt run in rounds).
 DEFAULT_EVALS_PER_START = 1500
 
+#: Independent starts of a design (``layoutopt design --starts``).
+DEFAULT_N_STARTS = 4
+
+#: Objective evaluations of a whole design run: it ends by this budget well inside the time limit.
+DEFAULT_TOTAL_EVALS = 6000
+
 #: The nlopt algorithm of the design (the epigraph max-min with analytic gradients).
 ALGORITHM = "LD_SLSQP"
 
@@ -423,10 +429,10 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
-    n_starts = 4 if n_starts is None else int(n_starts)
+    n_starts = DEFAULT_N_STARTS if n_starts is None else int(n_starts)
     max_evals_per_start = DEFAULT_EVALS_PER_START if max_evals_per_start is None else int(max_evals_per_start)
     n_refine = 200 if n_refine is None else int(n_refine)
-    max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
+    max_total_evals = DEFAULT_TOTAL_EVALS if max_total_evals is None else int(max_total_evals)
     budget = Budget(max_evals=int(max_evals_per_start))
     starts_limit_s = time_limit_s
     if time_limit_s is not None and shortlist and shortlist > 1:

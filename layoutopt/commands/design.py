@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from layoutopt.commands.body import add_body_arguments, load_body
+from layoutopt.design import DEFAULT_EVALS_PER_START, DEFAULT_N_STARTS, DEFAULT_TOTAL_EVALS
 from layoutopt.errors import CommandLineError
 from layoutopt.tasks import add_task_arguments, runner_from_args
 
@@ -49,10 +50,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="where markers may go (default: the package's regions.yaml)")
     p.add_argument("--seed", type=int, default=None,
                    help="random seed: the same seed gives the same layout (default 0; with --resume, the checkpoint's)")
-    p.add_argument("--starts", type=int, default=None, metavar="N", help="independent starts, run in parallel (default 4)")
+    p.add_argument("--starts", type=int, default=None, metavar="N", help=f"independent starts, run in parallel (default {DEFAULT_N_STARTS})")
     p.add_argument("--evals-per-start", type=int, default=None, metavar="N",
-                   help="objective evaluations per start (default 1500; the whole run stops after "
-                        "6000); a run that ends by its budget rather than the time limit is "
+                   help=f"objective evaluations per start (default {DEFAULT_EVALS_PER_START}; the whole run stops after "
+                        f"{DEFAULT_TOTAL_EVALS}); a run that ends by its budget rather than the time limit is "
                         "reproducible")
     p.add_argument("--time-limit-s", type=float, default=300.0, metavar="T",
                    help="wall-clock limit of the whole run (default 300)")
@@ -171,7 +172,7 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from layoutopt.design import (DEFAULT_EVALS_PER_START, DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
+    from layoutopt.design import (DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
                                   DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
                                   design_layout_on_body, measured_group_spreads, read_per_group_file,
                                   split_marker_count)
@@ -228,9 +229,9 @@ def _run(args) -> int:
     checkpoint = args.checkpoint or out.with_name(out.name + ".checkpoint.npz")
     check_output_path(checkpoint, option="--checkpoint", inputs=[args.per_group, args.regions, out])
     shortlist = DEFAULT_SHORTLIST if args.shortlist is None else args.shortlist
-    n_starts = 4 if args.starts is None else args.starts
+    n_starts = DEFAULT_N_STARTS if args.starts is None else args.starts
     evals = DEFAULT_EVALS_PER_START if args.evals_per_start is None else args.evals_per_start
-    planned = max(n_starts, -(-6000 // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
+    planned = max(n_starts, -(-DEFAULT_TOTAL_EVALS // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
     bar = _ProgressBar(planned, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:

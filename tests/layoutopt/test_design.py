@@ -8,7 +8,6 @@ import time
 import numpy as np
 import pytest
 
-from body_models.mesh import load_default_body
 from layoutopt.cli import main
 from layoutopt.design import (DEFAULT_PER_GROUP, DesignError, build_design_problem,
                               design_layout_on_body, neighbour_group_pairs, read_per_group_file,
@@ -16,11 +15,6 @@ from layoutopt.design import (DEFAULT_PER_GROUP, DesignError, build_design_probl
 from layoutopt.layout_file import read_layout
 
 TINY = {"head": 3, "thigh_l": 3, "thigh_r": 3}
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
 
 
 @pytest.mark.parametrize("n", [33, 48, 60, 96])

@@ -32,11 +32,6 @@ def full_layout(body, per_group=4, seed=0):
 
 
 @pytest.fixture(scope="module")
-def body():
-    return load_default_body()
-
-
-@pytest.fixture(scope="module")
 def layout(body):
     return full_layout(body)
 

@@ -5,32 +5,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from body_models.mesh import load_default_body
 from layoutopt.cli import main
 from layoutopt.landmarks import marker_measurements, measurement_text, palpable_landmarks
 from layoutopt.layout_file import write_layout
 from layoutopt.plots import curves_data_path, read_curves, write_curves
-
-from layoutopt.layout_file import build_layout
-from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
-
-GROUPS = ("head", "thorax", "thigh_l")
-MARKER_GROUP = np.array([0, 0, 0, 1, 1, 1, 1, 2, 2, 2])
-UV = [(0.2, 0.0), (0.3, 1.4), (0.1, -1.6), (0.55, 0.0), (0.7, 0.4), (0.5, np.pi), (0.75, np.pi - 0.5),
-      (0.3, 0.0), (0.5, 1.5), (0.7, -0.9)]
-
-
-def small_layout(body):
-    par = SurfaceParameterization(body, MARKER_GROUP, group_names=GROUPS, offset_mm=7.0)
-    placed = place_markers(body, par, np.asarray(UV, dtype=float).ravel())
-    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
-                                placed.surface_point)
-    return build_layout(body, GROUPS, MARKER_GROUP, placed.positions, surface=surface, created=None)
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
+from layouts import small_layout
 
 
 @pytest.fixture(scope="module")

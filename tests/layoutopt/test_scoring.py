@@ -18,11 +18,6 @@ KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_
 
 
 @pytest.fixture(scope="module")
-def body():
-    return load_default_body()
-
-
-@pytest.fixture(scope="module")
 def layout(body):
     return design_layout_on_body(body, per_group=PER_GROUP, seed=0, time_limit_s=None, n_starts=1,
                                  max_evals_per_start=150).layout

@@ -3,15 +3,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from body_models.mesh import load_default_body
 from layoutopt.design import build_design_problem, layout_from_params
 from layoutopt.margins import build_layout_structure, layout_margins
 from layoutopt.spreads import pair_distance_spreads, sigma_margins
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
 
 
 @pytest.fixture(scope="module")

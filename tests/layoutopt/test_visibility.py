@@ -2,18 +2,12 @@
 import numpy as np
 import pytest
 
-from body_models.mesh import load_default_body
 from layoutopt.design import choose_marker_counts, group_show_probability, split_marker_count
 from layoutopt.surface import build_charts
 from layoutopt.visibility import (VisibilityField, VisibilityMap, _MEMORY, compute_visibility,
                                   group_visibility, load_visibility)
 
 SMALL = dict(frames=64, every=16, n_u=4, n_v=8)
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
 
 
 @pytest.fixture(scope="module")

@@ -4,31 +4,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from body_models.mesh import load_default_body
+from body_models.meshqueries import body_mesh
 from layoutopt import viz
-from layoutopt.layout_file import build_layout
-from layoutopt.surface import SurfaceParameterization, SurfaceProjection, face_groups, place_markers
-
-GROUPS = ("head", "thorax", "thigh_l")
-MARKER_GROUP = np.array([0, 0, 0, 1, 1, 1, 1, 2, 2, 2])
-# (u, v) per marker: thorax v=0 is the front, v=pi the back; thigh v>0 lateral
-UV = [(0.2, 0.0), (0.3, 1.4), (0.1, -1.6),
-      (0.55, 0.0), (0.7, 0.4), (0.5, np.pi), (0.75, np.pi - 0.5),
-      (0.3, 0.0), (0.5, 1.5), (0.7, -0.9)]
-FRONT_THORAX, BACK_THORAX = [3, 4], [5, 6]
-
-
-def small_layout(body):
-    par = SurfaceParameterization(body, MARKER_GROUP, group_names=GROUPS, offset_mm=7.0)
-    placed = place_markers(body, par, np.asarray(UV, dtype=float).ravel())
-    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
-                                placed.surface_point)
-    return build_layout(body, GROUPS, MARKER_GROUP, placed.positions, surface=surface, created=None)
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
+from layoutopt.surface import face_groups
+from layouts import BACK_THORAX, FRONT_THORAX, small_layout
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +17,7 @@ def layout(body):
 
 @pytest.fixture(scope="module")
 def mesh(body):
-    return viz._ray_mesh(body.vertices, body.faces)
+    return body_mesh(body)
 
 
 @settings(max_examples=40, deadline=None)

@@ -39,6 +39,10 @@ def triangle_mesh(vertices, faces) -> trimesh.Trimesh:
 def body_mesh(body) -> trimesh.Trimesh:
     """The rest-pose mesh of ``body``, built once per body and kept while the body lives.
 
+    ``body`` is a :class:`~body_models.mesh.Body` or any object with
+    ``vertices (V, 3)`` mm and ``faces (F, 3)`` (one that cannot be weakly
+    referenced gets a new mesh each call).
+
     The object is shared: read it, do not modify it (use
     :meth:`body_models.mesh.Body.to_trimesh` for a copy of your own).
 
@@ -47,7 +51,10 @@ def body_mesh(body) -> trimesh.Trimesh:
     >>> body_mesh(body) is body_mesh(body)
     True
     """
-    mesh = _BODY_MESHES.get(body)
+    try:
+        mesh = _BODY_MESHES.get(body)
+    except TypeError:  # a stand-in that cannot be weakly referenced (any object with vertices and faces)
+        return triangle_mesh(body.vertices, body.faces)
     if mesh is None:
         mesh = _BODY_MESHES[body] = triangle_mesh(body.vertices, body.faces)
     return mesh

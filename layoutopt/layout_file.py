@@ -1036,6 +1036,8 @@ def _surface_problems(layout: Layout, body, tol_mm: float) -> list[tuple[int, st
         seg_of_group.append(seg_names.index(g))
     seg = np.asarray(seg_of_group)[layout.marker_group]
     world = np.einsum("mij,mj->mi", rest[seg, :3, :3], layout.positions) + rest[seg, :3, 3]
+    vertices = np.asarray(body.vertices, dtype=np.float64)
+    faces = np.asarray(body.faces, dtype=np.int64)
     _, signed, _ = _closest_points(body, world)
     known = layout.has_surface
     expected = np.where(known, layout.surface_offset_mm, 0.0)

@@ -39,7 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    """Run ``layoutopt plot``; bad input raises a ValueError subclass (printed by the CLI)."""
+    """Run ``layoutopt plot``; bad input raises a project error (printed by the CLI)."""
     from body_models.files import check_output_path
 
     from layoutopt.errors import CommandLineError

@@ -57,7 +57,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    """Run ``layoutopt sheet``; bad input raises a ValueError subclass (printed by the CLI)."""
+    """Run ``layoutopt sheet``; bad input raises a project error (printed by the CLI)."""
     from body_models.files import check_output_path
 
     from layoutopt.layout_file import read_layout

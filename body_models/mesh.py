@@ -31,6 +31,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 
 from body_models.errors import BodyModelError
 from body_models.meshfiles import default_body_arrays
@@ -155,9 +156,10 @@ class Body:
         return self.vertex_group == self.group_names.index(name)
 
     def to_trimesh(self):
-        """The rest-pose mesh as a :class:`trimesh.Trimesh` (vertices in mm, not processed)."""
-        import trimesh
+        """The rest-pose mesh as a new :class:`trimesh.Trimesh` (vertices in mm, not processed).
 
+        For queries, :func:`body_models.meshqueries.body_mesh` keeps one per body.
+        """
         return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
 
 

@@ -10,5 +10,7 @@ dropout, occlusion, soft tissue, noise and ghosts are the one observation model
 of :mod:`labeler.observations`), read and written by :mod:`labeler.trials`
 (C3D, TRC), scored by :mod:`labeler.metrics`; :mod:`labeler.evaluate`
 measures a real labeled trial, corrupted by the same observation model;
-:mod:`labeler.cli` is the ``labeler`` command. Imports only ``body_models``.
+:mod:`labeler.cli` is the ``labeler`` command (one module per subcommand in
+:mod:`labeler.commands`); every error derives from
+:class:`labeler.errors.LabelerError`. Imports only ``body_models``.
 """

@@ -31,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .groups import GroupSpec, load_groups
+from labeler.errors import LabelerError
+from .marker_groups import GroupSpec, load_groups
 from .markerset import MarkerSet, markerset_from_trajectories
 from .metrics import LabelingScore, point_outcomes, score_labels
 from .observations import BURST_FRAMES, GHOSTS_INSIDE_FRACTION, Observations, observe
@@ -42,7 +43,7 @@ __all__ = ["Evaluation", "EvaluationError", "corrupt_points", "evaluate_trial", 
 _log = logging.getLogger(__name__)
 
 
-class EvaluationError(ValueError):
+class EvaluationError(LabelerError):
     """The trial or the options cannot be evaluated as asked."""
 
 

@@ -19,6 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import LabelerError
 from .status import STATUS_MISSING, STATUS_OBSERVED
 
 __all__ = ["Trial", "TrialFileError", "UNIT_SCALE", "UNIT_NAME", "UP_AXES", "up_axis_rotation", "detect_up_axis",
@@ -32,7 +33,7 @@ UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 """The vertical axes a file may have."""
 
 
-class TrialFileError(ValueError):
+class TrialFileError(LabelerError):
     """A trial file (C3D or TRC) cannot be read or written as asked."""
 
 

@@ -20,7 +20,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from body_models.yamlfiles import load_yaml_data
+from body_models.yamlfiles import load_yaml_file
+from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, build_layout
 from layoutopt.margins import build_layout_structure
 from layoutopt.objective import LayoutProblem, ObjectiveSettings
@@ -68,6 +69,12 @@ DEFAULT_SPREAD_MM = {
 #: Objective evaluations per start of a design (each start is one nlopt run in rounds).
 DEFAULT_EVALS_PER_START = 1500
 
+#: Independent starts of a design (``layoutopt design --starts``).
+DEFAULT_N_STARTS = 4
+
+#: Objective evaluations of a whole design run: it ends by this budget well inside the time limit.
+DEFAULT_TOTAL_EVALS = 6000
+
 #: The nlopt algorithm of the design (the epigraph max-min with analytic gradients).
 ALGORITHM = "LD_SLSQP"
 
@@ -108,7 +115,7 @@ SHORTLIST_TIME_SHARE = 0.2
 DEFAULT_SHORTLIST_MODE = "online"
 
 
-class DesignError(ValueError):
+class DesignError(LayoutoptError):
     """A design request that cannot be carried out (bad counts, unknown groups)."""
 
 
@@ -160,11 +167,7 @@ def split_marker_count(n_markers: int, groups=tuple(DEFAULT_PER_GROUP)) -> dict[
 def read_per_group_file(path) -> dict[str, int]:
     """Read a per-group marker count file: YAML ``{group: count}`` (or ``per_group: {...}``)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DesignError(f"{path}: expected a readable YAML file of marker counts, got {exc.strerror}") from None
-    data, _ = load_yaml_data(text, source=str(path), error=DesignError,
+    data, _ = load_yaml_file(path, error=DesignError, what="YAML file of marker counts",
                              syntax_message="{source} line {line}: expected YAML `group: count`, got a syntax error "
                                             "({problem})")
     if isinstance(data, dict) and set(data) == {"per_group"}:
@@ -426,10 +429,10 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
-    n_starts = 4 if n_starts is None else int(n_starts)
+    n_starts = DEFAULT_N_STARTS if n_starts is None else int(n_starts)
     max_evals_per_start = DEFAULT_EVALS_PER_START if max_evals_per_start is None else int(max_evals_per_start)
     n_refine = 200 if n_refine is None else int(n_refine)
-    max_total_evals = 6000 if max_total_evals is None else int(max_total_evals)
+    max_total_evals = DEFAULT_TOTAL_EVALS if max_total_evals is None else int(max_total_evals)
     budget = Budget(max_evals=int(max_evals_per_start))
     starts_limit_s = time_limit_s
     if time_limit_s is not None and shortlist and shortlist > 1:

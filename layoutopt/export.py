@@ -42,8 +42,9 @@ import numpy as np
 
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
-from body_models.yamlfiles import load_yaml_data
+from body_models.yamlfiles import load_yaml_data, load_yaml_file
 from labeler.markerset_file import MARKERSET_SCHEMA
+from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import read_layout
 
 __all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_export_layout", "read_mapping",
@@ -53,7 +54,7 @@ __all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS",
 _log = logging.getLogger(__name__)
 
 
-class ExportError(ValueError):
+class ExportError(LayoutoptError):
     """A layout cannot be exported as asked (unknown model body or joint, missing mapping, bad file)."""
 
 
@@ -111,11 +112,7 @@ def read_mapping(path) -> dict:
         Not a mapping, an unknown group, or an entry without its keys.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ExportError(f"{path}: expected a readable mapping file, got {exc.strerror or exc}") from None
-    data, _ = load_yaml_data(text, source=str(path), error=ExportError,
+    data, _ = load_yaml_file(path, error=ExportError, what="mapping file",
                              syntax_message="{source}: expected YAML, got a syntax error at line {line}: {problem}")
     if not isinstance(data, Mapping):
         raise ExportError(f"{path}: expected a mapping group -> {{body, from, to}}, got {type(data).__name__}")

@@ -71,7 +71,7 @@ def test_laws_one_point_per_marker_and_nothing_agreed_lost(t, k, m, seed):
 
 
 def test_two_frame_trial_labels_as_many_points_as_the_frames_alone():
-    from labeler.groups import load_groups
+    from labeler.marker_groups import load_groups
     from labeler.markerset import markerset_from_trajectories
     from labeler.search import Labeler
     from labeler.trials import read_trial

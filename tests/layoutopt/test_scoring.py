@@ -6,7 +6,7 @@ import pytest
 
 from body_models.mesh import load_default_body
 from layoutopt.baselines import best_random_params, symmetric_layout
-from layoutopt.check_command import check_layout
+from layoutopt.layout_check import check_layout
 from layoutopt.cli import main
 from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout
@@ -15,11 +15,6 @@ from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, ScoringError, robustness_c
 PER_GROUP = {"pelvis": 4, "thigh_l": 4, "thigh_r": 4, "shank_l": 3, "shank_r": 3}
 KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_label_rate",
         "ambiguous_rate", "missing_error_mm_median", "median_ms_per_frame", "p99_ms_per_frame")
-
-
-@pytest.fixture(scope="module")
-def body():
-    return load_default_body()
 
 
 @pytest.fixture(scope="module")

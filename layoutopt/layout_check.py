@@ -1,62 +1,43 @@
-"""``layoutopt check layout.yaml [--json]``: the margins of a layout file and its worst cases.
+"""The check of a layout: its margins, worst cases and, by simulation, its margins in soft-tissue spreads.
 
-The file is read with :func:`layoutopt.layout_file.read_layout`; the margins
+:func:`check_layout` is what ``layoutopt check`` prints (and ``layoutopt
+design`` after a run; :mod:`layoutopt.sheet` prints its margins). The margins
 are :func:`layoutopt.margins.layout_margins` over the layout's groups. The
 cross-group spacing is measured in the rest pose between the markers of
-neighbouring groups: the file's ``neighbour_pairs`` (the pairs the design
+neighbouring groups: the layout's ``neighbour_pairs`` (the pairs the design
 constrained), or when it records none, every group with its parent group.
-The rest pose comes from the file itself when every marker has a surface
-record (each group's rest transform is fitted to the recorded centres
-``surface.point_mm + surface.offset_mm * surface.normal``; the fit must agree
-within 1 mm), and otherwise from the embedded default body scaled to the
-file's ``body.height_mm`` (``body.name: default`` only).
-
-With ``--json`` one JSON object is printed, with keys ``n_markers``,
-``congruence_margin_mm``, ``polyhedron_margin_mm``, ``mirror_margin_mm``,
-``isosceles_margin_mm``, ``min_spacing_mm``, ``worst`` (the closest cases:
-``{kind, value_mm, groups, markers}``) and the other fields of
-:class:`layoutopt.margins.Margins`, plus ``layout`` (the file),
-``n_groups``, ``rest_pose_from`` (``"surface"`` or ``"body"``) and
-``recorded_margins`` (the margins written in the file); unless
-``--no-simulation``, also the margins in soft-tissue spreads
-(``congruence_margin_sigma``, ``polyhedron_margin_sigma``, ``mirror_margin_sigma``,
-``isosceles_margin_sigma``), ``group_spread_mm``, ``group_3_visible_fraction``,
-``verdict``, ``verdict_ok``, ``soft_tissue`` and ``visibility`` (see
-:func:`simulation_report`).
+The rest pose (:func:`layout_rest_transforms`) comes from the layout itself
+when every marker has a surface record (each group's rest transform is
+fitted to the recorded centres ``surface.point_mm + surface.offset_mm *
+surface.normal``; the fit must agree within :data:`SURFACE_FIT_TOL_MM`), and
+otherwise from the embedded default body scaled to the layout's
+``body.height_mm`` (``body.name: default`` only).
+:func:`simulation_report` adds the margins in soft-tissue spreads, the
+visibility per group and the verdict against the labeler's tolerance.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from labeler.markerset import DEFAULT_TOLERANCE_SCALE
 from labeler.rigid import rigid_align
-from layoutopt.layout_file import Layout, LayoutError, layout_body, read_layout
+from layoutopt.layout_file import Layout, LayoutError, layout_body
 from layoutopt.margins import build_layout_structure, layout_margins
+from layoutopt.spreads import DEFAULT_SPREAD_FRAMES, pair_distance_spreads, sigma_margins
+from layoutopt.surface import build_charts
+from layoutopt.visibility import group_visibility, load_visibility
 
-__all__ = ["add_parser", "check_layout", "layout_rest_transforms", "run", "simulation_report"]
+__all__ = ["SURFACE_FIT_TOL_MM", "check_layout", "layout_rest_transforms", "simulation_report"]
 
 _log = logging.getLogger(__name__)
 
 SURFACE_FIT_TOL_MM = 1.0
 """Largest disagreement (mm) between a group's positions, rigidly fitted, and
 its recorded surface centres before the file is refused."""
-
-_SUMMARY_KEYS = (
-    ("congruence_margin_mm", "congruence"),
-    ("polyhedron_margin_mm", "polyhedron (one marker missing)"),
-    ("polyhedron_full_margin_mm", "polyhedron (all markers)"),
-    ("left_right_margin_mm", "left/right groups"),
-    ("mirror_margin_mm", "mirror"),
-    ("isosceles_margin_mm", "isosceles"),
-    ("min_altitude_mm", "smallest altitude"),
-    ("min_spacing_mm", "spacing"),
-    ("min_rms_spread_mm", "smallest RMS spread"),
-)
-
 
 def layout_rest_transforms(layout: Layout, body=None) -> tuple[np.ndarray, str]:
     """Rest-pose world-from-group transforms of a layout's groups.
@@ -133,11 +114,7 @@ def _check_body(layout: Layout, body=None):
     if layout.body.name != "default":
         raise LayoutError(f"body.name: the soft-tissue and visibility checks need the default body or "
                           f"--no-simulation, got body {layout.body.name!r}")
-    from body_models.mesh import load_default_body
-
-    segment = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("segment_scale.")}
-    girth = {k.split(".", 1)[1]: v for k, v in layout.body.scale.items() if k.startswith("girth_scale.")}
-    return load_default_body(layout.body.height_mm, segment_scale=segment or None, girth_scale=girth or None)
+    return layout_body(layout)
 
 
 def simulation_report(layout: Layout, body=None, *, sta_mm: float = 5.0, seeds=(0, 1)) -> dict:
@@ -167,10 +144,6 @@ def simulation_report(layout: Layout, body=None, *, sta_mm: float = 5.0, seeds=(
         :data:`labeler.markerset.DEFAULT_TOLERANCE_SCALE`) and ``ok`` whether the
         margin exceeds it; ``verdict_ok``; ``soft_tissue`` (the settings).
     """
-    from layoutopt.spreads import DEFAULT_SPREAD_FRAMES, pair_distance_spreads, sigma_margins
-    from layoutopt.surface import build_charts
-    from layoutopt.visibility import group_visibility, load_visibility
-
     body = _check_body(layout, body)
     spreads = pair_distance_spreads(layout, body, sta_mm=sta_mm, seeds=tuple(seeds))
     structure = build_layout_structure(layout.group_names, layout.marker_group, marker_names=layout.names)
@@ -191,8 +164,6 @@ def simulation_report(layout: Layout, body=None, *, sta_mm: float = 5.0, seeds=(
 
 
 def _verdict(report: dict) -> dict:
-    from labeler.markerset import DEFAULT_TOLERANCE_SCALE
-
     out = {}
     for kind in ("congruence", "polyhedron", "mirror", "isosceles"):
         sigma = report.get(f"{kind}_margin_sigma")
@@ -231,8 +202,6 @@ def check_layout(layout: Layout, *, body=None, n_worst: int = 3, simulate: bool 
     tol = layout.group_tolerance_mm
     spread = None
     if np.isfinite(tol).all() and (tol > 0).all():
-        from labeler.markerset import DEFAULT_TOLERANCE_SCALE
-
         spread = tol / DEFAULT_TOLERANCE_SCALE
     structure = build_layout_structure(
         layout.group_names, layout.marker_group, marker_names=layout.names, neighbour_pairs=pairs,
@@ -250,76 +219,3 @@ def check_layout(layout: Layout, *, body=None, n_worst: int = 3, simulate: bool 
         report["verdict"] = _verdict(report)
         report["verdict_ok"] = all(v["ok"] is not False for v in report["verdict"].values())
     return report
-
-
-def _format_mm(value) -> str:
-    return "-" if value is None else f"{value:8.2f} mm"
-
-
-def format_summary(path: str, layout: Layout, report: dict) -> str:
-    """The human-readable summary printed by ``layoutopt check``."""
-    lines = [
-        f"{path}: {report['n_markers']} markers in {report['n_groups']} groups "
-        f"(body {layout.body.name}, {layout.body.height_mm:.0f} mm; software {layout.software_version})",
-        "margins:",
-    ]
-    for key, label in _SUMMARY_KEYS:
-        if key in report:
-            recorded = layout.margins.get(key)
-            note = "" if recorded is None else f"   (file says {recorded:.2f})"
-            lines.append(f"  {label:32s}{_format_mm(report[key])}{note}")
-    setting = layout.settings.get("min_spacing_mm")
-    if isinstance(setting, (int, float)) and report["min_spacing_mm"] is not None:
-        status = "ok" if report["min_spacing_mm"] >= setting - 1e-6 else "BELOW the setting"
-        lines.append(f"  spacing setting min_spacing_mm = {setting:g}: {status}")
-    if "verdict" in report:
-        st = report["soft_tissue"]
-        lines.append(f"in soft-tissue spreads (library, soft tissue {st['sta_mm']:g} mm; the labeler accepts "
-                     f"distances within {report['verdict']['congruence']['tolerance_sigma']:g} spreads):")
-        for kind, v in report["verdict"].items():
-            sigma = "-" if v["margin_sigma"] is None else f"{v['margin_sigma']:6.2f}"
-            mm = "-" if v["margin_mm"] is None else f"{v['margin_mm']:.2f} mm"
-            state = "-" if v["ok"] is None else ("ok" if v["ok"] else "BELOW the labeler's tolerance")
-            lines.append(f"  {kind + '_margin_sigma':32s}{sigma:>8s}   ({mm}): {state}")
-        lines.append("  group distance spreads (median, mm): " + ", ".join(
-            f"{g} {v:.1f}" for g, v in report["group_spread_mm"].items() if v is not None))
-        lines.append("frames with 3 or more markers seen (occlusion alone, 8 cameras, 2 needed):")
-        vis = report["group_3_visible_fraction"]
-        lines.append("  " + ", ".join(f"{g} {'-' if v is None else f'{v:.3f}'}" for g, v in vis.items()))
-        lines.append(f"verdict: {'every margin beyond the labeler tolerance' if report['verdict_ok'] else 'SOME MARGINS WITHIN the labeler tolerance'}")
-    lines.append("worst cases:")
-    for w in report["worst"]:
-        lines.append(f"  {w['kind']:12s}{w['value_mm']:8.2f} mm  groups {'/'.join(w['groups'])}: "
-                     f"{' '.join(w['markers'])}")
-    return "\n".join(lines)
-
-
-def add_parser(subparsers):
-    """Register ``check`` on an argparse ``subparsers`` object; returns its parser."""
-    parser = subparsers.add_parser(
-        "check", help="margins and worst cases of a layout file",
-        description="Read a layout YAML file, compute its asymmetry margins (mm) and list the closest cases.")
-    parser.add_argument("layout", help="layout YAML file (asymmark-layout/1)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
-    parser.add_argument("--n-worst", type=int, default=3, metavar="N", help="closest cases kept per margin (default 3)")
-    parser.add_argument("--sta-mm", type=float, default=5.0, metavar="A",
-                        help="soft-tissue amplitude of the sigma margins' simulation (default 5, as layoutopt score)")
-    parser.add_argument("--no-simulation", action="store_true",
-                        help="only the millimetre margins: no soft-tissue spreads, visibility or verdict")
-    parser.set_defaults(func=run)
-    return parser
-
-
-def run(args) -> int:
-    """Run ``layoutopt check``; bad input raises a ValueError subclass (printed by the CLI)."""
-    if args.n_worst < 1:
-        raise LayoutError(f"--n-worst: expected a positive integer, got {args.n_worst}")
-    layout = read_layout(args.layout)
-    if not (np.isfinite(args.sta_mm) and 0 < args.sta_mm <= 100):
-        raise LayoutError(f"--sta-mm: expected a soft-tissue amplitude in (0, 100] mm, got {args.sta_mm}")
-    report = check_layout(layout, n_worst=args.n_worst, simulate=not args.no_simulation, sta_mm=args.sta_mm)
-    if args.json:
-        print(json.dumps({"layout": str(args.layout), **report}, allow_nan=False))
-    else:
-        print(format_summary(str(args.layout), layout, report))
-    return 0

@@ -39,10 +39,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    """Run ``layoutopt plot``; bad input raises a ValueError subclass (printed by the CLI)."""
+    """Run ``layoutopt plot``; bad input raises a project error (printed by the CLI)."""
     from body_models.files import check_output_path
 
-    from layoutopt.cli import CommandLineError
+    from layoutopt.errors import CommandLineError
     from layoutopt.plots import MAX_PLOT_DPI, merge_curves, plot_robustness, read_curves
 
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):

@@ -13,12 +13,14 @@ markers seen are looked for like small groups (kept with 2 markers found or
 more). Where the set learned the joint centres between rigid groups and
 their parents, a group whose pose puts a joint centre far from where its
 neighbour's pose puts it is dropped (the skeleton check of
-:meth:`NeighbourPlacement._check_joints`).
+:func:`check_joints`).
 
-:class:`NeighbourPlacement` is a mixin of :class:`labeler.search.Labeler`;
-it reads the labeler's frozen tables (``self.tables``, a
-:class:`labeler.tables.SearchTables`) and its public options
-(``tolerance_scale``, ``neighbour_margin``), nothing private of another module.
+Every step is a plain function of the frozen tables
+(:class:`labeler.tables.SearchTables`, its ``settings`` for the margins)
+and the frame's mutable state (:class:`labeler.frame_state.FrameState`: the
+distance table, the points used, the groups assigned or ambiguous so far and
+the markers placed as children); :func:`labeler.engine.label_points` calls them
+in order.
 """
 from __future__ import annotations
 
@@ -30,9 +32,12 @@ from scipy.optimize import linear_sum_assignment
 
 from labeler.joints import joint_edges
 from labeler.rigid import rigid_poses
+from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
+from labeler.tables import SearchTables
 
-__all__ = ["NeighbourPlacement"]
+__all__ = ["resolve_pending", "check_joints", "validate_weak", "refine", "find_children", "find_by_joints",
+           "find_leftovers", "assign_children"]
 
 
 def _ix(rows, cols):
@@ -41,592 +46,598 @@ def _ix(rows, cols):
 
 
 
-class NeighbourPlacement:
-    """Range-based placement steps of the labeler (a mixin; no state of its own)."""
 
-    def _resolve_pending(self, table, pending, used, assigned, ambiguous, child_result, *, final=True):
-        """Settle components with several near-best answers by the learned ranges to located markers.
+def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, final: bool = True) -> list:
+    """Settle components with several near-best answers by the learned ranges to located markers.
 
-        Each answer costs ``tolerance_scale**2`` times its residual sum plus
-        the squared z-scores of its distances to every marker located outside
-        the component; the cheapest wins when it beats the others by
-        ``neighbour_margin``. Otherwise, when ``final``, each group of the
-        component whose assignment differs between answers is ambiguous;
-        when not, the component is returned undecided (its points stay reserved).
-        """
-        none = tuple([-1] * self.tables.slots)
-        chi = max(self.tolerance_scale, 1.0) ** 2
-        undecided = []
-        for comp in pending:
-            groups = sorted({g for sol in comp for g, *_ in sol})
-            presence = [frozenset(g for g, *_ in sol) for sol in comp]
-            lm, lp = (self._located({k: v for k, v in assigned.items() if k not in groups}, child_result)
-                      if self.tables.any_ranges else ([], []))
-            pick = None
-            if self.tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
-                costs = []
-                for sol in comp:
-                    total = 0.0
-                    for g, a, n, pe, rs in sol:
-                        c = self._option_cost(table, g, a, lm, lp)
-                        if c is None:
-                            total = None
-                            break
-                        total += chi * rs + c
-                    if total is None:
-                        costs = None
-                        break
-                    costs.append(total)
-                if costs:
-                    order = sorted(range(len(comp)), key=lambda j: costs[j])
-                    if costs[order[1]] - costs[order[0]] > self.neighbour_margin:
-                        pick = order[0]
-            if pick is None and len(self.tables.joint_child):
-                pick = self._pick_by_joints(table, comp, assigned)
-            if pick is None and not final:
-                undecided.append(comp)
-                continue
+    Each answer costs ``tolerance_scale**2`` times its residual sum plus
+    the squared z-scores of its distances to every marker located outside
+    the component; the cheapest wins when it beats the others by
+    ``neighbour_margin``. Otherwise, when ``final``, each group of the
+    component whose assignment differs between answers is ambiguous;
+    when not, the component is returned undecided (its points stay reserved).
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    none = tuple([-1] * tables.slots)
+    chi = max(tables.settings.tolerance_scale, 1.0) ** 2
+    undecided = []
+    for comp in pending:
+        groups = sorted({g for sol in comp for g, *_ in sol})
+        presence = [frozenset(g for g, *_ in sol) for sol in comp]
+        lm, lp = (_located(tables, {k: v for k, v in assigned.items() if k not in groups}, child_result)
+                  if tables.any_ranges else ([], []))
+        pick = None
+        if tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
+            costs = []
             for sol in comp:
-                for _, a, _, _, _ in sol:
-                    for p in a:
-                        if p >= 0:
-                            used[p] = False
-            if pick is not None:
-                for g, a, n, pe, _ in comp[pick]:
-                    assigned[g] = (a, n, pe)
-                    for p in a:
-                        if p >= 0:
-                            used[p] = True
-                continue
-            for g in groups:
-                opts, info = [], None
-                for sol in comp:
-                    mine = [x for x in sol if x[0] == g]
-                    opt = mine[0][1] if mine else none
-                    info = mine[0] if mine else info
-                    if opt not in opts:
-                        opts.append(opt)
-                if len(opts) == 1:
-                    assigned[g] = (opts[0], info[2], info[3])
-                else:
-                    ambiguous[g] = opts
-                for opt in opts:
-                    for p in opt:
-                        if p >= 0:
-                            used[p] = True
-        return undecided
-
-    def _check_joints(self, table, used, assigned):
-        """Drop rigid groups whose pose disagrees with a neighbour's about their joint centre.
-
-        For every learned joint between two located rigid groups, the centre
-        is placed from each group's fitted pose; when the two places are
-        farther apart than the joint's gate (``joint_gate_mm`` plus
-        ``joint_gate_scale`` learned spreads), one of the two answers is
-        wrong. The group with fewer agreeing joints (then fewer located
-        markers) is dropped, both when they tie, until every remaining joint
-        agrees. Dropped groups free their points for the later steps.
-
-        Returns
-        -------
-        dict of int -> int
-            Per located group, the number of its learned joints that agree
-            with a located neighbour (evidence like a confirmed marker).
-        """
-        while True:
-            edges, bad = self._joint_edges(table, {g: a for g, (a, _, _) in assigned.items()})
-            if not len(edges):
-                return {}
-            agree: dict = {}
-            for k, b in zip(edges, bad):
-                for g in (int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])):
-                    agree[g] = agree.get(g, 0) + (0 if b else 1)
-            if not bad.any():
-                return agree
-            k = int(edges[np.flatnonzero(bad)[0]])
-            c, p = int(self.tables.joint_child[k]), int(self.tables.joint_parent[k])
-            kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
-            drop = [c] if kc < kp else [p] if kp < kc else [c, p]
-            for g in drop:
-                for q in assigned.pop(g)[0]:
-                    if q >= 0:
-                        used[q] = False
-
-    def _pick_by_joints(self, table, comp, assigned):
-        """The answer of a component that agrees best with the learned joints, when it is clearly best.
-
-        Each answer, together with the groups located outside the component,
-        is checked joint by joint (:meth:`_joint_tally`); an answer that
-        breaks no joint and has more agreeing joints than every other answer
-        (which then break one, or explain less) is taken. None otherwise.
-        """
-        tallies = [self._joint_tally(table, [(g, a) for g, a, *_ in sol], assigned) for sol in comp]
-        if not any(n for n, _ in tallies):
-            return None
-        score = [n - 3 * b for n, b in tallies]
-        order = sorted(range(len(comp)), key=lambda i: -score[i])
-        best = order[0]
-        if tallies[best][1] == 0 and score[best] >= score[order[1]] + 1:
-            return best
-        return None
-
-    def _joint_tally(self, table, entries, assigned):
-        """(agreeing, broken) learned joints among the groups of ``entries`` and the located ones.
-
-        ``entries`` are (group, assignment) pairs, taking the place of a
-        located answer of the same group.
-        """
-        placed = {g: a for g, (a, _, _) in assigned.items()}
-        placed.update(dict(entries))
-        _, bad = self._joint_edges(table, placed)
-        return int((~bad).sum()), int(bad.sum())
-
-    def _joint_edges(self, table, placed):
-        """The learned joints between placed rigid groups, and which of them disagree.
-
-        Parameters
-        ----------
-        placed : dict of int -> assignment
-            Group -> point index per group slot (-1 unseen); groups showing
-            fewer than 3 markers take no part.
-
-        Returns
-        -------
-        edges : (E,) int64
-            Rows of the labeler's joint tables.
-        bad : (E,) bool
-            The two groups' poses put the joint centre farther apart than its gate.
-        """
-        if not len(self.tables.joint_child):  # a set without learned joints: nothing to check, every frame
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        if not placed:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-        gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
-        aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), self.tables.slots)
-        return joint_edges(self.tables, table.x, gs, aa)
-
-    def _validate_weak(self, table, used, assigned, child_result, *, max_violation=0.25):
-        """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
-
-        A group found by its triangle alone is dropped when more than
-        ``max_violation`` of its distances to located markers with known
-        ranges fall outside them, or, for a group of exactly 3 markers, when
-        :meth:`_contested` finds a second explanation of one of its points.
-        """
-        if not self.tables.any_ranges:
-            return
-        located = None  # everything located, rebuilt after a group is dropped
-        for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
-            a = assigned[g][0]
-            if located is None:
-                located = self._located_split(assigned, child_result)
-            lm, lp = self._located_but(located, g)
-            if len(lm) == 0:
-                continue
-            tb = self.tables
-            n_known, n_bad = _range_violations(tb.range_known, tb.range_lo, tb.range_hi, table.d, tb.member_table[g],
-                                               np.asarray(a, dtype=np.int64), lm, lp)
-            if n_known < 3:
-                continue
-            if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and self._contested(table, used, assigned,
-                                                                                      child_result, g, lm, lp)):
-                del assigned[g]
-                located = None
+                total = 0.0
+                for g, a, n, pe, rs in sol:
+                    c = _option_cost(tables, table, g, a, lm, lp)
+                    if c is None:
+                        total = None
+                        break
+                    total += chi * rs + c
+                if total is None:
+                    costs = None
+                    break
+                costs.append(total)
+            if costs:
+                order = sorted(range(len(comp)), key=lambda j: costs[j])
+                if costs[order[1]] - costs[order[0]] > tables.settings.neighbour_margin:
+                    pick = order[0]
+        if pick is None and len(tables.joint_child):
+            pick = _pick_by_joints(tables, table, comp, assigned)
+        if pick is None and not final:
+            undecided.append(comp)
+            continue
+        for sol in comp:
+            for _, a, _, _, _ in sol:
                 for p in a:
                     if p >= 0:
                         used[p] = False
-
-    def _contested(self, table, used, assigned, child_result, g, lm, lp):
-        """Whether a point of group ``g``'s triangle-only answer is as well explained by another group.
-
-        True when one of its points ``p`` and a free point ``q`` are at the
-        learned distance (within tolerance) of two not yet located markers of
-        another group, both inside their learned ranges to at least 2 located
-        markers each: a second, independent explanation of ``p`` (a triangle
-        made of two markers of one segment and one of the next, across a
-        joint, often fits a 3-marker group at some joint angle).
-        """
-        a = assigned[g][0]
-        mine = np.array([p for p in a if p >= 0], dtype=np.int64)
-        free = np.flatnonzero(~used)
-        if len(free) == 0 or len(lm) < 2:
-            return False
-        tb = self.tables
-        pairs = tb.contest_pairs
-        open_g = np.ones(tb.n_groups, dtype=bool)  # another group, not located
-        open_g[g] = False
-        open_g[list(assigned)] = False
-        free_m = np.ones(tb.n_markers, dtype=bool)  # markers neither located nor placed as children
-        free_m[lm] = False
-        if child_result:
-            free_m[list(child_result)] = False
-        ok = open_g[pairs[:, 0]] & free_m[pairs[:, 1]] & free_m[pairs[:, 2]]
-        if not ok.any():
-            return False
-        pr = pairs[ok]
-        return _second_explanation(tb.mean, tb.tol, tb.range_known, tb.range_lo, tb.range_hi, table.d,
-                                   pr[:, 1], pr[:, 2], mine, free, lm, lp)
-
-    def _located(self, assigned, child_result=None, exclude=None):
-        """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
-        return self._located_split(assigned, child_result, exclude)[:2]
-
-    def _located_but(self, located, g):
-        """:meth:`_located` without group ``g``, from ``located = _located_split(assigned, child_result)``."""
-        lm, lp, n_a = located
-        keep = np.ones(len(lm), dtype=bool)
-        keep[:n_a] = self.tables.marker_group[lm[:n_a]] != g
-        return lm[keep], lp[keep]
-
-    def _located_split(self, assigned, child_result=None, exclude=None):
-        """:meth:`_located` and how many of its entries come from ``assigned`` (the first ones)."""
-        members = self.tables.member_lists
-        lm_l, lp_l = [], []
-        for g, v in assigned.items():
-            if g == exclude:
-                continue
-            for mk, p in zip(members[g], v[0]):
-                if p >= 0:
-                    lm_l.append(mk)
-                    lp_l.append(p)
-        n_a = len(lm_l)
-        if child_result:
-            for mk, (p, st, _) in child_result.items():
-                if p >= 0 and st == STATUS_OBSERVED:
-                    lm_l.append(mk)
-                    lp_l.append(p)
-        return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
-
-    def _option_cost(self, table, g, a, lm, lp):
-        """Sum of squared z-scores of an option's distances to located markers of other groups."""
-        if len(lm) == 0:
-            return None
-        tb = self.tables
-        c = _option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
-                         np.asarray(a, dtype=np.int64), lm, lp)
-        return None if c < 0 else c
-
-    def _refine(self, table, cands, used, assigned, ambiguous, child_result=None):
-        """Settle each rigid group among its equally complete candidates with its neighbours.
-
-        For a group with several candidates of the same size on its own or free
-        points (a self-symmetric group: the same points relabeled), the cost of
-        each is ``tolerance_scale**2`` times its residual sum (a chi-square of
-        its own distances) plus the squared z-scores of its distances to the
-        markers located in other groups (learned means and spreads). The
-        cheapest wins when it beats every other by ``neighbour_margin``;
-        otherwise the group is ambiguous.
-        """
-        if not self.tables.any_ranges:
-            return
-        if cands is None:
-            return
-        grp, assign, n_conf, pen, res, _ = cands
-        todo = sorted(set(assigned) | set(ambiguous))
-        if not todo:
-            return
-        # the candidates of each group (in their order), as tuples, only for groups with 2 or more
-        n_per = np.bincount(grp, minlength=self.tables.n_groups)
-        todo = [g for g in todo if n_per[g] >= 2]
-        if not todo:
-            return
-        order = np.argsort(grp, kind="stable")
-        start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
-        order_l = order.tolist()
-        n_pts = (assign >= 0).sum(axis=1).tolist()  # points of each candidate (distinct in a candidate)
-        chi = max(self.tolerance_scale, 1.0) ** 2
-        located = None  # everything located, rebuilt after a group is settled
-        for g in todo:
-            idx = order_l[start[g]:start[g + 1]]
-            if g in assigned:
-                current = [assigned[g][0]]
-            else:
-                current = ambiguous[g]
-                if any(all(p < 0 for p in o) for o in current):
-                    continue  # contested with another group: the group may be absent
-            own = set(p for o in current for p in o if p >= 0)
-            n_cur = max(sum(p >= 0 for p in o) for o in current)
-            if sum(n_pts[i] == n_cur for i in idx) < 2:
-                continue  # one equally complete candidate at most: nothing to settle
-            picked, seen = [], set()
-            for i, a in zip(idx, assign[idx].tolist()):
-                a = tuple(a)
-                pts = {p for p in a if p >= 0}
-                if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
-                    continue
-                seen.add(a)
-                picked.append((a, i))
-            if len(picked) < 2 or not any(a in current for a, _ in picked):
-                continue  # nothing to settle: the costs are not needed
-            if located is None:
-                located = self._located_split(assigned, child_result)
-            lm, lp = self._located_but(located, g)
-            options = []
-            for a, i in picked:
-                c = self._option_cost(table, g, a, lm, lp)
-                if c is None:
-                    options = []
-                    break
-                options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
-            if len(options) < 2:
-                continue
-            options.sort(key=lambda o: o[1])
-            best = options[0]
-            tied = [o for o in options if o[1] - best[1] <= self.neighbour_margin]
-            for p in own:
-                used[p] = False
-            located = None
-            if len(tied) == 1:
-                ambiguous.pop(g, None)
-                assigned[g] = (best[0], best[2], best[3])
-                for p in best[0]:
+        if pick is not None:
+            for g, a, n, pe, _ in comp[pick]:
+                assigned[g] = (a, n, pe)
+                for p in a:
                     if p >= 0:
                         used[p] = True
+            continue
+        for g in groups:
+            opts, info = [], None
+            for sol in comp:
+                mine = [x for x in sol if x[0] == g]
+                opt = mine[0][1] if mine else none
+                info = mine[0] if mine else info
+                if opt not in opts:
+                    opts.append(opt)
+            if len(opts) == 1:
+                assigned[g] = (opts[0], info[2], info[3])
             else:
-                assigned.pop(g, None)
-                ambiguous[g] = [o[0] for o in tied]
-                for o in tied:
-                    for p in o[0]:
-                        if p >= 0:
-                            used[p] = True
+                ambiguous[g] = opts
+            for opt in opts:
+                for p in opt:
+                    if p >= 0:
+                        used[p] = True
+    return undecided
 
-    def _find_children(self, table, used, assigned, child_result):
-        """Markers of groups of fewer than 3 markers, from the learned ranges to located markers.
+def check_joints(tables: SearchTables, state: FrameState) -> dict:
+    """Drop rigid groups whose pose disagrees with a neighbour's about their joint centre.
 
-        Level by level down the parent tree (a group whose parent is itself
-        such a group comes after it), the groups whose parent has a located
-        marker (and, with the grandparent, at least 2) are placed all at
-        once: a point is a candidate for a marker when its distances to every
-        located marker with a known range lie in the range widened by the
-        tolerance, at a cost of the mean squared z-score of those distances;
-        the assignment of least total cost (scipy's ``linear_sum_assignment``,
-        each point used once) is taken. A marker whose next best free point
-        costs within ``neighbour_margin`` (in total squared z) is ambiguous.
-        """
-        if not self.tables.any_ranges:
-            return
-        lm, lp = self._located(assigned, child_result)
-        for level in self.tables.child_levels:
-            located_groups = np.bincount(self.tables.marker_group[lm], minlength=self.tables.n_groups)
-            ready = []
-            for g in level:
-                p = int(self.tables.parent[g])
-                gp = int(self.tables.parent[p]) if p >= 0 else -1
-                near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
-                if p >= 0 and located_groups[p] >= 1 and near >= 2:
-                    ready.append(g)
-            if ready:
-                n_before = len(child_result)
-                self._assign_children(table, used, ready, lm, lp, child_result)
-                # placing children only adds markers (at the end of child_result): located grows by them
-                extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
-                         if p >= 0 and st == STATUS_OBSERVED]
-                if extra:
-                    e = np.array(extra, dtype=np.int64)
-                    lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
+    For every learned joint between two located rigid groups, the centre
+    is placed from each group's fitted pose; when the two places are
+    farther apart than the joint's gate (``joint_gate_mm`` plus
+    ``joint_gate_scale`` learned spreads), one of the two answers is
+    wrong. The group with fewer agreeing joints (then fewer located
+    markers) is dropped, both when they tie, until every remaining joint
+    agrees. Dropped groups free their points for the later steps.
 
-    def _find_by_joints(self, table, used, assigned, ambiguous, child_result, *, confidence=0.8):
-        """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
+    Returns
+    -------
+    dict of int -> int
+        Per located group, the number of its learned joints that agree
+        with a located neighbour (evidence like a confirmed marker).
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    while True:
+        edges, bad = _joint_edges(tables, table, {g: a for g, (a, _, _) in assigned.items()})
+        if not len(edges):
+            return {}
+        agree: dict = {}
+        for k, b in zip(edges, bad):
+            for g in (int(tables.joint_child[k]), int(tables.joint_parent[k])):
+                agree[g] = agree.get(g, 0) + (0 if b else 1)
+        if not bad.any():
+            return agree
+        k = int(edges[np.flatnonzero(bad)[0]])
+        c, p = int(tables.joint_child[k]), int(tables.joint_parent[k])
+        kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
+        drop = [c] if kc < kp else [p] if kp < kc else [c, p]
+        for g in drop:
+            for q in assigned.pop(g)[0]:
+                if q >= 0:
+                    used[q] = False
 
-        A located neighbour's pose puts the learned joint centre J in the
-        frame; J is fixed in the missing group's frame too, so 2 of its
-        markers and J make a triangle of known shape. Two free points at the
-        markers' distances from J (within the joint's gate) and from each
-        other (within tolerance) are taken, when they are the only such pair
-        (and fit every other located neighbour's joint as well); any doubt
-        leaves the group to the later steps.
-        """
-        if not len(self.tables.joint_child):
-            return
-        free = np.flatnonzero(~used)
-        if len(free) < 2:
-            return
-        placed = {g: a for g, (a, _, _) in assigned.items() if self.tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
-        if not placed:
-            return
-        tb = self.tables
-        wanted = [(k, g, h, side) for k, (c, p) in enumerate(zip(tb.joint_child.tolist(), tb.joint_parent.tolist()))
-                  for g, h, side in ((c, p, 0), (p, c, 1))
-                  if h in placed and g not in assigned and g not in ambiguous]
-        if not wanted:  # no missing group next to a placed one: nothing to pose
-            return
-        groups = sorted(placed)
-        gi = np.array(groups)
-        aa = np.array([placed[g] for g in groups], dtype=np.int64)
-        r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
-        row = {g: i for i, g in enumerate(groups)}
-        targets: dict = {}
-        for k, g, h, side in wanted:
-            mine, theirs = ((tb.joint_in_group[k], tb.joint_in_parent[k]) if side == 0
-                            else (tb.joint_in_parent[k], tb.joint_in_group[k]))
-            centre = r[row[h]] @ theirs + t[row[h]]
-            targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
-        x, d = table.x, table.d
-        for g, joints in targets.items():
-            mem = self.tables.members[g]
-            free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
-            if len(free) < 2 or any(int(mk) in child_result for mk in mem):
+def _pick_by_joints(tables, table, comp, assigned):
+    """The answer of a component that agrees best with the learned joints, when it is clearly best.
+
+    Each answer, together with the groups located outside the component,
+    is checked joint by joint (:func:`_joint_tally`); an answer that
+    breaks no joint and has more agreeing joints than every other answer
+    (which then break one, or explain less) is taken. None otherwise.
+    """
+    tallies = [_joint_tally(tables, table, [(g, a) for g, a, *_ in sol], assigned) for sol in comp]
+    if not any(n for n, _ in tallies):
+        return None
+    score = [n - 3 * b for n, b in tallies]
+    order = sorted(range(len(comp)), key=lambda i: -score[i])
+    best = order[0]
+    if tallies[best][1] == 0 and score[best] >= score[order[1]] + 1:
+        return best
+    return None
+
+def _joint_tally(tables, table, entries, assigned):
+    """(agreeing, broken) learned joints among the groups of ``entries`` and the located ones.
+
+    ``entries`` are (group, assignment) pairs, taking the place of a
+    located answer of the same group.
+    """
+    placed = {g: a for g, (a, _, _) in assigned.items()}
+    placed.update(dict(entries))
+    _, bad = _joint_edges(tables, table, placed)
+    return int((~bad).sum()), int(bad.sum())
+
+def _joint_edges(tables, table, placed):
+    """The learned joints between placed rigid groups, and which of them disagree.
+
+    Parameters
+    ----------
+    placed : dict of int -> assignment
+        Group -> point index per group slot (-1 unseen); groups showing
+        fewer than 3 markers take no part.
+
+    Returns
+    -------
+    edges : (E,) int64
+        Rows of the labeler's joint tables.
+    bad : (E,) bool
+        The two groups' poses put the joint centre farther apart than its gate.
+    """
+    if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+    if not placed:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+    gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
+    aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), tables.slots)
+    return joint_edges(tables, table.x, gs, aa)
+
+def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: float = 0.25) -> None:
+    """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
+
+    A group found by its triangle alone is dropped when more than
+    ``max_violation`` of its distances to located markers with known
+    ranges fall outside them, or, for a group of exactly 3 markers, when
+    :func:`_contested` finds a second explanation of one of its points.
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not tables.any_ranges:
+        return
+    located = None  # everything located, rebuilt after a group is dropped
+    for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
+        a = assigned[g][0]
+        if located is None:
+            located = _located_split(tables, assigned, child_result)
+        lm, lp = _located_but(tables, located, g)
+        if len(lm) == 0:
+            continue
+        tb = tables
+        n_known, n_bad = _range_violations(tb.range_known, tb.range_lo, tb.range_hi, table.d, tb.member_table[g],
+                                           np.asarray(a, dtype=np.int64), lm, lp)
+        if n_known < 3:
+            continue
+        if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and _contested(tables, state, g, lm, lp)):
+            del assigned[g]
+            located = None
+            for p in a:
+                if p >= 0:
+                    used[p] = False
+
+def _contested(tables, state, g, lm, lp):
+    """Whether a point of group ``g``'s triangle-only answer is as well explained by another group.
+
+    True when one of its points ``p`` and a free point ``q`` are at the
+    learned distance (within tolerance) of two not yet located markers of
+    another group, both inside their learned ranges to at least 2 located
+    markers each: a second, independent explanation of ``p`` (a triangle
+    made of two markers of one segment and one of the next, across a
+    joint, often fits a 3-marker group at some joint angle).
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    a = assigned[g][0]
+    mine = np.array([p for p in a if p >= 0], dtype=np.int64)
+    free = np.flatnonzero(~used)
+    if len(free) == 0 or len(lm) < 2:
+        return False
+    tb = tables
+    pairs = tb.contest_pairs
+    open_g = np.ones(tb.n_groups, dtype=bool)  # another group, not located
+    open_g[g] = False
+    open_g[list(assigned)] = False
+    free_m = np.ones(tb.n_markers, dtype=bool)  # markers neither located nor placed as children
+    free_m[lm] = False
+    if child_result:
+        free_m[list(child_result)] = False
+    ok = open_g[pairs[:, 0]] & free_m[pairs[:, 1]] & free_m[pairs[:, 2]]
+    if not ok.any():
+        return False
+    pr = pairs[ok]
+    return _second_explanation(tb.mean, tb.tol, tb.range_known, tb.range_lo, tb.range_hi, table.d,
+                               pr[:, 1], pr[:, 2], mine, free, lm, lp)
+
+def _located(tables, assigned, child_result=None, exclude=None):
+    """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
+    return _located_split(tables, assigned, child_result, exclude)[:2]
+
+def _located_but(tables, located, g):
+    """:func:`_located` without group ``g``, from ``located = _located_split(assigned, child_result)``."""
+    lm, lp, n_a = located
+    keep = np.ones(len(lm), dtype=bool)
+    keep[:n_a] = tables.marker_group[lm[:n_a]] != g
+    return lm[keep], lp[keep]
+
+def _located_split(tables, assigned, child_result=None, exclude=None):
+    """:func:`_located` and how many of its entries come from ``assigned`` (the first ones)."""
+    members = tables.member_lists
+    lm_l, lp_l = [], []
+    for g, v in assigned.items():
+        if g == exclude:
+            continue
+        for mk, p in zip(members[g], v[0]):
+            if p >= 0:
+                lm_l.append(mk)
+                lp_l.append(p)
+    n_a = len(lm_l)
+    if child_result:
+        for mk, (p, st, _) in child_result.items():
+            if p >= 0 and st == STATUS_OBSERVED:
+                lm_l.append(mk)
+                lp_l.append(p)
+    return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
+
+def _option_cost(tables, table, g, a, lm, lp):
+    """Sum of squared z-scores of an option's distances to located markers of other groups."""
+    if len(lm) == 0:
+        return None
+    tb = tables
+    c = _option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
+                     np.asarray(a, dtype=np.int64), lm, lp)
+    return None if c < 0 else c
+
+def refine(tables: SearchTables, state: FrameState, cands) -> None:
+    """Settle each rigid group among its equally complete candidates with its neighbours.
+
+    For a group with several candidates of the same size on its own or free
+    points (a self-symmetric group: the same points relabeled), the cost of
+    each is ``tolerance_scale**2`` times its residual sum (a chi-square of
+    its own distances) plus the squared z-scores of its distances to the
+    markers located in other groups (learned means and spreads). The
+    cheapest wins when it beats every other by ``neighbour_margin``;
+    otherwise the group is ambiguous.
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not tables.any_ranges:
+        return
+    if cands is None:
+        return
+    grp, assign, n_conf, pen, res, _ = cands
+    todo = sorted(set(assigned) | set(ambiguous))
+    if not todo:
+        return
+    # the candidates of each group (in their order), as tuples, only for groups with 2 or more
+    n_per = np.bincount(grp, minlength=tables.n_groups)
+    todo = [g for g in todo if n_per[g] >= 2]
+    if not todo:
+        return
+    order = np.argsort(grp, kind="stable")
+    start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
+    order_l = order.tolist()
+    n_pts = (assign >= 0).sum(axis=1).tolist()  # points of each candidate (distinct in a candidate)
+    chi = max(tables.settings.tolerance_scale, 1.0) ** 2
+    located = None  # everything located, rebuilt after a group is settled
+    for g in todo:
+        idx = order_l[start[g]:start[g + 1]]
+        if g in assigned:
+            current = [assigned[g][0]]
+        else:
+            current = ambiguous[g]
+            if any(all(p < 0 for p in o) for o in current):
+                continue  # contested with another group: the group may be absent
+        own = set(p for o in current for p in o if p >= 0)
+        n_cur = max(sum(p >= 0 for p in o) for o in current)
+        if sum(n_pts[i] == n_cur for i in idx) < 2:
+            continue  # one equally complete candidate at most: nothing to settle
+        picked, seen = [], set()
+        for i, a in zip(idx, assign[idx].tolist()):
+            a = tuple(a)
+            pts = {p for p in a if p >= 0}
+            if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
                 continue
-            model = self.tables.model[g, : len(mem)]
-            # (markers, free points) at the right distance from every joint centre
-            fits = np.ones((len(mem), len(free)), dtype=bool)
-            for centre, mine, tol_j in joints:
-                radius = np.linalg.norm(model - mine, axis=1)
-                fits &= np.abs(np.linalg.norm(x[free] - centre, axis=1)[None] - radius[:, None]) <= tol_j
-            found = []
-            for i, j in combinations(range(len(mem)), 2):
-                pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
-                if len(pi) == 0 or len(pj) == 0:
-                    continue
-                dd = d[_ix(free[pi], free[pj])]
-                ok = np.abs(dd - self.tables.mean[mem[i], mem[j]]) <= self.tables.tol[mem[i], mem[j]]
-                for u, v in zip(*np.nonzero(ok)):
-                    if pi[u] != pj[v]:
-                        found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
-                        if len(found) > 1:
-                            break
-                if len(found) > 1:
-                    break
-            if len(found) != 1:
-                continue
-            i, p_i, j, p_j = found[0]
-            for s, q in ((i, p_i), (j, p_j)):
-                child_result[int(mem[s])] = (q, STATUS_OBSERVED, confidence)
-                used[q] = True
+            seen.add(a)
+            picked.append((a, i))
+        if len(picked) < 2 or not any(a in current for a, _ in picked):
+            continue  # nothing to settle: the costs are not needed
+        if located is None:
+            located = _located_split(tables, assigned, child_result)
+        lm, lp = _located_but(tables, located, g)
+        options = []
+        for a, i in picked:
+            c = _option_cost(tables, table, g, a, lm, lp)
+            if c is None:
+                options = []
+                break
+            options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
+        if len(options) < 2:
+            continue
+        options.sort(key=lambda o: o[1])
+        best = options[0]
+        tied = [o for o in options if o[1] - best[1] <= tables.settings.neighbour_margin]
+        for p in own:
+            used[p] = False
+        located = None
+        if len(tied) == 1:
+            ambiguous.pop(g, None)
+            assigned[g] = (best[0], best[2], best[3])
+            for p in best[0]:
+                if p >= 0:
+                    used[p] = True
+        else:
+            assigned.pop(g, None)
+            ambiguous[g] = [o[0] for o in tied]
+            for o in tied:
+                for p in o[0]:
+                    if p >= 0:
+                        used[p] = True
 
-    def _find_leftovers(self, table, used, assigned, ambiguous, child_result):
-        """Rigid groups the triangle search could not place (fewer than 3 of their markers seen).
+def find_children(tables: SearchTables, state: FrameState) -> None:
+    """Markers of groups of fewer than 3 markers, from the learned ranges to located markers.
 
-        Their markers are looked for like those of small groups, from the learned
-        ranges to located markers, when the group's parent, grandparent and
-        children hold at least 2 located markers between them; a group is kept
-        only when at least 2 of its markers are found (at their learned
-        distance to each other, checked by :meth:`_assign_children`).
-        """
-        if not self.tables.any_ranges:
-            return
-        tb = self.tables
-        todo = [int(g) for g in self.tables.rigid if int(g) not in assigned and int(g) not in ambiguous]
-        todo += [g for g in self.tables.child_order if any(int(m) not in child_result for m in self.tables.members[g])]
-        if not todo:
-            return
-        lm, lp = self._located(assigned, child_result)
-        if len(lm) < 2:
-            return
-        located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups)
+    Level by level down the parent tree (a group whose parent is itself
+    such a group comes after it), the groups whose parent has a located
+    marker (and, with the grandparent, at least 2) are placed all at
+    once: a point is a candidate for a marker when its distances to every
+    located marker with a known range lie in the range widened by the
+    tolerance, at a cost of the mean squared z-score of those distances;
+    the assignment of least total cost (scipy's ``linear_sum_assignment``,
+    each point used once) is taken. A marker whose next best free point
+    costs within ``neighbour_margin`` (in total squared z) is ambiguous.
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not tables.any_ranges:
+        return
+    lm, lp = _located(tables, assigned, child_result)
+    for level in tables.child_levels:
+        located_groups = np.bincount(tables.marker_group[lm], minlength=tables.n_groups)
         ready = []
-        for g in todo:
-            near = [int(tb.parent[g])]
-            if near[0] >= 0:
-                near.append(int(tb.parent[near[0]]))
-            near += np.flatnonzero(tb.parent == g).tolist()
-            if sum(located_groups[x] for x in near if x >= 0) >= 2:
+        for g in level:
+            p = int(tables.parent[g])
+            gp = int(tables.parent[p]) if p >= 0 else -1
+            near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
+            if p >= 0 and located_groups[p] >= 1 and near >= 2:
                 ready.append(g)
         if ready:
-            # the groups not ready take part too, so that a point that fits one of their markers
-            # as well is seen as ambiguous, but they are given no point
-            # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
-            # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
-            # their learned distance to each other
-            weak = {g for g in ready if self.tables.n_g[g] >= 3}
-            self._assign_children(table, used, todo, lm, lp, child_result, accept=set(ready), min_pair=weak)
+            n_before = len(child_result)
+            assign_children(tables, state, ready, lm, lp)
+            # placing children only adds markers (at the end of child_result): located grows by them
+            extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
+                     if p >= 0 and st == STATUS_OBSERVED]
+            if extra:
+                e = np.array(extra, dtype=np.int64)
+                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
 
-    def _assign_children(self, table, used, groups, lm, lp, child_result, accept=None, min_pair=()):
-        """Place the markers of ``groups`` on free points by their learned ranges to ``lm`` (at ``lp``).
+def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float = 0.8) -> None:
+    """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
 
-        Results go to ``child_result`` (marker -> (point, status, confidence))
-        for the groups in ``accept`` (all when None); a group in ``min_pair``
-        keeps its results only when at least 2 of its markers are placed.
-        """
-        free = np.flatnonzero(~used)
-        if len(free) == 0 or len(lm) < 2:
-            return
-        members = self.tables.member_lists
-        child = [m for g in groups for m in members[g] if m not in child_result]
-        if not child:
-            return
-        child = np.array(child, dtype=np.int64)
-        tb = self.tables
-        ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
-                                        child, lm, free, lp)
-        if not ok.any():
-            return
-        rows = np.flatnonzero(ok.any(axis=1))
-        cols = np.flatnonzero(ok[rows].any(axis=0))
-        sub_ok = ok[_ix(rows, cols)]
-        sub = np.where(sub_ok, cost[_ix(rows, cols)], 1e9)
-        big = 1e6
-        full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
-        r_, c_ = linear_sum_assignment(full)
-        # the rest on plain lists (small tables, many scalar reads)
-        ok_l, sub_l = sub_ok.tolist(), sub.tolist()
-        nk = n_known[rows].tolist()
-        mk_of = child[rows].tolist()
-        pt_of = free[cols].tolist()
-        n_cols = len(cols)
-        inside = c_ < n_cols
-        r_, c_ = r_[inside], c_[inside]
-        inside = sub_ok[r_, c_]
-        tr_, tc_ = r_[inside], c_[inside]  # the rows taken, in order, and their columns
-        margin = self.neighbour_margin
-        nk_a = n_known[rows]
-        free_col = np.ones(n_cols, dtype=bool)
-        free_col[tc_] = False
-        own = sub[tr_, tc_]
-        # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-        alt_ok = sub_ok[tr_] & free_col[None]
-        near_alt = np.any(alt_ok & (sub[tr_] - own[:, None] <= margin / nk_a[tr_][:, None]), axis=1)
-        # a point that another marker would take about as well: ambiguous
-        rival = sub_ok[:, tc_] & (np.arange(len(rows))[:, None] != tr_[None])
-        near_rival = np.any(rival & (sub[:, tc_] * nk_a[:, None] - (own * nk_a[tr_])[None] <= margin), axis=0)
-        conf = [float(np.exp(-0.5 * v)) for v in own.tolist()]
-        results = {}
-        for i, (r, c) in enumerate(zip(tr_.tolist(), tc_.tolist())):
-            mk = mk_of[r]
-            if near_alt[i]:
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + free[cols[np.flatnonzero(alt_ok[i])]].tolist())
-            elif near_rival[i]:
-                results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]])
-            else:
-                results[mk] = (pt_of[c], STATUS_OBSERVED, conf[i], None)
-        # two markers of one group that could trade points about as well: both ambiguous
-        row_of = {m: r for r, m in enumerate(mk_of)}
-        col_of = {q: c for c, q in enumerate(pt_of)}
-        for g in groups:
-            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
-            for i, j in combinations(mem, 2):
-                ri, rj = row_of[i], row_of[j]
-                ci, cj = col_of[results[i][0]], col_of[results[j][0]]
-                if ok_l[ri][cj] and ok_l[rj][ci]:
-                    ni, nj = nk[ri], nk[rj]
-                    keep_cost = sub_l[ri][ci] * ni + sub_l[rj][cj] * nj
-                    swap_cost = sub_l[ri][cj] * ni + sub_l[rj][ci] * nj
-                    if swap_cost - keep_cost <= margin:
-                        pts_ij = [results[i][0], results[j][0]]
-                        results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
-                        results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
-        # markers of one group must keep their learned distances to each other
-        for g in groups:
-            mem = [m for m in members[g] if m in results and results[m][0] >= 0]
-            for i, j in combinations(mem, 2):
-                if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
-                    if abs(table.d[results[i][0], results[j][0]] - self.tables.mean[i, j]) > self.tables.tol[i, j]:
-                        worse = i if results[i][2] < results[j][2] else j
-                        results.pop(worse)
-        if min_pair:
-            found = np.bincount([int(self.tables.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
-                                minlength=self.tables.n_groups)
-            for mk in [mk for mk, r in results.items() if r[0] >= 0]:
-                if int(self.tables.marker_group[mk]) in min_pair and found[self.tables.marker_group[mk]] < 2:
-                    results.pop(mk)
-        for mk, (p, st, conf, alts) in results.items():
-            if accept is not None and int(self.tables.marker_group[mk]) not in accept:
+    A located neighbour's pose puts the learned joint centre J in the
+    frame; J is fixed in the missing group's frame too, so 2 of its
+    markers and J make a triangle of known shape. Two free points at the
+    markers' distances from J (within the joint's gate) and from each
+    other (within tolerance) are taken, when they are the only such pair
+    (and fit every other located neighbour's joint as well); any doubt
+    leaves the group to the later steps.
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not len(tables.joint_child):
+        return
+    free = np.flatnonzero(~used)
+    if len(free) < 2:
+        return
+    placed = {g: a for g, (a, _, _) in assigned.items() if tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+    if not placed:
+        return
+    tb = tables
+    wanted = [(k, g, h, side) for k, (c, p) in enumerate(zip(tb.joint_child.tolist(), tb.joint_parent.tolist()))
+              for g, h, side in ((c, p, 0), (p, c, 1))
+              if h in placed and g not in assigned and g not in ambiguous]
+    if not wanted:  # no missing group next to a placed one: nothing to pose
+        return
+    groups = sorted(placed)
+    gi = np.array(groups)
+    aa = np.array([placed[g] for g in groups], dtype=np.int64)
+    r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
+    row = {g: i for i, g in enumerate(groups)}
+    targets: dict = {}
+    for k, g, h, side in wanted:
+        mine, theirs = ((tb.joint_in_group[k], tb.joint_in_parent[k]) if side == 0
+                        else (tb.joint_in_parent[k], tb.joint_in_group[k]))
+        centre = r[row[h]] @ theirs + t[row[h]]
+        targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
+    x, d = table.x, table.d
+    for g, joints in targets.items():
+        mem = tables.members[g]
+        free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
+        if len(free) < 2 or any(int(mk) in child_result for mk in mem):
+            continue
+        model = tables.model[g, : len(mem)]
+        # (markers, free points) at the right distance from every joint centre
+        fits = np.ones((len(mem), len(free)), dtype=bool)
+        for centre, mine, tol_j in joints:
+            radius = np.linalg.norm(model - mine, axis=1)
+            fits &= np.abs(np.linalg.norm(x[free] - centre, axis=1)[None] - radius[:, None]) <= tol_j
+        found = []
+        for i, j in combinations(range(len(mem)), 2):
+            pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
+            if len(pi) == 0 or len(pj) == 0:
                 continue
-            child_result[mk] = (p, st, conf)
-            if p >= 0:
-                used[p] = True
-            for q in alts or ():
-                used[q] = True
+            dd = d[_ix(free[pi], free[pj])]
+            ok = np.abs(dd - tables.mean[mem[i], mem[j]]) <= tables.tol[mem[i], mem[j]]
+            for u, v in zip(*np.nonzero(ok)):
+                if pi[u] != pj[v]:
+                    found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
+                    if len(found) > 1:
+                        break
+            if len(found) > 1:
+                break
+        if len(found) != 1:
+            continue
+        i, p_i, j, p_j = found[0]
+        for s, q in ((i, p_i), (j, p_j)):
+            child_result[int(mem[s])] = (q, STATUS_OBSERVED, confidence)
+            used[q] = True
+
+def find_leftovers(tables: SearchTables, state: FrameState) -> None:
+    """Rigid groups the triangle search could not place (fewer than 3 of their markers seen).
+
+    Their markers are looked for like those of small groups, from the learned
+    ranges to located markers, when the group's parent, grandparent and
+    children hold at least 2 located markers between them; a group is kept
+    only when at least 2 of its markers are found (at their learned
+    distance to each other, checked by :func:`_assign_children`).
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not tables.any_ranges:
+        return
+    tb = tables
+    todo = [int(g) for g in tables.rigid if int(g) not in assigned and int(g) not in ambiguous]
+    todo += [g for g in tables.child_order if any(int(m) not in child_result for m in tables.members[g])]
+    if not todo:
+        return
+    lm, lp = _located(tables, assigned, child_result)
+    if len(lm) < 2:
+        return
+    located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups)
+    ready = []
+    for g in todo:
+        near = [int(tb.parent[g])]
+        if near[0] >= 0:
+            near.append(int(tb.parent[near[0]]))
+        near += np.flatnonzero(tb.parent == g).tolist()
+        if sum(located_groups[x] for x in near if x >= 0) >= 2:
+            ready.append(g)
+    if ready:
+        # the groups not ready take part too, so that a point that fits one of their markers
+        # as well is seen as ambiguous, but they are given no point
+        # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
+        # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
+        # their learned distance to each other
+        weak = {g for g in ready if tables.n_g[g] >= 3}
+        assign_children(tables, state, todo, lm, lp, accept=set(ready), min_pair=weak)
+
+def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, accept=None, min_pair=()) -> None:
+    """Place the markers of ``groups`` on free points by their learned ranges to ``lm`` (at ``lp``).
+
+    Results go to ``child_result`` (marker -> (point, status, confidence))
+    for the groups in ``accept`` (all when None); a group in ``min_pair``
+    keeps its results only when at least 2 of its markers are placed.
+    """
+    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    free = np.flatnonzero(~used)
+    if len(free) == 0 or len(lm) < 2:
+        return
+    members = tables.member_lists
+    child = [m for g in groups for m in members[g] if m not in child_result]
+    if not child:
+        return
+    child = np.array(child, dtype=np.int64)
+    tb = tables
+    ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
+                                    child, lm, free, lp)
+    if not ok.any():
+        return
+    rows = np.flatnonzero(ok.any(axis=1))
+    cols = np.flatnonzero(ok[rows].any(axis=0))
+    sub_ok = ok[_ix(rows, cols)]
+    sub = np.where(sub_ok, cost[_ix(rows, cols)], 1e9)
+    big = 1e6
+    full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
+    r_, c_ = linear_sum_assignment(full)
+    # the rest on plain lists (small tables, many scalar reads)
+    ok_l, sub_l = sub_ok.tolist(), sub.tolist()
+    nk = n_known[rows].tolist()
+    mk_of = child[rows].tolist()
+    pt_of = free[cols].tolist()
+    n_cols = len(cols)
+    inside = c_ < n_cols
+    r_, c_ = r_[inside], c_[inside]
+    inside = sub_ok[r_, c_]
+    tr_, tc_ = r_[inside], c_[inside]  # the rows taken, in order, and their columns
+    margin = tables.settings.neighbour_margin
+    nk_a = n_known[rows]
+    free_col = np.ones(n_cols, dtype=bool)
+    free_col[tc_] = False
+    own = sub[tr_, tc_]
+    # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
+    alt_ok = sub_ok[tr_] & free_col[None]
+    near_alt = np.any(alt_ok & (sub[tr_] - own[:, None] <= margin / nk_a[tr_][:, None]), axis=1)
+    # a point that another marker would take about as well: ambiguous
+    rival = sub_ok[:, tc_] & (np.arange(len(rows))[:, None] != tr_[None])
+    near_rival = np.any(rival & (sub[:, tc_] * nk_a[:, None] - (own * nk_a[tr_])[None] <= margin), axis=0)
+    conf = [float(np.exp(-0.5 * v)) for v in own.tolist()]
+    results = {}
+    for i, (r, c) in enumerate(zip(tr_.tolist(), tc_.tolist())):
+        mk = mk_of[r]
+        if near_alt[i]:
+            results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + free[cols[np.flatnonzero(alt_ok[i])]].tolist())
+        elif near_rival[i]:
+            results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]])
+        else:
+            results[mk] = (pt_of[c], STATUS_OBSERVED, conf[i], None)
+    # two markers of one group that could trade points about as well: both ambiguous
+    row_of = {m: r for r, m in enumerate(mk_of)}
+    col_of = {q: c for c, q in enumerate(pt_of)}
+    for g in groups:
+        mem = [m for m in members[g] if m in results and results[m][0] >= 0]
+        for i, j in combinations(mem, 2):
+            ri, rj = row_of[i], row_of[j]
+            ci, cj = col_of[results[i][0]], col_of[results[j][0]]
+            if ok_l[ri][cj] and ok_l[rj][ci]:
+                ni, nj = nk[ri], nk[rj]
+                keep_cost = sub_l[ri][ci] * ni + sub_l[rj][cj] * nj
+                swap_cost = sub_l[ri][cj] * ni + sub_l[rj][ci] * nj
+                if swap_cost - keep_cost <= margin:
+                    pts_ij = [results[i][0], results[j][0]]
+                    results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
+                    results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
+    # markers of one group must keep their learned distances to each other
+    for g in groups:
+        mem = [m for m in members[g] if m in results and results[m][0] >= 0]
+        for i, j in combinations(mem, 2):
+            if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
+                if abs(table.d[results[i][0], results[j][0]] - tables.mean[i, j]) > tables.tol[i, j]:
+                    worse = i if results[i][2] < results[j][2] else j
+                    results.pop(worse)
+    if min_pair:
+        found = np.bincount([int(tables.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
+                            minlength=tables.n_groups)
+        for mk in [mk for mk, r in results.items() if r[0] >= 0]:
+            if int(tables.marker_group[mk]) in min_pair and found[tables.marker_group[mk]] < 2:
+                results.pop(mk)
+    for mk, (p, st, conf, alts) in results.items():
+        if accept is not None and int(tables.marker_group[mk]) not in accept:
+            continue
+        child_result[mk] = (p, st, conf)
+        if p >= 0:
+            used[p] = True
+        for q in alts or ():
+            used[q] = True
 
 
 @njit(cache=True, nogil=True)

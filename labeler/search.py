@@ -89,15 +89,12 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
-from labeler.distances import FrameTable, group_candidates, frame_table, triangle_candidates
+from labeler.engine import FrameLabels, empty_labels, label_points
+from labeler.markerset import MarkerSet, concatenate_markersets
+from labeler.rigid import fit_rigid
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
 from labeler.tables import SearchSettings, SearchTables
-from labeler.neighbours import NeighbourPlacement
-from labeler.rigid import fit_rigid, pose_fit
-from labeler.markerset import MarkerSet, concatenate_markersets
-from labeler.selection import near_optimal_packings, selection_rows
 
 __all__ = [
     "Labeler",
@@ -118,32 +115,6 @@ _log = logging.getLogger(__name__)
 
 class LabelerError(ValueError):
     """Bad arguments to the labeler (never raised for a frame's content)."""
-
-
-@dataclass(frozen=True, eq=False)
-class FrameLabels:
-    """Labels of one frame.
-
-    Attributes
-    ----------
-    labels : (K,) int64
-        Marker index of each input point; -1 for ghosts, unusable rows and
-        points of ambiguous markers.
-    positions : (M, 3) float64, mm
-        Observed or estimated marker positions; NaN when missing or ambiguous.
-    status : (M,) int8
-        A :class:`labeler.status.Status` code: ``OBSERVED``, ``ESTIMATED``, ``MISSING`` or ``AMBIGUOUS``.
-    confidence : (M,) float64
-        0..1 (0 for missing markers).
-    names : (M,) tuple of str
-        Marker names.
-    """
-
-    labels: np.ndarray
-    positions: np.ndarray
-    status: np.ndarray
-    confidence: np.ndarray
-    names: tuple
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,57 +150,6 @@ def _check_positive(name, value, *, allow_zero=False):
     return v
 
 
-_OBSERVED, _ESTIMATED = int(Status.OBSERVED), int(Status.ESTIMATED)  # plain ints for the compiled code
-
-
-@njit(cache=True, nogil=True)
-def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
-                  confidence):
-    """Write the located rigid and small groups' markers into a frame's answer (in place).
-
-    Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
-    group's unobserved markers are estimated at the pose fitted to its observed ones (half that
-    confidence).
-    """
-    slots = member_table.shape[1]
-    q = np.zeros((slots, 3))
-    w = np.zeros(slots)
-    for r in range(len(groups)):
-        g = groups[r]
-        base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
-        need = False
-        for s in range(slots):
-            mk = member_table[g, s]
-            if mk < 0:
-                continue
-            p = assign[r, s]
-            if p >= 0:
-                positions[mk] = x[p]
-                status[mk] = _OBSERVED
-                confidence[mk] = base
-                labels[index[p]] = mk
-            else:
-                need = True
-        if not need or n_g[g] < 3:
-            continue
-        for s in range(slots):
-            p = assign[r, s]
-            ok = p >= 0 and member_table[g, s] >= 0
-            w[s] = 1.0 if ok else 0.0
-            for c in range(3):
-                q[s, c] = x[max(p, 0), c]
-        rot, t = pose_fit(model[g], q, w)
-        for s in range(slots):
-            mk = member_table[g, s]
-            if mk < 0 or assign[r, s] >= 0:
-                continue
-            for c in range(3):
-                positions[mk, c] = (model[g, s, 0] * rot[c, 0] + model[g, s, 1] * rot[c, 1]
-                                    + model[g, s, 2] * rot[c, 2]) + t[c]
-            status[mk] = _ESTIMATED
-            confidence[mk] = 0.5 * base
-
-
 def _combine_markersets(markersets) -> MarkerSet:
     if isinstance(markersets, MarkerSet):
         return markersets
@@ -248,7 +168,7 @@ def _combine_markersets(markersets) -> MarkerSet:
     return concatenate_markersets(sets, None if clash else [""] * len(sets))
 
 
-class Labeler(NeighbourPlacement):
+class Labeler:
     """Frame-by-frame polyhedron-search labeler for one or several marker sets.
 
     Parameters
@@ -393,106 +313,6 @@ class Labeler(NeighbourPlacement):
         """Marker names (M,)."""
         return self.markerset.names
 
-    # --------------------------------------------------------------- helpers
-    def _search_candidates(self, table: FrameTable, groups: np.ndarray):
-        """Candidate assignments (C, S) of point indices for the given rigid groups.
-
-        Returns None or ``(group (C,), assign (C, S), n_confirmed (C,), penalty (C,),
-        residual (C,), score (C,))``, sorted by group then best score first.
-        """
-        tris = self.tables.tris
-        if len(groups) == 0 or len(table.x) < 3:
-            return None
-        if len(table.x) <= self.tables.single_pass_max_points:
-            parts = [triangle_candidates(table, tris, np.concatenate([self.tables.all_tasks[i] for i in groups]))]
-        else:
-            first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
-            c1 = triangle_candidates(table, tris, first)
-            best = np.zeros(self.markerset.n_groups, dtype=np.int64)
-            if len(c1.triangle):
-                np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
-            pending = [i for i in groups if best[i] < self.tables.need[i] and len(self.tables.rest_tasks[i])]
-            parts = [c1]
-            if pending:
-                rest = np.concatenate([self.tables.rest_tasks[i] for i in pending])
-                parts.append(triangle_candidates(table, tris, rest))
-        if len(parts) == 1:
-            c0 = parts[0]
-            tri, pts, opts, pen, res = c0.triangle, c0.points, c0.other_points, c0.penalty, c0.residual
-        else:
-            tri = np.concatenate([p.triangle for p in parts])
-            pts = np.concatenate([p.points for p in parts])
-            opts = np.concatenate([p.other_points for p in parts])
-            pen = np.concatenate([p.penalty for p in parts])
-            res = np.concatenate([p.residual for p in parts])
-        if len(tri) == 0:
-            return None
-        tb = self.tables
-        sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tb.tri_slot,
-                                                            tb.other_slot, tb.slots, tb.n_groups,
-                                                            self.max_candidates)
-        return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
-
-    def _select(self, table, cands, used, assigned):
-        """One consistent answer over all groups' candidates.
-
-        The candidates (plus, for two candidates of different groups sharing
-        one point, copies of each without it) are packed by
-        :func:`labeler.selection.near_optimal_packings`: compatible candidates
-        of largest total weight (1 for the triangle, 5 per further confirmed
-        marker, minus ``0.05`` per unit of residual), every solution within
-        ``0.05 * tie_margin`` of the best kept. A component with one solution is accepted. Several solutions
-        (a self-symmetric group, a triangle fitting two groups) are settled
-        by the learned ranges to the markers located elsewhere in the frame,
-        when those tell one solution from the others; what stays tied is
-        returned as ambiguous ``{g: [assignment, ...]}`` (an all -1
-        assignment: the group absent in that solution).
-        """
-        ambiguous: dict = {}
-        if cands is None:
-            return ambiguous, []
-        grp, assign, n_conf, pen, res, score = cands
-        taken = np.zeros(self.tables.n_groups, dtype=bool)
-        if assigned:
-            taken[list(assigned)] = True
-        grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used,
-                                                       self.tables.min_confirmed)
-        if len(grp) == 0:
-            return ambiguous, []
-        lam = 0.05
-        # a triangle alone is weak evidence (among K points many triples match some triangle); every
-        # further vertex confirmed at its predicted place is strong evidence
-        weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
-        comps = near_optimal_packings(grp, assign, weight, margin=lam * self.tie_margin)
-        multi = []
-        rows_l, grp_l, n_l, pen_l = [tuple(r) for r in assign.tolist()], grp.tolist(), n_conf.tolist(), pen.tolist()
-        for sols in comps:
-            if len(sols) == 1:
-                for i in sols[0]:
-                    self._accept(grp_l[i], rows_l[i], n_l[i], pen_l[i], used, assigned)
-            else:
-                multi.append(sols)
-        # several equally good answers: decided later, with every located marker (children too)
-        pending = []
-        for sols in multi:
-            comp = [[(int(grp[i]), tuple(assign[i].tolist()), int(n_conf[i]), float(pen[i]), float(res[i]))
-                     for i in sol] for sol in sols]
-            pending.append(comp)
-            for sol in comp:
-                for _, a, _, _, _ in sol:
-                    for p in a:
-                        if p >= 0:
-                            used[p] = True
-        return ambiguous, pending
-
-    @staticmethod
-    def _accept(g, a, n, pe, used, assigned):
-        """Group ``g`` takes assignment ``a`` (n confirmed, penalty pe); its points are used."""
-        assigned[g] = (a, n, pe)
-        for p in a:
-            if p >= 0:
-                used[p] = True
-
     # ------------------------------------------------------------------ API
     def label_frame(self, points) -> FrameLabels:
         """Label one frame of unordered points.
@@ -514,116 +334,17 @@ class Labeler(NeighbourPlacement):
             pts = pts.reshape(0, 3)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise LabelerError(f"label_frame(points): expected shape (K, 3), got {pts.shape}")
+        previous = self._previous if self.tracking else None
         try:
-            result = self._label(pts)
+            result = label_points(self.tables, pts, self.markerset.names, previous=previous)
         except Exception:  # never raise because of a frame's content
             _log.exception("labeling failed for a frame of %d points; returning it unlabeled", len(pts))
-            result = self._empty_result(len(pts))
+            result = empty_labels(self.tables, len(pts), self.markerset.names)
         if self.tracking:
             obs = result.status == STATUS_OBSERVED
             prev = np.where(obs[:, None], result.positions, np.nan)
             self._previous = prev if obs.any() else None
         return result
-
-    def _empty_result(self, k):
-        m = self.markerset.n_markers
-        return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
-                           np.zeros(m), self.markerset.names)
-
-    def _label(self, pts: np.ndarray) -> FrameLabels:
-        table = frame_table(pts, duplicate_mm=self.duplicate_mm)
-        kk = len(table.x)
-        used = np.zeros(kk, dtype=bool)
-        assigned: dict = {}
-        search_groups = self.tables.rigid
-        if self.tracking and self._previous is not None and kk:
-            from labeler.tracking import track_groups
-
-            tracked = track_groups(self.tables, self.markerset.positions, self.tracking_gate_mm, table,
-                                   self._previous)
-            for g, (a, n, pe) in tracked.items():
-                self._accept(g, a, n, pe, used, assigned)
-            search_groups = np.array([g for g in self.tables.rigid if g not in assigned], dtype=np.int64)
-        cands = self._search_candidates(table, search_groups)
-        ambiguous, pending = self._select(table, cands, used, assigned)
-        if pending:
-            pending = self._resolve_pending(table, pending, used, assigned, ambiguous, None, final=False)
-        self._refine(table, cands, used, assigned, ambiguous)
-        self._check_joints(table, used, assigned)
-        child_result: dict = {}
-        self._find_children(table, used, assigned, child_result)
-        while pending:  # each answer settled may settle the next (a located neighbour, a joint)
-            left = self._resolve_pending(table, pending, used, assigned, ambiguous, child_result, final=False)
-            if len(left) == len(pending):
-                self._resolve_pending(table, left, used, assigned, ambiguous, child_result)
-                break
-            pending = left
-        self._validate_weak(table, used, assigned, child_result)
-        if self.tables.child_order:
-            self._find_children(table, used, assigned, child_result)  # points freed since, parents placed since
-        self._find_by_joints(table, used, assigned, ambiguous, child_result)
-        self._find_leftovers(table, used, assigned, ambiguous, child_result)
-        if child_result:
-            self._refine(table, cands, used, assigned, ambiguous, child_result)
-        joints_agree = self._check_joints(table, used, assigned)
-        return self._assemble(pts, table, assigned, ambiguous, child_result, joints_agree)
-
-    def _assemble(self, pts, table, assigned, ambiguous, child_result, joints_agree=None) -> FrameLabels:
-        ms = self.markerset
-        m = ms.n_markers
-        labels = np.full(len(pts), -1, dtype=np.int64)
-        positions = np.full((m, 3), np.nan)
-        status = np.full(m, STATUS_MISSING, dtype=np.int8)
-        confidence = np.zeros(m)
-        tb = self.tables
-        if assigned:
-            # observed markers, and the missing ones of each rigid group at its fitted pose (compiled)
-            # a learned joint that agrees with a located neighbour counts like one more confirmed marker
-            agree = joints_agree or {}
-            ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-            vals = list(assigned.values())
-            a_arr = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(ga), tb.slots)
-            n_arr = np.array([min(v[1] + agree.get(g, 0), tb.n_g[g]) for g, v in zip(ga.tolist(), vals)],
-                             dtype=np.float64)
-            pe_arr = np.array([v[2] for v in vals], dtype=np.float64)
-            _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
-                          labels, positions, status, confidence)
-        rows = [(g, o) for g, options in ambiguous.items() for o in options]
-        est = None
-        if rows:  # batched weighted fits of the model onto each ambiguous option's points
-            gi = np.array([r[0] for r in rows])
-            a = np.array([r[1] for r in rows], dtype=np.int64)
-            w = (a >= 0) & (tb.member_table[gi] >= 0)
-            est = fit_rigid(tb.model[gi], table.x[np.maximum(a, 0)], w)
-        row = 0
-        for g, options in ambiguous.items():
-            n_g = self.tables.n_g[g]
-            k = len(options)
-            block = est[row : row + k]
-            arr = np.array(options)
-            for s in range(n_g):
-                mk = self.tables.member_table[g, s]
-                col = arr[:, s]
-                if np.all(col == col[0]) and col[0] >= 0:
-                    positions[mk] = table.x[col[0]]
-                    status[mk] = STATUS_OBSERVED
-                    confidence[mk] = 1.0 / k
-                    labels[table.index[col[0]]] = mk
-                elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= self.tables.gate_pos[g]):
-                    positions[mk] = block[0, s]
-                    status[mk] = STATUS_ESTIMATED
-                    confidence[mk] = 0.5 / k
-                else:
-                    status[mk] = STATUS_AMBIGUOUS
-                    confidence[mk] = 1.0 / k
-            row += k
-        for mk, (p, st, c) in child_result.items():
-            status[mk] = st
-            confidence[mk] = c
-            if p >= 0:
-                positions[mk] = table.x[p]
-                labels[table.index[p]] = mk
-        return FrameLabels(labels, positions, status, confidence, ms.names)
 
     def label_trial(self, points, *, trajectories: bool = True, online: bool = False, lag: int = 0) -> TrialLabels:
         """Label every frame of a trial, then agree the labels along trajectories.

@@ -8,7 +8,7 @@ coordinates of the further vertices and the mirror gaps
 (:func:`labeler.distances.build_triangle_table`), the pair tolerances and the
 learned cross-group ranges, the child groups in parent-first order, the
 learned joints. Every step of the search (:mod:`labeler.search`,
-:mod:`labeler.neighbours`, :mod:`labeler.tracking`) reads these tables and
+:mod:`labeler.engine`, :mod:`labeler.neighbours`, :mod:`labeler.tracking`) reads these tables and
 nothing else of the marker set; nothing here changes after construction.
 """
 from __future__ import annotations
@@ -93,6 +93,8 @@ class SearchTables:
         Best triangle of each rigid group.
     all_tasks, rest_tasks : tuple of int64 arrays
         Per group, its first ``max_triangles`` triangles, and those but the first.
+    all_tasks_flat : (N',) int64
+        ``all_tasks`` of every rigid group, concatenated (the tasks of a frame with no group tracked).
     single_pass_max_points : int
         Frames of at most this many points search every triangle at once.
     child_order : tuple of int
@@ -109,6 +111,8 @@ class SearchTables:
         ``joint_gate_mm + joint_gate_scale * joint_spread_mm``.
     joints_by_group : (parent (G,), centre in parent (G, 3), centre in group (G, 3))
         The same per group, as :func:`labeler.trajectories.joint_mates` takes them.
+    settings : SearchSettings
+        The options the tables were built with (the steps read their margins here).
     """
 
     n_markers: int
@@ -139,6 +143,7 @@ class SearchTables:
     first_task: np.ndarray
     all_tasks: tuple
     rest_tasks: tuple
+    all_tasks_flat: np.ndarray
     single_pass_max_points: int
     child_order: tuple
     child_levels: tuple
@@ -149,6 +154,7 @@ class SearchTables:
     joint_in_parent: np.ndarray
     joint_gate: np.ndarray
     joints_by_group: tuple
+    settings: SearchSettings
 
     @classmethod
     def from_markerset(cls, ms: MarkerSet, settings: SearchSettings) -> "SearchTables":
@@ -236,10 +242,12 @@ class SearchTables:
             range_known=range_known, any_ranges=bool(range_known.any()), gate_pos=gate_pos, tris=tris,
             tri_slot=tri_slot, other_slot=other_slot, first_task=first_task, all_tasks=all_tasks,
             rest_tasks=rest_tasks,
+            all_tasks_flat=np.concatenate([all_tasks[i] for i in rigid] + [np.zeros(0, dtype=np.int64)]).astype(np.int64),
             # few points: every triangle at once (fewer calls); many points: the best triangle of each group
             # first, the others only for the groups it did not find with a 4th marker
             single_pass_max_points=80,
             child_order=tuple(ordered), child_levels=child_levels, contest_pairs=contest_pairs,
             joint_child=joint_child, joint_parent=joint_parent, joint_in_group=joint_in_group,
             joint_in_parent=joint_in_parent, joint_gate=joint_gate, joints_by_group=(jparent, jp, jg),
+            settings=settings,
         )

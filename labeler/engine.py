@@ -1,0 +1,367 @@
+"""The per-frame engine: one frame of unordered points in, its labels out.
+
+Where a label is born, in the order :func:`label_points` runs the steps, each
+a plain function of the frozen tables (:class:`labeler.tables.SearchTables`,
+built once per labeler) and the frame's state
+(:class:`labeler.frame_state.FrameState`: distance table, points used,
+groups assigned so far):
+
+1. :func:`labeler.distances.frame_table`: the distance table of the finite,
+   de-duplicated points, its pairs bucketed by distance;
+2. optional tracking (:func:`labeler.tracking.track_groups`): the previous
+   frame's groups verified first;
+3. :func:`search_candidates`: the triangle search over every rigid group at
+   once (:func:`labeler.distances.triangle_candidates`, compiled), further
+   vertices predicted and confirmed, mirrors rejected, then the candidates
+   per group (:func:`labeler.distances.group_candidates`);
+4. :func:`select`: one consistent answer, the weighted set packing of
+   :mod:`labeler.selection`; components with one best answer are accepted,
+   the others pending;
+5. :mod:`labeler.neighbours`: pending ties and self-symmetric groups settled
+   by the learned ranges to located markers and by the learned joints, the
+   skeleton check, child groups, weak answers dropped, groups seen by 2
+   markers placed with a joint centre, the leftovers;
+6. :func:`assemble`: the answer (observed markers, the missing ones of each
+   rigid group at its fitted pose, ambiguous options), compiled where it loops.
+
+:class:`labeler.search.Labeler` holds the tables and the tracking memory
+and calls :func:`label_points`; the steps read nothing else.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from labeler.distances import FrameTable, frame_table, group_candidates, triangle_candidates
+from labeler.frame_state import FrameState
+from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
+                                resolve_pending, validate_weak)
+from labeler.rigid import fit_rigid, pose_fit
+from labeler.selection import near_optimal_packings, selection_rows
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED, Status
+from labeler.tables import SearchTables
+from labeler.tracking import track_groups
+
+__all__ = ["FrameLabels", "label_points", "empty_labels", "search_candidates", "select", "accept", "assemble"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameLabels:
+    """Labels of one frame.
+
+    Attributes
+    ----------
+    labels : (K,) int64
+        Marker index of each input point; -1 for ghosts, unusable rows and
+        points of ambiguous markers.
+    positions : (M, 3) float64, mm
+        Observed or estimated marker positions; NaN when missing or ambiguous.
+    status : (M,) int8
+        A :class:`labeler.status.Status` code: ``OBSERVED``, ``ESTIMATED``, ``MISSING`` or ``AMBIGUOUS``.
+    confidence : (M,) float64
+        0..1 (0 for missing markers).
+    names : (M,) tuple of str
+        Marker names.
+    """
+
+    labels: np.ndarray
+    positions: np.ndarray
+    status: np.ndarray
+    confidence: np.ndarray
+    names: tuple
+
+
+
+_OBSERVED, _ESTIMATED = int(Status.OBSERVED), int(Status.ESTIMATED)  # plain ints for the compiled code
+
+
+@njit(cache=True, nogil=True)
+def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
+                  confidence):
+    """Write the located rigid and small groups' markers into a frame's answer (in place).
+
+    Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
+    group's unobserved markers are estimated at the pose fitted to its observed ones (half that
+    confidence).
+    """
+    slots = member_table.shape[1]
+    q = np.zeros((slots, 3))
+    w = np.zeros(slots)
+    for r in range(len(groups)):
+        g = groups[r]
+        base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
+        need = False
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0:
+                continue
+            p = assign[r, s]
+            if p >= 0:
+                positions[mk] = x[p]
+                status[mk] = _OBSERVED
+                confidence[mk] = base
+                labels[index[p]] = mk
+            else:
+                need = True
+        if not need or n_g[g] < 3:
+            continue
+        for s in range(slots):
+            p = assign[r, s]
+            ok = p >= 0 and member_table[g, s] >= 0
+            w[s] = 1.0 if ok else 0.0
+            for c in range(3):
+                q[s, c] = x[max(p, 0), c]
+        rot, t = pose_fit(model[g], q, w)
+        for s in range(slots):
+            mk = member_table[g, s]
+            if mk < 0 or assign[r, s] >= 0:
+                continue
+            for c in range(3):
+                positions[mk, c] = (model[g, s, 0] * rot[c, 0] + model[g, s, 1] * rot[c, 1]
+                                    + model[g, s, 2] * rot[c, 2]) + t[c]
+            status[mk] = _ESTIMATED
+            confidence[mk] = 0.5 * base
+
+
+def search_candidates(tables: SearchTables, table: FrameTable, groups: np.ndarray):
+    """Candidate assignments (C, S) of point indices for the given rigid groups.
+
+    Parameters
+    ----------
+    tables : SearchTables
+    table : FrameTable
+    groups : (R,) int64
+        Rigid groups to search.
+
+    Returns
+    -------
+    None or tuple
+        ``(group (C,), assign (C, S), n_confirmed (C,), penalty (C,),
+        residual (C,), score (C,))``, sorted by group then best score first.
+    """
+    tris = tables.tris
+    if len(groups) == 0 or len(table.x) < 3:
+        return None
+    if len(table.x) <= tables.single_pass_max_points:
+        tasks = tables.all_tasks_flat if len(groups) == len(tables.rigid) else np.concatenate(
+            [tables.all_tasks[i] for i in groups])
+        parts = [triangle_candidates(table, tris, tasks)]
+    else:
+        first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
+        c1 = triangle_candidates(table, tris, first)
+        best = np.zeros(tables.n_groups, dtype=np.int64)
+        if len(c1.triangle):
+            np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
+        pending = [i for i in groups if best[i] < tables.need[i] and len(tables.rest_tasks[i])]
+        parts = [c1]
+        if pending:
+            rest = np.concatenate([tables.rest_tasks[i] for i in pending])
+            parts.append(triangle_candidates(table, tris, rest))
+    if len(parts) == 1:
+        c0 = parts[0]
+        tri, pts, opts, pen, res = c0.triangle, c0.points, c0.other_points, c0.penalty, c0.residual
+    else:
+        tri = np.concatenate([p.triangle for p in parts])
+        pts = np.concatenate([p.points for p in parts])
+        opts = np.concatenate([p.other_points for p in parts])
+        pen = np.concatenate([p.penalty for p in parts])
+        res = np.concatenate([p.residual for p in parts])
+    if len(tri) == 0:
+        return None
+    sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tables.tri_slot,
+                                                        tables.other_slot, tables.slots, tables.n_groups,
+                                                        tables.settings.max_candidates)
+    return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
+
+
+def select(tables: SearchTables, state: FrameState, cands) -> list:
+    """One consistent answer over all groups' candidates; the components left tied.
+
+    The candidates (plus, for two candidates of different groups sharing
+    one point, copies of each without it) are packed by
+    :func:`labeler.selection.near_optimal_packings`: compatible candidates
+    of largest total weight (1 for the triangle, 5 per further confirmed
+    marker, minus ``0.05`` per unit of residual), every solution within
+    ``0.05 * tie_margin`` of the best kept. A component with one solution is
+    accepted into ``state.assigned``. The components with several solutions
+    (a self-symmetric group, a triangle fitting two groups) are returned,
+    their points reserved in ``state.used``, for
+    :func:`labeler.neighbours.resolve_pending` to settle with every located
+    marker.
+
+    Returns
+    -------
+    list
+        Per tied component, its solutions, each a list of
+        ``(group, assignment, n_confirmed, penalty, residual)``.
+    """
+    if cands is None:
+        return []
+    used, assigned = state.used, state.assigned
+    grp, assign, n_conf, pen, res, score = cands
+    taken = np.zeros(tables.n_groups, dtype=bool)
+    if assigned:
+        taken[list(assigned)] = True
+    grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used, tables.min_confirmed)
+    if len(grp) == 0:
+        return []
+    lam = 0.05
+    # a triangle alone is weak evidence (among K points many triples match some triangle); every
+    # further vertex confirmed at its predicted place is strong evidence
+    weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
+    comps = near_optimal_packings(grp, assign, weight, margin=lam * tables.settings.tie_margin)
+    multi = []
+    rows_l, grp_l, n_l, pen_l = [tuple(r) for r in assign.tolist()], grp.tolist(), n_conf.tolist(), pen.tolist()
+    for sols in comps:
+        if len(sols) == 1:
+            for i in sols[0]:
+                accept(state, grp_l[i], rows_l[i], n_l[i], pen_l[i])
+        else:
+            multi.append(sols)
+    # several equally good answers: decided later, with every located marker (children too)
+    pending = []
+    res_l = res.tolist()
+    for sols in multi:
+        comp = [[(grp_l[i], rows_l[i], n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
+        pending.append(comp)
+        for sol in comp:
+            for _, a, _, _, _ in sol:
+                for p in a:
+                    if p >= 0:
+                        used[p] = True
+    return pending
+
+
+def accept(state: FrameState, g: int, a: tuple, n: int, pe: float) -> None:
+    """Group ``g`` takes assignment ``a`` (``n`` confirmed, penalty ``pe``); its points are used."""
+    state.assigned[g] = (a, n, pe)
+    used = state.used
+    for p in a:
+        if p >= 0:
+            used[p] = True
+
+
+def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, previous=None) -> FrameLabels:
+    """Label one frame of unordered points (the steps of this module, in order).
+
+    Parameters
+    ----------
+    tables : SearchTables
+    points : (K, 3) float64, mm
+        Observed points; NaN rows are ignored.
+    names : (M,) tuple of str
+        Marker names (the answer's ``names``).
+    previous : (M, 3) float64, mm, optional
+        Tracking: the previous frame's observed marker positions (NaN
+        otherwise); its groups verified first (:func:`labeler.tracking.track_groups`).
+
+    Returns
+    -------
+    FrameLabels
+    """
+    table = frame_table(points, duplicate_mm=tables.settings.duplicate_mm)
+    state = FrameState.start(table)
+    search_groups = tables.rigid
+    if previous is not None and len(table.x):
+        tracked = track_groups(tables, tables.model[tables.marker_group, tables.slot],
+                               tables.settings.tracking_gate_mm, table, previous)
+        for g, (a, n, pe) in tracked.items():
+            accept(state, g, a, n, pe)
+        search_groups = np.array([g for g in tables.rigid if g not in state.assigned], dtype=np.int64)
+    cands = search_candidates(tables, table, search_groups)
+    pending = select(tables, state, cands)
+    if pending:
+        pending = resolve_pending(tables, state, pending, final=False)
+    refine(tables, state, cands)
+    check_joints(tables, state)
+    find_children(tables, state)
+    while pending:  # each answer settled may settle the next (a located neighbour, a joint)
+        left = resolve_pending(tables, state, pending, final=False)
+        if len(left) == len(pending):
+            resolve_pending(tables, state, left)
+            break
+        pending = left
+    validate_weak(tables, state)
+    if tables.child_order:
+        find_children(tables, state)  # points freed since, parents placed since
+    find_by_joints(tables, state)
+    find_leftovers(tables, state)
+    if state.children:
+        refine(tables, state, cands)
+    joints_agree = check_joints(tables, state)
+    return assemble(tables, state, len(points), names, joints_agree)
+
+
+def empty_labels(tables: SearchTables, k: int, names: tuple) -> FrameLabels:
+    """The answer of a frame of ``k`` points with nothing found."""
+    m = tables.n_markers
+    return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
+                       np.zeros(m), names)
+
+
+def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, joints_agree=None) -> FrameLabels:
+    """The frame's answer from its final state.
+
+    Observed markers take their points; the missing markers of each rigid
+    group are estimated at the pose fitted to its observed ones (compiled);
+    an ambiguous group's markers are observed where all its options agree,
+    estimated where every option puts them at the same place, ambiguous
+    otherwise; the children as placed. A learned joint that agrees with a
+    located neighbour (``joints_agree``, group -> count) counts like one
+    more confirmed marker in the confidence.
+    """
+    table, assigned, ambiguous, child_result = state.table, state.assigned, state.ambiguous, state.children
+    tb = tables
+    m = tb.n_markers
+    labels = np.full(k, -1, dtype=np.int64)
+    positions = np.full((m, 3), np.nan)
+    status = np.full(m, STATUS_MISSING, dtype=np.int8)
+    confidence = np.zeros(m)
+    if assigned:
+        agree = joints_agree or {}
+        ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+        vals = list(assigned.values())
+        a_arr = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(ga), tb.slots)
+        n_arr = np.array([min(v[1] + agree.get(g, 0), tb.n_g[g]) for g, v in zip(ga.tolist(), vals)],
+                         dtype=np.float64)
+        pe_arr = np.array([v[2] for v in vals], dtype=np.float64)
+        _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
+                      labels, positions, status, confidence)
+    rows = [(g, o) for g, options in ambiguous.items() for o in options]
+    est = None
+    if rows:  # batched weighted fits of the model onto each ambiguous option's points
+        gi = np.array([r[0] for r in rows])
+        a = np.array([r[1] for r in rows], dtype=np.int64)
+        w = (a >= 0) & (tb.member_table[gi] >= 0)
+        est = fit_rigid(tb.model[gi], table.x[np.maximum(a, 0)], w)
+    row = 0
+    for g, options in ambiguous.items():
+        n_g = tb.n_g[g]
+        n_opt = len(options)
+        block = est[row : row + n_opt]
+        arr = np.array(options)
+        for s in range(n_g):
+            mk = tb.member_table[g, s]
+            col = arr[:, s]
+            if np.all(col == col[0]) and col[0] >= 0:
+                positions[mk] = table.x[col[0]]
+                status[mk] = STATUS_OBSERVED
+                confidence[mk] = 1.0 / n_opt
+                labels[table.index[col[0]]] = mk
+            elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= tb.gate_pos[g]):
+                positions[mk] = block[0, s]
+                status[mk] = STATUS_ESTIMATED
+                confidence[mk] = 0.5 / n_opt
+            else:
+                status[mk] = STATUS_AMBIGUOUS
+                confidence[mk] = 1.0 / n_opt
+        row += n_opt
+    for mk, (p, st, c) in child_result.items():
+        status[mk] = st
+        confidence[mk] = c
+        if p >= 0:
+            positions[mk] = table.x[p]
+            labels[table.index[p]] = mk
+    return FrameLabels(labels, positions, status, confidence, names)

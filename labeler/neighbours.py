@@ -28,10 +28,10 @@ from itertools import combinations
 
 import numpy as np
 from numba import njit
-from scipy.optimize import linear_sum_assignment
 
 from labeler.joints import joint_edges
 from labeler.rigid import rigid_poses
+from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 from labeler.tables import SearchTables
@@ -406,7 +406,7 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     once: a point is a candidate for a marker when its distances to every
     located marker with a known range lie in the range widened by the
     tolerance, at a cost of the mean squared z-score of those distances;
-    the assignment of least total cost (scipy's ``linear_sum_assignment``,
+    the assignment of least total cost (scipy's ``linear_sum_assignment``, compiled,
     each point used once) is taken. A marker whose next best free point
     costs within ``neighbour_margin`` (in total squared z) is ambiguous.
     """
@@ -544,153 +544,35 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
 def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, accept=None, min_pair=()) -> None:
     """Place the markers of ``groups`` on free points by their learned ranges to ``lm`` (at ``lp``).
 
-    Results go to ``child_result`` (marker -> (point, status, confidence))
+    Results go to ``state.children`` (marker -> (point, status, confidence))
     for the groups in ``accept`` (all when None); a group in ``min_pair``
-    keeps its results only when at least 2 of its markers are placed.
+    keeps its results only when at least 2 of its markers are placed. The
+    step is compiled (:func:`labeler.children.place_children`): the least-cost
+    assignment of free points to markers, a marker ambiguous when another
+    free point, another marker or a trade with a group-mate fits about as
+    well (within ``neighbour_margin``), group-mates at their learned distance.
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
-    free = np.flatnonzero(~used)
-    if len(free) == 0 or len(lm) < 2:
+    used, child_result = state.used, state.children
+    if len(lm) < 2 or used.all():
         return
     members = tables.member_lists
     child = [m for g in groups for m in members[g] if m not in child_result]
     if not child:
         return
-    child = np.array(child, dtype=np.int64)
     tb = tables
-    ok, cost, n_known = _range_fits(tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, table.d,
-                                    child, lm, free, lp)
-    if not ok.any():
-        return
-    rows = np.flatnonzero(ok.any(axis=1))
-    cols = np.flatnonzero(ok[rows].any(axis=0))
-    sub_ok = ok[_ix(rows, cols)]
-    sub = np.where(sub_ok, cost[_ix(rows, cols)], 1e9)
-    big = 1e6
-    full = np.concatenate([sub, np.full((len(rows), len(rows)), big)], axis=1)
-    r_, c_ = linear_sum_assignment(full)
-    # the rest on plain lists (small tables, many scalar reads)
-    ok_l, sub_l = sub_ok.tolist(), sub.tolist()
-    nk = n_known[rows].tolist()
-    mk_of = child[rows].tolist()
-    pt_of = free[cols].tolist()
-    n_cols = len(cols)
-    inside = c_ < n_cols
-    r_, c_ = r_[inside], c_[inside]
-    inside = sub_ok[r_, c_]
-    tr_, tc_ = r_[inside], c_[inside]  # the rows taken, in order, and their columns
-    margin = tables.settings.neighbour_margin
-    nk_a = n_known[rows]
-    free_col = np.ones(n_cols, dtype=bool)
-    free_col[tc_] = False
-    own = sub[tr_, tc_]
-    # ambiguous when another free point fits nearly as well (costs are means over n_c constraints)
-    alt_ok = sub_ok[tr_] & free_col[None]
-    near_alt = np.any(alt_ok & (sub[tr_] - own[:, None] <= margin / nk_a[tr_][:, None]), axis=1)
-    # a point that another marker would take about as well: ambiguous
-    rival = sub_ok[:, tc_] & (np.arange(len(rows))[:, None] != tr_[None])
-    near_rival = np.any(rival & (sub[:, tc_] * nk_a[:, None] - (own * nk_a[tr_])[None] <= margin), axis=0)
-    conf = [float(np.exp(-0.5 * v)) for v in own.tolist()]
-    results = {}
-    for i, (r, c) in enumerate(zip(tr_.tolist(), tc_.tolist())):
-        mk = mk_of[r]
-        if near_alt[i]:
-            results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]] + free[cols[np.flatnonzero(alt_ok[i])]].tolist())
-        elif near_rival[i]:
-            results[mk] = (-1, STATUS_AMBIGUOUS, 0.5, [pt_of[c]])
-        else:
-            results[mk] = (pt_of[c], STATUS_OBSERVED, conf[i], None)
-    # two markers of one group that could trade points about as well: both ambiguous
-    row_of = {m: r for r, m in enumerate(mk_of)}
-    col_of = {q: c for c, q in enumerate(pt_of)}
-    for g in groups:
-        mem = [m for m in members[g] if m in results and results[m][0] >= 0]
-        for i, j in combinations(mem, 2):
-            ri, rj = row_of[i], row_of[j]
-            ci, cj = col_of[results[i][0]], col_of[results[j][0]]
-            if ok_l[ri][cj] and ok_l[rj][ci]:
-                ni, nj = nk[ri], nk[rj]
-                keep_cost = sub_l[ri][ci] * ni + sub_l[rj][cj] * nj
-                swap_cost = sub_l[ri][cj] * ni + sub_l[rj][ci] * nj
-                if swap_cost - keep_cost <= margin:
-                    pts_ij = [results[i][0], results[j][0]]
-                    results[i] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
-                    results[j] = (-1, STATUS_AMBIGUOUS, 0.5, pts_ij)
-    # markers of one group must keep their learned distances to each other
-    for g in groups:
-        mem = [m for m in members[g] if m in results and results[m][0] >= 0]
-        for i, j in combinations(mem, 2):
-            if i in results and j in results and results[i][0] >= 0 and results[j][0] >= 0:
-                if abs(table.d[results[i][0], results[j][0]] - tables.mean[i, j]) > tables.tol[i, j]:
-                    worse = i if results[i][2] < results[j][2] else j
-                    results.pop(worse)
+    acc = np.ones(tb.n_groups, dtype=bool)
+    if accept is not None:
+        acc[:] = False
+        acc[list(accept)] = True
+    pair = np.zeros(tb.n_groups, dtype=bool)
     if min_pair:
-        found = np.bincount([int(tables.marker_group[mk]) for mk, r in results.items() if r[0] >= 0],
-                            minlength=tables.n_groups)
-        for mk in [mk for mk, r in results.items() if r[0] >= 0]:
-            if int(tables.marker_group[mk]) in min_pair and found[tables.marker_group[mk]] < 2:
-                results.pop(mk)
-    for mk, (p, st, conf, alts) in results.items():
-        if accept is not None and int(tables.marker_group[mk]) not in accept:
-            continue
-        child_result[mk] = (p, st, conf)
-        if p >= 0:
-            used[p] = True
-        for q in alts or ():
-            used[q] = True
-
-
-@njit(cache=True, nogil=True)
-def _range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free, lp):
-    """Which free points fit which markers by the learned ranges to the located markers, and at what cost.
-
-    Parameters
-    ----------
-    range_known, range_lo, range_hi, mean, zden : (M, M)
-        The tables' learned cross-group ranges (:class:`labeler.tables.SearchTables`).
-    d : (K, K) float64, mm
-        The frame's distance table.
-    child : (C,) int64
-        Markers to place.
-    lm, lp : (L,) int64
-        Located markers and their points.
-    free : (F,) int64
-        Free points.
-
-    Returns
-    -------
-    ok : (C, F) bool
-        Every known range to a located marker holds (and at least 2 are known).
-    cost : (C, F) float64
-        Mean squared z-score of those distances.
-    n_known : (C,) int64
-        Known ranges per marker.
-    """
-    n_c, n_f, n_l = len(child), len(free), len(lm)
-    ok = np.zeros((n_c, n_f), np.bool_)
-    cost = np.zeros((n_c, n_f))
-    n_known = np.zeros(n_c, np.int64)
-    for a in range(n_c):
-        m = child[a]
-        for b in range(n_l):
-            if range_known[m, lm[b]]:
-                n_known[a] += 1
-        for f in range(n_f):
-            p = free[f]
-            inside = True
-            acc = 0.0
-            for b in range(n_l):
-                mb = lm[b]
-                if not range_known[m, mb]:
-                    continue
-                dv = d[p, lp[b]]
-                if not (dv >= range_lo[m, mb] and dv <= range_hi[m, mb]):
-                    inside = False
-                z = (dv - mean[m, mb]) / zden[m, mb]
-                acc += z * z
-            ok[a, f] = inside and n_known[a] >= 2
-            cost[a, f] = acc / max(n_known[a], 1)
-    return ok, cost, n_known
+        pair[list(min_pair)] = True
+    out_m, out_p, out_s, out_c = place_children(
+        tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, tb.tol, tb.marker_group, state.table.d,
+        np.array(child, dtype=np.int64), np.asarray(lm, dtype=np.int64), np.asarray(lp, dtype=np.int64), used,
+        float(tb.settings.neighbour_margin), acc, pair)
+    for mk, p, st, c in zip(out_m.tolist(), out_p.tolist(), out_s.tolist(), out_c.tolist()):
+        child_result[mk] = (p, st, c)
 
 
 @njit(cache=True, nogil=True)

@@ -65,3 +65,26 @@ def test_frame_table_drops_nan_rows_and_later_duplicates(seed, k, dup):
     assert t.index.tolist() == want
     np.testing.assert_array_equal(t.x, pts[t.index])
     np.testing.assert_allclose(t.d, np.linalg.norm(t.x[:, None] - t.x[None], axis=2), atol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=seeds, r=st.integers(1, 7), extra=st.integers(0, 8), kind=st.sampled_from(["float", "ties", "padded"]))
+def test_compiled_assignment_is_scipys(seed, r, extra, kind):
+    # the port must give scipy's answer, ties included (the padded tables of the child step tie a lot)
+    from scipy.optimize import linear_sum_assignment
+
+    from labeler.assignment import solve_assignment
+
+    rng = np.random.default_rng(seed)
+    c = r + extra
+    if kind == "float":
+        cost = rng.random((r, c))
+    elif kind == "ties":
+        cost = rng.integers(0, 3, (r, c)).astype(float)
+    else:
+        sub = np.where(rng.random((r, c)) < 0.5, rng.random((r, c)), 1e9)
+        cost = np.concatenate([sub, np.full((r, r), 1e6)], axis=1)
+    rows, cols = solve_assignment(cost)
+    want_rows, want_cols = linear_sum_assignment(cost)
+    np.testing.assert_array_equal(rows, want_rows)
+    np.testing.assert_array_equal(cols, want_cols)

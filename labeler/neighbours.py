@@ -35,6 +35,9 @@ from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 from labeler.tables import SearchTables
+from labeler.ties import settle_ties
+
+_OBSERVED = int(STATUS_OBSERVED)
 
 __all__ = ["resolve_pending", "check_joints", "validate_weak", "refine", "find_children", "find_by_joints",
            "find_leftovers", "assign_children"]
@@ -323,79 +326,42 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
     cheapest wins when it beats every other by ``neighbour_margin``;
     otherwise the group is ambiguous.
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
-    if not tables.any_ranges:
+    if not tables.any_ranges or cands is None:
         return
-    if cands is None:
-        return
-    grp, assign, n_conf, pen, res, _ = cands
+    assigned, ambiguous = state.assigned, state.ambiguous
     todo = sorted(set(assigned) | set(ambiguous))
     if not todo:
         return
-    # the candidates of each group (in their order), as tuples, only for groups with 2 or more
+    grp, assign, n_conf, pen, res, _ = cands
+    # only groups with 2 candidates or more
     n_per = np.bincount(grp, minlength=tables.n_groups)
     todo = [g for g in todo if n_per[g] >= 2]
     if not todo:
         return
-    order = np.argsort(grp, kind="stable")
-    start = np.concatenate([[0], np.cumsum(n_per)]).tolist()
-    order_l = order.tolist()
-    n_pts = (assign >= 0).sum(axis=1).tolist()  # points of each candidate (distinct in a candidate)
+    s_n = tables.slots
+    a_keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+    a_rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(a_keys), s_n)
+    amb_keys = np.fromiter(ambiguous, dtype=np.int64, count=len(ambiguous))
+    amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
+    amb_start = np.zeros(len(amb_keys) + 1, dtype=np.int64)
+    amb_start[1:] = np.cumsum([len(v) for v in ambiguous.values()])
+    ch = [(mk, v[0]) for mk, v in state.children.items() if v[0] >= 0 and v[1] == _OBSERVED]
+    ch = np.array(ch, dtype=np.int64).reshape(-1, 2)
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
-    located = None  # everything located, rebuilt after a group is settled
-    for g in todo:
-        idx = order_l[start[g]:start[g + 1]]
-        if g in assigned:
-            current = [assigned[g][0]]
-        else:
-            current = ambiguous[g]
-            if any(all(p < 0 for p in o) for o in current):
-                continue  # contested with another group: the group may be absent
-        own = set(p for o in current for p in o if p >= 0)
-        n_cur = max(sum(p >= 0 for p in o) for o in current)
-        if sum(n_pts[i] == n_cur for i in idx) < 2:
-            continue  # one equally complete candidate at most: nothing to settle
-        picked, seen = [], set()
-        for i, a in zip(idx, assign[idx].tolist()):
-            a = tuple(a)
-            pts = {p for p in a if p >= 0}
-            if len(pts) != n_cur or any(p not in own and used[p] for p in pts) or a in seen:
-                continue
-            seen.add(a)
-            picked.append((a, i))
-        if len(picked) < 2 or not any(a in current for a, _ in picked):
-            continue  # nothing to settle: the costs are not needed
-        if located is None:
-            located = _located_split(tables, assigned, child_result)
-        lm, lp = _located_but(tables, located, g)
-        options = []
-        for a, i in picked:
-            c = _option_cost(tables, table, g, a, lm, lp)
-            if c is None:
-                options = []
-                break
-            options.append((a, chi * float(res[i]) + c, int(n_conf[i]), float(pen[i])))
-        if len(options) < 2:
-            continue
-        options.sort(key=lambda o: o[1])
-        best = options[0]
-        tied = [o for o in options if o[1] - best[1] <= tables.settings.neighbour_margin]
-        for p in own:
-            used[p] = False
-        located = None
-        if len(tied) == 1:
+    kind, opts, n_opts, n_best, pe_best = settle_ties(
+        tables.member_table, tables.marker_group, tables.range_known, tables.mean, tables.zden, state.table.d,
+        grp, assign, n_conf, pen, res, a_keys, a_rows, amb_keys, amb_start, amb_opts, ch[:, 0].copy(),
+        ch[:, 1].copy(), np.array(todo, dtype=np.int64), state.used, float(chi),
+        float(tables.settings.neighbour_margin))
+    for t in np.flatnonzero(kind).tolist():
+        g = todo[t]
+        if kind[t] == 1:
             ambiguous.pop(g, None)
-            assigned[g] = (best[0], best[2], best[3])
-            for p in best[0]:
-                if p >= 0:
-                    used[p] = True
+            assigned[g] = (tuple(opts[t, 0].tolist()), int(n_best[t]), float(pe_best[t]))
         else:
             assigned.pop(g, None)
-            ambiguous[g] = [o[0] for o in tied]
-            for o in tied:
-                for p in o[0]:
-                    if p >= 0:
-                        used[p] = True
+            ambiguous[g] = [tuple(o) for o in opts[t, : n_opts[t]].tolist()]
+
 
 def find_children(tables: SearchTables, state: FrameState) -> None:
     """Markers of groups of fewer than 3 markers, from the learned ranges to located markers.

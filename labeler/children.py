@@ -47,7 +47,7 @@ def range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free, 
     ok : (C, F) bool
         Every known range to a located marker holds (and at least 2 are known).
     cost : (C, F) float64
-        Mean squared z-score of those distances.
+        Mean squared z-score of those distances where ``ok`` (inf elsewhere).
     n_known : (C,) int64
         Known ranges per marker.
     """
@@ -55,26 +55,32 @@ def range_fits(range_known, range_lo, range_hi, mean, zden, d, child, lm, free, 
     ok = np.zeros((n_c, n_f), np.bool_)
     cost = np.zeros((n_c, n_f))
     n_known = np.zeros(n_c, np.int64)
+    known = np.empty(n_l, np.int64)
     for a in range(n_c):
         m = child[a]
+        n_b = 0
         for b in range(n_l):
             if range_known[m, lm[b]]:
-                n_known[a] += 1
+                known[n_b] = b
+                n_b += 1
+        n_known[a] = n_b
+        if n_b < 2:
+            continue
         for f in range(n_f):
             p = free[f]
             inside = True
             acc = 0.0
-            for b in range(n_l):
+            for e in range(n_b):
+                b = known[e]
                 mb = lm[b]
-                if not range_known[m, mb]:
-                    continue
                 dv = d[p, lp[b]]
                 if not (dv >= range_lo[m, mb] and dv <= range_hi[m, mb]):
                     inside = False
+                    break  # the cost of a point that does not fit is never read
                 z = (dv - mean[m, mb]) / zden[m, mb]
                 acc += z * z
-            ok[a, f] = inside and n_known[a] >= 2
-            cost[a, f] = acc / max(n_known[a], 1)
+            ok[a, f] = inside
+            cost[a, f] = acc / n_b if inside else np.inf
     return ok, cost, n_known
 
 

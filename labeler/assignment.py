@@ -57,20 +57,31 @@ def _augmenting_path(nc, cost, u, v, path, row4col, shortest, i, sr, sc, remaini
 
 @njit(cache=True, nogil=True)
 def solve_assignment(cost):
-    """Rows and columns of the least-cost assignment of a (R, C) table with R <= C (compiled).
+    """Rows and columns of the least-cost assignment of a (R, C) table (compiled).
 
     Parameters
     ----------
     cost : (R, C) float64
-        Finite costs, R <= C (every row is assigned).
+        Finite costs.
 
     Returns
     -------
-    rows, cols : (R,) int64
-        ``rows = arange(R)`` and the column of each row, as
+    rows, cols : (min(R, C),) int64
+        The assigned rows (ascending) and their columns, as
         ``scipy.optimize.linear_sum_assignment(cost)`` returns them; both
         empty when the table is infeasible.
     """
+    nr, nc = cost.shape
+    if nc < nr:  # a tall table is solved transposed (as scipy does), then read back by row
+        cols, rows = _solve_wide(np.ascontiguousarray(cost.T))
+        order = np.argsort(rows)
+        return rows[order], cols[order]
+    return _solve_wide(cost)
+
+
+@njit(cache=True, nogil=True)
+def _solve_wide(cost):
+    """:func:`solve_assignment` of a (R, C) table with R <= C."""
     nr, nc = cost.shape
     if nr == 0 or nc == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)

@@ -43,6 +43,8 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
+from labeler.assignment import solve_assignment
+
 __all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
            "label_by_group_pose", "joint_mates"]
 
@@ -154,68 +156,143 @@ def link_points(points, *, gate_mm: float = 20.0, start_gate_mm: float = 40.0,
     start_gate_mm = _positive("start_gate_mm", start_gate_mm)
     separation = _positive("separation", separation)
     separation_mm = _positive("separation_mm", separation_mm)
-    n_t, n_k = pts.shape[:2]
-    ids = np.full((n_t, n_k), -1, dtype=np.int64)
-    parent = []  # per trajectory: the trajectory it continues (a confirmed fast start), or -1
+    ids, root = _link_loop(np.ascontiguousarray(pts), gate_mm, start_gate_mm, separation, separation_mm)
+    _, number = np.unique(root, return_inverse=True)  # roots numbered in order of first appearance
+    seen = ids >= 0
+    ids[seen] = number.reshape(-1)[ids[seen]]
+    return ids
+
+
+@njit(cache=True, nogil=True)
+def _distances(a, b):
+    """(N, K) Euclidean distances between rows of a (N, 3) and b (K, 3), as ``cdist``."""
+    out = np.empty((a.shape[0], b.shape[0]))
+    for i in range(a.shape[0]):
+        for j in range(b.shape[0]):
+            dx = a[i, 0] - b[j, 0]
+            dy = a[i, 1] - b[j, 1]
+            dz = a[i, 2] - b[j, 2]
+            out[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _clear_matches(d, gate, separation, separation_mm):
+    """:func:`clear_matches`, compiled (the same assignment: :func:`labeler.assignment.solve_assignment`)."""
+    n, k = d.shape
+    cost = np.empty((n, k))
+    for i in range(n):
+        for j in range(k):
+            cost[i, j] = d[i, j] if d[i, j] <= gate[i] else _BIG
+    r, c = solve_assignment(cost)
+    keep = np.zeros(len(r), np.bool_)
+    for e in range(len(r)):
+        if cost[r[e], c[e]] < _BIG:
+            dd = d[r[e], c[e]]
+            second = np.inf
+            for j in range(k):
+                if j != c[e] and d[r[e], j] < second:
+                    second = d[r[e], j]
+            for i in range(n):
+                if i != r[e] and d[i, c[e]] < second:
+                    second = d[i, c[e]]
+            keep[e] = second >= max(separation * dd, dd + separation_mm)
+    rk, ck = r[keep], c[keep]
+    dk = np.empty(len(rk))
+    for e in range(len(rk)):
+        dk[e] = d[rk[e], ck[e]]
+    return rk, ck, dk
+
+
+@njit(cache=True, nogil=True)
+def _link_loop(pts, gate_mm, start_gate_mm, separation, separation_mm):
+    """The frame loop of :func:`link_points` (compiled): raw trajectory ids (T, K) and each one's root."""
+    n_t, n_k = pts.shape[0], pts.shape[1]
+    ids = np.full((n_t, n_k), -1, np.int64)
+    parent = np.full(n_t * n_k + 1, -1, np.int64)  # per trajectory: the trajectory it continues, or -1
+    n_traj = 0
     last = np.zeros((0, 3))
     vel = np.zeros((0, 3))
-    moving = np.zeros(0, dtype=bool)
-    origin = np.zeros(0, dtype=np.int64)  # tentative rows: the ended trajectory the guess came from
-    last_id = np.zeros(0, dtype=np.int64)
+    moving = np.zeros(0, np.bool_)
+    origin = np.zeros(0, np.int64)  # tentative rows: the ended trajectory the guess came from
+    last_id = np.zeros(0, np.int64)
     for t in range(n_t):
-        idx = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
-        x = pts[t, idx]
-        new_id = np.full(len(idx), -1, dtype=np.int64)
-        new_vel = np.zeros((len(idx), 3))
-        new_moving = np.zeros(len(idx), dtype=bool)
-        new_origin = np.full(len(idx), -1, dtype=np.int64)
-        continued = np.zeros(len(last), dtype=bool)
-        if len(last) and len(idx):
-            tentative = origin >= 0
-            d_pred = cdist(last + vel, x)
+        n_x = 0
+        idx = np.empty(n_k, np.int64)
+        for q in range(n_k):
+            if np.isfinite(pts[t, q, 0]) and np.isfinite(pts[t, q, 1]) and np.isfinite(pts[t, q, 2]):
+                idx[n_x] = q
+                n_x += 1
+        idx = idx[:n_x]
+        x = np.empty((n_x, 3))
+        for e in range(n_x):
+            x[e] = pts[t, idx[e]]
+        new_id = np.full(n_x, -1, np.int64)
+        new_vel = np.zeros((n_x, 3))
+        new_moving = np.zeros(n_x, np.bool_)
+        new_origin = np.full(n_x, -1, np.int64)
+        n_l = len(last)
+        continued = np.zeros(n_l, np.bool_)
+        if n_l and n_x:
+            d_pred = _distances(last + vel, x)
             d = d_pred.copy()
-            if tentative.any():  # a guessed velocity: the prediction or the last position, whichever is nearer
-                d[tentative] = np.minimum(d[tentative], cdist(last[tentative], x))
-            gate = np.where(moving & ~tentative, gate_mm, start_gate_mm)
-            r, c, dd = clear_matches(d, gate, separation=separation, separation_mm=separation_mm)
-            if len(r):
-                new_id[c] = last_id[r]
-                new_vel[c] = x[c] - last[r]
-                new_moving[c] = True
-                continued[r] = True
+            d_last = _distances(last, x)
+            gate = np.empty(n_l)
+            for i in range(n_l):
+                if origin[i] >= 0:  # a guessed velocity: the prediction or the last position, whichever is nearer
+                    for j in range(n_x):
+                        d[i, j] = min(d[i, j], d_last[i, j])
+                gate[i] = gate_mm if (moving[i] and origin[i] < 0) else start_gate_mm
+            r, c, dd = _clear_matches(d, gate, separation, separation_mm)
+            for e in range(len(r)):
+                ri, ci = r[e], c[e]
+                new_id[ci] = last_id[ri]
+                new_vel[ci] = x[ci] - last[ri]
+                new_moving[ci] = True
+                continued[ri] = True
                 # a guessed velocity that predicted this point (within the gate) is confirmed: the
                 # trajectory it was guessed from and this one are the same marker
-                sure = tentative[r] & (d_pred[r, c] <= gate_mm) & (d_pred[r, c] <= dd)
-                for child, par in zip(last_id[r[sure]], origin[r[sure]]):
-                    parent[child] = par
-        fresh = np.flatnonzero(new_id < 0)
-        new_id[fresh] = np.arange(len(parent), len(parent) + len(fresh))
-        parent.extend([-1] * len(fresh))
+                if origin[ri] >= 0 and d_pred[ri, ci] <= gate_mm and d_pred[ri, ci] <= dd[e]:
+                    parent[last_id[ri]] = origin[ri]
+        n_fresh = 0
+        fresh = np.empty(n_x, np.int64)
+        for e in range(n_x):
+            if new_id[e] < 0:
+                fresh[n_fresh] = e
+                n_fresh += 1
+                new_id[e] = n_traj
+                n_traj += 1
+        fresh = fresh[:n_fresh]
         ended = np.flatnonzero(~continued)
-        if len(fresh) and len(ended):
+        if n_fresh and len(ended):
             # a fresh point of a fast marker (a link in doubt, or a step beyond the start gate) starts
             # a new trajectory, paired with a trajectory that ended in the previous frame (within
             # twice the start gate: 80 mm a frame is 9.6 m/s at 120 Hz); the step between them is a
             # tentative velocity: the next frame is matched to that prediction or to the point itself,
             # whichever is nearer (start gate), and when the prediction holds the two are joined
-            dist = cdist(x[fresh], last[ended])
+            xf = np.empty((n_fresh, 3))
+            for e in range(n_fresh):
+                xf[e] = x[fresh[e]]
+            le = np.empty((len(ended), 3))
+            for e in range(len(ended)):
+                le[e] = last[ended[e]]
+            dist = _distances(xf, le)
             cost = np.where(dist <= 2.0 * start_gate_mm, dist, _BIG)
-            r, c = linear_sum_assignment(cost)
-            keep = cost[r, c] < _BIG
-            f, o = fresh[r[keep]], ended[c[keep]]
-            new_vel[f] = x[f] - last[o]
-            new_moving[f] = True
-            new_origin[f] = last_id[o]
-        ids[t, idx] = new_id
+            r, c = solve_assignment(cost)
+            for e in range(len(r)):
+                if cost[r[e], c[e]] < _BIG:
+                    f, o = fresh[r[e]], ended[c[e]]
+                    new_vel[f] = x[f] - last[o]
+                    new_moving[f] = True
+                    new_origin[f] = last_id[o]
+        for e in range(n_x):
+            ids[t, idx[e]] = new_id[e]
         last, vel, moving, origin, last_id = x, new_vel, new_moving, new_origin, new_id
-    root = np.arange(len(parent))
-    for i, par in enumerate(parent):  # a parent is older than its child: one pass finds every root
-        if par >= 0:
-            root[i] = root[par]
-    _, number = np.unique(root, return_inverse=True)  # roots numbered in order of first appearance
-    seen = ids >= 0
-    ids[seen] = number.reshape(-1)[ids[seen]]
-    return ids
+    root = np.arange(n_traj)
+    for i in range(n_traj):  # a parent is older than its child: one pass finds every root
+        if parent[i] >= 0:
+            root[i] = root[parent[i]]
+    return ids, root
 
 
 def bridge_gaps(points, trajectory, *, max_gap: int = 3, gate_mm_per_frame: float = 10.0,

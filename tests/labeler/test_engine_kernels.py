@@ -68,8 +68,9 @@ def test_frame_table_drops_nan_rows_and_later_duplicates(seed, k, dup):
 
 
 @settings(max_examples=200, deadline=None)
-@given(seed=seeds, r=st.integers(1, 7), extra=st.integers(0, 8), kind=st.sampled_from(["float", "ties", "padded"]))
-def test_compiled_assignment_is_scipys(seed, r, extra, kind):
+@given(seed=seeds, r=st.integers(1, 7), extra=st.integers(0, 8), kind=st.sampled_from(["float", "ties", "padded"]),
+       tall=st.booleans())
+def test_compiled_assignment_is_scipys(seed, r, extra, kind, tall):
     # the port must give scipy's answer, ties included (the padded tables of the child step tie a lot)
     from scipy.optimize import linear_sum_assignment
 
@@ -84,6 +85,8 @@ def test_compiled_assignment_is_scipys(seed, r, extra, kind):
     else:
         sub = np.where(rng.random((r, c)) < 0.5, rng.random((r, c)), 1e9)
         cost = np.concatenate([sub, np.full((r, r), 1e6)], axis=1)
+    if tall:
+        cost = np.ascontiguousarray(cost.T)
     rows, cols = solve_assignment(cost)
     want_rows, want_cols = linear_sum_assignment(cost)
     np.testing.assert_array_equal(rows, want_rows)

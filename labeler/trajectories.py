@@ -929,26 +929,10 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
         p = model @ rot[posed].transpose(0, 2, 1) + shift[posed][:, None]  # (P, n, 3)
         p[w[posed]] = np.nan  # only the hidden markers are predicted
         pred[np.ix_(np.flatnonzero(posed), mem)] = p
-    votes_t, votes_k, votes_m = [], [], []
-    for t in np.flatnonzero(np.isfinite(pred[:, :, 0]).any(axis=1) & open_pt.any(axis=1)).tolist():
-        pm = np.flatnonzero(np.isfinite(pred[t, :, 0]))
-        ok_k = np.flatnonzero(np.all(np.isfinite(pts[t]), axis=1))
-        d = cdist(pred[t, pm], pts[t, ok_k])  # (P, K')
-        best = d.argmin(axis=1)
-        dd = d[np.arange(len(pm)), best]
-        rows = d.copy()
-        rows[np.arange(len(pm)), best] = np.inf
-        second_pt = rows.min(axis=1, initial=np.inf)  # the next point from the prediction
-        cols = d[:, best]  # (P, P): every prediction to each matched point
-        cols[np.arange(len(pm)), np.arange(len(pm))] = np.inf  # not the prediction itself
-        second_pred = cols.min(axis=0, initial=np.inf)  # the next prediction from the point
-        clear = np.maximum(separation * dd, dd + separation_mm)
-        good = (dd <= gate_mm) & (second_pt >= clear) & (second_pred >= clear) & open_pt[t, ok_k[best]]
-        votes_t.append(np.full(int(good.sum()), t))
-        votes_k.append(ok_k[best[good]])
-        votes_m.append(pm[good])
-    vid = [tr[t, k] for t, k in zip(votes_t, votes_k)]
-    vm = list(votes_m)
+    frames = np.flatnonzero(np.isfinite(pred[:, :, 0]).any(axis=1) & open_pt.any(axis=1))
+    votes_t, votes_k, votes_m = _pose_votes(pred, pts, open_pt, frames, gate_mm, separation, separation_mm)
+    vid = [tr[votes_t, votes_k]]
+    vm = [votes_m]
     if edge_frames:
         e_id, e_m = _edge_votes(pts, tr, open_pt, pred, int(edge_frames), gate_mm, separation, separation_mm)
         vid.append(e_id)
@@ -965,6 +949,71 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     one = (hi >= 0) & (lo == hi)  # every vote of the trajectory names one marker
     name[one] = hi[one]
     return _named(tr, lab, name, m)
+
+
+@njit(cache=True, nogil=True)
+def _pose_votes(pred, pts, open_pt, frames, gate_mm, separation, separation_mm):
+    """The in-frame votes of :func:`label_by_group_pose` (compiled): (frame, point, marker) of each.
+
+    In each of ``frames``, each predicted marker's nearest finite point votes for it when it is
+    within ``gate_mm``, open, and clear of every other point and every other prediction.
+    """
+    n_t, m = pred.shape[0], pred.shape[1]
+    n_k = pts.shape[1]
+    cap = 16
+    vt = np.empty(cap, np.int64)
+    vk = np.empty(cap, np.int64)
+    vm = np.empty(cap, np.int64)
+    n_v = 0
+    pm = np.empty(m, np.int64)
+    ok_k = np.empty(n_k, np.int64)
+    for t in frames:
+        n_p = 0
+        for q in range(m):
+            if np.isfinite(pred[t, q, 0]):
+                pm[n_p] = q
+                n_p += 1
+        n_o = 0
+        for q in range(n_k):
+            if np.isfinite(pts[t, q, 0]) and np.isfinite(pts[t, q, 1]) and np.isfinite(pts[t, q, 2]):
+                ok_k[n_o] = q
+                n_o += 1
+        if n_p == 0 or n_o == 0:
+            continue
+        d = np.empty((n_p, n_o))
+        for a in range(n_p):
+            for b in range(n_o):
+                dx = pred[t, pm[a], 0] - pts[t, ok_k[b], 0]
+                dy = pred[t, pm[a], 1] - pts[t, ok_k[b], 1]
+                dz = pred[t, pm[a], 2] - pts[t, ok_k[b], 2]
+                d[a, b] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        best = np.empty(n_p, np.int64)
+        for a in range(n_p):
+            bb = 0
+            for b in range(1, n_o):
+                if d[a, b] < d[a, bb]:
+                    bb = b
+            best[a] = bb
+        for a in range(n_p):
+            dd = d[a, best[a]]
+            second_pt = np.inf  # the next point from the prediction
+            for b in range(n_o):
+                if b != best[a] and d[a, b] < second_pt:
+                    second_pt = d[a, b]
+            second_pred = np.inf  # the next prediction from the point
+            for q in range(n_p):
+                if q != a and d[q, best[a]] < second_pred:
+                    second_pred = d[q, best[a]]
+            clear = max(separation * dd, dd + separation_mm)
+            if dd <= gate_mm and second_pt >= clear and second_pred >= clear and open_pt[t, ok_k[best[a]]]:
+                if n_v == cap:
+                    cap *= 2
+                    vt2, vk2, vm2 = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64)
+                    vt2[:n_v], vk2[:n_v], vm2[:n_v] = vt[:n_v], vk[:n_v], vm[:n_v]
+                    vt, vk, vm = vt2, vk2, vm2
+                vt[n_v], vk[n_v], vm[n_v] = t, ok_k[best[a]], pm[a]
+                n_v += 1
+    return vt[:n_v], vk[:n_v], vm[:n_v]
 
 
 def _overlapped(frame, tid, agreed, votes):

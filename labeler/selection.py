@@ -62,23 +62,21 @@ def near_optimal_packings(
     c = len(group)
     if c == 0:
         return []
-    # components of the conflict graph (same group, or a shared point): compiled union-find
-    grp_all = group.tolist()
-    w_all = weight.tolist()
-    members: dict = {}
-    for i, root in enumerate(_components(np.asarray(group, dtype=np.int64),
-                                         np.asarray(assign, dtype=np.int64)).tolist()):
-        members.setdefault(root, []).append(i)
-    out = []
+    # components of the conflict graph (same group, or a shared point): compiled union-find, the
     # components strongest first (their best candidate's weight), each best candidate first
-    comps = sorted((sorted(m, key=lambda i: -w_all[i]) for m in members.values()), key=lambda m: (-w_all[m[0]], m[0]))
-    for comp in comps:
-        if len(comp) == 1:
+    order, start, settled = _component_order(np.asarray(group, dtype=np.int64), np.asarray(assign, dtype=np.int64),
+                                             np.asarray(weight, dtype=np.float64), float(margin))
+    order_l, start_l, settled_l = order.tolist(), start.tolist(), settled.tolist()
+    grp_all = None
+    out = []
+    for q in range(len(settled_l)):
+        comp = order_l[start_l[q]:start_l[q + 1]]
+        if settled_l[q]:  # one candidate, or one group's alternatives with a clear winner
             out.append([(comp[0],)])
             continue
-        if len({grp_all[i] for i in comp}) == 1 and w_all[comp[0]] - w_all[comp[1]] > margin:
-            out.append([(comp[0],)])  # one group's alternatives, a clear winner
-            continue
+        if grp_all is None:
+            grp_all = group.tolist()
+            w_all = weight.tolist()
         idx = comp
         k = len(idx)
         grp = [grp_all[i] for i in idx]
@@ -107,6 +105,71 @@ def near_optimal_packings(
                 keep.append(tuple(sorted(idx[t] for t in sol)))
         out.append(keep[:max_solutions])
     return out
+
+
+@njit(cache=True, nogil=True)
+def _component_order(group, assign, weight, margin):
+    """Conflict components, strongest first, each best candidate first; which are settled alone.
+
+    Returns ``order (C,)`` (the candidates, component by component), ``start (n + 1,)`` (where
+    each component begins) and ``settled (n,)`` (a single candidate, or one group's alternatives
+    whose best beats the next by more than ``margin``). Components are ordered by their best
+    weight (larger first), then by their best candidate's index; within one, by weight (larger
+    first), then index.
+    """
+    c = len(group)
+    roots = _components(group, assign)
+    # members of each component, in index order, components in order of first member
+    comp_of = np.full(c, -1, np.int64)
+    n_comp = 0
+    root_comp = np.full(c, -1, np.int64)
+    for i in range(c):
+        r = roots[i]
+        if root_comp[r] < 0:
+            root_comp[r] = n_comp
+            n_comp += 1
+        comp_of[i] = root_comp[r]
+    size = np.zeros(n_comp + 1, np.int64)
+    for i in range(c):
+        size[comp_of[i] + 1] += 1
+    for q in range(n_comp):
+        size[q + 1] += size[q]
+    fill = size[:n_comp].copy()
+    flat = np.empty(c, np.int64)
+    for i in range(c):
+        flat[fill[comp_of[i]]] = i
+        fill[comp_of[i]] += 1
+    # within each component: weight descending, stable
+    for q in range(n_comp):
+        seg = flat[size[q]:size[q + 1]]
+        o = np.argsort(-weight[seg], kind="mergesort")
+        flat[size[q]:size[q + 1]] = seg[o]
+    # components by (-best weight, best index)
+    first = np.empty(n_comp, np.int64)
+    for q in range(n_comp):
+        first[q] = flat[size[q]]
+    o = np.argsort(first, kind="mergesort")
+    o = o[np.argsort(-weight[first[o]], kind="mergesort")]
+    order = np.empty(c, np.int64)
+    start = np.zeros(n_comp + 1, np.int64)
+    settled = np.zeros(n_comp, np.bool_)
+    pos = 0
+    for e in range(n_comp):
+        q = o[e]
+        n = size[q + 1] - size[q]
+        order[pos:pos + n] = flat[size[q]:size[q + 1]]
+        if n == 1:
+            settled[e] = True
+        else:
+            one = True
+            for t in range(size[q] + 1, size[q + 1]):
+                if group[flat[t]] != group[flat[size[q]]]:
+                    one = False
+                    break
+            settled[e] = one and weight[flat[size[q]]] - weight[flat[size[q] + 1]] > margin
+        pos += n
+        start[e + 1] = pos
+    return order, start, settled
 
 
 @njit(cache=True, nogil=True)

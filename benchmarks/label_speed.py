@@ -171,7 +171,8 @@ def run(n_actors, n_frames, seed):
     ms_all = concatenate_markersets(sets, [f"a{a}_" for a in range(n_actors)]) if n_actors > 1 else sets[0]
     labeler = Labeler(ms_all)
     frames, truth = simulate(sets, centres, offsets, n_frames, rng, n_ghosts=5 * n_actors)
-    labeler.label_frame(frames[0])  # warm-up (imports, caches)
+    for f in frames[:20]:  # warm-up (imports, the compiled kernels' caches)
+        labeler.label_frame(f)
     times = np.zeros(n_frames)
     cpu = np.zeros(n_frames)
     labels = np.full(truth.shape, -1)
@@ -239,7 +240,7 @@ def run_real(data_dir):
         if not path.exists():
             continue
         labeler, frames, truth = real_trial_case(path, groups)
-        labeler.label_frame(frames[0])  # warm-up (imports, caches)
+        labeler.label_trial(frames[:50])  # warm-up (imports, the compiled kernels' caches, trial pass included)
         c0 = time.thread_time()
         res = labeler.label_trial(frames)
         cpu_ms = (time.thread_time() - c0) * 1e3

@@ -74,7 +74,7 @@ class FrameLabels:
 
 
 
-_OBSERVED, _ESTIMATED = int(Status.OBSERVED), int(Status.ESTIMATED)  # plain ints for the compiled code
+_OBSERVED, _ESTIMATED, _MISSING = int(Status.OBSERVED), int(Status.ESTIMATED), int(Status.MISSING)  # plain ints
 
 
 @njit(cache=True, nogil=True)
@@ -297,7 +297,7 @@ def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, prev
 def empty_labels(tables: SearchTables, k: int, names: tuple) -> FrameLabels:
     """The answer of a frame of ``k`` points with nothing found."""
     m = tables.n_markers
-    return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
+    return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, _MISSING, np.int8),
                        np.zeros(m), names)
 
 
@@ -317,7 +317,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     m = tb.n_markers
     labels = np.full(k, -1, dtype=np.int64)
     positions = np.full((m, 3), np.nan)
-    status = np.full(m, STATUS_MISSING, dtype=np.int8)
+    status = np.full(m, _MISSING, dtype=np.int8)
     confidence = np.zeros(m)
     if assigned:
         agree = joints_agree or {}

@@ -47,7 +47,7 @@ full and beyond where the paper is silent:
    place it at the same point (within ``joint_gate_mm`` plus
    ``joint_gate_scale`` learned spreads); otherwise the answer with fewer
    agreeing joints (then fewer markers) is dropped, both when they tie
-   (:meth:`labeler.neighbours.NeighbourPlacement._check_joints`). A joint
+   (:func:`labeler.neighbours.check_joints`). A joint
    that agrees counts like one more confirmed marker in the confidence, ties
    between answers are settled by their joints, and a rigid group seen by 2
    markers only is placed with the joint centre a located neighbour gives,
@@ -69,17 +69,20 @@ built from positions alone has none, and they are skipped.
 The labeler never raises because of a frame's content (empty, NaN rows,
 duplicated points, many ghosts).
 
-Where the code lives: everything taken from the marker set is built once
-into frozen tables (:class:`labeler.tables.SearchTables`, ``Labeler.tables``);
-a frame's state is its :class:`labeler.distances.FrameTable`, the points
-``used`` and the groups ``assigned`` so far. Steps 1-2 are
-:func:`labeler.distances.frame_table`, :func:`~labeler.distances.triangle_candidates`
-and :func:`~labeler.distances.group_candidates`; step 4
-:func:`labeler.selection.selection_rows` and
-:func:`~labeler.selection.near_optimal_packings`; steps 5-7 the methods of
-:class:`labeler.neighbours.NeighbourPlacement` (the skeleton check's poses in
-:func:`labeler.joints.joint_edges`); step 8 :func:`labeler.tracking.track_groups`.
-The inner loops are compiled (numba). Status codes: :class:`labeler.status.Status`.
+Where the code lives: this module holds the public API (:class:`Labeler`,
+:class:`TrialLabels`, the trial pass); one frame is labeled by
+:func:`labeler.engine.label_points`, whose module docstring lists the steps
+in order. Everything taken from the marker set is built once into frozen
+tables (:class:`labeler.tables.SearchTables`, ``Labeler.tables``); a frame's
+state is a :class:`labeler.frame_state.FrameState` (the distance table, the
+points used, the groups assigned so far); the steps are plain functions of
+the two: :func:`labeler.distances.frame_table`,
+:func:`labeler.engine.search_candidates` (steps 1-3, compiled in
+:mod:`labeler.distances`), :func:`labeler.engine.select` (step 4,
+:mod:`labeler.selection`), the functions of :mod:`labeler.neighbours`
+(steps 5-7; compiled parts in :mod:`labeler.children`, :mod:`labeler.ties`,
+:mod:`labeler.joints`), :func:`labeler.tracking.track_groups` (step 8) and
+:func:`labeler.engine.assemble`. Status codes: :class:`labeler.status.Status`.
 """
 from __future__ import annotations
 

@@ -213,24 +213,29 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
     weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
     comps = near_optimal_packings(grp, assign, weight, margin=lam * tables.settings.tie_margin)
     multi = []
-    rows_l, grp_l, n_l, pen_l = [tuple(r) for r in assign.tolist()], grp.tolist(), n_conf.tolist(), pen.tolist()
+    rows_l, grp_l, n_l, pen_l = assign.tolist(), grp.tolist(), n_conf.tolist(), pen.tolist()
+    taken_pts = []
     for sols in comps:
         if len(sols) == 1:
             for i in sols[0]:
-                accept(state, grp_l[i], rows_l[i], n_l[i], pen_l[i])
+                a = tuple(rows_l[i])
+                assigned[grp_l[i]] = (a, n_l[i], pen_l[i])
+                taken_pts += a
         else:
             multi.append(sols)
     # several equally good answers: decided later, with every located marker (children too)
     pending = []
-    res_l = res.tolist()
-    for sols in multi:
-        comp = [[(grp_l[i], rows_l[i], n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
-        pending.append(comp)
-        for sol in comp:
-            for _, a, _, _, _ in sol:
-                for p in a:
-                    if p >= 0:
-                        used[p] = True
+    if multi:
+        res_l = res.tolist()
+        for sols in multi:
+            comp = [[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
+            pending.append(comp)
+            for sol in comp:
+                for _, a, _, _, _ in sol:
+                    taken_pts += a
+    if taken_pts:
+        pts = np.array(taken_pts, dtype=np.int64)
+        used[pts[pts >= 0]] = True
     return pending
 
 

@@ -86,7 +86,8 @@ def near_optimal_packings(
         of_group: dict = {}
         for t in range(k):
             of_group.setdefault(grp[t], []).append(t)
-        best_w = {x: max(w[t] for t in ts) for x, ts in of_group.items()}
+        # the component is weight-descending: each group's first candidate is its best
+        best_w = {x: w[ts[0]] for x, ts in of_group.items()}
         order_g = sorted(set(grp), key=lambda x: -best_w[x])
         cand_of = [of_group[x] for x in order_g]  # positions, weight-descending
         lv_start = np.cumsum([0] + [len(c) for c in cand_of])

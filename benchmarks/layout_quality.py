@@ -80,6 +80,25 @@ def _design(args, runner):
     return body, setup, outcome, time.perf_counter() - t0
 
 
+def _given(args):
+    """A layout file instead of a design: its body, its design problem (for the random baseline) and
+    its recorded number of evaluations; no optimizer start (``start`` is left out)."""
+    from layoutopt.design import build_design_problem
+    from layoutopt.layout_file import layout_body, read_layout
+    from layoutopt.surface import build_charts
+    from layoutopt.visibility import load_visibility
+
+    layout = read_layout(args.layout)
+    body = layout_body(layout)
+    groups = list(layout.group_names)
+    per_group = {g: int((layout.marker_group == k).sum()) for k, g in enumerate(groups)}
+    spreads = {g: float(t) / 3.0 for g, t in zip(groups, layout.group_tolerance_mm) if t == t}
+    vmap = load_visibility(body, build_charts(body, groups))
+    setup = build_design_problem(body, per_group, spread_mm=spreads, visibility=vmap)
+    n_evals = int(layout.settings.get("n_evals", 6000))
+    return body, setup, layout, n_evals
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -89,6 +108,11 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=5, help="scoring runs per layout and condition")
     parser.add_argument("--modes", default="trial,online,frame_independent",
                         help="comma-separated scoring modes (default all three)")
+    parser.add_argument("--conditions", default="std,hard",
+                        help="comma-separated conditions (default both: std,hard)")
+    parser.add_argument("--layout", default=None,
+                        help="score this layout file instead of designing one (no 'start' baseline; "
+                             "the random baseline gets the file's recorded n_evals)")
     parser.add_argument("--out", default=None, help="also write the optimized layout here")
     parser.add_argument("--markers", type=int, default=None,
                         help="as layoutopt design --markers: the design chooses the counts per group "
@@ -110,46 +134,60 @@ def main(argv=None) -> int:
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         parser.error(f"--modes: expected names among {', '.join(MODES)}, got {', '.join(unknown)}")
+    conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
+    unknown = sorted(set(conditions) - set(CONDITIONS))
+    if unknown or not conditions:
+        parser.error(f"--conditions: expected names among {', '.join(CONDITIONS)}, got {args.conditions!r}")
+    names = NAMES if args.layout is None else tuple(n for n in NAMES if n != "start")
+    baselines = tuple(b for b in BASELINES if b in names)
     runner = runner_from_args(args)
     with runner:
         runner.start()
         workers = runner.n_workers
-        body, setup, outcome, design_s = _design(args, runner)
-        result = outcome.result
+        if args.layout is None:
+            body, setup, outcome, design_s = _design(args, runner)
+            result = outcome.result
+            optimized, n_evals, stopped_by = outcome.layout, int(result.n_evals), result.stopped_by
+        else:
+            body, setup, optimized, n_evals = _given(args)
+            design_s, result, stopped_by = None, None, optimized.settings.get("stopped_by")
         if args.out:
-            write_layout(args.out, outcome.layout)
+            write_layout(args.out, optimized)
         t0 = time.perf_counter()
         # judged by the margins and the spacing, as random layouts were before visibility rows existed: most
         # random places break a visibility row, which would make the draw with the least breach the "best"
         plain = dataclasses.replace(setup.problem, visibility=None)
-        x_random, _, _ = best_random_params(plain, result.n_evals, rng=args.seed)
+        x_random, _, _ = best_random_params(plain, n_evals, rng=args.seed)
         random_s = time.perf_counter() - t0
-        best_start = max(result.starts, key=lambda s: s.score) if result.starts else None
         layouts = {
-            "optimized": outcome.layout,
-            "symmetric": symmetric_layout(outcome.layout, body),
+            "optimized": optimized,
+            "symmetric": symmetric_layout(optimized, body),
             "random_best_of_n": layout_from_params(setup, x_random, settings={"baseline": "random"}),
-            "start": layout_from_params(setup, best_start.x0 if best_start else result.x,
-                                        settings={"baseline": "optimizer start"}),
         }
+        if result is not None:
+            best_start = max(result.starts, key=lambda s: s.score) if result.starts else None
+            layouts["start"] = layout_from_params(setup, best_start.x0 if best_start else result.x,
+                                                  settings={"baseline": "optimizer start"})
         seeds = [args.seed + i for i in range(args.seeds)]
         tasks = [ScoringTask(layout=layouts[name], seed=s, frames=args.frames,
                              settings=tuple(CONDITIONS[cond].items()), tag=(name, cond, s))
-                 for name in NAMES for cond in CONDITIONS for s in seeds]
+                 for name in names for cond in conditions for s in seeds]
         t0 = time.perf_counter()
         runs = score_tasks(tasks, body, runner=runner)
         score_s = time.perf_counter() - t0
 
-    report = {"design_s": round(design_s, 1), "n_evals": int(result.n_evals), "workers": workers,
-              "random_s": round(random_s, 1), "score_s": round(score_s, 1), "stopped_by": result.stopped_by,
-              "frames": args.frames, "seeds": seeds, "conditions": CONDITIONS, "modes": modes,
-              "shortlist": {k: v for k, v in outcome.layout.settings.items()
+    report = {"design_s": None if design_s is None else round(design_s, 1), "n_evals": n_evals,
+              "workers": workers, "layout": args.layout,
+              "random_s": round(random_s, 1), "score_s": round(score_s, 1), "stopped_by": stopped_by,
+              "frames": args.frames, "seeds": seeds, "conditions": {c: CONDITIONS[c] for c in conditions},
+              "modes": modes,
+              "shortlist": {k: v for k, v in optimized.settings.items()
                             if k.startswith(("shortlist", "selected"))},
               "unavailable_modes": {}, "layouts": {}}
-    for name in NAMES:
+    for name in names:
         margins = check_layout(layouts[name], body=body, simulate=True)
         entry = {"margins": {k: margins.get(k) for k in MARGIN_KEYS}}
-        for cond in CONDITIONS:
+        for cond in conditions:
             entry[cond] = {}
             for mode in modes:
                 per_seed = []
@@ -176,12 +214,12 @@ def main(argv=None) -> int:
                     "per_seed": [{k: p[k] for k in ("seed", "accuracy", "wrong_label_rate")} for p in per_seed]}
         report["layouts"][name] = entry
     opt = report["layouts"]["optimized"]
-    for cond in CONDITIONS:
+    for cond in conditions:
         for mode in modes:
             if opt[cond][mode] is None:
                 continue
             paired = {}
-            for base in BASELINES:
+            for base in baselines:
                 other = report["layouts"][base][cond][mode]
                 da, sa = _mean_se([a["accuracy"] - b["accuracy"]
                                    for a, b in zip(opt[cond][mode]["per_seed"], other["per_seed"])])
@@ -191,15 +229,16 @@ def main(argv=None) -> int:
                                 "wrong_label_rate_diff": dw, "wrong_label_rate_diff_se": sw}
             opt[cond][mode]["paired"] = paired
     m = opt["margins"]
-    causal = "online" if opt["hard"].get("online") else None
+    causal = "online" if "hard" in opt and opt["hard"].get("online") else None
     targets = {
         "congruence_ge_12_mm_and_3_sigma": m["congruence_margin_mm"] >= 12 and (m["congruence_margin_sigma"] or 0) >= 3,
         "polyhedron_ge_12_mm_and_3_sigma": m["polyhedron_margin_mm"] >= 12 and (m["polyhedron_margin_sigma"] or 0) >= 3,
         "mirror_ge_10_mm": m["mirror_margin_mm"] >= 10,
         "isosceles_ge_10_mm": m["isosceles_margin_mm"] >= 10,
         "spacing_ge_40_mm": m["min_spacing_mm"] >= 40,
-        "design_within_300_s": design_s <= 300,
     }
+    if design_s is not None:
+        targets["design_within_300_s"] = design_s <= 300
     if causal:
         hard = opt["hard"][causal]
         for base in ("symmetric", "random_best_of_n"):
@@ -212,23 +251,23 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(report, default=lambda v: None))
         return 0
-    print(f"design: {report['design_s']} s on {workers} workers, {report['n_evals']} evaluations "
+    print(f"design: {report['design_s'] or args.layout} s on {workers} workers, {report['n_evals']} evaluations "
           f"({report['stopped_by']}); scoring {report['score_s']} s; seeds {seeds}, {args.frames} frames")
-    print(f"{'':28s}" + "".join(f"{c:>18s}" for c in NAMES))
+    print(f"{'':28s}" + "".join(f"{c:>18s}" for c in names))
     for k in MARGIN_KEYS:
         if k == "group_3_visible_fraction":
             continue
-        row = [report["layouts"][c]["margins"][k] for c in NAMES]
+        row = [report["layouts"][c]["margins"][k] for c in names]
         print(f"{k:28s}" + "".join(f"{'-' if v is None else float(v):>18}" if not isinstance(v, float)
                                    else f"{v:18.2f}" for v in row))
-    for cond in CONDITIONS:
+    for cond in conditions:
         for mode in modes:
             if opt[cond][mode] is None:
                 print(f"{cond} {mode}: unavailable ({report['unavailable_modes'].get(mode)})")
                 continue
             print(f"{cond} {mode}:" + "".join(
                 f"  {c} {report['layouts'][c][cond][mode]['accuracy']:.4f}/"
-                f"{report['layouts'][c][cond][mode]['wrong_label_rate']:.5f}" for c in NAMES))
+                f"{report['layouts'][c][cond][mode]['wrong_label_rate']:.5f}" for c in names))
             for base, p in opt[cond][mode]["paired"].items():
                 se = "-" if p["accuracy_diff_se"] is None else f"{p['accuracy_diff_se']:.4f}"
                 sew = "-" if p["wrong_label_rate_diff_se"] is None else f"{p['wrong_label_rate_diff_se']:.5f}"

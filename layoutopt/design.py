@@ -573,7 +573,7 @@ def group_show_probability(vmap, group: str, n: int, *, min_fraction: float = DE
 
 
 def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), *,
-                         min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int = 5,
+                         min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int | None = None,
                          min_gain: float = 0.01, rng=0) -> dict[str, int]:
     """Markers per group chosen so that every group shows 3 or more markers as often as possible.
 
@@ -581,8 +581,9 @@ def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), 
     markers between groups (two at once for a left/right pair, so the suit stays
     balanced) while a move raises ``sum over groups of log P(group shows >= 3)``
     by more than ``min_gain``, P from :func:`group_show_probability`. Every group
-    keeps 3 to ``max_per_group`` markers: more markers make more triangles to
-    tell apart, so a marker moves only where the cameras' view asks for it.
+    keeps 3 to ``max_per_group`` markers (default: 5, or two more than the mean
+    count per group for large suits): more markers make more triangles to tell
+    apart, so a marker moves only where the cameras' view asks for it.
 
     Returns
     -------
@@ -590,6 +591,9 @@ def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), 
         Summing to ``n_markers``.
     """
     groups = tuple(groups)
+    if max_per_group is None and int(n_markers) == n_markers and len(groups):
+        max_per_group = max(5, -(-int(n_markers) // len(groups)) + 2)
+    max_per_group = 5 if max_per_group is None else int(max_per_group)
     if int(n_markers) != n_markers or not 3 * len(groups) <= n_markers <= max_per_group * len(groups):
         raise DesignError(f"--markers: expected an integer in [{3 * len(groups)}, {max_per_group * len(groups)}] "
                           f"(3 to {max_per_group} per group for {len(groups)} groups), got {n_markers}")

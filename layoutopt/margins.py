@@ -30,7 +30,6 @@ The smooth constraints with analytic gradients used by the optimizer live in
 """
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ __all__ = [
     "LayoutStructureError",
     "MarginWitness",
     "Margins",
+    "bottleneck_match",
     "build_layout_structure",
     "layout_margins",
     "polyhedron_distance",
@@ -322,18 +322,83 @@ def sorted_sides(positions, structure: LayoutStructure):
     return np.take_along_axis(sides, order, 1), np.take_along_axis(structure.triangle_sides, order, 1)
 
 
-@functools.lru_cache(maxsize=64)
-def _injections(k: int, m: int) -> np.ndarray:
-    return np.array(list(itertools.permutations(range(m), k)), dtype=np.int64).reshape(-1, k)
+def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.inf):
+    """The injective map of set A into set B with the smallest largest distance difference.
+
+    Depth-first over A's points in order, B's candidates in increasing index,
+    pruning every partial map whose largest difference already reaches the best
+    found (or ``bound``): exact, and the map found is the first optimal one in
+    the lexicographic order of ``itertools.permutations`` (what enumerating every
+    injection gives), at a small part of its cost for groups of many markers.
+
+    Parameters
+    ----------
+    dist_a : (A, A) float, mm
+    dist_b : (B, B) float, mm
+        Distance matrices, ``A <= B``.
+    scale_a, scale_b : (A, A), (B, B) float, optional
+        Each difference is divided by ``max(scale_a[i, j], scale_b[u, v])`` (spreads).
+    bound : float
+        Only maps strictly better than this are looked for.
+
+    Returns
+    -------
+    value : float
+        ``inf`` when no map beats ``bound`` (or A has fewer than 2 points).
+    mapping : tuple of int
+        ``mapping[i]``: B's point for A's point i (empty when none is found).
+    """
+    da, db = np.asarray(dist_a, float), np.asarray(dist_b, float)
+    n_a, n_b = len(da), len(db)
+    if n_a > n_b:
+        raise ValueError(f"dist_a: expected at most as many points as dist_b ({n_b}), got {n_a}")
+    scaled = scale_a is not None
+    sa = np.asarray(scale_a, float) if scaled else None
+    sb = np.asarray(scale_b, float) if scaled else None
+    best = [float(bound), ()]
+    if n_a < 2:
+        return math.inf, ()
+    used = np.zeros(n_b, bool)
+    chosen = np.zeros(n_a, np.int64)
+
+    def cost(level):
+        """Largest difference of each candidate for A's point ``level`` against those placed: (B,)."""
+        prev = chosen[:level]
+        diff = np.abs(db[prev] - da[:level, level][:, None])            # (level, B)
+        if scaled:
+            diff = diff / np.maximum(np.maximum(sa[:level, level][:, None], sb[prev]), 1e-9)
+        return diff.max(axis=0)
+
+    def search(level, current):
+        if level == n_a:
+            if current < best[0]:
+                best[0], best[1] = current, tuple(int(v) for v in chosen)
+            return
+        c = np.maximum(cost(level), current) if level else np.full(n_b, current)
+        for u in np.flatnonzero(~used & (c < best[0])):
+            if c[u] >= best[0]:
+                continue
+            used[u] = True
+            chosen[level] = u
+            search(level + 1, float(c[u]))
+            used[u] = False
+
+    search(0, -math.inf)
+    if not best[1]:
+        return math.inf, ()
+    return best[0], best[1]
 
 
-def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
+def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b=None):
     """Distance between two point sets under the best vertex correspondence.
 
     The smaller set is mapped injectively into the larger; the distance is the
-    smallest, over such maps, of the largest ``|d_a(i, j) - d_b(s(i), s(j))|``.
+    smallest, over such maps, of the largest ``|d_a(i, j) - d_b(s(i), s(j))|``
+    (each over ``max(scale_a, scale_b)`` of its pair when scales are given).
     With ``drop_one`` the smaller set (if it has 4 or more points) loses each
-    one of its points in turn and the smallest result is taken.
+    one of its points in turn and the smallest result is taken. Exact, by
+    :func:`bottleneck_match` (a pruned search, so groups of 10 or more markers
+    take milliseconds where enumerating the injections would take hours).
 
     Parameters
     ----------
@@ -341,6 +406,7 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
     dist_b : (B, B) float, mm
         Distance matrices of the two sets.
     drop_one : bool
+    scale_a, scale_b : (A, A), (B, B) float, optional
 
     Returns
     -------
@@ -358,20 +424,19 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
     swapped = len(dist_a) > len(dist_b)
     if swapped:
         dist_a, dist_b = dist_b, dist_a
-    n_a, n_b = len(dist_a), len(dist_b)
+        scale_a, scale_b = scale_b, scale_a
+    n_a = len(dist_a)
     subsets = [tuple(range(n_a))]
     if drop_one and n_a >= 4:
         subsets = list(itertools.combinations(range(n_a), n_a - 1))
     best = (math.inf, (), ())
     for sub in subsets:
-        k = len(sub)
-        maps = _injections(k, n_b)
-        pi, pj = np.triu_indices(k, 1)
-        da = dist_a[np.array(sub)[pi], np.array(sub)[pj]]
-        diff = np.abs(dist_b[maps[:, pi], maps[:, pj]] - da).max(axis=1)
-        best_map = int(np.argmin(diff))
-        if diff[best_map] < best[0]:
-            best = (float(diff[best_map]), tuple(sub), tuple(int(v) for v in maps[best_map]))
+        ix = np.ix_(sub, sub)
+        value, mapping = bottleneck_match(dist_a[ix], dist_b, bound=best[0],
+                                          scale_a=None if scale_a is None else np.asarray(scale_a, float)[ix],
+                                          scale_b=scale_b)
+        if mapping and value < best[0]:
+            best = (float(value), tuple(sub), mapping)
     if swapped:
         return best[0], best[2], best[1]
     return best

@@ -23,12 +23,11 @@ congruence, polyhedron, mirror and isosceles margins by it:
 """
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 
-from layoutopt.margins import LayoutStructure, _injections, check_positions, sorted_sides
+from layoutopt.margins import LayoutStructure, check_positions, polyhedron_distance, sorted_sides
 
 __all__ = ["DEFAULT_SPREAD_FRAMES", "pair_distance_spreads", "sigma_margins", "SIGMA_KEYS"]
 
@@ -86,23 +85,7 @@ def pair_distance_spreads(layout, body, *, frames: int = DEFAULT_SPREAD_FRAMES, 
 
 def _polyhedron_sigma(dist_a, dist_b, spread_a, spread_b, drop_one=True) -> float:
     """:func:`layoutopt.margins.polyhedron_distance` with each difference over its spread."""
-    if len(dist_a) > len(dist_b):
-        dist_a, dist_b, spread_a, spread_b = dist_b, dist_a, spread_b, spread_a
-    n_a, n_b = len(dist_a), len(dist_b)
-    subsets = [tuple(range(n_a))]
-    if drop_one and n_a >= 4:
-        subsets = list(itertools.combinations(range(n_a), n_a - 1))
-    best = math.inf
-    for sub in subsets:
-        k = len(sub)
-        maps = _injections(k, n_b)
-        pi, pj = np.triu_indices(k, 1)
-        s = np.array(sub)
-        da, sa = dist_a[s[pi], s[pj]], spread_a[s[pi], s[pj]]
-        db, sb = dist_b[maps[:, pi], maps[:, pj]], spread_b[maps[:, pi], maps[:, pj]]
-        ratio = np.abs(db - da) / np.maximum(np.maximum(sa, sb), 1e-9)
-        best = min(best, float(ratio.max(axis=1).min()))
-    return best
+    return polyhedron_distance(dist_a, dist_b, drop_one=drop_one, scale_a=spread_a, scale_b=spread_b)[0]
 
 
 def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:

@@ -143,6 +143,54 @@ def test_margins_known_triangle():
     assert d["n_markers"] == 3 and d["worst"][0]["kind"] == "isosceles"
 
 
+def _enumerated_polyhedron(da, db, drop_one, sa=None, sb=None):
+    """Every injection of every subset, as the margins were computed before the pruned search."""
+    n_a, n_b = len(da), len(db)
+    subsets = list(itertools.combinations(range(n_a), n_a - 1)) if drop_one and n_a >= 4 else [tuple(range(n_a))]
+    best = (math.inf, (), ())
+    for sub in subsets:
+        maps = np.array(list(itertools.permutations(range(n_b), len(sub))))
+        pi, pj = np.triu_indices(len(sub), 1)
+        s = np.array(sub)
+        diff = np.abs(db[maps[:, pi], maps[:, pj]] - da[s[pi], s[pj]])
+        if sa is not None:
+            diff = diff / np.maximum(np.maximum(sa[s[pi], s[pj]], sb[maps[:, pi], maps[:, pj]]), 1e-9)
+        diff = diff.max(axis=1)
+        k = int(np.argmin(diff))
+        if diff[k] < best[0]:
+            best = (float(diff[k]), sub, tuple(int(v) for v in maps[k]))
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 5), st.integers(0, 2), st.booleans(), st.booleans(), st.integers(0, 10 ** 6))
+def test_pruned_polyhedron_search_equals_enumerating_every_map(n_a, extra, drop_one, scaled, seed):
+    # the same distance and the same (first optimal) correspondence as enumerating every injection,
+    # also with ties (points on a coarse grid) and with spreads
+    rng = np.random.default_rng(seed)
+    a, b = (np.round(rng.normal(size=(n, 3)) * 3) * 10 for n in (n_a, n_a + extra))
+    da, db = (np.linalg.norm(x[:, None] - x[None], axis=2) for x in (a, b))
+    sa = sb = None
+    if scaled:
+        sa, sb = (np.abs(rng.normal(size=(len(d), len(d)))) + 0.5 for d in (da, db))
+        sa, sb = (s + s.T for s in (sa, sb))
+    got = polyhedron_distance(da, db, drop_one=drop_one, scale_a=sa, scale_b=sb)
+    assert got == _enumerated_polyhedron(da, db, drop_one, sa, sb)
+
+
+def test_polyhedron_distance_of_large_groups_is_fast():
+    # 12 markers against 13: 6e9 injections to enumerate; the pruned search needs a fraction of a second
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-150, 150, size=(12, 3)), rng.uniform(-150, 150, size=(13, 3))
+    da, db = (np.linalg.norm(x[:, None] - x[None], axis=2) for x in (a, b))
+    value, ra, rb = polyhedron_distance(da, db, drop_one=True)
+    assert len(ra) == len(rb) == 11 and value > 0
+    assert np.abs(da[np.ix_(ra, ra)] - db[np.ix_(rb, rb)]).max() == value
+    # the same points relabelled are at distance 0
+    perm = rng.permutation(12)
+    assert polyhedron_distance(da, da[np.ix_(perm, perm)])[0] == 0.0
+
+
 def test_polyhedron_distance_symmetric_and_drop():
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(5, 3)) * 50, rng.normal(size=(4, 3)) * 50

@@ -53,6 +53,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="objective evaluations per start (default 1500; the whole run stops after "
                         "6000); a run that ends by its budget rather than the time limit is "
                         "reproducible")
+    p.add_argument("--max-evals", type=int, default=None, metavar="N",
+                   help="objective evaluations of the whole run (default 6000)")
     p.add_argument("--time-limit-s", type=float, default=300.0, metavar="T",
                    help="wall-clock limit of the whole run (default 300)")
     p.add_argument("--resume", type=Path, default=None, metavar="CHECKPOINT",
@@ -100,6 +102,7 @@ def check_design_arguments(args) -> None:
     positive("--time-limit-s", args.time_limit_s)
     positive("--evals-per-start", args.evals_per_start, integer=True)
     positive("--starts", args.starts, integer=True)
+    positive("--max-evals", args.max_evals, integer=True)
     positive("--marker-diameter-mm", args.marker_diameter_mm)
     positive("--min-spacing-mm", args.min_spacing_mm)
     if args.seed is not None and args.seed < 0:
@@ -228,7 +231,7 @@ def _run(args) -> int:
     shortlist = DEFAULT_SHORTLIST if args.shortlist is None else args.shortlist
     n_starts = 4 if args.starts is None else args.starts
     evals = DEFAULT_EVALS_PER_START if args.evals_per_start is None else args.evals_per_start
-    planned = max(n_starts, -(-6000 // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
+    planned = max(n_starts, -(-(args.max_evals or 6000) // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
     bar = _ProgressBar(planned, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:
@@ -241,7 +244,8 @@ def _run(args) -> int:
             bar.started(runner.n_workers)
             outcome = design_layout_on_body(
                 body, setup=setup, seed=seed, time_limit_s=args.time_limit_s, n_starts=n_starts,
-                max_evals_per_start=args.evals_per_start, callback=bar, checkpoint_path=checkpoint,
+                max_evals_per_start=args.evals_per_start, max_total_evals=args.max_evals,
+                callback=bar, checkpoint_path=checkpoint,
                 resume=resume, body_name=body_name, body_scale=scale, runner=runner,
                 shortlist=shortlist, score_mode=args.shortlist_mode or DEFAULT_SHORTLIST_MODE,
                 on_task_done=bar.task_done, counts_from=counts_from, spread_from="soft-tissue simulation")

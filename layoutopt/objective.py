@@ -169,8 +169,12 @@ def _from_distances(grad_d, rows_d, pair_index, unit):
 
 
 def constraint_terms(positions, structure: LayoutStructure,
-                     settings: ObjectiveSettings = ObjectiveSettings()) -> ConstraintTerms:
+                     settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True) -> ConstraintTerms:
     """All constraint rows at ``positions (M, 3)`` mm with analytic gradients.
+
+    ``soft=False``: the hard rows only (spacing, altitude, spread), the same values; the soft
+    rows of a suit of 120 markers are millions of triangle pairs, and repairing a random
+    layout needs none of them.
 
     Examples
     --------
@@ -192,7 +196,7 @@ def constraint_terms(positions, structure: LayoutStructure,
 
     # congruence: p-norm of sorted side differences
     ta, tb = structure.triangle_pairs.T
-    if ta.size:
+    if ta.size and soft:
         d = sides[ta] - sides[tb]
         big = np.abs(d).max(axis=1)
         safe = np.where(big > 0, big, 1.0)
@@ -206,14 +210,15 @@ def constraint_terms(positions, structure: LayoutStructure,
 
     # isosceles: consecutive sorted side differences
     n_tri = len(sides)
-    value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
-    rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
-    markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
-    blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad))
+    if soft:
+        value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
+        rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
+        markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
+        blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad))
 
     # mirror: |u| of each further vertex from each triangle plane
     mc = structure.mirror_combos
-    if mc.size:
+    if mc.size and soft:
         a, b, c, dd = (p[mc[:, k]] for k in range(4))
         pb, pc, pd = b - a, c - a, dd - a
         cross = np.cross(pb, pc)

@@ -78,6 +78,8 @@ _FORMULATIONS = {"epigraph": ("epigraph",), "softmin": ("softmin",),
                  "hybrid": ("softmin", "epigraph")}
 _T_SCALE_MM = 10.0
 _FEASIBLE_TOL_MM = 1e-2
+#: Share of a design's time limit the starting layouts may take (:func:`initial_layouts`).
+_INITIAL_TIME_SHARE = 0.25
 
 
 def _rng(rng) -> np.random.Generator:
@@ -188,17 +190,18 @@ class CylinderParameterization:
 def _hard_conflicts(problem: LayoutProblem, x) -> np.ndarray:
     """Markers that break a hard constraint (one per violating row, the later marker)."""
     terms = constraint_terms(problem.parameterization.to_positions(x), problem.structure,
-                             problem.settings)
+                             problem.settings, soft=False)
     bad = ~terms.soft & (terms.values < 0)
     first = terms.markers[bad][:, :3]
     return np.unique(first.max(axis=1)) if first.size else np.zeros(0, np.int64)
 
 
-def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarray:
+def random_layout(problem: LayoutProblem, rng=None, *, repairs=100, deadline=None) -> np.ndarray:
     """A random ``x`` in bounds, re-drawing markers that break spacing, altitude or visibility.
 
     A parameterization with a ``random_params(rng)`` method (allowed regions)
-    draws its markers, and redraws, only where they are allowed.
+    draws its markers, and redraws, only where they are allowed. ``deadline``
+    (a ``time.perf_counter()`` value): no repair starts after it.
     """
     rng = _rng(rng)
     param = problem.parameterization
@@ -207,6 +210,8 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarra
     x = draw(rng) if draw is not None else rng.uniform(lower, upper)
     index = np.asarray(param.param_index)
     for _ in range(repairs):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
         bad = _hard_conflicts(problem, x)
         if getattr(problem, "visibility", None) is not None:   # and markers where the cameras do not look
             from layoutopt.objective import visibility_rows
@@ -219,20 +224,32 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarra
     return x
 
 
-def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4) -> np.ndarray:
+def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4, deadline=None) -> np.ndarray:
     """Well-spread starting layouts ``(n_starts, n_params)``.
 
     Draws ``pool_factor * n_starts`` random layouts (spacing repaired), keeps the
     better half by the exact objective and picks ``n_starts`` of them by
     farthest-point sampling in the bound-normalised parameter space, starting
-    from the best.
+    from the best. ``deadline`` (a ``time.perf_counter()`` value): past it, no
+    repair or further draw starts and the layouts not yet scored rank last
+    (large suits, whose every evaluation is slow, keep the time limit; a run
+    that meets no deadline gives the same layouts as without one).
     """
     rng = _rng(rng)
     if n_starts < 1:
         raise ValueError(f"n_starts: expected >= 1, got {n_starts}")
-    pool = np.array([random_layout(problem, rng) for _ in range(max(pool_factor, 1) * n_starts)])
+    late = (lambda: False) if deadline is None else (lambda: time.perf_counter() > deadline)
+    pool = []
+    for _ in range(max(pool_factor, 1) * n_starts):
+        if len(pool) >= n_starts and late():
+            break
+        pool.append(random_layout(problem, rng, deadline=deadline))
+    pool = np.array(pool)
     scores = []
     for x in pool:
+        if late() and scores:
+            scores.append(-math.inf)
+            continue
         v = evaluate_problem(problem, x, with_jacobian=False)
         scores.append(v.score - 10.0 * v.violation_mm)
     order = np.argsort(scores, kind="stable")[::-1][:max(n_starts, len(pool) // 2)]
@@ -683,7 +700,9 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
         rng.bit_generator.state = json.loads(ck.rng_state)
     else:
         rng = np.random.default_rng(seed)
-        starts = initial_layouts(problem, n_starts, rng=rng)
+        # the starting layouts may take a share of the time limit (a large suit's evaluations are slow)
+        starts = initial_layouts(problem, n_starts, rng=rng, deadline=None if time_limit_s is None else
+                                 t0 + _INITIAL_TIME_SHARE * float(time_limit_s))
         done, scores, first = (-math.inf, math.inf, np.full(n_params, np.nan)), [], 0
     best = done   # best of all starts, the interrupted one included; done: of finished starts
     lower, upper = (np.asarray(b, float) for b in problem.parameterization.bounds)

@@ -80,12 +80,14 @@ def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
     out = tmp_path / "l.yaml"
     counts = tmp_path / "counts.yaml"
     counts.write_text("head: 3\nshank_l: 3\nshank_r: 3\n", encoding="utf-8")
-    args = ["design", "--per-group", str(counts), "--starts", "1", "--evals-per-start", "30", "--workers", "0",
-            "--seed", "1", "--quiet", "--out", str(out)]
+    # 2 starts and 2 refinements of 30 evaluations (the default budget, 6,000, took minutes here)
+    args = ["design", "--per-group", str(counts), "--starts", "2", "--evals-per-start", "30", "--max-evals", "120",
+            "--workers", "0", "--seed", "1", "--quiet", "--out", str(out)]
     assert main(args) == 0
     first = out.read_bytes()
     layout = read_layout(out)
     assert layout.n_markers == 9 and set(layout.group_names) == {"head", "shank_l", "shank_r"}
+    assert layout.settings["max_total_evals"] == 120 and layout.settings["n_evals"] <= 120
     assert "wrote" in capsys.readouterr().out
     assert main(args) == 0
     assert out.read_bytes() == first  # the same seed gives the same file

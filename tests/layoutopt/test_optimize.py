@@ -1,5 +1,6 @@
 """Tests of the nlopt layout optimizer (layoutopt.optimize) on analytic cylinders and spheres."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -241,8 +242,19 @@ def test_design_time_limit(problem):
 def test_design_time_limit_spent_on_starts_returns_a_start(problem):
     result = design_layout(problem, n_starts=2, budget=SMALL_BUDGET, seed=0, time_limit_s=1e-9)
     assert result.stopped_by == "time" and result.starts == ()
-    np.testing.assert_array_equal(result.x, initial_layouts(problem, 2, rng=0)[0])
+    # the starting layouts were cut by the clock too (no repairs): those of a deadline already past
+    np.testing.assert_array_equal(result.x, initial_layouts(problem, 2, rng=0, deadline=0.0)[0])
     assert result.score == pytest.approx(result.margins.tolerance_margin)
+
+
+def test_initial_layouts_keep_a_deadline(problem):
+    # a deadline never met changes nothing; one already past gives n_starts layouts at once
+    np.testing.assert_array_equal(initial_layouts(problem, 3, rng=4, deadline=time.perf_counter() + 1e6),
+                                  initial_layouts(problem, 3, rng=4))
+    t0 = time.perf_counter()
+    late = initial_layouts(problem, 3, rng=4, deadline=0.0)
+    assert late.shape == (3, problem.parameterization.n_params) and np.all(np.isfinite(late))
+    assert time.perf_counter() - t0 < 5.0
 
 
 def test_total_evaluation_budget(problem):

@@ -34,6 +34,7 @@ import itertools
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -322,14 +323,107 @@ def sorted_sides(positions, structure: LayoutStructure):
     return np.take_along_axis(sides, order, 1), np.take_along_axis(structure.triangle_sides, order, 1)
 
 
-def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.inf):
+@numba.njit(cache=True)
+def _bottleneck_search(da, db, sa, sb, scaled, bound, drop_one):
+    """Iterative depth-first search of :func:`bottleneck_match`: (value, mapping), mapping[0] == -2 when none.
+
+    At each depth the point of A with the fewest places left below the best is placed (the lowest
+    index among equals), its places tried in increasing cost (stable); a branch ends when a point
+    has no place left.
+    """
+    n_a, n_b = da.shape[0], db.shape[0]
+    n_p = n_b + 1 if drop_one else n_b            # the extra place: left out, constrained by nothing
+    cost = np.empty((n_a + 1, n_a, n_p))
+    cost[0] = -np.inf
+    cur = np.empty(n_a + 1)
+    cur[0] = -np.inf
+    free = np.ones(n_p, np.bool_)
+    todo = np.ones(n_a, np.bool_)
+    point = np.zeros(n_a + 1, np.int64)
+    places = np.zeros((n_a + 1, n_p), np.int64)
+    n_places = np.zeros(n_a + 1, np.int64)
+    ptr = np.zeros(n_a + 1, np.int64)
+    chosen = np.full(n_a, -1, np.int64)
+    best_map = np.full(n_a, -2, np.int64)
+    best = bound
+    d = 0
+    select = True
+    while True:
+        back = False
+        if select:
+            select = False
+            if d == n_a:
+                if cur[d] < best:
+                    best = cur[d]
+                    best_map[:] = chosen
+                back = True
+            else:
+                pick, fewest = -1, n_p + 1
+                for i in range(n_a):
+                    if todo[i]:
+                        c = 0
+                        for u in range(n_p):
+                            if free[u] and cost[d, i, u] < best:
+                                c += 1
+                        if c < fewest:
+                            pick, fewest = i, c
+                if fewest == 0:
+                    back = True
+                else:
+                    point[d] = pick
+                    k = 0
+                    for u in range(n_p):
+                        if free[u] and cost[d, pick, u] < best:
+                            j = k                     # insertion sort, stable
+                            while j > 0 and cost[d, pick, places[d, j - 1]] > cost[d, pick, u]:
+                                places[d, j] = places[d, j - 1]
+                                j -= 1
+                            places[d, j] = u
+                            k += 1
+                    n_places[d] = k
+                    ptr[d] = 0
+        if not back:
+            i = point[d]
+            if ptr[d] >= n_places[d] or cost[d, i, places[d, ptr[d]]] >= best:
+                back = True                           # this depth is done: undo the one above
+            else:
+                u = places[d, ptr[d]]
+                ptr[d] += 1
+                chosen[i] = u if u < n_b else -1
+                free[u] = False
+                todo[i] = False
+                cur[d + 1] = max(cur[d], cost[d, i, u])
+                for j in range(n_a):
+                    for v in range(n_p):
+                        c = cost[d, j, v]
+                        if u < n_b and v < n_b:
+                            x = abs(db[u, v] - da[i, j])
+                            if scaled:
+                                x /= max(max(sa[i, j], sb[u, v]), 1e-9)
+                            if x > c:
+                                c = x
+                        cost[d + 1, j, v] = c
+                d += 1
+                select = True
+                continue
+        d -= 1
+        if d < 0:
+            break
+        free[places[d, ptr[d] - 1]] = True
+        todo[point[d]] = True
+        chosen[point[d]] = -1
+    return best, best_map
+
+
+def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.inf, drop_one=False):
     """The injective map of set A into set B with the smallest largest distance difference.
 
-    Depth-first over A's points in order, B's candidates in increasing index,
-    pruning every partial map whose largest difference already reaches the best
-    found (or ``bound``): exact, and the map found is the first optimal one in
-    the lexicographic order of ``itertools.permutations`` (what enumerating every
-    injection gives), at a small part of its cost for groups of many markers.
+    Depth-first, each step placing the point of A with the fewest places left
+    in B below the best map found so far (or ``bound``), its places tried best
+    first, a branch ended as soon as some point has no place left: exact (the
+    value is that of enumerating every injection; among equally good maps, the
+    one returned may differ), at a small part of its cost for groups of many
+    markers.
 
     Parameters
     ----------
@@ -340,13 +434,17 @@ def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.i
         Each difference is divided by ``max(scale_a[i, j], scale_b[u, v])`` (spreads).
     bound : float
         Only maps strictly better than this are looked for.
+    drop_one : bool
+        One point of A may be left out (mapped to -1): the best over every such
+        choice, in one search.
 
     Returns
     -------
     value : float
         ``inf`` when no map beats ``bound`` (or A has fewer than 2 points).
     mapping : tuple of int
-        ``mapping[i]``: B's point for A's point i (empty when none is found).
+        ``mapping[i]``: B's point for A's point i, -1 for the point left out
+        (empty when none is found).
     """
     da, db = np.asarray(dist_a, float), np.asarray(dist_b, float)
     n_a, n_b = len(da), len(db)
@@ -358,38 +456,18 @@ def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.i
     best = [float(bound), ()]
     if n_a < 2:
         return math.inf, ()
-    used = np.zeros(n_b, bool)
-    chosen = np.zeros(n_a, np.int64)
-
-    def cost(level):
-        """Largest difference of each candidate for A's point ``level`` against those placed: (B,)."""
-        prev = chosen[:level]
-        diff = np.abs(db[prev] - da[:level, level][:, None])            # (level, B)
-        if scaled:
-            diff = diff / np.maximum(np.maximum(sa[:level, level][:, None], sb[prev]), 1e-9)
-        return diff.max(axis=0)
-
-    def search(level, current):
-        if level == n_a:
-            if current < best[0]:
-                best[0], best[1] = current, tuple(int(v) for v in chosen)
-            return
-        c = np.maximum(cost(level), current) if level else np.full(n_b, current)
-        for u in np.flatnonzero(~used & (c < best[0])):
-            if c[u] >= best[0]:
-                continue
-            used[u] = True
-            chosen[level] = u
-            search(level + 1, float(c[u]))
-            used[u] = False
-
-    search(0, -math.inf)
+    if not scaled:
+        sa, sb = np.ones((1, 1)), np.ones((1, 1))
+    value, mapping = _bottleneck_search(np.ascontiguousarray(da), np.ascontiguousarray(db),
+                                        np.ascontiguousarray(sa), np.ascontiguousarray(sb),
+                                        bool(scaled), float(bound), bool(drop_one))
+    best = [float(value), tuple(int(v) for v in mapping) if mapping[0] > -2 else ()]
     if not best[1]:
         return math.inf, ()
     return best[0], best[1]
 
 
-def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b=None):
+def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b=None, bound=math.inf):
     """Distance between two point sets under the best vertex correspondence.
 
     The smaller set is mapped injectively into the larger; the distance is the
@@ -407,6 +485,8 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b
         Distance matrices of the two sets.
     drop_one : bool
     scale_a, scale_b : (A, A), (B, B) float, optional
+    bound : float
+        Only distances below it are looked for: ``(inf, (), ())`` when there is none.
 
     Returns
     -------
@@ -426,17 +506,14 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b
         dist_a, dist_b = dist_b, dist_a
         scale_a, scale_b = scale_b, scale_a
     n_a = len(dist_a)
-    subsets = [tuple(range(n_a))]
-    if drop_one and n_a >= 4:
-        subsets = list(itertools.combinations(range(n_a), n_a - 1))
-    best = (math.inf, (), ())
-    for sub in subsets:
-        ix = np.ix_(sub, sub)
-        value, mapping = bottleneck_match(dist_a[ix], dist_b, bound=best[0],
-                                          scale_a=None if scale_a is None else np.asarray(scale_a, float)[ix],
-                                          scale_b=scale_b)
-        if mapping and value < best[0]:
-            best = (float(value), tuple(sub), mapping)
+    drop = bool(drop_one and n_a >= 4)
+    value, mapping = bottleneck_match(dist_a, dist_b, scale_a=scale_a, scale_b=scale_b, drop_one=drop,
+                                      bound=bound)
+    mapping = list(mapping)
+    if drop and mapping and -1 not in mapping:   # a whole map as good as any with one point left out
+        mapping[-1] = -1
+    rows_a = tuple(i for i, u in enumerate(mapping) if u >= 0)
+    best = (float(value), rows_a, tuple(int(mapping[i]) for i in rows_a))
     if swapped:
         return best[0], best[2], best[1]
     return best
@@ -530,7 +607,12 @@ def layout_margins(positions, structure: LayoutStructure, *, tolerance_aware=Tru
     for drop in (True, False):
         for a, b in structure.group_pairs:
             ma, mb = members[a], members[b]
-            d, ra, rb = polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)], drop_one=drop)
+            # only the n_worst smallest are reported: a pair cannot enter them unless below the
+            # n_worst-th so far (the search stops at once above it; inf stands for "larger")
+            found, k = sorted(v[0] for v in poly[drop]), max(int(n_worst), 1) if drop else 1
+            bound = found[k - 1] if len(found) >= k else math.inf
+            d, ra, rb = polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)], drop_one=drop,
+                                            bound=bound)
             poly[drop].append((d, (a, b), tuple(ma[list(ra)]) + tuple(mb[list(rb)])))
     poly_values = np.array([v[0] for v in poly[True]] or [math.nan])
     polyhedron_mm = keep("polyhedron", poly_values, lambda r: poly[True][r][1:]) \

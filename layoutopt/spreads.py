@@ -83,11 +83,6 @@ def pair_distance_spreads(layout, body, *, frames: int = DEFAULT_SPREAD_FRAMES, 
     return spread
 
 
-def _polyhedron_sigma(dist_a, dist_b, spread_a, spread_b, drop_one=True) -> float:
-    """:func:`layoutopt.margins.polyhedron_distance` with each difference over its spread."""
-    return polyhedron_distance(dist_a, dist_b, drop_one=drop_one, scale_a=spread_a, scale_b=spread_b)[0]
-
-
 def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
     """Congruence, polyhedron (one marker missing), mirror and isosceles margins in spreads.
 
@@ -140,8 +135,10 @@ def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
         out["mirror_margin_sigma"] = math.nan
     dist = np.linalg.norm(p[:, None] - p[None], axis=2)
     members = [structure.group_members(g) for g in range(structure.n_groups)]
-    poly = [_polyhedron_sigma(dist[np.ix_(members[a], members[a])], dist[np.ix_(members[b], members[b])],
-                              spreads[np.ix_(members[a], members[a])], spreads[np.ix_(members[b], members[b])])
-            for a, b in structure.group_pairs]
-    out["polyhedron_margin_sigma"] = float(min(poly)) if poly else math.nan
+    poly = math.inf   # the smallest: each pair's search stops at once above the smallest so far
+    for a, b in structure.group_pairs:
+        ia, ib = np.ix_(members[a], members[a]), np.ix_(members[b], members[b])
+        poly = min(poly, polyhedron_distance(dist[ia], dist[ib], drop_one=True, scale_a=spreads[ia],
+                                             scale_b=spreads[ib], bound=poly)[0])
+    out["polyhedron_margin_sigma"] = float(poly) if structure.group_pairs.size else math.nan
     return out

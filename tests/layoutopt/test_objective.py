@@ -165,8 +165,8 @@ def _enumerated_polyhedron(da, db, drop_one, sa=None, sb=None):
 @settings(max_examples=40, deadline=None)
 @given(st.integers(3, 5), st.integers(0, 2), st.booleans(), st.booleans(), st.integers(0, 10 ** 6))
 def test_pruned_polyhedron_search_equals_enumerating_every_map(n_a, extra, drop_one, scaled, seed):
-    # the same distance and the same (first optimal) correspondence as enumerating every injection,
-    # also with ties (points on a coarse grid) and with spreads
+    # the same distance as enumerating every injection, also with ties (points on a coarse grid) and with
+    # spreads, and a correspondence that achieves it
     rng = np.random.default_rng(seed)
     a, b = (np.round(rng.normal(size=(n, 3)) * 3) * 10 for n in (n_a, n_a + extra))
     da, db = (np.linalg.norm(x[:, None] - x[None], axis=2) for x in (a, b))
@@ -174,8 +174,13 @@ def test_pruned_polyhedron_search_equals_enumerating_every_map(n_a, extra, drop_
     if scaled:
         sa, sb = (np.abs(rng.normal(size=(len(d), len(d)))) + 0.5 for d in (da, db))
         sa, sb = (s + s.T for s in (sa, sb))
-    got = polyhedron_distance(da, db, drop_one=drop_one, scale_a=sa, scale_b=sb)
-    assert got == _enumerated_polyhedron(da, db, drop_one, sa, sb)
+    value, ra, rb = polyhedron_distance(da, db, drop_one=drop_one, scale_a=sa, scale_b=sb)
+    assert value == _enumerated_polyhedron(da, db, drop_one, sa, sb)[0]
+    assert len(set(ra)) == len(ra) == len(rb) == len(set(rb)) == (n_a - 1 if drop_one and n_a >= 4 else n_a)
+    diff = np.abs(da[np.ix_(ra, ra)] - db[np.ix_(rb, rb)])
+    if sa is not None:
+        diff = diff / np.maximum(np.maximum(sa[np.ix_(ra, ra)], sb[np.ix_(rb, rb)]), 1e-9)
+    assert diff.max() == value
 
 
 def test_polyhedron_distance_of_large_groups_is_fast():

@@ -29,7 +29,12 @@ standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
 ``design_s``, ``n_evals``, ``workers``, ``frames``, ``seeds``, ``targets``.
 
     python benchmarks/layout_quality.py [--json] [--time-limit-s 300] [--frames 1000] [--seeds 5]
+                                        [--conditions std,hard] [--modes trial,online,frame_independent]
                                         [--workers N | --scheduler ADDRESS] [--layout FILE]
+
+``--layout FILE`` scores an existing layout instead of designing one: its design problem is rebuilt
+from the file (counts per group, tolerances), the random baseline gets the file's recorded
+``n_evals``, and there is no ``start`` baseline (nor ``design_s``).
 """
 from __future__ import annotations
 

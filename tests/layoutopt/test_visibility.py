@@ -101,3 +101,6 @@ def test_counts_go_where_groups_hide_and_stay_balanced():
 
     with pytest.raises(DesignError, match=r"--markers: expected an integer in \[15, 25\]"):
         choose_marker_counts(vmap, 12, groups)
+    # a large suit: the cap per group follows the mean count (8 here, so 10), not the 5 of a small one
+    big = choose_marker_counts(vmap, 40, groups, min_fraction=0.5)
+    assert sum(big.values()) == 40 and 3 <= min(big.values()) and max(big.values()) <= 10

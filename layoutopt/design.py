@@ -14,6 +14,7 @@ Examples
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
@@ -423,6 +424,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     -------
     DesignOutcome
     """
+    started = time.perf_counter()
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
@@ -455,7 +457,12 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if setup.problem.visibility is not None:
         settings["min_visibility"] = float(setup.problem.visibility.min_fraction)
     x = result.x
-    if shortlist and shortlist > 1 and not result.interrupted:
+    left_s = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - started)
+    if shortlist and shortlist > 1 and left_s is not None and left_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
+        # the starts overran their share (a large suit's evaluations are slow): scoring would break the limit
+        settings["shortlist_skipped"] = f"time: {max(left_s, 0.0):.0f} s left of {float(time_limit_s):g}"
+        log.info("shortlist skipped: %s", settings["shortlist_skipped"])
+    elif shortlist and shortlist > 1 and not result.interrupted:
         x, recorded = _pick_from_shortlist(setup, result, int(shortlist), body_name=body_name,
                                            body_scale=body_scale, seeds=tuple(shortlist_seeds),
                                            frames=int(shortlist_frames), mode=score_mode, runner=runner,

@@ -169,12 +169,15 @@ def _from_distances(grad_d, rows_d, pair_index, unit):
 
 
 def constraint_terms(positions, structure: LayoutStructure,
-                     settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True) -> ConstraintTerms:
+                     settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True,
+                     with_gradient: bool = True) -> ConstraintTerms:
     """All constraint rows at ``positions (M, 3)`` mm with analytic gradients.
 
     ``soft=False``: the hard rows only (spacing, altitude, spread), the same values; the soft
     rows of a suit of 120 markers are millions of triangle pairs, and repairing a random
-    layout needs none of them.
+    layout needs none of them. ``with_gradient=False``: the same values, ``gradient`` is
+    ``(R, 0, 3)`` and the soft rows' ``markers`` are 0 (the gradients of a large suit's soft
+    rows are gigabytes).
 
     Examples
     --------
@@ -203,9 +206,12 @@ def constraint_terms(positions, structure: LayoutStructure,
         r = np.abs(d) / safe[:, None]
         norm_r = np.maximum(np.sum(r ** settings.p_norm, axis=1) ** (1 / settings.p_norm), _TINY)
         value = safe * norm_r * (big > 0)
-        g = np.sign(d) * (r / norm_r[:, None]) ** (settings.p_norm - 1) * (big > 0)[:, None]
-        markers, grad = _from_distances(np.concatenate([g, -g], 1),
-                                        np.concatenate([side_rows[ta], side_rows[tb]], 1), pair, unit)
+        if with_gradient:
+            g = np.sign(d) * (r / norm_r[:, None]) ** (settings.p_norm - 1) * (big > 0)[:, None]
+            markers, grad = _from_distances(np.concatenate([g, -g], 1),
+                                            np.concatenate([side_rows[ta], side_rows[tb]], 1), pair, unit)
+        else:
+            markers, grad = np.zeros((len(value), 0), np.int64), np.zeros((len(value), 0, 3))
         blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad))
 
     # isosceles: consecutive sorted side differences
@@ -295,7 +301,7 @@ def constraint_terms(positions, structure: LayoutStructure,
         pad = width - markers.shape[1]
         cols.append((values, exact, np.full(len(values), soft), np.full(len(values), kind, np.int8),
                      weights, np.pad(markers, ((0, 0), (0, pad))),
-                     np.pad(grad, ((0, 0), (0, pad), (0, 0)))))
+                     np.pad(grad, ((0, 0), (0, pad), (0, 0))) if with_gradient else np.zeros((len(values), 0, 3))))
     return ConstraintTerms(*(np.concatenate(part) for part in zip(*cols)))
 
 
@@ -424,7 +430,8 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     """
     param = problem.parameterization
     x = np.asarray(x, dtype=float)
-    terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings)
+    terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings,
+                             with_gradient=with_jacobian)
     region = region_rows(param, x, with_jacobian=with_jacobian)  # hard rows after the position ones
     seen = visibility_rows(problem, x, with_jacobian=with_jacobian)
     if seen is not None:       # after the region rows, as one block of per-marker rows

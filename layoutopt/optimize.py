@@ -326,7 +326,7 @@ class _Tracker:
         self.max_evals = max_evals
         self.t0 = time.perf_counter()
         self.n_evals = 0
-        self.key, self.values = None, None
+        self.key, self.values, self.with_jacobian = None, None, False
         self.best = (-math.inf, math.inf, None)   # (score, violation, x)
         self.history = []
         self.soft_mask = self.hard_mask = self.soft_rows = self.hard_rows = None
@@ -335,13 +335,21 @@ class _Tracker:
     def rank(self, score, violation):
         return (0, score) if violation <= _FEASIBLE_TOL_MM else (-1, -violation)
 
-    def evaluate(self, y):
+    def evaluate(self, y, *, with_jacobian=True):
         key = y.tobytes()
+        if key == self.key and with_jacobian and not self.with_jacobian:
+            # the same point, its Jacobian now asked for (the rows of the round): not a new evaluation
+            x = self.values[0]
+            self.values = (x, evaluate_problem(self.problem, x, soft_rows=self.soft_rows,
+                                               hard_rows=self.hard_rows))
+            self.with_jacobian = True
         if key != self.key:
             x = self.lower + np.clip(y, 0, 1) * self.span
+            # a start's first point needs its values only: the Jacobian of every row of a large suit
+            # (millions of triangle pairs) is gigabytes
             values = evaluate_problem(self.problem, x, soft_rows=self.soft_rows,
-                                      hard_rows=self.hard_rows)
-            self.key, self.values = key, (x, values)
+                                      hard_rows=self.hard_rows, with_jacobian=with_jacobian)
+            self.key, self.values, self.with_jacobian = key, (x, values), with_jacobian
             self.n_evals += 1
             if self.rank(values.score, values.violation_mm) > self.rank(*self.best[:2]):
                 self.best = (values.score, values.violation_mm, x.copy())
@@ -497,7 +505,7 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
     x0 = np.clip(x0, lower, upper)
     nlopt.srand(int(seed))
     tracker = _Tracker(problem, lower, upper, budget, callback, start_index, budget.max_evals)
-    start = tracker.evaluate((x0 - lower) / (upper - lower))[1]
+    start = tracker.evaluate((x0 - lower) / (upper - lower), with_jacobian=False)[1]
     interrupted, stopped_by = False, "budget"
     x_round = x0
     try:

@@ -76,6 +76,14 @@ def test_tiny_design_improves_on_its_start_and_is_reproducible(body):
     assert layout.n_markers == 9 and layout.margins["min_spacing_mm"] > 35.0
 
 
+def test_shortlist_is_skipped_when_the_starts_took_the_time(body):
+    # a time limit the starts overrun: the layout is the best margin, and the file says why no scoring ran
+    out = design_layout_on_body(body, per_group=TINY, seed=3, time_limit_s=1e-6, n_starts=2,
+                                max_evals_per_start=20, shortlist=3)
+    assert out.layout.settings["shortlist_skipped"].startswith("time: 0 s left of 1e-06")
+    assert not any(k.startswith("shortlist_1") for k in out.layout.settings)
+
+
 def test_design_command_writes_a_layout_that_reads_back(tmp_path, capsys):
     out = tmp_path / "l.yaml"
     counts = tmp_path / "counts.yaml"

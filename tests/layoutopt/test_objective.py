@@ -196,6 +196,22 @@ def test_polyhedron_distance_of_large_groups_is_fast():
     assert polyhedron_distance(da, da[np.ix_(perm, perm)])[0] == 0.0
 
 
+def test_rows_without_gradients_or_soft_rows_have_the_same_values():
+    rng = np.random.default_rng(5)
+    s = build_layout_structure(["a", "b"], [0, 0, 0, 0, 1, 1, 1, 1, 1], neighbour_pairs=[("a", "b")],
+                               group_to_world=np.tile(np.eye(4), (2, 1, 1)))
+    p = rng.normal(size=(9, 3)) * 60
+    full = constraint_terms(p, s)
+    bare = constraint_terms(p, s, with_gradient=False)
+    np.testing.assert_array_equal(bare.values, full.values)
+    np.testing.assert_array_equal(bare.exact, full.exact)
+    np.testing.assert_array_equal(bare.weights, full.weights)
+    assert bare.gradient.shape == (len(full.values), 0, 3)
+    hard = constraint_terms(p, s, soft=False)
+    np.testing.assert_array_equal(hard.values, full.values[~full.soft])
+    assert not hard.soft.any()
+
+
 def test_polyhedron_distance_symmetric_and_drop():
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(5, 3)) * 50, rng.normal(size=(4, 3)) * 50

@@ -44,7 +44,6 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
 NAMES = ("optimized", "symmetric", "random_best_of_n", "start")
 BASELINES = ("symmetric", "random_best_of_n", "start")

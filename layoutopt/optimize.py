@@ -78,6 +78,8 @@ _FORMULATIONS = {"epigraph": ("epigraph",), "softmin": ("softmin",),
                  "hybrid": ("softmin", "epigraph")}
 _T_SCALE_MM = 10.0
 _FEASIBLE_TOL_MM = 1e-2
+#: Most soft rows passed to nlopt in one round (48-marker suits have a few thousand in all).
+_MAX_ROUND_ROWS = 20000
 #: Share of a design's time limit the starting layouts may take (:func:`initial_layouts`).
 _INITIAL_TIME_SHARE = 0.25
 
@@ -379,6 +381,13 @@ def _round(tracker: _Tracker, x_start, algorithm, formulation, max_evals, time_l
         grew = bool(np.any(soft_mask & ~tracker.soft_mask) or np.any(hard_mask & ~tracker.hard_mask))
         soft_mask |= tracker.soft_mask
         hard_mask |= tracker.hard_mask
+    if soft_mask.sum() > _MAX_ROUND_ROWS:
+        # a large suit has millions of rows near binding at a random start: one SLSQP step on all of
+        # them takes minutes (no clock is looked at inside it); the closest rows bind first
+        keep = np.flatnonzero(soft_mask)
+        keep = keep[np.argsort(ratio[keep], kind="stable")[:_MAX_ROUND_ROWS]]
+        soft_mask = np.zeros_like(soft_mask)
+        soft_mask[keep] = True
     tracker.soft_mask, tracker.hard_mask = soft_mask, hard_mask
     soft_rows, hard_rows = np.flatnonzero(soft_mask), np.flatnonzero(hard_mask)
     tracker.soft_rows, tracker.hard_rows, tracker.key = soft_rows, hard_rows, None

@@ -141,10 +141,12 @@ class ConstraintTerms:
         Index into ``SOFT_KINDS`` for soft rows, ``HARD_KINDS`` for hard rows.
     weights : (R,) float
         Epigraph weight of soft rows (1 for hard rows).
-    markers : (R, K) int64
-        Markers each row depends on (padded with 0 and zero gradient).
-    gradient : (R, K, 3) float
+    markers : (Rg, K) int64
+        Markers each row of ``gradient_rows`` depends on (padded with 0 and zero gradient).
+    gradient : (Rg, K, 3) float
         d value / d position of each of those markers (mm / mm).
+    gradient_rows : (Rg,) int64 or None
+        The rows ``markers`` and ``gradient`` are of, increasing; None: every row.
     """
 
     values: np.ndarray
@@ -154,6 +156,7 @@ class ConstraintTerms:
     weights: np.ndarray
     markers: np.ndarray
     gradient: np.ndarray
+    gradient_rows: np.ndarray | None = None
 
 
 def _unit(v, axis=-1):
@@ -170,14 +173,15 @@ def _from_distances(grad_d, rows_d, pair_index, unit):
 
 def constraint_terms(positions, structure: LayoutStructure,
                      settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True,
-                     with_gradient: bool = True) -> ConstraintTerms:
+                     with_gradient: bool = True, gradient_soft_rows=None) -> ConstraintTerms:
     """All constraint rows at ``positions (M, 3)`` mm with analytic gradients.
 
     ``soft=False``: the hard rows only (spacing, altitude, spread), the same values; the soft
     rows of a suit of 120 markers are millions of triangle pairs, and repairing a random
     layout needs none of them. ``with_gradient=False``: the same values, ``gradient`` is
     ``(R, 0, 3)`` and the soft rows' ``markers`` are 0 (the gradients of a large suit's soft
-    rows are gigabytes).
+    rows are gigabytes). ``gradient_soft_rows`` (increasing indices into the soft rows): only
+    the congruence rows among them get gradients (``gradient_rows`` says which rows have them).
 
     Examples
     --------
@@ -206,13 +210,18 @@ def constraint_terms(positions, structure: LayoutStructure,
         r = np.abs(d) / safe[:, None]
         norm_r = np.maximum(np.sum(r ** settings.p_norm, axis=1) ** (1 / settings.p_norm), _TINY)
         value = safe * norm_r * (big > 0)
+        sel = None
+        if with_gradient and gradient_soft_rows is not None:
+            sel = np.asarray(gradient_soft_rows, np.int64)
+            sel = sel[sel < len(ta)]
         if with_gradient:
-            g = np.sign(d) * (r / norm_r[:, None]) ** (settings.p_norm - 1) * (big > 0)[:, None]
+            k = slice(None) if sel is None else sel
+            g = np.sign(d[k]) * (r[k] / norm_r[k, None]) ** (settings.p_norm - 1) * (big[k] > 0)[:, None]
             markers, grad = _from_distances(np.concatenate([g, -g], 1),
-                                            np.concatenate([side_rows[ta], side_rows[tb]], 1), pair, unit)
+                                            np.concatenate([side_rows[ta[k]], side_rows[tb[k]]], 1), pair, unit)
         else:
             markers, grad = np.zeros((len(value), 0), np.int64), np.zeros((len(value), 0, 3))
-        blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad))
+        blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad, sel))
 
     # isosceles: consecutive sorted side differences
     n_tri = len(sides)
@@ -220,7 +229,7 @@ def constraint_terms(positions, structure: LayoutStructure,
         value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
         rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
         markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
-        blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad))
+        blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad, None))
 
     # mirror: |u| of each further vertex from each triangle plane
     mc = structure.mirror_combos
@@ -240,12 +249,12 @@ def constraint_terms(positions, structure: LayoutStructure,
         g_d = dn[2] / s[:, None]
         grad = sign[:, None] * np.stack([-(g_b + g_c + g_d), g_b, g_c, g_d], axis=1)
         blocks.append((np.abs(u), np.abs(u), True, 2,
-                       weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad))
+                       weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad, None))
 
     # spacing within groups (group frame) and to neighbouring groups (rest pose, world)
     dist = np.linalg.norm(p[pair[:, 0]] - p[pair[:, 1]], axis=1)
     blocks.append((dist - settings.min_spacing_mm, dist - settings.min_spacing_mm, False, 0,
-                   np.ones(len(pair)), pair, np.stack([unit, -unit], axis=1)))
+                   np.ones(len(pair)), pair, np.stack([unit, -unit], axis=1), None))
     cp = structure.cross_spacing_pairs
     if cp.size:
         rot = structure.group_to_world[:, :3, :3]
@@ -254,7 +263,7 @@ def constraint_terms(positions, structure: LayoutStructure,
         g_i = np.einsum("cji,cj->ci", rot[mg[cp[:, 0]]], e)
         g_j = -np.einsum("cji,cj->ci", rot[mg[cp[:, 1]]], e)
         blocks.append((dw - settings.min_spacing_mm, dw - settings.min_spacing_mm, False, 0,
-                       np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1)))
+                       np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1), None))
         if settings.min_posed_spacing_mm is not None:
             # the same pairs in the poses where neighbouring segments fold onto each other
             for pose in structure.pose_to_world:
@@ -264,7 +273,7 @@ def constraint_terms(positions, structure: LayoutStructure,
                 g_i = np.einsum("cji,cj->ci", rot[mg[cp[:, 0]]], e)
                 g_j = -np.einsum("cji,cj->ci", rot[mg[cp[:, 1]]], e)
                 v = dw - settings.min_posed_spacing_mm
-                blocks.append((v, v, False, 0, np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1)))
+                blocks.append((v, v, False, 0, np.ones(len(cp)), cp, np.stack([g_i, g_j], axis=1), None))
 
     # altitude onto each side: |(B - A) x (C - A)| / side
     tri = structure.triangles
@@ -283,7 +292,7 @@ def constraint_terms(positions, structure: LayoutStructure,
         grad[:, k, v1] -= coef * e
         grad[:, k, v2] += coef * e
     blocks.append((value.T.ravel(), value.T.ravel(), False, 1, np.ones(3 * n_tri),
-                   np.tile(tri, (3, 1)), grad.transpose(1, 0, 2, 3).reshape(-1, 3, 3)))
+                   np.tile(tri, (3, 1)), grad.transpose(1, 0, 2, 3).reshape(-1, 3, 3), None))
 
     if settings.min_rms_spread_mm is not None:
         for g in range(structure.n_groups):
@@ -293,16 +302,22 @@ def constraint_terms(positions, structure: LayoutStructure,
             grad = centred / (len(m) * max(rms, 1e-12))
             blocks.append((np.array([rms - settings.min_rms_spread_mm]),
                            np.array([rms - settings.min_rms_spread_mm]), False, 2, np.ones(1),
-                           m[None], grad[None]))
+                           m[None], grad[None], None))
 
     width = max(blk[5].shape[1] for blk in blocks)
-    cols = []
-    for values, exact, soft, kind, weights, markers, grad in blocks:
+    cols, rows, offset, subset = [], [], 0, False
+    for values, exact, soft, kind, weights, markers, grad, sel in blocks:
         pad = width - markers.shape[1]
         cols.append((values, exact, np.full(len(values), soft), np.full(len(values), kind, np.int8),
                      weights, np.pad(markers, ((0, 0), (0, pad))),
                      np.pad(grad, ((0, 0), (0, pad), (0, 0))) if with_gradient else np.zeros((len(values), 0, 3))))
-    return ConstraintTerms(*(np.concatenate(part) for part in zip(*cols)))
+        rows.append(offset + (np.arange(len(values)) if sel is None else sel))
+        subset |= sel is not None
+        offset += len(values)
+    value_parts = [np.concatenate(part) for part in zip(*[c[:5] for c in cols])]
+    markers = np.concatenate([c[5] for c in cols])
+    gradient = np.concatenate([c[6] for c in cols])
+    return ConstraintTerms(*value_parts, markers, gradient, np.concatenate(rows) if subset else None)
 
 
 @dataclass(frozen=True)
@@ -431,7 +446,8 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     param = problem.parameterization
     x = np.asarray(x, dtype=float)
     terms = constraint_terms(param.to_positions(x), problem.structure, problem.settings,
-                             with_gradient=with_jacobian)
+                             with_gradient=with_jacobian,
+                             gradient_soft_rows=None if soft_rows is None else np.unique(soft_rows))
     region = region_rows(param, x, with_jacobian=with_jacobian)  # hard rows after the position ones
     seen = visibility_rows(problem, x, with_jacobian=with_jacobian)
     if seen is not None:       # after the region rows, as one block of per-marker rows
@@ -450,9 +466,10 @@ def evaluate_problem(problem: LayoutProblem, x, *, with_jacobian=True, soft_rows
     n = param.n_params
     if with_jacobian:
         rows = np.concatenate([soft_index[soft_rows], hard_index[position_hard_rows]])
-        markers = terms.markers[rows]
+        at = rows if terms.gradient_rows is None else np.searchsorted(terms.gradient_rows, rows)
+        markers = terms.markers[at]
         local = param.jacobian(x)                                      # (M, 3, 2)
-        g = np.einsum("rkc,rkcp->rkp", terms.gradient[rows], local[markers])
+        g = np.einsum("rkc,rkcp->rkp", terms.gradient[at], local[markers])
         cols = np.asarray(param.param_index)[markers]                  # (R, K, 2)
         flat = np.arange(len(rows))[:, None, None] * n + cols
         jac = np.bincount(flat.ravel(), g.ravel(), minlength=len(rows) * n).reshape(-1, n)

@@ -406,6 +406,14 @@ def test_row_subset_jacobian(cylinder_problem):
     np.testing.assert_array_equal(part.soft_jac, full.soft_jac[soft_rows])
     np.testing.assert_array_equal(part.hard_jac, full.hard_jac[hard_rows])
     assert part.score == full.score and part.violation_mm == full.violation_mm
+    # gradients are computed for the asked rows only; congruence, isosceles and mirror rows alike
+    n_soft = len(full.soft_values)
+    first = [int(np.flatnonzero(full.soft_kind == k)[0]) for k in (0, 1, 2)]
+    some = np.array([n_soft - 1, first[1] + 1, 2, *first, n_soft // 3])
+    part = evaluate_problem(cylinder_problem, x0, soft_rows=some)
+    assert set(full.soft_kind[some].tolist()) == {0, 1, 2}
+    np.testing.assert_array_equal(part.soft_jac, full.soft_jac[some])
+    np.testing.assert_array_equal(part.soft_values, full.soft_values)
 
 
 def test_dense_jacobian(cylinder_problem):

@@ -78,6 +78,8 @@ _FORMULATIONS = {"epigraph": ("epigraph",), "softmin": ("softmin",),
                  "hybrid": ("softmin", "epigraph")}
 _T_SCALE_MM = 10.0
 _FEASIBLE_TOL_MM = 1e-2
+#: A round is not started with less time left than this many times a start's first evaluation.
+_ROUND_COST_FACTOR = 4.0
 #: Most soft rows passed to nlopt in one round (48-marker suits have a few thousand in all).
 _MAX_ROUND_ROWS = 20000
 #: Share of a design's time limit the starting layouts may take (:func:`initial_layouts`).
@@ -515,6 +517,9 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
     nlopt.srand(int(seed))
     tracker = _Tracker(problem, lower, upper, budget, callback, start_index, budget.max_evals)
     start = tracker.evaluate((x0 - lower) / (upper - lower), with_jacobian=False)[1]
+    # a round is a few evaluations, each with its Jacobian, and nlopt looks at the clock only between
+    # them: none starts with less time left than a few times the first evaluation took (large suits)
+    round_s = _ROUND_COST_FACTOR * tracker.elapsed()
     interrupted, stopped_by = False, "budget"
     x_round = x0
     try:
@@ -522,7 +527,7 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
             time_left = None
             if budget.time_limit_s is not None:
                 time_left = budget.time_limit_s - tracker.elapsed()
-                if time_left <= 0:
+                if time_left <= round_s:
                     stopped_by = "time"
                     break
             before = tracker.best[:2]

@@ -14,6 +14,7 @@ Examples
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
@@ -426,6 +427,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     -------
     DesignOutcome
     """
+    started = time.perf_counter()
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
@@ -458,7 +460,12 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if setup.problem.visibility is not None:
         settings["min_visibility"] = float(setup.problem.visibility.min_fraction)
     x = result.x
-    if shortlist and shortlist > 1 and not result.interrupted:
+    left_s = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - started)
+    if shortlist and shortlist > 1 and left_s is not None and left_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
+        # the starts overran their share (a large suit's evaluations are slow): scoring would break the limit
+        settings["shortlist_skipped"] = f"time: {max(left_s, 0.0):.0f} s left of {float(time_limit_s):g}"
+        log.info("shortlist skipped: %s", settings["shortlist_skipped"])
+    elif shortlist and shortlist > 1 and not result.interrupted:
         x, recorded = _pick_from_shortlist(setup, result, int(shortlist), body_name=body_name,
                                            body_scale=body_scale, seeds=tuple(shortlist_seeds),
                                            frames=int(shortlist_frames), mode=score_mode, runner=runner,
@@ -576,7 +583,7 @@ def group_show_probability(vmap, group: str, n: int, *, min_fraction: float = DE
 
 
 def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), *,
-                         min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int = 5,
+                         min_fraction: float = DEFAULT_MIN_VISIBILITY, max_per_group: int | None = None,
                          min_gain: float = 0.01, rng=0) -> dict[str, int]:
     """Markers per group chosen so that every group shows 3 or more markers as often as possible.
 
@@ -584,8 +591,9 @@ def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), 
     markers between groups (two at once for a left/right pair, so the suit stays
     balanced) while a move raises ``sum over groups of log P(group shows >= 3)``
     by more than ``min_gain``, P from :func:`group_show_probability`. Every group
-    keeps 3 to ``max_per_group`` markers: more markers make more triangles to
-    tell apart, so a marker moves only where the cameras' view asks for it.
+    keeps 3 to ``max_per_group`` markers (default: 5, or two more than the mean
+    count per group for large suits): more markers make more triangles to tell
+    apart, so a marker moves only where the cameras' view asks for it.
 
     Returns
     -------
@@ -593,6 +601,9 @@ def choose_marker_counts(vmap, n_markers: int, groups=tuple(DEFAULT_PER_GROUP), 
         Summing to ``n_markers``.
     """
     groups = tuple(groups)
+    if max_per_group is None and int(n_markers) == n_markers and len(groups):
+        max_per_group = max(5, -(-int(n_markers) // len(groups)) + 2)
+    max_per_group = 5 if max_per_group is None else int(max_per_group)
     if int(n_markers) != n_markers or not 3 * len(groups) <= n_markers <= max_per_group * len(groups):
         raise DesignError(f"--markers: expected an integer in [{3 * len(groups)}, {max_per_group * len(groups)}] "
                           f"(3 to {max_per_group} per group for {len(groups)} groups), got {n_markers}")

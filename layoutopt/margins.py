@@ -30,11 +30,11 @@ The smooth constraints with analytic gradients used by the optimizer live in
 """
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from layoutopt.errors import LayoutoptError
@@ -44,6 +44,7 @@ __all__ = [
     "LayoutStructureError",
     "MarginWitness",
     "Margins",
+    "bottleneck_match",
     "build_layout_structure",
     "layout_margins",
     "polyhedron_distance",
@@ -324,18 +325,160 @@ def sorted_sides(positions, structure: LayoutStructure):
     return np.take_along_axis(sides, order, 1), np.take_along_axis(structure.triangle_sides, order, 1)
 
 
-@functools.lru_cache(maxsize=64)
-def _injections(k: int, m: int) -> np.ndarray:
-    return np.array(list(itertools.permutations(range(m), k)), dtype=np.int64).reshape(-1, k)
+@numba.njit(cache=True)
+def _bottleneck_search(da, db, sa, sb, scaled, bound, drop_one):
+    """Iterative depth-first search of :func:`bottleneck_match`: (value, mapping), mapping[0] == -2 when none.
+
+    At each depth the point of A with the fewest places left below the best is placed (the lowest
+    index among equals), its places tried in increasing cost (stable); a branch ends when a point
+    has no place left.
+    """
+    n_a, n_b = da.shape[0], db.shape[0]
+    n_p = n_b + 1 if drop_one else n_b            # the extra place: left out, constrained by nothing
+    cost = np.empty((n_a + 1, n_a, n_p))
+    cost[0] = -np.inf
+    cur = np.empty(n_a + 1)
+    cur[0] = -np.inf
+    free = np.ones(n_p, np.bool_)
+    todo = np.ones(n_a, np.bool_)
+    point = np.zeros(n_a + 1, np.int64)
+    places = np.zeros((n_a + 1, n_p), np.int64)
+    n_places = np.zeros(n_a + 1, np.int64)
+    ptr = np.zeros(n_a + 1, np.int64)
+    chosen = np.full(n_a, -1, np.int64)
+    best_map = np.full(n_a, -2, np.int64)
+    best = bound
+    d = 0
+    select = True
+    while True:
+        back = False
+        if select:
+            select = False
+            if d == n_a:
+                if cur[d] < best:
+                    best = cur[d]
+                    best_map[:] = chosen
+                back = True
+            else:
+                pick, fewest = -1, n_p + 1
+                for i in range(n_a):
+                    if todo[i]:
+                        c = 0
+                        for u in range(n_p):
+                            if free[u] and cost[d, i, u] < best:
+                                c += 1
+                        if c < fewest:
+                            pick, fewest = i, c
+                if fewest == 0:
+                    back = True
+                else:
+                    point[d] = pick
+                    k = 0
+                    for u in range(n_p):
+                        if free[u] and cost[d, pick, u] < best:
+                            j = k                     # insertion sort, stable
+                            while j > 0 and cost[d, pick, places[d, j - 1]] > cost[d, pick, u]:
+                                places[d, j] = places[d, j - 1]
+                                j -= 1
+                            places[d, j] = u
+                            k += 1
+                    n_places[d] = k
+                    ptr[d] = 0
+        if not back:
+            i = point[d]
+            if ptr[d] >= n_places[d] or cost[d, i, places[d, ptr[d]]] >= best:
+                back = True                           # this depth is done: undo the one above
+            else:
+                u = places[d, ptr[d]]
+                ptr[d] += 1
+                chosen[i] = u if u < n_b else -1
+                free[u] = False
+                todo[i] = False
+                cur[d + 1] = max(cur[d], cost[d, i, u])
+                for j in range(n_a):
+                    for v in range(n_p):
+                        c = cost[d, j, v]
+                        if u < n_b and v < n_b:
+                            x = abs(db[u, v] - da[i, j])
+                            if scaled:
+                                x /= max(max(sa[i, j], sb[u, v]), 1e-9)
+                            if x > c:
+                                c = x
+                        cost[d + 1, j, v] = c
+                d += 1
+                select = True
+                continue
+        d -= 1
+        if d < 0:
+            break
+        free[places[d, ptr[d] - 1]] = True
+        todo[point[d]] = True
+        chosen[point[d]] = -1
+    return best, best_map
 
 
-def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
+def bottleneck_match(dist_a, dist_b, *, scale_a=None, scale_b=None, bound=math.inf, drop_one=False):
+    """The injective map of set A into set B with the smallest largest distance difference.
+
+    Depth-first, each step placing the point of A with the fewest places left
+    in B below the best map found so far (or ``bound``), its places tried best
+    first, a branch ended as soon as some point has no place left: exact (the
+    value is that of enumerating every injection; among equally good maps, the
+    one returned may differ), at a small part of its cost for groups of many
+    markers.
+
+    Parameters
+    ----------
+    dist_a : (A, A) float, mm
+    dist_b : (B, B) float, mm
+        Distance matrices, ``A <= B``.
+    scale_a, scale_b : (A, A), (B, B) float, optional
+        Each difference is divided by ``max(scale_a[i, j], scale_b[u, v])`` (spreads).
+    bound : float
+        Only maps strictly better than this are looked for.
+    drop_one : bool
+        One point of A may be left out (mapped to -1): the best over every such
+        choice, in one search.
+
+    Returns
+    -------
+    value : float
+        ``inf`` when no map beats ``bound`` (or A has fewer than 2 points).
+    mapping : tuple of int
+        ``mapping[i]``: B's point for A's point i, -1 for the point left out
+        (empty when none is found).
+    """
+    da, db = np.asarray(dist_a, float), np.asarray(dist_b, float)
+    n_a, n_b = len(da), len(db)
+    if n_a > n_b:
+        raise ValueError(f"dist_a: expected at most as many points as dist_b ({n_b}), got {n_a}")
+    scaled = scale_a is not None
+    sa = np.asarray(scale_a, float) if scaled else None
+    sb = np.asarray(scale_b, float) if scaled else None
+    best = [float(bound), ()]
+    if n_a < 2:
+        return math.inf, ()
+    if not scaled:
+        sa, sb = np.ones((1, 1)), np.ones((1, 1))
+    value, mapping = _bottleneck_search(np.ascontiguousarray(da), np.ascontiguousarray(db),
+                                        np.ascontiguousarray(sa), np.ascontiguousarray(sb),
+                                        bool(scaled), float(bound), bool(drop_one))
+    best = [float(value), tuple(int(v) for v in mapping) if mapping[0] > -2 else ()]
+    if not best[1]:
+        return math.inf, ()
+    return best[0], best[1]
+
+
+def polyhedron_distance(dist_a, dist_b, *, drop_one=False, scale_a=None, scale_b=None, bound=math.inf):
     """Distance between two point sets under the best vertex correspondence.
 
     The smaller set is mapped injectively into the larger; the distance is the
-    smallest, over such maps, of the largest ``|d_a(i, j) - d_b(s(i), s(j))|``.
+    smallest, over such maps, of the largest ``|d_a(i, j) - d_b(s(i), s(j))|``
+    (each over ``max(scale_a, scale_b)`` of its pair when scales are given).
     With ``drop_one`` the smaller set (if it has 4 or more points) loses each
-    one of its points in turn and the smallest result is taken.
+    one of its points in turn and the smallest result is taken. Exact, by
+    :func:`bottleneck_match` (a pruned search, so groups of 10 or more markers
+    take milliseconds where enumerating the injections would take hours).
 
     Parameters
     ----------
@@ -343,6 +486,9 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
     dist_b : (B, B) float, mm
         Distance matrices of the two sets.
     drop_one : bool
+    scale_a, scale_b : (A, A), (B, B) float, optional
+    bound : float
+        Only distances below it are looked for: ``(inf, (), ())`` when there is none.
 
     Returns
     -------
@@ -360,20 +506,16 @@ def polyhedron_distance(dist_a, dist_b, *, drop_one=False):
     swapped = len(dist_a) > len(dist_b)
     if swapped:
         dist_a, dist_b = dist_b, dist_a
-    n_a, n_b = len(dist_a), len(dist_b)
-    subsets = [tuple(range(n_a))]
-    if drop_one and n_a >= 4:
-        subsets = list(itertools.combinations(range(n_a), n_a - 1))
-    best = (math.inf, (), ())
-    for sub in subsets:
-        k = len(sub)
-        maps = _injections(k, n_b)
-        pi, pj = np.triu_indices(k, 1)
-        da = dist_a[np.array(sub)[pi], np.array(sub)[pj]]
-        diff = np.abs(dist_b[maps[:, pi], maps[:, pj]] - da).max(axis=1)
-        best_map = int(np.argmin(diff))
-        if diff[best_map] < best[0]:
-            best = (float(diff[best_map]), tuple(sub), tuple(int(v) for v in maps[best_map]))
+        scale_a, scale_b = scale_b, scale_a
+    n_a = len(dist_a)
+    drop = bool(drop_one and n_a >= 4)
+    value, mapping = bottleneck_match(dist_a, dist_b, scale_a=scale_a, scale_b=scale_b, drop_one=drop,
+                                      bound=bound)
+    mapping = list(mapping)
+    if drop and mapping and -1 not in mapping:   # a whole map as good as any with one point left out
+        mapping[-1] = -1
+    rows_a = tuple(i for i, u in enumerate(mapping) if u >= 0)
+    best = (float(value), rows_a, tuple(int(mapping[i]) for i in rows_a))
     if swapped:
         return best[0], best[2], best[1]
     return best
@@ -467,7 +609,12 @@ def layout_margins(positions, structure: LayoutStructure, *, tolerance_aware=Tru
     for drop in (True, False):
         for a, b in structure.group_pairs:
             ma, mb = members[a], members[b]
-            d, ra, rb = polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)], drop_one=drop)
+            # only the n_worst smallest are reported: a pair cannot enter them unless below the
+            # n_worst-th so far (the search stops at once above it; inf stands for "larger")
+            found, k = sorted(v[0] for v in poly[drop]), max(int(n_worst), 1) if drop else 1
+            bound = found[k - 1] if len(found) >= k else math.inf
+            d, ra, rb = polyhedron_distance(dist[np.ix_(ma, ma)], dist[np.ix_(mb, mb)], drop_one=drop,
+                                            bound=bound)
             poly[drop].append((d, (a, b), tuple(ma[list(ra)]) + tuple(mb[list(rb)])))
     poly_values = np.array([v[0] for v in poly[True]] or [math.nan])
     polyhedron_mm = keep("polyhedron", poly_values, lambda r: poly[True][r][1:]) \

@@ -78,6 +78,12 @@ _FORMULATIONS = {"epigraph": ("epigraph",), "softmin": ("softmin",),
                  "hybrid": ("softmin", "epigraph")}
 _T_SCALE_MM = 10.0
 _FEASIBLE_TOL_MM = 1e-2
+#: A round is not started with less time left than this many times a start's first evaluation.
+_ROUND_COST_FACTOR = 4.0
+#: Most soft rows passed to nlopt in one round (48-marker suits have a few thousand in all).
+_MAX_ROUND_ROWS = 20000
+#: Share of a design's time limit the starting layouts may take (:func:`initial_layouts`).
+_INITIAL_TIME_SHARE = 0.25
 
 
 def _rng(rng) -> np.random.Generator:
@@ -188,17 +194,18 @@ class CylinderParameterization:
 def _hard_conflicts(problem: LayoutProblem, x) -> np.ndarray:
     """Markers that break a hard constraint (one per violating row, the later marker)."""
     terms = constraint_terms(problem.parameterization.to_positions(x), problem.structure,
-                             problem.settings)
+                             problem.settings, soft=False)
     bad = ~terms.soft & (terms.values < 0)
     first = terms.markers[bad][:, :3]
     return np.unique(first.max(axis=1)) if first.size else np.zeros(0, np.int64)
 
 
-def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarray:
+def random_layout(problem: LayoutProblem, rng=None, *, repairs=100, deadline=None) -> np.ndarray:
     """A random ``x`` in bounds, re-drawing markers that break spacing, altitude or visibility.
 
     A parameterization with a ``random_params(rng)`` method (allowed regions)
-    draws its markers, and redraws, only where they are allowed.
+    draws its markers, and redraws, only where they are allowed. ``deadline``
+    (a ``time.perf_counter()`` value): no repair starts after it.
     """
     rng = _rng(rng)
     param = problem.parameterization
@@ -207,6 +214,8 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarra
     x = draw(rng) if draw is not None else rng.uniform(lower, upper)
     index = np.asarray(param.param_index)
     for _ in range(repairs):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
         bad = _hard_conflicts(problem, x)
         if getattr(problem, "visibility", None) is not None:   # and markers where the cameras do not look
             from layoutopt.objective import visibility_rows
@@ -219,20 +228,32 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100) -> np.ndarra
     return x
 
 
-def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4) -> np.ndarray:
+def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4, deadline=None) -> np.ndarray:
     """Well-spread starting layouts ``(n_starts, n_params)``.
 
     Draws ``pool_factor * n_starts`` random layouts (spacing repaired), keeps the
     better half by the exact objective and picks ``n_starts`` of them by
     farthest-point sampling in the bound-normalised parameter space, starting
-    from the best.
+    from the best. ``deadline`` (a ``time.perf_counter()`` value): past it, no
+    repair or further draw starts and the layouts not yet scored rank last
+    (large suits, whose every evaluation is slow, keep the time limit; a run
+    that meets no deadline gives the same layouts as without one).
     """
     rng = _rng(rng)
     if n_starts < 1:
         raise ValueError(f"n_starts: expected >= 1, got {n_starts}")
-    pool = np.array([random_layout(problem, rng) for _ in range(max(pool_factor, 1) * n_starts)])
+    late = (lambda: False) if deadline is None else (lambda: time.perf_counter() > deadline)
+    pool = []
+    for _ in range(max(pool_factor, 1) * n_starts):
+        if len(pool) >= n_starts and late():
+            break
+        pool.append(random_layout(problem, rng, deadline=deadline))
+    pool = np.array(pool)
     scores = []
     for x in pool:
+        if late() and scores:
+            scores.append(-math.inf)
+            continue
         v = evaluate_problem(problem, x, with_jacobian=False)
         scores.append(v.score - 10.0 * v.violation_mm)
     order = np.argsort(scores, kind="stable")[::-1][:max(n_starts, len(pool) // 2)]
@@ -309,7 +330,7 @@ class _Tracker:
         self.max_evals = max_evals
         self.t0 = time.perf_counter()
         self.n_evals = 0
-        self.key, self.values = None, None
+        self.key, self.values, self.with_jacobian = None, None, False
         self.best = (-math.inf, math.inf, None)   # (score, violation, x)
         self.history = []
         self.soft_mask = self.hard_mask = self.soft_rows = self.hard_rows = None
@@ -318,13 +339,21 @@ class _Tracker:
     def rank(self, score, violation):
         return (0, score) if violation <= _FEASIBLE_TOL_MM else (-1, -violation)
 
-    def evaluate(self, y):
+    def evaluate(self, y, *, with_jacobian=True):
         key = y.tobytes()
+        if key == self.key and with_jacobian and not self.with_jacobian:
+            # the same point, its Jacobian now asked for (the rows of the round): not a new evaluation
+            x = self.values[0]
+            self.values = (x, evaluate_problem(self.problem, x, soft_rows=self.soft_rows,
+                                               hard_rows=self.hard_rows))
+            self.with_jacobian = True
         if key != self.key:
             x = self.lower + np.clip(y, 0, 1) * self.span
+            # a start's first point needs its values only: the Jacobian of every row of a large suit
+            # (millions of triangle pairs) is gigabytes
             values = evaluate_problem(self.problem, x, soft_rows=self.soft_rows,
-                                      hard_rows=self.hard_rows)
-            self.key, self.values = key, (x, values)
+                                      hard_rows=self.hard_rows, with_jacobian=with_jacobian)
+            self.key, self.values, self.with_jacobian = key, (x, values), with_jacobian
             self.n_evals += 1
             if self.rank(values.score, values.violation_mm) > self.rank(*self.best[:2]):
                 self.best = (values.score, values.violation_mm, x.copy())
@@ -354,6 +383,13 @@ def _round(tracker: _Tracker, x_start, algorithm, formulation, max_evals, time_l
         grew = bool(np.any(soft_mask & ~tracker.soft_mask) or np.any(hard_mask & ~tracker.hard_mask))
         soft_mask |= tracker.soft_mask
         hard_mask |= tracker.hard_mask
+    if soft_mask.sum() > _MAX_ROUND_ROWS:
+        # a large suit has millions of rows near binding at a random start: one SLSQP step on all of
+        # them takes minutes (no clock is looked at inside it); the closest rows bind first
+        keep = np.flatnonzero(soft_mask)
+        keep = keep[np.argsort(ratio[keep], kind="stable")[:_MAX_ROUND_ROWS]]
+        soft_mask = np.zeros_like(soft_mask)
+        soft_mask[keep] = True
     tracker.soft_mask, tracker.hard_mask = soft_mask, hard_mask
     soft_rows, hard_rows = np.flatnonzero(soft_mask), np.flatnonzero(hard_mask)
     tracker.soft_rows, tracker.hard_rows, tracker.key = soft_rows, hard_rows, None
@@ -480,7 +516,10 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
     x0 = np.clip(x0, lower, upper)
     nlopt.srand(int(seed))
     tracker = _Tracker(problem, lower, upper, budget, callback, start_index, budget.max_evals)
-    start = tracker.evaluate((x0 - lower) / (upper - lower))[1]
+    start = tracker.evaluate((x0 - lower) / (upper - lower), with_jacobian=False)[1]
+    # a round is a few evaluations, each with its Jacobian, and nlopt looks at the clock only between
+    # them: none starts with less time left than a few times the first evaluation took (large suits)
+    round_s = _ROUND_COST_FACTOR * tracker.elapsed()
     interrupted, stopped_by = False, "budget"
     x_round = x0
     try:
@@ -488,7 +527,7 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
             time_left = None
             if budget.time_limit_s is not None:
                 time_left = budget.time_limit_s - tracker.elapsed()
-                if time_left <= 0:
+                if time_left <= round_s:
                     stopped_by = "time"
                     break
             before = tracker.best[:2]
@@ -683,7 +722,9 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
         rng.bit_generator.state = json.loads(ck.rng_state)
     else:
         rng = np.random.default_rng(seed)
-        starts = initial_layouts(problem, n_starts, rng=rng)
+        # the starting layouts may take a share of the time limit (a large suit's evaluations are slow)
+        starts = initial_layouts(problem, n_starts, rng=rng, deadline=None if time_limit_s is None else
+                                 t0 + _INITIAL_TIME_SHARE * float(time_limit_s))
         done, scores, first = (-math.inf, math.inf, np.full(n_params, np.nan)), [], 0
     best = done   # best of all starts, the interrupted one included; done: of finished starts
     lower, upper = (np.asarray(b, float) for b in problem.parameterization.bounds)

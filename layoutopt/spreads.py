@@ -23,12 +23,11 @@ congruence, polyhedron, mirror and isosceles margins by it:
 """
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 
-from layoutopt.margins import LayoutStructure, _injections, check_positions, sorted_sides
+from layoutopt.margins import LayoutStructure, check_positions, polyhedron_distance, sorted_sides
 
 __all__ = ["DEFAULT_SPREAD_FRAMES", "pair_distance_spreads", "sigma_margins", "SIGMA_KEYS"]
 
@@ -84,27 +83,6 @@ def pair_distance_spreads(layout, body, *, frames: int = DEFAULT_SPREAD_FRAMES, 
     return spread
 
 
-def _polyhedron_sigma(dist_a, dist_b, spread_a, spread_b, drop_one=True) -> float:
-    """:func:`layoutopt.margins.polyhedron_distance` with each difference over its spread."""
-    if len(dist_a) > len(dist_b):
-        dist_a, dist_b, spread_a, spread_b = dist_b, dist_a, spread_b, spread_a
-    n_a, n_b = len(dist_a), len(dist_b)
-    subsets = [tuple(range(n_a))]
-    if drop_one and n_a >= 4:
-        subsets = list(itertools.combinations(range(n_a), n_a - 1))
-    best = math.inf
-    for sub in subsets:
-        k = len(sub)
-        maps = _injections(k, n_b)
-        pi, pj = np.triu_indices(k, 1)
-        s = np.array(sub)
-        da, sa = dist_a[s[pi], s[pj]], spread_a[s[pi], s[pj]]
-        db, sb = dist_b[maps[:, pi], maps[:, pj]], spread_b[maps[:, pi], maps[:, pj]]
-        ratio = np.abs(db - da) / np.maximum(np.maximum(sa, sb), 1e-9)
-        best = min(best, float(ratio.max(axis=1).min()))
-    return best
-
-
 def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
     """Congruence, polyhedron (one marker missing), mirror and isosceles margins in spreads.
 
@@ -157,8 +135,10 @@ def sigma_margins(positions, structure: LayoutStructure, spreads) -> dict:
         out["mirror_margin_sigma"] = math.nan
     dist = np.linalg.norm(p[:, None] - p[None], axis=2)
     members = [structure.group_members(g) for g in range(structure.n_groups)]
-    poly = [_polyhedron_sigma(dist[np.ix_(members[a], members[a])], dist[np.ix_(members[b], members[b])],
-                              spreads[np.ix_(members[a], members[a])], spreads[np.ix_(members[b], members[b])])
-            for a, b in structure.group_pairs]
-    out["polyhedron_margin_sigma"] = float(min(poly)) if poly else math.nan
+    poly = math.inf   # the smallest: each pair's search stops at once above the smallest so far
+    for a, b in structure.group_pairs:
+        ia, ib = np.ix_(members[a], members[a]), np.ix_(members[b], members[b])
+        poly = min(poly, polyhedron_distance(dist[ia], dist[ib], drop_one=True, scale_a=spreads[ia],
+                                             scale_b=spreads[ib], bound=poly)[0])
+    out["polyhedron_margin_sigma"] = float(poly) if structure.group_pairs.size else math.nan
     return out

@@ -143,6 +143,75 @@ def test_margins_known_triangle():
     assert d["n_markers"] == 3 and d["worst"][0]["kind"] == "isosceles"
 
 
+def _enumerated_polyhedron(da, db, drop_one, sa=None, sb=None):
+    """Every injection of every subset, as the margins were computed before the pruned search."""
+    n_a, n_b = len(da), len(db)
+    subsets = list(itertools.combinations(range(n_a), n_a - 1)) if drop_one and n_a >= 4 else [tuple(range(n_a))]
+    best = (math.inf, (), ())
+    for sub in subsets:
+        maps = np.array(list(itertools.permutations(range(n_b), len(sub))))
+        pi, pj = np.triu_indices(len(sub), 1)
+        s = np.array(sub)
+        diff = np.abs(db[maps[:, pi], maps[:, pj]] - da[s[pi], s[pj]])
+        if sa is not None:
+            diff = diff / np.maximum(np.maximum(sa[s[pi], s[pj]], sb[maps[:, pi], maps[:, pj]]), 1e-9)
+        diff = diff.max(axis=1)
+        k = int(np.argmin(diff))
+        if diff[k] < best[0]:
+            best = (float(diff[k]), sub, tuple(int(v) for v in maps[k]))
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 5), st.integers(0, 2), st.booleans(), st.booleans(), st.integers(0, 10 ** 6))
+def test_pruned_polyhedron_search_equals_enumerating_every_map(n_a, extra, drop_one, scaled, seed):
+    # the same distance as enumerating every injection, also with ties (points on a coarse grid) and with
+    # spreads, and a correspondence that achieves it
+    rng = np.random.default_rng(seed)
+    a, b = (np.round(rng.normal(size=(n, 3)) * 3) * 10 for n in (n_a, n_a + extra))
+    da, db = (np.linalg.norm(x[:, None] - x[None], axis=2) for x in (a, b))
+    sa = sb = None
+    if scaled:
+        sa, sb = (np.abs(rng.normal(size=(len(d), len(d)))) + 0.5 for d in (da, db))
+        sa, sb = (s + s.T for s in (sa, sb))
+    value, ra, rb = polyhedron_distance(da, db, drop_one=drop_one, scale_a=sa, scale_b=sb)
+    assert value == _enumerated_polyhedron(da, db, drop_one, sa, sb)[0]
+    assert len(set(ra)) == len(ra) == len(rb) == len(set(rb)) == (n_a - 1 if drop_one and n_a >= 4 else n_a)
+    diff = np.abs(da[np.ix_(ra, ra)] - db[np.ix_(rb, rb)])
+    if sa is not None:
+        diff = diff / np.maximum(np.maximum(sa[np.ix_(ra, ra)], sb[np.ix_(rb, rb)]), 1e-9)
+    assert diff.max() == value
+
+
+def test_polyhedron_distance_of_large_groups_is_fast():
+    # 12 markers against 13: 6e9 injections to enumerate; the pruned search needs a fraction of a second
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-150, 150, size=(12, 3)), rng.uniform(-150, 150, size=(13, 3))
+    da, db = (np.linalg.norm(x[:, None] - x[None], axis=2) for x in (a, b))
+    value, ra, rb = polyhedron_distance(da, db, drop_one=True)
+    assert len(ra) == len(rb) == 11 and value > 0
+    assert np.abs(da[np.ix_(ra, ra)] - db[np.ix_(rb, rb)]).max() == value
+    # the same points relabelled are at distance 0
+    perm = rng.permutation(12)
+    assert polyhedron_distance(da, da[np.ix_(perm, perm)])[0] == 0.0
+
+
+def test_rows_without_gradients_or_soft_rows_have_the_same_values():
+    rng = np.random.default_rng(5)
+    s = build_layout_structure(["a", "b"], [0, 0, 0, 0, 1, 1, 1, 1, 1], neighbour_pairs=[("a", "b")],
+                               group_to_world=np.tile(np.eye(4), (2, 1, 1)))
+    p = rng.normal(size=(9, 3)) * 60
+    full = constraint_terms(p, s)
+    bare = constraint_terms(p, s, with_gradient=False)
+    np.testing.assert_array_equal(bare.values, full.values)
+    np.testing.assert_array_equal(bare.exact, full.exact)
+    np.testing.assert_array_equal(bare.weights, full.weights)
+    assert bare.gradient.shape == (len(full.values), 0, 3)
+    hard = constraint_terms(p, s, soft=False)
+    np.testing.assert_array_equal(hard.values, full.values[~full.soft])
+    assert not hard.soft.any()
+
+
 def test_polyhedron_distance_symmetric_and_drop():
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(5, 3)) * 50, rng.normal(size=(4, 3)) * 50
@@ -337,6 +406,14 @@ def test_row_subset_jacobian(cylinder_problem):
     np.testing.assert_array_equal(part.soft_jac, full.soft_jac[soft_rows])
     np.testing.assert_array_equal(part.hard_jac, full.hard_jac[hard_rows])
     assert part.score == full.score and part.violation_mm == full.violation_mm
+    # gradients are computed for the asked rows only; congruence, isosceles and mirror rows alike
+    n_soft = len(full.soft_values)
+    first = [int(np.flatnonzero(full.soft_kind == k)[0]) for k in (0, 1, 2)]
+    some = np.array([n_soft - 1, first[1] + 1, 2, *first, n_soft // 3])
+    part = evaluate_problem(cylinder_problem, x0, soft_rows=some)
+    assert set(full.soft_kind[some].tolist()) == {0, 1, 2}
+    np.testing.assert_array_equal(part.soft_jac, full.soft_jac[some])
+    np.testing.assert_array_equal(part.soft_values, full.soft_values)
 
 
 def test_dense_jacobian(cylinder_problem):

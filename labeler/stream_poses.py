@@ -175,9 +175,11 @@ class PoseSteps:
         for gi in np.flatnonzero(posed):
             if strong_mask[gi]:
                 if self._pose_age[gi] >= 0:
-                    self._pose_v[gi] = (cur_t[gi] - self._pose_t[gi]) / max(int(self._pose_seen[gi]), 1)
+                    self._pose_velocity(gi, cur_r[gi], cur_t[gi], self._pose_seen[gi])
                 else:
                     self._pose_v[gi] = 0.0
+                    self._pose_w[gi] = 0.0
+                    self._pose_fresh[gi] = False
                 self._pose_age[gi] = 0
             self._pose_r[gi], self._pose_t[gi] = cur_r[gi], cur_t[gi]
             self._pose_seen[gi] = 0
@@ -198,8 +200,8 @@ class PoseSteps:
         am, ax = np.concatenate(anchors_m), np.concatenate(anchors_x)
         if len(am) == 0:
             return None
-        r0 = self._pose_r[gi]
-        t0 = self._pose_t[gi] + self._pose_v[gi] * self._pose_seen[gi]
+        r0, t0 = self._pose_predict(np.array([gi]), np.array([self._pose_seen[gi]]))
+        r0, t0 = r0[0], t0[0]
         pred = model @ r0.T + t0
         # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
         if np.max(np.linalg.norm(am @ r0.T + t0 - ax, axis=1)) > 2 * self.pose_check_mm:

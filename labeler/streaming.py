@@ -64,6 +64,7 @@ from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
+from labeler.stream_tracker import TrackSteps
 from labeler.trajectories import clear_matches
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
@@ -95,6 +96,28 @@ ONLINE_DEFAULTS = {
     "unsupported_vote": 0.4,
     "support_mm": 20.0,
     "prior_age": 3,
+    "track": True,
+    "track_age": 5,
+    "track_unseen": 0,
+    "track_gate_mm": 20.0,
+    "track_gate_growth_mm": 5.0,
+    "track_separation": 1.5,
+    "track_separation_mm": 4.0,
+    "track_vote": 0.6,
+    "track_contradict": 2,
+    "velocity_smoothing": 0.0,
+    "rescue": True,
+    "check_all_pairs": True,
+    "joint_check_mm": 60.0,
+    "rescue_min": 3,
+    "rescue_vote": 0.3,
+    "rescue_joint_mm": 40.0,
+    "rescue_max_seeds": 40,
+    "rescue_ratio": 2.0,
+    "rescue_label_vote": 0.4,
+    "track_override": True,
+    "track_fill_only": True,
+    "rescue_margin_mm": 2.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -103,7 +126,7 @@ class StreamError(ValueError):
     """Bad arguments to the causal labeler (never raised for a frame's content)."""
 
 
-class LabelStream(PoseSteps, AnswerSteps):
+class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     """The state and the per-frame step of the causal labeler (the engine of :class:`labeler.online.OnlineLabeler`).
 
     Parameters
@@ -185,14 +208,19 @@ class LabelStream(PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler: unknown options {sorted(unknown)}; expected some of "
                                f"{sorted(ONLINE_DEFAULTS)}")
         opt = {**ONLINE_DEFAULTS, **options}
-        for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age"):
+        for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
+                     "rescue_min", "rescue_max_seeds",
+                     "track_contradict"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
                      "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
-                     "unsupported_vote", "support_mm"):
+                     "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
+                     "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
+                     "rescue_vote", "rescue_joint_mm", "joint_check_mm",
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -204,7 +232,16 @@ class LabelStream(PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler(decay=...): expected a number in (0, 1], got {self.decay!r}")
         self.check_anchored = int(opt["check_anchored"])
         self.rename_labeled = bool(opt["rename_labeled"])
+        self.track = bool(opt["track"])
+        self.rescue = bool(opt["rescue"])
+        self.track_override = bool(opt["track_override"])
+        self.track_fill_only = bool(opt["track_fill_only"])
+        self.check_all_pairs = bool(opt["check_all_pairs"])
+        if not 0 <= self.velocity_smoothing < 1:
+            raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
+                               f"got {self.velocity_smoothing!r}")
         self._tables(self.labeler.markerset)
+        self._rescue_tables()
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -222,6 +259,7 @@ class LabelStream(PoseSteps, AnswerSteps):
         self._rigid = np.flatnonzero(self._n_g >= 3)
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
         self._model = np.where(np.isfinite(pos), pos, 0.0)
+        self._centroid_m = self._model.sum(axis=1) / np.maximum(self._n_g, 1)[:, None]
         self._mean = ms.distance_mean
         self._marker_group = ms.marker_group
         self._dmin, self._dmax = ms.distance_min, ms.distance_max
@@ -263,7 +301,9 @@ class LabelStream(PoseSteps, AnswerSteps):
         self._next_id = 0
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
         self._pose_t = np.zeros((g, 3))
-        self._pose_v = np.zeros((g, 3))
+        self._pose_v = np.zeros((g, 3))  # velocity of the group's model centroid, mm per frame
+        self._pose_w = np.zeros((g, 3))  # angular velocity, rotation vector per frame
+        self._pose_fresh = np.zeros(g, dtype=bool)  # the velocities were measured (not set to 0 at a start)
         self._pose_age = np.full(g, -1, dtype=np.int64)  # frames since fitted to 3+ markers; -1: no pose
         self._pose_seen = np.zeros(g, dtype=np.int64)  # frames since the pose was last updated
         self._pending: deque = deque()
@@ -365,6 +405,11 @@ class LabelStream(PoseSteps, AnswerSteps):
         if len(rows):
             self._tr_score[rows] *= self.decay
             self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
+        if self.track:  # the tracked poses, moved on, name the points they reach first
+            tk, tk_where = self._track(x)
+            hit = tk >= 0
+            if hit.any():
+                self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None
         self._relabel(row, x, pred)
@@ -375,7 +420,13 @@ class LabelStream(PoseSteps, AnswerSteps):
             contra &= ~near
         out[contra] = -1
         out = self._exclusive(row, out)
-        self._check_pairs(x, row, out, before)
+        if self.track and self.track_override:
+            out = self._track_override(x, row, out, tk, tk_where, flab, lab_conf)
+        if self.track:
+            out = self._check_joints(x, out)
+        if self.rescue:
+            out = self._rescue(x, row, out)
+        self._check_pairs(x, row, out, np.full(len(out), -1) if self.check_all_pairs else before)
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
         est_conf = np.zeros(self._m)
@@ -404,8 +455,8 @@ class LabelStream(PoseSteps, AnswerSteps):
         pred = np.full((self._m, 3), np.nan)
         g = self._rigid[(self._pose_age[self._rigid] >= 0) & (self._pose_age[self._rigid] < self.prior_age)]
         if len(g):
-            t = self._pose_t[g] + self._pose_v[g] * (self._pose_seen[g] + 1)[:, None]
-            where = np.matmul(self._model[g], self._pose_r[g].transpose(0, 2, 1)) + t[:, None]
+            r, t = self._pose_predict(g, self._pose_seen[g] + 1)
+            where = np.matmul(self._model[g], r.transpose(0, 2, 1)) + t[:, None]
             slots = self._table[g]
             ok = slots >= 0
             pred[slots[ok]] = where[ok]

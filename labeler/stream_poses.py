@@ -13,6 +13,7 @@ point where a posed group puts a hidden marker is named so
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
@@ -172,17 +173,15 @@ class PoseSteps:
             est[slots[r_, s_]] = where_all[r_, s_]
             est_conf[slots[r_, s_]] = conf_g[r_]
         # remember the poses (velocity from fits to 3 or more markers)
-        for gi in np.flatnonzero(posed):
-            if strong_mask[gi]:
-                if self._pose_age[gi] >= 0:
-                    self._pose_velocity(gi, cur_r[gi], cur_t[gi], self._pose_seen[gi])
-                else:
-                    self._pose_v[gi] = 0.0
-                    self._pose_w[gi] = 0.0
-                    self._pose_fresh[gi] = False
-                self._pose_age[gi] = 0
-            self._pose_r[gi], self._pose_t[gi] = cur_r[gi], cur_t[gi]
-            self._pose_seen[gi] = 0
+        measured = np.flatnonzero(strong_mask & (self._pose_age >= 0))
+        self._pose_velocities(measured, cur_r[measured], cur_t[measured], self._pose_seen[measured])
+        started = np.flatnonzero(strong_mask & (self._pose_age < 0))
+        self._pose_v[started] = 0.0
+        self._pose_w[started] = 0.0
+        self._pose_fresh[started] = False
+        self._pose_age[strong_mask] = 0
+        self._pose_r[posed], self._pose_t[posed] = cur_r[posed], cur_t[posed]
+        self._pose_seen[posed] = 0
         return out
 
     def _anchored_pose(self, gi, x, point_of, posed, cur_r, cur_t):
@@ -200,8 +199,8 @@ class PoseSteps:
         am, ax = np.concatenate(anchors_m), np.concatenate(anchors_x)
         if len(am) == 0:
             return None
-        r0, t0 = self._pose_predict(np.array([gi]), np.array([self._pose_seen[gi]]))
-        r0, t0 = r0[0], t0[0]
+        r_all, t_all = self._predicted_all(0)
+        r0, t0 = r_all[gi], t_all[gi]
         pred = model @ r0.T + t0
         # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
         if np.max(np.linalg.norm(am @ r0.T + t0 - ax, axis=1)) > 2 * self.pose_check_mm:
@@ -244,15 +243,30 @@ class PoseSteps:
 
 
 def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
-    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, faster)."""
-    w = weight / max(weight.sum(), 1e-12)
-    cp = w @ model
-    cq = w @ observed
-    h = ((model - cp) * w[:, None]).T @ (observed - cq)
+    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, compiled)."""
+    return _kabsch_kernel(np.ascontiguousarray(model, dtype=np.float64),
+                          np.ascontiguousarray(observed, dtype=np.float64),
+                          np.ascontiguousarray(weight, dtype=np.float64))
+
+
+@njit(cache=True, nogil=True)
+def _kabsch_kernel(model, observed, weight):
+    n = model.shape[0]
+    total = max(weight.sum(), 1e-12)
+    cp = np.zeros(3)
+    cq = np.zeros(3)
+    for i in range(n):
+        cp += weight[i] / total * model[i]
+        cq += weight[i] / total * observed[i]
+    h = np.zeros((3, 3))
+    for i in range(n):
+        w = weight[i] / total
+        for a in range(3):
+            for b in range(3):
+                h[a, b] += w * (model[i, a] - cp[a]) * (observed[i, b] - cq[b])
     u, _, vt = np.linalg.svd(h)
     d = np.eye(3)
-    d[2, 2] = -1.0 if np.linalg.det(u @ vt) < 0 else 1.0
+    if np.linalg.det(u @ vt) < 0:
+        d[2, 2] = -1.0
     r = vt.T @ d @ u.T
     return r, cq - r @ cp
-
-

@@ -19,6 +19,7 @@ distances in mm.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial.distance import cdist
 
 from labeler.trajectories import clear_matches
@@ -98,16 +99,31 @@ class TrackSteps:
         r = np.matmul(rotation_matrices(self._pose_w[groups] * n[:, None]), r0)
         return r, c - np.einsum("gij,gj->gi", r, cm)
 
-    def _pose_velocity(self, gi: int, r_new: np.ndarray, t_new: np.ndarray, n: int) -> None:
-        """Measure group ``gi``'s velocities from its last pose to (r_new, t_new), ``n`` frames later."""
-        n = max(int(n), 1)
-        cm = self._centroid_m[gi]
-        dc = (r_new @ cm + t_new) - (self._pose_r[gi] @ cm + self._pose_t[gi])
-        dw = rotation_vectors((r_new @ self._pose_r[gi].T)[None])[0]
-        a = self.velocity_smoothing if self._pose_age[gi] >= 0 and self._pose_fresh[gi] else 0.0
-        self._pose_v[gi] = a * self._pose_v[gi] + (1 - a) * dc / n
-        self._pose_w[gi] = a * self._pose_w[gi] + (1 - a) * dw / n
-        self._pose_fresh[gi] = True
+    def _predicted_all(self, offset: int):
+        """Every group's pose moved on ``pose_seen + offset`` frames: (G, 3, 3), (G, 3); computed once per
+        frame and state of ``pose_seen`` (the poses themselves change only between frames)."""
+        key = (self._frame, int(offset), self._pose_seen.tobytes())
+        hit = self._pred_cache.get(key)
+        if hit is None:
+            if len(self._pred_cache) > 4:
+                self._pred_cache.clear()
+            g = np.arange(len(self._n_g))
+            hit = self._pred_cache[key] = self._pose_predict(g, self._pose_seen + offset)
+        return hit
+
+    def _pose_velocities(self, groups: np.ndarray, r_new: np.ndarray, t_new: np.ndarray, n: np.ndarray) -> None:
+        """Measure the velocities of ``groups`` from their last poses to (r_new, t_new), ``n`` frames later."""
+        if not len(groups):
+            return
+        n = np.maximum(np.asarray(n, dtype=np.float64), 1.0)[:, None]
+        cm = self._centroid_m[groups]
+        r0, t0 = self._pose_r[groups], self._pose_t[groups]
+        dc = (np.einsum("gij,gj->gi", r_new, cm) + t_new) - (np.einsum("gij,gj->gi", r0, cm) + t0)
+        dw = rotation_vectors(np.matmul(r_new, r0.transpose(0, 2, 1)))
+        a = np.where(self._pose_fresh[groups], self.velocity_smoothing, 0.0)[:, None]
+        self._pose_v[groups] = a * self._pose_v[groups] + (1 - a) * dc / n
+        self._pose_w[groups] = a * self._pose_w[groups] + (1 - a) * dw / n
+        self._pose_fresh[groups] = True
 
     def _tracked(self) -> np.ndarray:
         """The rigid groups whose pose was fitted to 3 or more markers in the last ``track_age`` frames."""
@@ -130,7 +146,8 @@ class TrackSteps:
         if not len(g):
             return labels, where
         n = self._pose_seen[g] + 1
-        r, t = self._pose_predict(g, n)
+        r_all, t_all = self._predicted_all(1)
+        r, t = r_all[g], t_all[g]
         at = np.matmul(self._model[g], r.transpose(0, 2, 1)) + t[:, None]
         slots = self._table[g]
         ok = slots >= 0
@@ -188,21 +205,22 @@ class TrackSteps:
         """A labeled point must sit at its marker's learned distance from every joint centre a tracked
         neighbour of its group puts (within ``joint_check_mm``); a point that does not loses its label."""
         g = self._tracked()
-        if not len(g) or not (out >= 0).any():
+        lab = np.flatnonzero(out >= 0)
+        if not len(g) or not len(lab) or not len(self._jt_group):
             return out
-        r, t = self._pose_predict(g, self._pose_seen[g] + 1)
-        pose = {int(gi): (r[i], t[i]) for i, gi in enumerate(g)}
-        mg = self._marker_group
-        for p in np.flatnonzero(out >= 0):
-            mk = int(out[p])
-            gi = int(mg[mk])
-            for nb, c_here, c_there in self._joints[gi]:
-                if int(nb) in pose:
-                    rn, tn = pose[int(nb)]
-                    reach = np.linalg.norm(self._model[gi, self._slot_of[mk]] - c_here)
-                    if abs(np.linalg.norm(x[p] - (rn @ c_there + tn)) - reach) > self.joint_check_mm:
-                        out[p] = -1
-                        break
+        tracked = np.zeros(len(self._n_g), dtype=bool)
+        tracked[g] = True
+        use = tracked[self._jt_nb]
+        if not use.any():
+            return out
+        r, t = self._predicted_all(1)
+        nb = self._jt_nb[use]
+        centre = np.einsum("jik,jk->ji", r[nb], self._jt_there[use]) + t[nb]  # (J', 3)
+        mk = out[lab]
+        mine = self._marker_group[mk][:, None] == self._jt_group[use][None]  # (P, J')
+        dist = np.linalg.norm(x[lab][:, None] - centre[None], axis=2)
+        dev = np.abs(dist - self._jt_reach[mk][:, use])
+        out[lab[(mine & (dev > self.joint_check_mm)).any(axis=1)]] = -1
         return out
 
     def _rescue_tables(self) -> None:
@@ -212,8 +230,18 @@ class TrackSteps:
         self._slot_of = np.full(self._m, -1, dtype=np.int64)
         for mem in self._members:
             self._slot_of[mem] = np.arange(len(mem))
-        self._triples = {int(gi): np.array(list(combinations(self._members[gi], 3)), dtype=np.int64)
-                         for gi in self._rigid}
+        # the learned joints as arrays: group, neighbour, centre in the neighbour's frame; (M, J) reach of each
+        # marker of the group from the centre (its distance from it in the group's frame)
+        jt = [(gi, nb, c_here, c_there) for gi in range(len(self._n_g)) for nb, c_here, c_there in self._joints[gi]]
+        self._jt_group = np.array([j[0] for j in jt], dtype=np.int64)
+        self._jt_nb = np.array([j[1] for j in jt], dtype=np.int64)
+        self._jt_there = np.array([j[3] for j in jt], dtype=np.float64).reshape(-1, 3)
+        self._jt_reach = np.full((self._m, len(jt)), np.nan)
+        for k, (gi, _, c_here, _) in enumerate(jt):
+            mem = self._members[gi]
+            self._jt_reach[mem, k] = np.linalg.norm(self._model[gi, : len(mem)] - c_here, axis=1)
+        self._triple_slots = {int(gi): np.array(list(combinations(range(len(self._members[gi])), 3)),
+                                                dtype=np.int64) for gi in self._rigid}
 
     def _rescue(self, x, row, out):
         """Find each untracked rigid group among the frame's free points by its learned distances.
@@ -256,16 +284,14 @@ class TrackSteps:
     def _search_group(self, gi, xc, tracked):
         """The one clear assignment (point index (n,), marker (n,)) of group ``gi`` among points ``xc``, or None."""
         mem = self._members[gi]
-        slot = {int(mk): s for s, mk in enumerate(mem)}
         model = self._model[gi, : len(mem)]
-        d = np.linalg.norm(xc[:, None] - xc[None], axis=2)
         lo, hi = self._dmin - self._tol, self._dmax + self._tol
         # joint centres the tracked neighbours put (their moved-on poses)
         anchors = []
+        r_all, t_all = self._predicted_all(1)
         for nb, c_here, c_there in self._joints[gi]:
             if tracked[nb]:
-                r, t = self._pose_predict(np.array([nb]), np.array([self._pose_seen[nb] + 1]))
-                anchors.append((c_here, r[0] @ c_there + t[0]))
+                anchors.append((c_here, r_all[nb] @ c_there + t_all[nb]))
         if anchors:  # a point must sit at a learned distance from each joint centre for some marker
             reach = np.linalg.norm(model[:, None] - np.array([a[0] for a in anchors])[None], axis=2)  # (S, A)
             dj = np.linalg.norm(xc[:, None] - np.array([a[1] for a in anchors])[None], axis=2)  # (K, A)
@@ -273,42 +299,19 @@ class TrackSteps:
             allowed = fits.all(axis=2)  # (K, S)
         else:
             allowed = np.ones((len(xc), len(mem)), dtype=bool)
-        found = {}
-        for a, b, c in self._triples[gi]:
-            sa, sb, sc = slot[int(a)], slot[int(b)], slot[int(c)]
-            ab = (d >= lo[a, b]) & (d <= hi[a, b]) & allowed[:, sa][:, None] & allowed[:, sb][None]
-            if not ab.any():
-                continue
-            bc = (d >= lo[b, c]) & (d <= hi[b, c]) & allowed[:, sc][None]
-            ac = (d >= lo[a, c]) & (d <= hi[a, c])
-            hit = ab[:, :, None] & bc[None] & ac[:, None, :]
-            for i, j, k in zip(*np.nonzero(hit)):
-                if len(found) > self.rescue_max_seeds:
-                    return None  # too many: no clear answer in this frame
-                sl = np.array([sa, sb, sc])
-                r, t = _fit3(model[sl], xc[[i, j, k]])
-                at = model @ r.T + t
-                e = np.linalg.norm(xc[:, None] - at[None], axis=2)  # (K, S)
-                if e[[i, j, k], sl].max() > self.pose_check_mm:
-                    continue
-                assign = np.full(len(mem), -1, dtype=np.int64)
-                assign[sl] = [i, j, k]
-                taken = np.zeros(len(xc), dtype=bool)
-                taken[[i, j, k]] = True
-                for s in np.flatnonzero(assign < 0):
-                    col = np.where(taken | ~allowed[:, s], np.inf, e[:, s])
-                    p = int(np.argmin(col))
-                    if col[p] <= self.pose_check_mm:
-                        assign[s], taken[p] = p, True
-                key = tuple(assign)
-                if key in found:
-                    continue
-                ok = assign >= 0
-                r2, t2 = _fit3(model[ok], xc[assign[ok]]) if ok.sum() > 3 else (r, t)
-                if anchors and any(np.linalg.norm(r2 @ ch + t2 - cw) > self.rescue_joint_mm for ch, cw in anchors):
-                    continue
-                rms = float(np.sqrt(np.mean(np.sum((model[ok] @ r2.T + t2 - xc[assign[ok]]) ** 2, axis=1))))
-                found[key] = (int(ok.sum()), rms)
+        if anchors:
+            a_here = np.array([a[0] for a in anchors], dtype=np.float64)
+            a_world = np.array([a[1] for a in anchors], dtype=np.float64)
+        else:
+            a_here = a_world = np.zeros((0, 3))
+        lo_s, hi_s = lo[np.ix_(mem, mem)], hi[np.ix_(mem, mem)]
+        assign_f, n_f, rms_f, n_found = _group_candidates(
+            np.ascontiguousarray(xc), np.ascontiguousarray(model), lo_s, hi_s, np.ascontiguousarray(allowed),
+            self._triple_slots[gi], self.pose_check_mm, a_here, a_world, self.rescue_joint_mm,
+            int(self.rescue_max_seeds))
+        if n_found < 0:
+            return None  # too many: no clear answer in this frame
+        found = {tuple(assign_f[i]): (int(n_f[i]), float(rms_f[i])) for i in range(n_found)}
         if not found:
             return None
         ranked = sorted(found.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
@@ -322,18 +325,133 @@ class TrackSteps:
         return assign[ok], mem[ok]
 
 
-def _fit3(model: np.ndarray, observed: np.ndarray):
-    """One proper rigid fit of a few model points onto observed ones (Kabsch): rotation (3, 3), translation (3,)."""
-    cp, cq = model.mean(axis=0), observed.mean(axis=0)
-    h = (model - cp).T @ (observed - cq)
+@njit(cache=True, nogil=True)
+def _fit_rigid(model, observed):
+    """Kabsch fit of a few model points onto observed ones: rotation (3, 3), translation (3,)."""
+    n = model.shape[0]
+    cp = np.zeros(3)
+    cq = np.zeros(3)
+    for i in range(n):
+        cp += model[i]
+        cq += observed[i]
+    cp /= n
+    cq /= n
+    h = np.zeros((3, 3))
+    for i in range(n):
+        for a in range(3):
+            for b in range(3):
+                h[a, b] += (model[i, a] - cp[a]) * (observed[i, b] - cq[b])
     u, _, vt = np.linalg.svd(h)
     dd = np.eye(3)
-    dd[2, 2] = -1.0 if np.linalg.det(u @ vt) < 0 else 1.0
+    if np.linalg.det(u @ vt) < 0:
+        dd[2, 2] = -1.0
     r = vt.T @ dd @ u.T
     return r, cq - r @ cp
 
 
-def _joint_reach(self_, gi):
-    """(S, A) mm: distance of each marker of group ``gi`` from each of its learned joint centres."""
-    model = self_._model[gi, : len(self_._members[gi])]
-    return np.stack([np.linalg.norm(model - c_here, axis=1) for _, c_here, _ in self_._joints[gi]], axis=1)
+@njit(cache=True, nogil=True)
+def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_world, joint_mm, max_found):
+    """The distinct assignments of one group's markers to points that a matching triangle seeds.
+
+    Every ordered triple of points whose sides fall in the learned ranges of
+    a triangle of markers (``lo``..``hi``, (S, S) mm) and that ``allowed``
+    ((K, S) bool) lets stand for them seeds a rigid fit, extended (slot by
+    slot, nearest free allowed point within ``gate_mm``) to the other
+    markers; an assignment whose fit puts a joint centre (``a_here`` in the
+    group's frame) farther than ``joint_mm`` from where the neighbour puts it
+    (``a_world``) is dropped. Returns the assignments (F, S) (point index,
+    -1), their sizes (F,), their rms residuals (F,) mm, and F (-1 when more
+    than ``max_found`` were found).
+    """
+    k = xc.shape[0]
+    s = model.shape[0]
+    cap = max_found + 1
+    out_a = np.full((cap, s), -1, dtype=np.int64)
+    out_n = np.zeros(cap, dtype=np.int64)
+    out_r = np.zeros(cap)
+    nf = 0
+    d = np.zeros((k, k))
+    for i in range(k):
+        for j in range(k):
+            d[i, j] = np.sqrt(np.sum((xc[i] - xc[j]) ** 2))
+    seed_m = np.zeros((3, 3))
+    seed_x = np.zeros((3, 3))
+    for q in range(triples.shape[0]):
+        sa, sb, sc = triples[q, 0], triples[q, 1], triples[q, 2]
+        for i in range(k):
+            if not allowed[i, sa]:
+                continue
+            for j in range(k):
+                if j == i or not allowed[j, sb] or d[i, j] < lo[sa, sb] or d[i, j] > hi[sa, sb]:
+                    continue
+                for c in range(k):
+                    if c == i or c == j or not allowed[c, sc]:
+                        continue
+                    if d[j, c] < lo[sb, sc] or d[j, c] > hi[sb, sc] or d[i, c] < lo[sa, sc] or d[i, c] > hi[sa, sc]:
+                        continue
+                    if nf >= cap:
+                        return out_a, out_n, out_r, -1
+                    seed_m[0], seed_m[1], seed_m[2] = model[sa], model[sb], model[sc]
+                    seed_x[0], seed_x[1], seed_x[2] = xc[i], xc[j], xc[c]
+                    r, t = _fit_rigid(seed_m, seed_x)
+                    at = model @ r.T
+                    for z in range(s):
+                        at[z] += t
+                    bad = False
+                    for z, p in ((sa, i), (sb, j), (sc, c)):
+                        if np.sqrt(np.sum((at[z] - xc[p]) ** 2)) > gate_mm:
+                            bad = True
+                    if bad:
+                        continue
+                    assign = np.full(s, -1, dtype=np.int64)
+                    assign[sa], assign[sb], assign[sc] = i, j, c
+                    taken = np.zeros(k, dtype=np.bool_)
+                    taken[i] = taken[j] = taken[c] = True
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            continue
+                        best, best_d = -1, np.inf
+                        for p in range(k):
+                            if taken[p] or not allowed[p, z]:
+                                continue
+                            e = np.sqrt(np.sum((at[z] - xc[p]) ** 2))
+                            if e < best_d:
+                                best, best_d = p, e
+                        if best >= 0 and best_d <= gate_mm:
+                            assign[z] = best
+                            taken[best] = True
+                    dup = False
+                    for f in range(nf):
+                        if np.all(out_a[f] == assign):
+                            dup = True
+                            break
+                    if dup:
+                        continue
+                    n = 0
+                    for z in range(s):
+                        n += assign[z] >= 0
+                    if n > 3:
+                        mm = np.zeros((n, 3))
+                        xx = np.zeros((n, 3))
+                        w = 0
+                        for z in range(s):
+                            if assign[z] >= 0:
+                                mm[w] = model[z]
+                                xx[w] = xc[assign[z]]
+                                w += 1
+                        r, t = _fit_rigid(mm, xx)
+                    far = False
+                    for a in range(a_here.shape[0]):
+                        if np.sqrt(np.sum((r @ a_here[a] + t - a_world[a]) ** 2)) > joint_mm:
+                            far = True
+                    if far:
+                        continue
+                    ss = 0.0
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            ss += np.sum((r @ model[z] + t - xc[assign[z]]) ** 2)
+                    out_a[nf] = assign
+                    out_n[nf] = n
+                    out_r[nf] = np.sqrt(ss / n)
+                    nf += 1
+    return out_a, out_n, out_r, nf

@@ -303,7 +303,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._pose_t = np.zeros((g, 3))
         self._pose_v = np.zeros((g, 3))  # velocity of the group's model centroid, mm per frame
         self._pose_w = np.zeros((g, 3))  # angular velocity, rotation vector per frame
-        self._pose_fresh = np.zeros(g, dtype=bool)  # the velocities were measured (not set to 0 at a start)
+        self._pose_fresh = np.zeros(g, dtype=bool)
+        self._pred_cache = {}  # the velocities were measured (not set to 0 at a start)
         self._pose_age = np.full(g, -1, dtype=np.int64)  # frames since fitted to 3+ markers; -1: no pose
         self._pose_seen = np.zeros(g, dtype=np.int64)  # frames since the pose was last updated
         self._pending: deque = deque()
@@ -455,8 +456,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         pred = np.full((self._m, 3), np.nan)
         g = self._rigid[(self._pose_age[self._rigid] >= 0) & (self._pose_age[self._rigid] < self.prior_age)]
         if len(g):
-            r, t = self._pose_predict(g, self._pose_seen[g] + 1)
-            where = np.matmul(self._model[g], r.transpose(0, 2, 1)) + t[:, None]
+            r, t = self._predicted_all(1)
+            where = np.matmul(self._model[g], r[g].transpose(0, 2, 1)) + t[g][:, None]
             slots = self._table[g]
             ok = slots >= 0
             pred[slots[ok]] = where[ok]

@@ -35,18 +35,22 @@ class PoseSteps:
             return
         lab = out[ok]
         new = lab != before[ok]
-        if not new.any():
+        if not new.any() and not self.check_all_pairs:
             return
         mg = self._marker_group[lab]
         same = mg[:, None] == mg[None, :]
         if not same.any():
             return
         d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
-        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
+        either = new[:, None] | new[None, :]
+        # a pair of labels both carried on breaks only by a wider margin (``old_pair_scale`` tolerances)
+        tol = np.where(either, self.pair_scale, self.old_pair_scale) * self._tol[np.ix_(lab, lab)]
         bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        bad &= new[:, None] | new[None, :]
+        if not self.check_all_pairs:
+            bad &= either
         if not bad.any():
             return
+        new = np.ones(len(lab), dtype=bool) if self.check_all_pairs else new
         vote = self._tr_score[row[ok], lab]
         while bad.any():
             n_bad = np.where(new, bad.sum(axis=1), -1)

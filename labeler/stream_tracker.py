@@ -224,8 +224,11 @@ class TrackSteps:
         return out
 
     def _rescue_tables(self) -> None:
-        """Marker triples of each rigid group (the group search's seeds), computed once."""
+        """Marker triples of each rigid group (the group search's seeds) and the joints as arrays, computed once;
+        the compiled kernels are loaded here (not in the first frame's push)."""
         from itertools import combinations
+
+        _warm_kernels()
 
         self._slot_of = np.full(self._m, -1, dtype=np.int64)
         for mem in self._members:
@@ -267,7 +270,7 @@ class TrackSteps:
             if own.sum() >= 3:
                 continue
             cand = np.flatnonzero((out < 0) | own)
-            if len(cand) < 3:
+            if len(cand) < 2:
                 continue
             best = self._search_group(int(gi), x[cand], tracked)
             if best is None:
@@ -308,7 +311,7 @@ class TrackSteps:
         assign_f, n_f, rms_f, n_found = _group_candidates(
             np.ascontiguousarray(xc), np.ascontiguousarray(model), lo_s, hi_s, np.ascontiguousarray(allowed),
             self._triple_slots[gi], self.pose_check_mm, a_here, a_world, self.rescue_joint_mm,
-            int(self.rescue_max_seeds))
+            int(self.rescue_max_seeds), self.rescue_pairs)
         if n_found < 0:
             return None  # too many: no clear answer in this frame
         found = {tuple(assign_f[i]): (int(n_f[i]), float(rms_f[i])) for i in range(n_found)}
@@ -316,13 +319,30 @@ class TrackSteps:
             return None
         ranked = sorted(found.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
         (assign, (n, rms)), rest = ranked[0], ranked[1:]
-        if n < self.rescue_min:
+        if n < (2 if self.rescue_pairs and n == 2 and anchors else self.rescue_min):
             return None
         if rest and rest[0][1][0] >= n and rest[0][1][1] < self.rescue_ratio * rms + self.rescue_margin_mm:
             return None
         assign = np.array(assign)
         ok = np.flatnonzero(assign >= 0)
         return assign[ok], mem[ok]
+
+
+_WARM = []
+
+
+def _warm_kernels() -> None:
+    """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
+    if _WARM:
+        return
+    from labeler.stream_poses import _kabsch
+
+    p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
+    wide = np.full((4, 4), 1e9)
+    _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
+                      p[:1], p[:1], 1.0, 8, True)
+    _kabsch(p, p, np.ones(4))
+    _WARM.append(True)
 
 
 @njit(cache=True, nogil=True)
@@ -350,7 +370,8 @@ def _fit_rigid(model, observed):
 
 
 @njit(cache=True, nogil=True)
-def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_world, joint_mm, max_found):
+def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_world, joint_mm, max_found,
+                      pair_seeds):
     """The distinct assignments of one group's markers to points that a matching triangle seeds.
 
     Every ordered triple of points whose sides fall in the learned ranges of
@@ -453,5 +474,47 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
                     out_a[nf] = assign
                     out_n[nf] = n
                     out_r[nf] = np.sqrt(ss / n)
+                    nf += 1
+    if nf > 0 or a_here.shape[0] == 0 or not pair_seeds:
+        return out_a, out_n, out_r, nf
+    # no triangle: pairs of points with the joint centres the neighbours put as the third point
+    na = a_here.shape[0]
+    seed_m = np.zeros((2 + na, 3))
+    seed_x = np.zeros((2 + na, 3))
+    for a in range(na):
+        seed_m[2 + a] = a_here[a]
+        seed_x[2 + a] = a_world[a]
+    for sa in range(s):
+        for sb in range(sa + 1, s):
+            for i in range(k):
+                if not allowed[i, sa]:
+                    continue
+                for j in range(k):
+                    if j == i or not allowed[j, sb] or d[i, j] < lo[sa, sb] or d[i, j] > hi[sa, sb]:
+                        continue
+                    if nf >= cap:
+                        return out_a, out_n, out_r, -1
+                    seed_m[0], seed_m[1] = model[sa], model[sb]
+                    seed_x[0], seed_x[1] = xc[i], xc[j]
+                    r, t = _fit_rigid(seed_m, seed_x)
+                    bad = False
+                    for z, p in ((sa, i), (sb, j)):
+                        if np.sqrt(np.sum((r @ model[z] + t - xc[p]) ** 2)) > gate_mm:
+                            bad = True
+                    for a in range(na):
+                        if np.sqrt(np.sum((r @ a_here[a] + t - a_world[a]) ** 2)) > joint_mm:
+                            bad = True
+                    if bad:
+                        continue
+                    assign = np.full(s, -1, dtype=np.int64)
+                    assign[sa], assign[sb] = i, j
+                    # a third marker where the fit puts one would have made a triangle: none is looked for
+                    ss = 0.0
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            ss += np.sum((r @ model[z] + t - xc[assign[z]]) ** 2)
+                    out_a[nf] = assign
+                    out_n[nf] = 2
+                    out_r[nf] = np.sqrt(ss / 2)
                     nf += 1
     return out_a, out_n, out_r, nf

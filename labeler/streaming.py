@@ -107,7 +107,8 @@ ONLINE_DEFAULTS = {
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
-    "check_all_pairs": True,
+    "check_all_pairs": False,
+    "old_pair_scale": 2.0,
     "joint_check_mm": 60.0,
     "rescue_min": 3,
     "rescue_vote": 0.3,
@@ -115,6 +116,7 @@ ONLINE_DEFAULTS = {
     "rescue_max_seeds": 40,
     "rescue_ratio": 2.0,
     "rescue_label_vote": 0.4,
+    "rescue_pairs": True,
     "track_override": True,
     "track_fill_only": True,
     "rescue_margin_mm": 2.0,
@@ -220,7 +222,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
-                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote",
+                     "old_pair_scale"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -234,6 +237,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.rename_labeled = bool(opt["rename_labeled"])
         self.track = bool(opt["track"])
         self.rescue = bool(opt["rescue"])
+        self.rescue_pairs = bool(opt["rescue_pairs"])
         self.track_override = bool(opt["track_override"])
         self.track_fill_only = bool(opt["track_fill_only"])
         self.check_all_pairs = bool(opt["check_all_pairs"])
@@ -427,7 +431,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             out = self._check_joints(x, out)
         if self.rescue:
             out = self._rescue(x, row, out)
-        self._check_pairs(x, row, out, np.full(len(out), -1) if self.check_all_pairs else before)
+        self._check_pairs(x, row, out, before)
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
         est_conf = np.zeros(self._m)

@@ -92,12 +92,9 @@ class TrackSteps:
 
     def _pose_predict(self, groups: np.ndarray, n: np.ndarray):
         """The poses of ``groups`` moved on ``n`` frames by their velocities: (G', 3, 3), (G', 3)."""
-        n = np.asarray(n, dtype=np.float64)
-        r0, t0 = self._pose_r[groups], self._pose_t[groups]
-        cm = self._centroid_m[groups]
-        c = np.einsum("gij,gj->gi", r0, cm) + t0 + self._pose_v[groups] * n[:, None]
-        r = np.matmul(rotation_matrices(self._pose_w[groups] * n[:, None]), r0)
-        return r, c - np.einsum("gij,gj->gi", r, cm)
+        n = np.ascontiguousarray(n, dtype=np.float64)
+        return _predict_kernel(self._pose_r[groups], self._pose_t[groups], self._centroid_m[groups],
+                               self._pose_v[groups], self._pose_w[groups], n)
 
     def _predicted_all(self, offset: int):
         """Every group's pose moved on ``pose_seen + offset`` frames: (G, 3, 3), (G, 3); computed once per
@@ -342,7 +339,29 @@ def _warm_kernels() -> None:
     _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
                       p[:1], p[:1], 1.0, 8, True)
     _kabsch(p, p, np.ones(4))
+    _predict_kernel(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)),
+                    np.ones(1))
     _WARM.append(True)
+
+
+@njit(cache=True, nogil=True)
+def _predict_kernel(r0, t0, cm, v, w, n):
+    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame."""
+    g = r0.shape[0]
+    r = np.empty((g, 3, 3))
+    t = np.empty((g, 3))
+    for i in range(g):
+        a = w[i] * n[i]
+        angle = np.sqrt(np.sum(a * a))
+        rot = np.eye(3)
+        if angle > 1e-12:
+            k = a / angle
+            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            rot = rot + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
+        r[i] = rot @ r0[i]
+        c = r0[i] @ cm[i] + t0[i] + v[i] * n[i]
+        t[i] = c - r[i] @ cm[i]
+    return r, t
 
 
 @njit(cache=True, nogil=True)

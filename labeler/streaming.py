@@ -33,7 +33,22 @@ carries from frame to frame, all of it causal:
    marker that appears unlabeled where a posed group puts one of its hidden
    markers (within ``pose_gate_mm``, clear of every other point, at its
    learned distances to the group's labeled markers) is named so.
-4. **Lag.** With ``lag=L`` the answer for frame t comes when frame t + L is
+4. **Group tracking** (:mod:`labeler.stream_tracker`). Each pose carries a
+   linear velocity (of its model centroid) and an angular one, measured
+   between fits; the tracked poses (fitted to 3 or more markers in the last
+   ``track_age`` frames and posed in the previous one) moved on to the new
+   frame are matched to its points (clear one-to-one links within
+   ``track_gate_mm``), vote ``track_vote`` for those trajectories and name
+   the points the votes left unnamed. Every label must sit at its marker's
+   learned distance from the joint centres that tracked neighbours put
+   (``joint_check_mm``). A group neither tracked nor labeled on 3 points is
+   searched for among the free points (a compiled search): a triangle of
+   its markers within the learned distance ranges, or two of them and a
+   joint centre, seeds a rigid fit extended to its other markers; a clear
+   best assignment (more markers, or a ``rescue_ratio`` times smaller
+   residual than any other) votes ``rescue_vote`` and names its points once
+   their votes reach ``rescue_label_vote`` (found again in a later frame).
+5. **Lag.** With ``lag=L`` the answer for frame t comes when frame t + L is
    pushed: a trajectory whose label was given or corrected in between gives
    its new label to its points of frame t.
 
@@ -45,8 +60,9 @@ group and the last ``lag`` frames; a trial of any length runs in constant
 memory. :meth:`LabelStream.push` never raises because of a frame's content
 (empty frames, NaN rows, duplicated points, many ghosts).
 
-The pose steps (3) live in :mod:`labeler.stream_poses`, the lag and the
-assembly of each answer (4) in :mod:`labeler.stream_answers`.
+The pose steps (3) live in :mod:`labeler.stream_poses`, the tracking (4) in
+:mod:`labeler.stream_tracker`, the lag and the assembly of each answer (5)
+in :mod:`labeler.stream_answers`.
 
 This module works on the search's answers and plain arrays and does not
 import :mod:`labeler.search` (which calls it for ``label_trial(online=True)``).
@@ -194,6 +210,48 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     max_points : int
         Frames with more finite points than this are linked by their first
         ``max_points`` only (the search still sees them all): bounded time.
+    check_all_pairs, old_pair_scale : bool, float
+        Check every labeled pair of a group (not only pairs with a new
+        label), a pair of carried labels breaking only outside
+        ``old_pair_scale`` tolerances (off by default: on real trials it
+        dropped correct labels).
+    track, track_override, track_fill_only : bool
+        Track the rigid groups (:mod:`labeler.stream_tracker`); let the
+        tracker's links name points; only those the votes left unnamed
+        (default) or also drop voted labels a track contradicts.
+    track_age, track_unseen : int
+        A pose is tracked for ``track_age`` frames after a fit to 3 or more
+        markers, while it was posed in the last ``track_unseen + 1`` frames.
+    track_gate_mm, track_gate_growth_mm, track_separation, track_separation_mm : float
+        Gate of a tracked marker's link (plus the growth per unposed frame)
+        and the margin it needs over every other candidate (as
+        ``separation`` and ``separation_mm``).
+    track_vote : float
+        The vote of a tracker's link for its trajectory.
+    track_contradict : int
+        A track whose points the search labels otherwise, confidently, on at
+        least this many points (more than it agrees on) is dropped.
+    velocity_smoothing : float in [0, 1)
+        Weight of the previous velocity in each new measurement.
+    joint_check_mm : float, mm
+        A label whose point is farther than this from its marker's learned
+        distance to a joint centre that a tracked neighbour puts is dropped
+        in the frame.
+    rescue, rescue_pairs : bool
+        Search for untracked groups among the free points; also from two
+        points and a joint centre.
+    rescue_min, rescue_max_seeds : int
+        Markers an assignment from a triangle needs; distinct assignments
+        past which a frame is too ambiguous to search.
+    rescue_vote, rescue_label_vote : float
+        The vote of a found assignment; the vote its points need to be named.
+    rescue_joint_mm : float, mm
+        A found assignment must put each joint centre within this distance
+        of where the tracked neighbour puts it (and each point within this
+        distance of its learned reach from it).
+    rescue_ratio, rescue_margin_mm : float
+        The best assignment is clear when every other of as many markers has
+        a residual above ``rescue_ratio`` times its own plus ``rescue_margin_mm``.
 
     """
 

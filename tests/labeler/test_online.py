@@ -104,6 +104,62 @@ def test_hidden_markers_of_a_posed_group_are_estimated():
     assert np.all(r.status[g[1:]] == STATUS_OBSERVED)
 
 
+def _no_search(ms, k):
+    """A per-frame search answer that names nothing: only the stream's own state can label."""
+    from labeler.search import FrameLabels
+
+    m = ms.n_markers
+    return FrameLabels(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, 2, np.int8), np.zeros(m),
+                       ms.names)
+
+
+def test_rotation_vectors_and_matrices_match_scipy():
+    from labeler.stream_tracker import rotation_matrices, rotation_vectors
+
+    w = np.random.default_rng(0).normal(size=(50, 3))
+    w[:5] *= 1e-9  # nearly no rotation
+    want = Rotation.from_rotvec(w).as_matrix()
+    np.testing.assert_allclose(rotation_matrices(w), want, atol=1e-12)
+    np.testing.assert_allclose(rotation_matrices(rotation_vectors(want)), want, atol=1e-9)
+
+
+def test_a_tracked_group_names_a_marker_back_from_a_long_gap_without_the_search():
+    # the marker's trajectory ends (gap > max_gap); the group's moved-on pose names it on its first frame back
+    ms, truth, _, _ = _trial(5, 40)
+    g = ms.group_members(0)
+    online = OnlineLabeler(ms, max_gap=2)
+    for i in range(10):
+        online.push(truth[i])
+    others = np.setdiff1d(np.arange(ms.n_markers), g[:1])
+    for i in range(10, 20):
+        r = online.push(truth[i, others], search=_no_search(ms, len(others)))
+        assert r.labels.tolist() == others.tolist()
+    r = online.push(truth[20], search=_no_search(ms, ms.n_markers))
+    assert r.labels.tolist() == list(range(ms.n_markers))
+
+
+@pytest.mark.parametrize("rescue", [True, False])
+def test_a_group_lost_for_long_is_found_again_by_the_group_search(rescue):
+    # group 0 hidden longer than its pose is kept, then back with a search that names nothing: only the
+    # group search (a triangle of its markers among the free points) can name it again
+    ms, truth, _, _ = _trial(6, 100)
+    g = ms.group_members(0)
+    rest = np.setdiff1d(np.arange(ms.n_markers), g)
+    online = OnlineLabeler(ms, rescue=rescue, pose_max_age=10, track_age=5)
+    for i in range(5):
+        online.push(truth[i])
+    for i in range(5, 30):
+        online.push(truth[i, rest])
+    named = []
+    for i in range(30, 36):
+        r = online.push(truth[i], search=_no_search(ms, ms.n_markers))
+        assert not _wrong(r.labels, np.arange(ms.n_markers)).any()
+        named.append(np.all(r.labels[g] == g))
+    assert any(named) == rescue
+    if rescue:
+        assert all(named[2:])
+
+
 # ------------------------------------------------------------------------- interfaces
 @pytest.mark.parametrize("lag", [0, 3])
 def test_streaming_equals_label_trial_online(lag):
@@ -303,6 +359,7 @@ def test_a_frame_of_the_wrong_shape_is_refused_clearly(points, match):
     ({"decay": 0.0}, r"decay=...\): expected a number in \(0, 1\]"),
     ({"pose_gate_mm": -3}, "pose_gate_mm"),
     ({"wobble": 1}, r"unknown options \['wobble'\]"),
+    ({"velocity_smoothing": 1.0}, r"velocity_smoothing=...\): expected a number in \[0, 1\)"),
 ])
 def test_bad_options_raise(kwargs, match):
     ms, _ = _markerset(0)

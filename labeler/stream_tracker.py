@@ -226,6 +226,7 @@ class TrackSteps:
         from itertools import combinations
 
         _warm_kernels()
+        self._pair_lo, self._pair_hi = self._dmin - self._tol, self._dmax + self._tol
 
         self._slot_of = np.full(self._m, -1, dtype=np.int64)
         for mem in self._members:
@@ -285,7 +286,7 @@ class TrackSteps:
         """The one clear assignment (point index (n,), marker (n,)) of group ``gi`` among points ``xc``, or None."""
         mem = self._members[gi]
         model = self._model[gi, : len(mem)]
-        lo, hi = self._dmin - self._tol, self._dmax + self._tol
+        lo, hi = self._pair_lo, self._pair_hi
         # joint centres the tracked neighbours put (their moved-on poses)
         anchors = []
         r_all, t_all = self._predicted_all(1)

@@ -33,7 +33,22 @@ carries from frame to frame, all of it causal:
    marker that appears unlabeled where a posed group puts one of its hidden
    markers (within ``pose_gate_mm``, clear of every other point, at its
    learned distances to the group's labeled markers) is named so.
-4. **Lag.** With ``lag=L`` the answer for frame t comes when frame t + L is
+4. **Group tracking** (:mod:`labeler.stream_tracker`). Each pose carries a
+   linear velocity (of its model centroid) and an angular one, measured
+   between fits; the tracked poses (fitted to 3 or more markers in the last
+   ``track_age`` frames and posed in the previous one) moved on to the new
+   frame are matched to its points (clear one-to-one links within
+   ``track_gate_mm``), vote ``track_vote`` for those trajectories and name
+   the points the votes left unnamed. Every label must sit at its marker's
+   learned distance from the joint centres that tracked neighbours put
+   (``joint_check_mm``). A group neither tracked nor labeled on 3 points is
+   searched for among the free points (a compiled search): a triangle of
+   its markers within the learned distance ranges, or two of them and a
+   joint centre, seeds a rigid fit extended to its other markers; a clear
+   best assignment (more markers, or a ``rescue_ratio`` times smaller
+   residual than any other) votes ``rescue_vote`` and names its points once
+   their votes reach ``rescue_label_vote`` (found again in a later frame).
+5. **Lag.** With ``lag=L`` the answer for frame t comes when frame t + L is
    pushed: a trajectory whose label was given or corrected in between gives
    its new label to its points of frame t.
 
@@ -45,8 +60,9 @@ group and the last ``lag`` frames; a trial of any length runs in constant
 memory. :meth:`LabelStream.push` never raises because of a frame's content
 (empty frames, NaN rows, duplicated points, many ghosts).
 
-The pose steps (3) live in :mod:`labeler.stream_poses`, the lag and the
-assembly of each answer (4) in :mod:`labeler.stream_answers`.
+The pose steps (3) live in :mod:`labeler.stream_poses`, the tracking (4) in
+:mod:`labeler.stream_tracker`, the lag and the assembly of each answer (5)
+in :mod:`labeler.stream_answers`.
 
 This module works on the search's answers and plain arrays and does not
 import :mod:`labeler.search` (which calls it for ``label_trial(online=True)``).
@@ -65,6 +81,7 @@ from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
+from labeler.stream_tracker import TrackSteps
 from labeler.trajectories import clear_matches
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
@@ -96,6 +113,30 @@ ONLINE_DEFAULTS = {
     "unsupported_vote": 0.4,
     "support_mm": 20.0,
     "prior_age": 3,
+    "track": True,
+    "track_age": 5,
+    "track_unseen": 0,
+    "track_gate_mm": 20.0,
+    "track_gate_growth_mm": 5.0,
+    "track_separation": 1.5,
+    "track_separation_mm": 4.0,
+    "track_vote": 0.6,
+    "track_contradict": 2,
+    "velocity_smoothing": 0.0,
+    "rescue": True,
+    "check_all_pairs": False,
+    "old_pair_scale": 2.0,
+    "joint_check_mm": 60.0,
+    "rescue_min": 3,
+    "rescue_vote": 0.3,
+    "rescue_joint_mm": 40.0,
+    "rescue_max_seeds": 40,
+    "rescue_ratio": 2.0,
+    "rescue_label_vote": 0.4,
+    "rescue_pairs": True,
+    "track_override": True,
+    "track_fill_only": True,
+    "rescue_margin_mm": 2.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -104,7 +145,7 @@ class StreamError(LabelerError):
     """Bad arguments to the causal labeler (never raised for a frame's content)."""
 
 
-class LabelStream(PoseSteps, AnswerSteps):
+class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     """The state and the per-frame step of the causal labeler (the engine of :class:`labeler.online.OnlineLabeler`).
 
     Parameters
@@ -170,6 +211,48 @@ class LabelStream(PoseSteps, AnswerSteps):
     max_points : int
         Frames with more finite points than this are linked by their first
         ``max_points`` only (the search still sees them all): bounded time.
+    check_all_pairs, old_pair_scale : bool, float
+        Check every labeled pair of a group (not only pairs with a new
+        label), a pair of carried labels breaking only outside
+        ``old_pair_scale`` tolerances (off by default: on real trials it
+        dropped correct labels).
+    track, track_override, track_fill_only : bool
+        Track the rigid groups (:mod:`labeler.stream_tracker`); let the
+        tracker's links name points; only those the votes left unnamed
+        (default) or also drop voted labels a track contradicts.
+    track_age, track_unseen : int
+        A pose is tracked for ``track_age`` frames after a fit to 3 or more
+        markers, while it was posed in the last ``track_unseen + 1`` frames.
+    track_gate_mm, track_gate_growth_mm, track_separation, track_separation_mm : float
+        Gate of a tracked marker's link (plus the growth per unposed frame)
+        and the margin it needs over every other candidate (as
+        ``separation`` and ``separation_mm``).
+    track_vote : float
+        The vote of a tracker's link for its trajectory.
+    track_contradict : int
+        A track whose points the search labels otherwise, confidently, on at
+        least this many points (more than it agrees on) is dropped.
+    velocity_smoothing : float in [0, 1)
+        Weight of the previous velocity in each new measurement.
+    joint_check_mm : float, mm
+        A label whose point is farther than this from its marker's learned
+        distance to a joint centre that a tracked neighbour puts is dropped
+        in the frame.
+    rescue, rescue_pairs : bool
+        Search for untracked groups among the free points; also from two
+        points and a joint centre.
+    rescue_min, rescue_max_seeds : int
+        Markers an assignment from a triangle needs; distinct assignments
+        past which a frame is too ambiguous to search.
+    rescue_vote, rescue_label_vote : float
+        The vote of a found assignment; the vote its points need to be named.
+    rescue_joint_mm : float, mm
+        A found assignment must put each joint centre within this distance
+        of where the tracked neighbour puts it (and each point within this
+        distance of its learned reach from it).
+    rescue_ratio, rescue_margin_mm : float
+        The best assignment is clear when every other of as many markers has
+        a residual above ``rescue_ratio`` times its own plus ``rescue_margin_mm``.
 
     """
 
@@ -186,14 +269,20 @@ class LabelStream(PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler: unknown options {sorted(unknown)}; expected some of "
                                f"{sorted(ONLINE_DEFAULTS)}")
         opt = {**ONLINE_DEFAULTS, **options}
-        for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age"):
+        for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
+                     "rescue_min", "rescue_max_seeds",
+                     "track_contradict"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
                      "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
-                     "unsupported_vote", "support_mm"):
+                     "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
+                     "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
+                     "rescue_vote", "rescue_joint_mm", "joint_check_mm",
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote",
+                     "old_pair_scale"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -205,7 +294,17 @@ class LabelStream(PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler(decay=...): expected a number in (0, 1], got {self.decay!r}")
         self.check_anchored = int(opt["check_anchored"])
         self.rename_labeled = bool(opt["rename_labeled"])
+        self.track = bool(opt["track"])
+        self.rescue = bool(opt["rescue"])
+        self.rescue_pairs = bool(opt["rescue_pairs"])
+        self.track_override = bool(opt["track_override"])
+        self.track_fill_only = bool(opt["track_fill_only"])
+        self.check_all_pairs = bool(opt["check_all_pairs"])
+        if not 0 <= self.velocity_smoothing < 1:
+            raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
+                               f"got {self.velocity_smoothing!r}")
         self._tables(self.labeler.markerset)
+        self._rescue_tables()
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -223,6 +322,7 @@ class LabelStream(PoseSteps, AnswerSteps):
         self._rigid = np.flatnonzero(self._n_g >= 3)
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
         self._model = np.where(np.isfinite(pos), pos, 0.0)
+        self._centroid_m = self._model.sum(axis=1) / np.maximum(self._n_g, 1)[:, None]
         self._mean = ms.distance_mean
         self._marker_group = ms.marker_group
         self._dmin, self._dmax = ms.distance_min, ms.distance_max
@@ -264,7 +364,10 @@ class LabelStream(PoseSteps, AnswerSteps):
         self._next_id = 0
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
         self._pose_t = np.zeros((g, 3))
-        self._pose_v = np.zeros((g, 3))
+        self._pose_v = np.zeros((g, 3))  # velocity of the group's model centroid, mm per frame
+        self._pose_w = np.zeros((g, 3))  # angular velocity, rotation vector per frame
+        self._pose_fresh = np.zeros(g, dtype=bool)
+        self._pred_cache = {}  # the velocities were measured (not set to 0 at a start)
         self._pose_age = np.full(g, -1, dtype=np.int64)  # frames since fitted to 3+ markers; -1: no pose
         self._pose_seen = np.zeros(g, dtype=np.int64)  # frames since the pose was last updated
         self._pending: deque = deque()
@@ -366,6 +469,11 @@ class LabelStream(PoseSteps, AnswerSteps):
         if len(rows):
             self._tr_score[rows] *= self.decay
             self._tr_score[rows, flab[has]] += lab_conf[has] ** self.vote_power
+        if self.track:  # the tracked poses, moved on, name the points they reach first
+            tk, tk_where = self._track(x)
+            hit = tk >= 0
+            if hit.any():
+                self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None
         self._relabel(row, x, pred)
@@ -376,6 +484,12 @@ class LabelStream(PoseSteps, AnswerSteps):
             contra &= ~near
         out[contra] = -1
         out = self._exclusive(row, out)
+        if self.track and self.track_override:
+            out = self._track_override(x, row, out, tk, tk_where, flab, lab_conf)
+        if self.track:
+            out = self._check_joints(x, out)
+        if self.rescue:
+            out = self._rescue(x, row, out)
         self._check_pairs(x, row, out, before)
         # group poses: check the labels, name what a pose puts at a hidden marker
         est = np.full((self._m, 3), np.nan)
@@ -405,8 +519,8 @@ class LabelStream(PoseSteps, AnswerSteps):
         pred = np.full((self._m, 3), np.nan)
         g = self._rigid[(self._pose_age[self._rigid] >= 0) & (self._pose_age[self._rigid] < self.prior_age)]
         if len(g):
-            t = self._pose_t[g] + self._pose_v[g] * (self._pose_seen[g] + 1)[:, None]
-            where = np.matmul(self._model[g], self._pose_r[g].transpose(0, 2, 1)) + t[:, None]
+            r, t = self._predicted_all(1)
+            where = np.matmul(self._model[g], r[g].transpose(0, 2, 1)) + t[g][:, None]
             slots = self._table[g]
             ok = slots >= 0
             pred[slots[ok]] = where[ok]

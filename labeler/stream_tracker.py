@@ -1,0 +1,540 @@
+"""Rigid group tracking of the causal labeler (:mod:`labeler.streaming`): each group's pose, moved on, names its points first.
+
+:class:`TrackSteps` holds the steps of :class:`labeler.streaming.LabelStream`
+that move each rigid group's pose on to the new frame and match it to the
+frame's points before any vote (it is a mixin: the state lives in the
+stream). A pose carries a linear velocity (of the group's model centroid,
+mm per frame) and an angular one (a rotation vector, rad per frame), both
+measured between successive fits: :meth:`TrackSteps._pose_predict` moves it
+on by a constant velocity. :meth:`TrackSteps._track` predicts where every
+marker of each tracked group sits now and assigns those predictions to the
+frame's points one to one (``scipy.optimize.linear_sum_assignment`` within
+a gate, each link clear of every other candidate,
+:func:`labeler.trajectories.clear_matches`); those labels override the
+trajectories' voted ones (:meth:`TrackSteps._track_override`), unless the
+per-frame search contradicts the group's track with a confident labeling of
+its own, in which case the track is dropped and the votes decide. All
+distances in mm.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.spatial.distance import cdist
+
+from labeler.trajectories import clear_matches
+
+__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices"]
+
+
+def rotation_vectors(r: np.ndarray) -> np.ndarray:
+    """Rotation vectors of rotation matrices.
+
+    Parameters
+    ----------
+    r : (B, 3, 3) float
+        Proper rotations.
+
+    Returns
+    -------
+    (B, 3) float, rad
+        Axis times angle (angle in [0, pi]).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c, s = np.cos(0.3), np.sin(0.3)
+    >>> rotation_vectors(np.array([[[c, -s, 0], [s, c, 0], [0, 0, 1]]])).round(6).tolist()
+    [[0.0, 0.0, 0.3]]
+    """
+    cos = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    axis = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s = np.sin(angle)
+    small = s < 1e-6
+    scale = np.where(small, 0.5, angle / (2.0 * np.where(small, 1.0, s)))
+    out = axis * scale[:, None]
+    # near pi the skew part vanishes: the axis from the symmetric part
+    flip = small & (cos < 0)
+    for i in np.flatnonzero(flip):
+        m = (r[i] + np.eye(3)) / 2.0
+        k = int(np.argmax(np.diag(m)))
+        a = m[:, k] / np.sqrt(max(m[k, k], 1e-12))
+        out[i] = a * np.pi
+    return out
+
+
+def rotation_matrices(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors (Rodrigues).
+
+    Parameters
+    ----------
+    w : (B, 3) float, rad
+
+    Returns
+    -------
+    (B, 3, 3) float
+    """
+    w = np.asarray(w, dtype=np.float64)
+    angle = np.linalg.norm(w, axis=1)
+    small = angle < 1e-12
+    k = w / np.where(small, 1.0, angle)[:, None]
+    kx = np.zeros((len(w), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2] = -k[:, 2], k[:, 1]
+    kx[:, 1, 0], kx[:, 1, 2] = k[:, 2], -k[:, 0]
+    kx[:, 2, 0], kx[:, 2, 1] = -k[:, 1], k[:, 0]
+    s, c = np.sin(angle)[:, None, None], (1.0 - np.cos(angle))[:, None, None]
+    return np.eye(3)[None] + s * kx + c * np.matmul(kx, kx)
+
+
+class TrackSteps:
+    """The group-tracking steps of :class:`labeler.streaming.LabelStream` (a mixin over its state)."""
+
+    def _pose_predict(self, groups: np.ndarray, n: np.ndarray):
+        """The poses of ``groups`` moved on ``n`` frames by their velocities: (G', 3, 3), (G', 3)."""
+        n = np.ascontiguousarray(n, dtype=np.float64)
+        return _predict_kernel(self._pose_r[groups], self._pose_t[groups], self._centroid_m[groups],
+                               self._pose_v[groups], self._pose_w[groups], n)
+
+    def _predicted_all(self, offset: int):
+        """Every group's pose moved on ``pose_seen + offset`` frames: (G, 3, 3), (G, 3); computed once per
+        frame and state of ``pose_seen`` (the poses themselves change only between frames)."""
+        key = (self._frame, int(offset), self._pose_seen.tobytes())
+        hit = self._pred_cache.get(key)
+        if hit is None:
+            if len(self._pred_cache) > 4:
+                self._pred_cache.clear()
+            g = np.arange(len(self._n_g))
+            hit = self._pred_cache[key] = self._pose_predict(g, self._pose_seen + offset)
+        return hit
+
+    def _pose_velocities(self, groups: np.ndarray, r_new: np.ndarray, t_new: np.ndarray, n: np.ndarray) -> None:
+        """Measure the velocities of ``groups`` from their last poses to (r_new, t_new), ``n`` frames later."""
+        if not len(groups):
+            return
+        n = np.maximum(np.asarray(n, dtype=np.float64), 1.0)[:, None]
+        cm = self._centroid_m[groups]
+        r0, t0 = self._pose_r[groups], self._pose_t[groups]
+        dc = (np.einsum("gij,gj->gi", r_new, cm) + t_new) - (np.einsum("gij,gj->gi", r0, cm) + t0)
+        dw = rotation_vectors(np.matmul(r_new, r0.transpose(0, 2, 1)))
+        a = np.where(self._pose_fresh[groups], self.velocity_smoothing, 0.0)[:, None]
+        self._pose_v[groups] = a * self._pose_v[groups] + (1 - a) * dc / n
+        self._pose_w[groups] = a * self._pose_w[groups] + (1 - a) * dw / n
+        self._pose_fresh[groups] = True
+
+    def _tracked(self) -> np.ndarray:
+        """The rigid groups whose pose was fitted to 3 or more markers in the last ``track_age`` frames."""
+        age = self._pose_age[self._rigid]
+        return self._rigid[(age >= 0) & (age < self.track_age) & (self._pose_seen[self._rigid] <= self.track_unseen)]
+
+    def _track(self, x: np.ndarray):
+        """Each point's marker where a tracked group's moved-on pose puts one (clear links only), else -1.
+
+        Returns
+        -------
+        labels : (Kx,) int64
+        where : (M, 3) float, mm
+            The predicted position of each tracked marker (NaN elsewhere).
+        """
+        kx = len(x)
+        labels = np.full(kx, -1, dtype=np.int64)
+        where = np.full((self._m, 3), np.nan)
+        g = self._tracked()
+        if not len(g):
+            return labels, where
+        n = self._pose_seen[g] + 1
+        r_all, t_all = self._predicted_all(1)
+        r, t = r_all[g], t_all[g]
+        at = np.matmul(self._model[g], r.transpose(0, 2, 1)) + t[:, None]
+        slots = self._table[g]
+        ok = slots >= 0
+        marker = slots[ok]
+        where[marker] = at[ok]
+        if not kx:
+            return labels, where
+        gate = (self.track_gate_mm + self.track_gate_growth_mm * (n - 1))[np.nonzero(ok)[0]]
+        d = cdist(at[ok], x)
+        rr, cc, _ = clear_matches(d, gate, separation=self.track_separation, separation_mm=self.track_separation_mm)
+        labels[cc] = marker[rr]
+        return labels, where
+
+    def _track_override(self, x, row, out, tk, where, flab, lab_conf):
+        """The tracker's labels first; the votes' labels where they agree with the tracked poses.
+
+        A group's track is dropped (and the votes decide) when the per-frame
+        search labels at least ``track_contradict`` of its points otherwise,
+        confidently, and agrees with the tracker on fewer of them.
+        """
+        if not (tk >= 0).any():
+            return out
+        mg = self._marker_group
+        tk = tk.copy()
+        conf_lab = (flab >= 0) & (lab_conf >= self.contradict_confidence)
+        for gi in np.unique(mg[tk[tk >= 0]]):
+            mine = (tk >= 0) & (mg[np.maximum(tk, 0)] == gi)
+            against = mine & conf_lab & (flab != tk)
+            agree = mine & conf_lab & (flab == tk)
+            if against.sum() >= self.track_contradict and against.sum() > agree.sum():
+                tk[mine] = -1
+                self._pose_age[gi] = -1
+                where[self._members[gi]] = np.nan
+        out = out.copy()
+        if self.track_fill_only:  # the tracker names only what the votes left unnamed
+            used = np.zeros(self._m, dtype=bool)
+            used[out[out >= 0]] = True
+            fill = np.flatnonzero((out < 0) & (tk >= 0))
+            fill = fill[~used[tk[fill]]]
+            out[fill] = tk[fill]
+            return out
+        claimed = np.zeros(self._m, dtype=bool)
+        claimed[tk[tk >= 0]] = True
+        other = (tk < 0) & (out >= 0)
+        # a voted label of a tracked group must sit where the track puts it, and not be the tracker's elsewhere
+        lab = np.maximum(out, 0)
+        at = where[lab]
+        far = other & np.all(np.isfinite(at), axis=1) & (
+            np.linalg.norm(np.where(np.isfinite(at), x - at, 0.0), axis=1) > self.new_label_gate_mm)
+        out[other & (claimed[lab] | far)] = -1
+        out[tk >= 0] = tk[tk >= 0]
+        return out
+
+    def _check_joints(self, x, out):
+        """A labeled point must sit at its marker's learned distance from every joint centre a tracked
+        neighbour of its group puts (within ``joint_check_mm``); a point that does not loses its label."""
+        g = self._tracked()
+        lab = np.flatnonzero(out >= 0)
+        if not len(g) or not len(lab) or not len(self._jt_group):
+            return out
+        tracked = np.zeros(len(self._n_g), dtype=bool)
+        tracked[g] = True
+        use = tracked[self._jt_nb]
+        if not use.any():
+            return out
+        r, t = self._predicted_all(1)
+        nb = self._jt_nb[use]
+        centre = np.einsum("jik,jk->ji", r[nb], self._jt_there[use]) + t[nb]  # (J', 3)
+        mk = out[lab]
+        mine = self._marker_group[mk][:, None] == self._jt_group[use][None]  # (P, J')
+        dist = np.linalg.norm(x[lab][:, None] - centre[None], axis=2)
+        dev = np.abs(dist - self._jt_reach[mk][:, use])
+        out[lab[(mine & (dev > self.joint_check_mm)).any(axis=1)]] = -1
+        return out
+
+    def _rescue_tables(self) -> None:
+        """Marker triples of each rigid group (the group search's seeds) and the joints as arrays, computed once;
+        the compiled kernels are loaded here (not in the first frame's push)."""
+        from itertools import combinations
+
+        _warm_kernels()
+        self._pair_lo, self._pair_hi = self._dmin - self._tol, self._dmax + self._tol
+
+        self._slot_of = np.full(self._m, -1, dtype=np.int64)
+        for mem in self._members:
+            self._slot_of[mem] = np.arange(len(mem))
+        # the learned joints as arrays: group, neighbour, centre in the neighbour's frame; (M, J) reach of each
+        # marker of the group from the centre (its distance from it in the group's frame)
+        jt = [(gi, nb, c_here, c_there) for gi in range(len(self._n_g)) for nb, c_here, c_there in self._joints[gi]]
+        self._jt_group = np.array([j[0] for j in jt], dtype=np.int64)
+        self._jt_nb = np.array([j[1] for j in jt], dtype=np.int64)
+        self._jt_there = np.array([j[3] for j in jt], dtype=np.float64).reshape(-1, 3)
+        self._jt_reach = np.full((self._m, len(jt)), np.nan)
+        for k, (gi, _, c_here, _) in enumerate(jt):
+            mem = self._members[gi]
+            self._jt_reach[mem, k] = np.linalg.norm(self._model[gi, : len(mem)] - c_here, axis=1)
+        self._triple_slots = {int(gi): np.array(list(combinations(range(len(self._members[gi])), 3)),
+                                                dtype=np.int64) for gi in self._rigid}
+
+    def _rescue(self, x, row, out):
+        """Find each untracked rigid group among the frame's free points by its learned distances.
+
+        A group neither tracked nor labeled on 3 points is searched for among
+        the points without a label (or labeled as its own markers): every
+        triangle of points whose sides match a triangle of its markers
+        (within the learned ranges and the labeler's tolerance) seeds a rigid
+        fit, extended to the group's other markers within ``pose_check_mm``;
+        where a tracked neighbour holds a learned joint, the fit must put the
+        joint centre within ``rescue_joint_mm`` of the neighbour's. The
+        group is named when one assignment of at least ``rescue_min``
+        markers beats every other (more markers, or the same ones); its
+        labels vote ``rescue_vote``.
+        """
+        tracked = np.zeros(len(self._n_g), dtype=bool)
+        tracked[self._tracked()] = True
+        mg = self._marker_group
+        for gi in self._rigid_order:
+            if tracked[gi]:
+                continue
+            own = (out >= 0) & (mg[np.maximum(out, 0)] == gi)
+            if own.sum() >= 3:
+                continue
+            cand = np.flatnonzero((out < 0) | own)
+            if len(cand) < 2:
+                continue
+            best = self._search_group(int(gi), x[cand], tracked)
+            if best is None:
+                continue
+            pts, mks = cand[best[0]], best[1]
+            j = row[pts]
+            self._tr_score[j] *= self.decay
+            self._tr_score[j, mks] += self.rescue_vote
+            if (self._tr_score[j, mks] >= self.rescue_label_vote).all():  # named once it has repeated
+                out[own] = -1
+                out[pts] = mks
+        return out
+
+    def _search_group(self, gi, xc, tracked):
+        """The one clear assignment (point index (n,), marker (n,)) of group ``gi`` among points ``xc``, or None."""
+        mem = self._members[gi]
+        model = self._model[gi, : len(mem)]
+        lo, hi = self._pair_lo, self._pair_hi
+        # joint centres the tracked neighbours put (their moved-on poses)
+        anchors = []
+        r_all, t_all = self._predicted_all(1)
+        for nb, c_here, c_there in self._joints[gi]:
+            if tracked[nb]:
+                anchors.append((c_here, r_all[nb] @ c_there + t_all[nb]))
+        if anchors:  # a point must sit at a learned distance from each joint centre for some marker
+            reach = np.linalg.norm(model[:, None] - np.array([a[0] for a in anchors])[None], axis=2)  # (S, A)
+            dj = np.linalg.norm(xc[:, None] - np.array([a[1] for a in anchors])[None], axis=2)  # (K, A)
+            fits = np.abs(dj[:, None, :] - reach[None]) <= self.rescue_joint_mm  # (K, S, A)
+            allowed = fits.all(axis=2)  # (K, S)
+        else:
+            allowed = np.ones((len(xc), len(mem)), dtype=bool)
+        if anchors:
+            a_here = np.array([a[0] for a in anchors], dtype=np.float64)
+            a_world = np.array([a[1] for a in anchors], dtype=np.float64)
+        else:
+            a_here = a_world = np.zeros((0, 3))
+        lo_s, hi_s = lo[np.ix_(mem, mem)], hi[np.ix_(mem, mem)]
+        assign_f, n_f, rms_f, n_found = _group_candidates(
+            np.ascontiguousarray(xc), np.ascontiguousarray(model), lo_s, hi_s, np.ascontiguousarray(allowed),
+            self._triple_slots[gi], self.pose_check_mm, a_here, a_world, self.rescue_joint_mm,
+            int(self.rescue_max_seeds), self.rescue_pairs)
+        if n_found < 0:
+            return None  # too many: no clear answer in this frame
+        found = {tuple(assign_f[i]): (int(n_f[i]), float(rms_f[i])) for i in range(n_found)}
+        if not found:
+            return None
+        ranked = sorted(found.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
+        (assign, (n, rms)), rest = ranked[0], ranked[1:]
+        if n < (2 if self.rescue_pairs and n == 2 and anchors else self.rescue_min):
+            return None
+        if rest and rest[0][1][0] >= n and rest[0][1][1] < self.rescue_ratio * rms + self.rescue_margin_mm:
+            return None
+        assign = np.array(assign)
+        ok = np.flatnonzero(assign >= 0)
+        return assign[ok], mem[ok]
+
+
+_WARM = []
+
+
+def _warm_kernels() -> None:
+    """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
+    if _WARM:
+        return
+    from labeler.stream_poses import _kabsch
+
+    p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
+    wide = np.full((4, 4), 1e9)
+    _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
+                      p[:1], p[:1], 1.0, 8, True)
+    _kabsch(p, p, np.ones(4))
+    _predict_kernel(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)),
+                    np.ones(1))
+    _WARM.append(True)
+
+
+@njit(cache=True, nogil=True)
+def _predict_kernel(r0, t0, cm, v, w, n):
+    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame."""
+    g = r0.shape[0]
+    r = np.empty((g, 3, 3))
+    t = np.empty((g, 3))
+    for i in range(g):
+        a = w[i] * n[i]
+        angle = np.sqrt(np.sum(a * a))
+        rot = np.eye(3)
+        if angle > 1e-12:
+            k = a / angle
+            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            rot = rot + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
+        r[i] = rot @ r0[i]
+        c = r0[i] @ cm[i] + t0[i] + v[i] * n[i]
+        t[i] = c - r[i] @ cm[i]
+    return r, t
+
+
+@njit(cache=True, nogil=True)
+def _fit_rigid(model, observed):
+    """Kabsch fit of a few model points onto observed ones: rotation (3, 3), translation (3,)."""
+    n = model.shape[0]
+    cp = np.zeros(3)
+    cq = np.zeros(3)
+    for i in range(n):
+        cp += model[i]
+        cq += observed[i]
+    cp /= n
+    cq /= n
+    h = np.zeros((3, 3))
+    for i in range(n):
+        for a in range(3):
+            for b in range(3):
+                h[a, b] += (model[i, a] - cp[a]) * (observed[i, b] - cq[b])
+    u, _, vt = np.linalg.svd(h)
+    dd = np.eye(3)
+    if np.linalg.det(u @ vt) < 0:
+        dd[2, 2] = -1.0
+    r = vt.T @ dd @ u.T
+    return r, cq - r @ cp
+
+
+@njit(cache=True, nogil=True)
+def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_world, joint_mm, max_found,
+                      pair_seeds):
+    """The distinct assignments of one group's markers to points that a matching triangle seeds.
+
+    Every ordered triple of points whose sides fall in the learned ranges of
+    a triangle of markers (``lo``..``hi``, (S, S) mm) and that ``allowed``
+    ((K, S) bool) lets stand for them seeds a rigid fit, extended (slot by
+    slot, nearest free allowed point within ``gate_mm``) to the other
+    markers; an assignment whose fit puts a joint centre (``a_here`` in the
+    group's frame) farther than ``joint_mm`` from where the neighbour puts it
+    (``a_world``) is dropped. Returns the assignments (F, S) (point index,
+    -1), their sizes (F,), their rms residuals (F,) mm, and F (-1 when more
+    than ``max_found`` were found).
+    """
+    k = xc.shape[0]
+    s = model.shape[0]
+    cap = max_found + 1
+    out_a = np.full((cap, s), -1, dtype=np.int64)
+    out_n = np.zeros(cap, dtype=np.int64)
+    out_r = np.zeros(cap)
+    nf = 0
+    d = np.zeros((k, k))
+    for i in range(k):
+        for j in range(k):
+            d[i, j] = np.sqrt(np.sum((xc[i] - xc[j]) ** 2))
+    seed_m = np.zeros((3, 3))
+    seed_x = np.zeros((3, 3))
+    for q in range(triples.shape[0]):
+        sa, sb, sc = triples[q, 0], triples[q, 1], triples[q, 2]
+        for i in range(k):
+            if not allowed[i, sa]:
+                continue
+            for j in range(k):
+                if j == i or not allowed[j, sb] or d[i, j] < lo[sa, sb] or d[i, j] > hi[sa, sb]:
+                    continue
+                for c in range(k):
+                    if c == i or c == j or not allowed[c, sc]:
+                        continue
+                    if d[j, c] < lo[sb, sc] or d[j, c] > hi[sb, sc] or d[i, c] < lo[sa, sc] or d[i, c] > hi[sa, sc]:
+                        continue
+                    if nf >= cap:
+                        return out_a, out_n, out_r, -1
+                    seed_m[0], seed_m[1], seed_m[2] = model[sa], model[sb], model[sc]
+                    seed_x[0], seed_x[1], seed_x[2] = xc[i], xc[j], xc[c]
+                    r, t = _fit_rigid(seed_m, seed_x)
+                    at = model @ r.T
+                    for z in range(s):
+                        at[z] += t
+                    bad = False
+                    for z, p in ((sa, i), (sb, j), (sc, c)):
+                        if np.sqrt(np.sum((at[z] - xc[p]) ** 2)) > gate_mm:
+                            bad = True
+                    if bad:
+                        continue
+                    assign = np.full(s, -1, dtype=np.int64)
+                    assign[sa], assign[sb], assign[sc] = i, j, c
+                    taken = np.zeros(k, dtype=np.bool_)
+                    taken[i] = taken[j] = taken[c] = True
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            continue
+                        best, best_d = -1, np.inf
+                        for p in range(k):
+                            if taken[p] or not allowed[p, z]:
+                                continue
+                            e = np.sqrt(np.sum((at[z] - xc[p]) ** 2))
+                            if e < best_d:
+                                best, best_d = p, e
+                        if best >= 0 and best_d <= gate_mm:
+                            assign[z] = best
+                            taken[best] = True
+                    dup = False
+                    for f in range(nf):
+                        if np.all(out_a[f] == assign):
+                            dup = True
+                            break
+                    if dup:
+                        continue
+                    n = 0
+                    for z in range(s):
+                        n += assign[z] >= 0
+                    if n > 3:
+                        mm = np.zeros((n, 3))
+                        xx = np.zeros((n, 3))
+                        w = 0
+                        for z in range(s):
+                            if assign[z] >= 0:
+                                mm[w] = model[z]
+                                xx[w] = xc[assign[z]]
+                                w += 1
+                        r, t = _fit_rigid(mm, xx)
+                    far = False
+                    for a in range(a_here.shape[0]):
+                        if np.sqrt(np.sum((r @ a_here[a] + t - a_world[a]) ** 2)) > joint_mm:
+                            far = True
+                    if far:
+                        continue
+                    ss = 0.0
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            ss += np.sum((r @ model[z] + t - xc[assign[z]]) ** 2)
+                    out_a[nf] = assign
+                    out_n[nf] = n
+                    out_r[nf] = np.sqrt(ss / n)
+                    nf += 1
+    if nf > 0 or a_here.shape[0] == 0 or not pair_seeds:
+        return out_a, out_n, out_r, nf
+    # no triangle: pairs of points with the joint centres the neighbours put as the third point
+    na = a_here.shape[0]
+    seed_m = np.zeros((2 + na, 3))
+    seed_x = np.zeros((2 + na, 3))
+    for a in range(na):
+        seed_m[2 + a] = a_here[a]
+        seed_x[2 + a] = a_world[a]
+    for sa in range(s):
+        for sb in range(sa + 1, s):
+            for i in range(k):
+                if not allowed[i, sa]:
+                    continue
+                for j in range(k):
+                    if j == i or not allowed[j, sb] or d[i, j] < lo[sa, sb] or d[i, j] > hi[sa, sb]:
+                        continue
+                    if nf >= cap:
+                        return out_a, out_n, out_r, -1
+                    seed_m[0], seed_m[1] = model[sa], model[sb]
+                    seed_x[0], seed_x[1] = xc[i], xc[j]
+                    r, t = _fit_rigid(seed_m, seed_x)
+                    bad = False
+                    for z, p in ((sa, i), (sb, j)):
+                        if np.sqrt(np.sum((r @ model[z] + t - xc[p]) ** 2)) > gate_mm:
+                            bad = True
+                    for a in range(na):
+                        if np.sqrt(np.sum((r @ a_here[a] + t - a_world[a]) ** 2)) > joint_mm:
+                            bad = True
+                    if bad:
+                        continue
+                    assign = np.full(s, -1, dtype=np.int64)
+                    assign[sa], assign[sb] = i, j
+                    # a third marker where the fit puts one would have made a triangle: none is looked for
+                    ss = 0.0
+                    for z in range(s):
+                        if assign[z] >= 0:
+                            ss += np.sum((r @ model[z] + t - xc[assign[z]]) ** 2)
+                    out_a[nf] = assign
+                    out_n[nf] = 2
+                    out_r[nf] = np.sqrt(ss / 2)
+                    nf += 1
+    return out_a, out_n, out_r, nf

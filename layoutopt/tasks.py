@@ -88,8 +88,10 @@ class TaskRunner:
                      "distributed.worker", "distributed.http.proxy"):
             logging.getLogger(name).setLevel(logging.WARNING)   # the CLI's INFO level is for our own logs
         n = self.requested if self.requested is not None else (os.cpu_count() or 1)
+        # ':0': the scheduler's HTTP server takes a free port; on the default 8787 a second cluster
+        # on this machine (a notebook's, another design) made it warn and leak a socket
         self.cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True,
-                                    dashboard_address=None, silence_logs=logging.ERROR)
+                                    dashboard_address=":0", silence_logs=logging.ERROR)
         self.client = Client(self.cluster)
 
     def close(self) -> None:

@@ -78,8 +78,13 @@ class PoseSteps:
                 continue
             mem = self._members[gi]
             have = point_of[mem] >= 0
-            if have.sum() >= 3:
-                r, t = _kabsch(self._model[gi, : len(mem)][have], x[point_of[mem[have]]], np.ones(int(have.sum())))
+            model = self._model[gi, : len(mem)]
+            # markers nearly on a line do not fix the turn about it: their fit cannot place the others
+            spread = _width(model[have]) >= self.collinear_mm if have.sum() >= 3 else False
+            if spread:
+                r, t = _kabsch(model[have], x[point_of[mem[have]]], np.ones(int(have.sum())))
+            elif have.sum() >= 3:  # (nor the pose they held: the learned distances to them only)
+                r = None
             elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
                 pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
                 if pose is None:
@@ -88,10 +93,15 @@ class PoseSteps:
             else:
                 continue
             slot = {int(mk): s for s, mk in enumerate(mem)}
+            lab_m = mem[have]
             for p, mk in zip(new[mg[new_lab] == gi], new_lab[mg[new_lab] == gi]):
                 mk = int(mk)
-                where = self._model[gi, slot[mk]] @ r.T + t
-                if np.linalg.norm(x[p] - where) > self.new_label_gate_mm:
+                if r is None:
+                    err = np.abs(np.linalg.norm(x[point_of[lab_m]] - x[p], axis=1) - self._mean[mk, lab_m])
+                    off = bool(np.any(err > self._tol[mk, lab_m]))
+                else:
+                    off = np.linalg.norm(x[p] - (model[slot[mk]] @ r.T + t)) > self.new_label_gate_mm
+                if off:
                     out[p] = -1
                     refused[p] = True
                     self._tr_score[row[p], mk] = 0.0
@@ -110,19 +120,33 @@ class PoseSteps:
         cur_r = self._pose_r.copy()
         cur_t = self._pose_t.copy()
         # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
+        last = None
         for _ in range(2):
             assign = np.where(self._table >= 0, point_of[np.maximum(self._table, 0)], -1)
             n_lab = (assign >= 0).sum(axis=1)
             strong = self._rigid[n_lab[self._rigid] >= 3]
             if not len(strong):
                 break
-            w = (assign[strong] >= 0).astype(np.float64)
+            lab = assign[strong] >= 0
+            # a trajectory that carried this label in the last fit may drift from it (``drift_step_mm`` a frame)
+            tj = row[np.maximum(assign[strong], 0)]
+            mk = self._table[strong]
+            prev = np.where(lab & (self._tr_resid_mk[tj] == mk), self._tr_resid[tj], np.nan)
+            allow = np.where(np.isfinite(prev), np.maximum(self.pose_check_mm, prev + self.drift_step_mm),
+                             self.pose_check_mm)
+            w = lab.astype(np.float64)
             obs = x[np.maximum(assign[strong], 0)]
             r, t = rigid_poses(self._model[strong], obs, w)
             fit = np.matmul(self._model[strong], r.transpose(0, 2, 1)) + t[:, None]
-            res = np.where(w > 0, np.linalg.norm(fit - obs, axis=2), 0.0)
-            worst = np.argmax(res, axis=1)
-            bad = res[np.arange(len(strong)), worst] > self.pose_check_mm
+            res = np.where(lab, np.linalg.norm(fit - obs, axis=2), 0.0)
+            drifted = lab & (res > self.pose_check_mm) & (res <= allow)
+            drifted &= ((lab & ~drifted).sum(axis=1) >= 3)[:, None]
+            over = np.where(lab, res - allow, -np.inf)  # (the drift is measured by the fit to all points)
+            if drifted.any():  # the drifted points do not move the pose: refit without them
+                r, t = rigid_poses(self._model[strong], obs, np.where(drifted, 0.0, w))
+            worst = np.argmax(over, axis=1)
+            bad = over[np.arange(len(strong)), worst] > 0
+            last = (strong, tj, mk, lab, res)
             cur_r[strong], cur_t[strong] = r, t
             posed[strong] = True
             if not bad.any():
@@ -132,7 +156,13 @@ class PoseSteps:
                 out[p] = -1
                 point_of[self._table[gi, s]] = -1
                 self._tr_score[row[p], self._table[gi, s]] *= 0.5
+                self._tr_resid[row[p]] = np.nan
             posed[strong[bad]] = False  # refitted next round
+        if last is not None:  # each fitted trajectory's distance to its pose, for the drift allowance
+            strong, tj, mk, lab, res = last
+            keep = lab & posed[strong][:, None]
+            self._tr_resid[tj[keep]] = res[keep]
+            self._tr_resid_mk[tj[keep]] = mk[keep]
         strong_mask = posed.copy()
         free = (out < 0) & ~contra
         if not self.rename_labeled:
@@ -244,6 +274,13 @@ class PoseSteps:
             lab = self._tr_label[j]
             if self._tr_score[j, mk] >= self.min_vote and (lab < 0 or self._tr_score[j, mk] > self._tr_score[j, lab]):
                 self._tr_label[j] = mk
+
+
+def _width(points: np.ndarray) -> float:
+    """The second singular value (mm) of the centred (N, 3) points: near 0 when they lie on a line."""
+    if len(points) < 3:
+        return 0.0
+    return float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[1])
 
 
 def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):

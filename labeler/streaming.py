@@ -100,6 +100,8 @@ ONLINE_DEFAULTS = {
     "min_vote_small": 0.05,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
+    "drift_step_mm": 8.0,
+    "collinear_mm": 15.0,
     "pose_gate_mm": 35.0,
     "new_label_gate_mm": 40.0,
     "pose_vote": 0.6,
@@ -175,7 +177,17 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         point another label with at least this confidence.
     pose_check_mm : float, mm
         A labeled point farther than this from where its group's fitted pose
-        puts its marker loses its label in that frame.
+        puts its marker loses its label in that frame, unless its
+        trajectory carried that label in the last fit and its distance grew
+        by at most ``drift_step_mm`` since (a marker sliding on the skin
+        keeps its label; a jump or a new label is checked). Such a drifted
+        point does not move the pose.
+    drift_step_mm : float, mm
+    collinear_mm : float, mm
+        A new label is checked against the pose its group's labeled markers
+        give only where those spread this far off a line (second singular
+        value); else against its learned distances to them (or, with fewer
+        than 3 labeled, against a fresh pose moved on).
     pose_gate_mm : float, mm
         An unlabeled point within this distance of a hidden marker of a
         posed group (and clear of other points) is named that marker.
@@ -277,7 +289,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
+                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
@@ -361,6 +373,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_age = np.zeros(0, dtype=np.int64)
         self._tr_label = np.zeros(0, dtype=np.int64)
         self._tr_score = np.zeros((0, m))
+        self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
+        self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
         self._next_id = 0
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
         self._pose_t = np.zeros((g, 3))
@@ -553,7 +567,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 self._ended_label = np.concatenate([self._ended_label, lab])
                 self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
                 self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
-            for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score"):
+            for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score",
+                         "_tr_resid", "_tr_resid_mk"):
                 setattr(self, name, getattr(self, name)[alive])
         n, kx = len(self._tr_id), len(x)
         row = np.full(kx, -1, dtype=np.int64)
@@ -581,6 +596,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_age = np.concatenate([self._tr_age, np.zeros(nf, np.int64)])
             self._tr_label = np.concatenate([self._tr_label, np.full(nf, -1, np.int64)])
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
+            self._tr_resid = np.concatenate([self._tr_resid, np.full(nf, np.nan)])
+            self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
         return row
 
     def _relabel(self, row, x, pred):

@@ -123,6 +123,43 @@ def test_rotation_vectors_and_matrices_match_scipy():
     np.testing.assert_allclose(rotation_matrices(rotation_vectors(want)), want, atol=1e-9)
 
 
+def _slid(truth, g, mk, start, mm_per_frame):
+    """The truth with marker ``mk`` of group ``g`` sliding off its place from frame ``start`` (the skin moving)."""
+    out = truth.copy()
+    away = truth[start, mk] - truth[start, g].mean(axis=0)
+    away /= np.linalg.norm(away)
+    n = np.arange(len(truth)) - start
+    out[:, mk] += np.maximum(n, 0)[:, None] * mm_per_frame * away
+    return out
+
+
+@pytest.mark.parametrize("check", [True, False])
+def test_a_marker_sliding_slowly_off_its_group_keeps_its_label(check):
+    # 1.5 mm a frame for 40 frames: 60 mm off where the group's rigid fit puts it, far past pose_check_mm
+    ms, truth, _, _ = _trial(5, 50)
+    g = ms.group_members(0)
+    assert len(g) >= 4
+    slid = _slid(truth, g, g[0], 10, 1.5)
+    online = OnlineLabeler(ms, drift_step_mm=8.0 if check else 0.0)
+    for i in range(10):
+        online.push(slid[i])
+    kept = []
+    for i in range(10, 50):
+        r = online.push(slid[i], search=_no_search(ms, ms.n_markers))
+        kept.append(r.labels[g[0]] == g[0])
+        assert not _wrong(r.labels, np.arange(ms.n_markers)).any()
+    assert all(kept) if check else not all(kept)
+
+
+def test_a_new_label_is_checked_by_distances_where_the_group_shows_a_line():
+    # three markers of the group on a line do not fix its turn about that line: a pose check from them would
+    # refuse the fourth marker wherever it really is
+    from labeler.stream_poses import _width
+
+    assert _width(np.array([[0.0, 0, 0], [100, 0, 0], [200, 0.5, 0]])) < 1.0
+    assert _width(np.array([[0.0, 0, 0], [100, 0, 0], [0, 80, 0]])) > 30.0
+
+
 def test_a_tracked_group_names_a_marker_back_from_a_long_gap_without_the_search():
     # the marker's trajectory ends (gap > max_gap); the group's moved-on pose names it on its first frame back
     ms, truth, _, _ = _trial(5, 40)

@@ -26,7 +26,13 @@ carries from frame to frame, all of it causal:
 3. **A rigid pose per group, with its velocity.** Each rigid group (3 or
    more markers) is fitted (Kabsch, :func:`labeler.rigid.rigid_poses`) to
    its labeled points; a labeled point far from where the fit puts it
-   (``pose_check_mm``) loses its label in that frame. A group that shows 1
+   (``pose_check_mm``) loses its label in that frame, unless its trajectory
+   carried the label in the last fit and drifted off by less than
+   ``drift_step_mm`` since (a marker sliding on the skin; it then does not
+   move the pose). A label new to its trajectory must sit where the pose of
+   the group's other labeled markers puts it (``new_label_gate_mm``), or,
+   where those lie nearly on a line (``collinear_mm``), at its learned
+   distances from them. A group that shows 1
    or 2 labeled markers is posed from them, its predicted pose (last pose
    moved by its velocity) and the learned joint centres its posed
    neighbours place (``MarkerSet.joint_in_parent``/``joint_in_group``). A

@@ -19,6 +19,9 @@ Rows (all mm):
 - isosceles, two per triangle: ``a_(2) - a_(1)`` and ``a_(3) - a_(2)``
   (the min of the two is exact in the epigraph form);
 - mirror, one per triangle and further vertex of its group: ``|(D - A) . n|``;
+- crowding (opt-in, ``ObjectiveSettings.crowding_mm``), one per pair of groups (a group with
+  itself included): a smooth count of ALL its triangle pairs within the labeler's tolerance
+  (:func:`crowding_rows`), not only the closest; off by default;
 - hard: spacing ``d_ij - min_spacing_mm`` within groups and, in the rest pose,
   to neighbouring groups; with ``min_posed_spacing_mm``, the same neighbour
   pairs at least that far apart in each pose of ``structure.pose_to_world``
@@ -52,11 +55,12 @@ __all__ = [
     "POSITION_HARD_KINDS",
     "region_rows",
     "constraint_terms",
+    "crowding_rows",
     "evaluate_problem",
 ]
 
 #: Row kinds of :class:`ConstraintTerms` (index = code in ``kind``).
-SOFT_KINDS = ("congruence", "isosceles", "mirror")
+SOFT_KINDS = ("congruence", "isosceles", "mirror", "crowding")
 #: Hard rows computed from marker positions (:func:`constraint_terms`).
 POSITION_HARD_KINDS = ("spacing", "altitude", "rms_spread")
 #: All hard row kinds; ``region`` rows come from the parameterization (:func:`region_rows`).
@@ -116,13 +120,24 @@ class ObjectiveSettings:
     p_norm: float = 8.0
     tolerance_aware: bool = True
     family_scale: tuple = (("congruence", 1.0), ("isosceles", 1.0), ("mirror", 1.0))
+    #: Opt-in crowding rows (None: off): the labeler's tolerance ``tau`` (mm at the reference
+    #: spread) below which a triangle pair counts as confusable (see :func:`crowding_rows`).
+    crowding_mm: float | None = None
+    crowding_power: float = 4.0
+    crowding_softness_mm: float = 2.0
+    crowding_scale: float = 1.0
 
     def __post_init__(self):
         if not self.p_norm >= 2:
             raise ValueError(f"p_norm: expected >= 2 (smooth), got {self.p_norm}")
         scale = dict(self.family_scale)
-        if set(scale) != set(SOFT_KINDS) or not all(v > 0 for v in scale.values()):
-            raise ValueError(f"family_scale: expected positive values for {SOFT_KINDS}, got {scale}")
+        if set(scale) != set(SOFT_KINDS[:3]) or not all(v > 0 for v in scale.values()):
+            raise ValueError(f"family_scale: expected positive values for {SOFT_KINDS[:3]}, got {scale}")
+        if self.crowding_mm is not None and not self.crowding_mm > 0:
+            raise ValueError(f"crowding_mm: expected None or > 0 mm, got {self.crowding_mm}")
+        for name in ("crowding_power", "crowding_softness_mm", "crowding_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -169,6 +184,96 @@ def _from_distances(grad_d, rows_d, pair_index, unit):
     i, j = pair_index[rows_d, 0], pair_index[rows_d, 1]
     g = grad_d[..., None] * unit[rows_d]
     return np.concatenate([i, j], axis=1), np.concatenate([g, -g], axis=1)
+
+
+
+def _congruence_values(sides, ta, tb, p_norm, with_gradient=True):
+    """Smooth congruence rows ``(P,)`` of triangle pairs and d row / d sorted sides ``(P, 6)``."""
+    d = sides[ta] - sides[tb]
+    big = np.abs(d).max(axis=1)
+    safe = np.where(big > 0, big, 1.0)
+    r = np.abs(d) / safe[:, None]
+    norm_r = np.maximum(np.sum(r ** p_norm, axis=1) ** (1 / p_norm), _TINY)
+    value = safe * norm_r * (big > 0)
+    if not with_gradient:
+        return value, big, None
+    g = np.sign(d) * (r / norm_r[:, None]) ** (p_norm - 1) * (big > 0)[:, None]
+    return value, big, np.concatenate([g, -g], 1)
+
+
+def crowding_rows(positions, structure: LayoutStructure, settings: ObjectiveSettings, *,
+                  with_gradient=True):
+    """Opt-in soft rows counting ALL confusable triangle pairs, one per pair of groups.
+
+    The max-min rows only see the closest triangle pair; the labeler confuses every pair
+    within its tolerance. For each pair of groups ``(a, b)`` (``a == b``: congruence within
+    a group) with triangle pairs ``k`` at smooth congruence ratio ``r_k`` (mm at the reference
+    spread, :func:`layoutopt.margins.tolerance_weights`), with ``tau = settings.crowding_mm``,
+    ``q = crowding_power`` and ``s = crowding_softness_mm``::
+
+        c_ab = (sum_k (m_k**-q - tau**-q)) ** (-1/q),   m_k = tau - s * log(1 + exp((tau - r_k) / s))
+
+    ``m_k`` is a smooth ``min(r_k, tau)``: pairs beyond ``tau`` add nothing, one pair at ``r``
+    gives ``c ~ r``, ``n`` pairs at ``r`` give ``c ~ r * n**(-1/q)``. The row is capped at
+    ``4 * tau`` (no pair near); ``m_k`` is floored at 1 mm (zero gradient there).
+
+    Returns
+    -------
+    values : (R,) float, mm
+    group_pairs : (R, 2) int64
+    markers : (R, K) int64
+        The markers of the two groups, padded with 0 (zero gradient).
+    gradient : (R, K, 3) float or None
+    """
+    p = check_positions(positions, structure)
+    tau = float(settings.crowding_mm)
+    q, soft = float(settings.crowding_power), float(settings.crowding_softness_mm)
+    ta, tb = structure.triangle_pairs.T
+    tg = structure.triangle_group
+    ga, gb = np.minimum(tg[ta], tg[tb]), np.maximum(tg[ta], tg[tb])
+    keys, row = np.unique(ga * structure.n_groups + gb, return_inverse=True)
+    row = row.ravel()
+    group_pairs = np.stack([keys // structure.n_groups, keys % structure.n_groups], 1).astype(np.int64)
+    members = [structure.group_members(g) for g in range(structure.n_groups)]
+    cols = [np.unique(np.concatenate([members[a], members[b]])) for a, b in group_pairs]
+    width = max((len(c) for c in cols), default=0)
+    markers = np.zeros((len(keys), width), np.int64)
+    for k, c in enumerate(cols):
+        markers[k, :len(c)] = c
+    if not ta.size:
+        return np.zeros(0), group_pairs, markers, (np.zeros((0, width, 3)) if with_gradient else None)
+    sides, side_rows = sorted_sides(p, structure)
+    weight = tolerance_weights(structure)[tg[ta], tg[tb]]
+    value, _, g_sides = _congruence_values(sides, ta, tb, settings.p_norm, with_gradient)
+    ratio = value / weight
+    z = (tau - ratio) / soft
+    m_raw = tau - soft * np.logaddexp(0.0, z)
+    m = np.maximum(m_raw, 1.0)
+    u = np.maximum(m ** -q - tau ** -q, 0.0)
+    total = np.bincount(row, u, minlength=len(keys))
+    cap = 4.0 * tau
+    floor = cap ** -q
+    c = np.where(total > floor, np.maximum(total, floor) ** (-1.0 / q), cap)
+    if not with_gradient:
+        return c, group_pairs, markers, None
+    # dc / dr_k = S**(-1/q - 1) * m_k**(-q - 1) * sigmoid(z_k)   (zero where capped or floored)
+    sig = 0.5 * (1.0 + np.tanh(0.5 * z))
+    live = (total[row] > floor) & (m_raw > 1.0)
+    dc_dr = np.where(live, np.maximum(total[row], floor) ** (-1.0 / q - 1.0) * m ** (-q - 1.0) * sig, 0.0)
+    g_dist = (dc_dr / weight)[:, None] * g_sides                                 # (P, 6)
+    dist_index = np.concatenate([side_rows[ta], side_rows[tb]], 1)                # (P, 6)
+    n_dist = len(structure.pair_index)
+    per_dist = np.bincount((row[:, None] * n_dist + dist_index).ravel(), g_dist.ravel(),
+                           minlength=len(keys) * n_dist).reshape(len(keys), n_dist)
+    pair = structure.pair_index
+    unit, _ = _unit(p[pair[:, 0]] - p[pair[:, 1]])
+    dense = np.zeros((len(keys), structure.n_markers, 3))
+    for end, sign in ((0, 1.0), (1, -1.0)):
+        np.add.at(dense, (slice(None), pair[:, end]), sign * per_dist[:, :, None] * unit[None])
+    grad = np.take_along_axis(dense, markers[:, :, None], axis=1)
+    for k, cc in enumerate(cols):
+        grad[k, len(cc):] = 0.0
+    return c, group_pairs, markers, grad
 
 
 def constraint_terms(positions, structure: LayoutStructure,
@@ -250,6 +355,14 @@ def constraint_terms(positions, structure: LayoutStructure,
         grad = sign[:, None] * np.stack([-(g_b + g_c + g_d), g_b, g_c, g_d], axis=1)
         blocks.append((np.abs(u), np.abs(u), True, 2,
                        weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad, None))
+
+    # crowding (opt-in): every triangle pair within the labeler's tolerance, per pair of groups
+    if settings.crowding_mm is not None and soft and ta.size:
+        value, _, markers, grad = crowding_rows(p, structure, settings, with_gradient=with_gradient)
+        if not with_gradient:
+            markers, grad = np.zeros((len(value), 0), np.int64), np.zeros((len(value), 0, 3))
+        blocks.append((value, value, True, 3, np.full(len(value), settings.crowding_scale),
+                       markers, grad, None))
 
     # spacing within groups (group frame) and to neighbouring groups (rest pose, world)
     dist = np.linalg.norm(p[pair[:, 0]] - p[pair[:, 1]], axis=1)

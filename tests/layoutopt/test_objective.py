@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from layoutopt.margins import (LayoutStructureError, build_layout_structure, layout_margins,
                                polyhedron_distance, tolerance_weights, world_positions)
 from layoutopt.objective import (HARD_KINDS, POSITION_HARD_KINDS, SOFT_KINDS, LayoutProblem, ObjectiveSettings,
+                                 crowding_rows,
                                  constraint_terms, dense_jacobian, evaluate_problem)
 from layoutopt.optimize import CylinderParameterization, GroupShape
 
@@ -347,7 +348,8 @@ def numeric_position_jacobian(p, structure, settings_, h=1e-6):
 
 
 def test_position_gradients_match_finite_differences(world_structure):
-    settings_ = ObjectiveSettings(min_rms_spread_mm=10.0)
+    # crowding on, with a tolerance that keeps its rows uncapped at these spread-out positions
+    settings_ = ObjectiveSettings(min_rms_spread_mm=10.0, crowding_mm=150.0)
     p = random_positions(np.random.default_rng(11))
     t = constraint_terms(p, world_structure, settings_)
     analytic = np.zeros((len(t.values), len(p), 3))
@@ -466,3 +468,56 @@ def test_posed_spacing_rows_and_gradients(world_structure):
     numeric = numeric_position_jacobian(p, posed, with_poses)
     rows = slice(i0, i0 + n)
     np.testing.assert_allclose(analytic[rows], numeric[rows], atol=1e-5)
+
+
+# --------------------------------------------------------------------------- crowding (opt-in)
+def test_crowding_is_off_by_default_and_rejects_bad_settings():
+    p = random_positions(np.random.default_rng(2), n=9)
+    s = build_layout_structure(["a", "b"], [0] * 4 + [1] * 5)
+    off = constraint_terms(p, s)
+    assert not (off.kind[off.soft] == SOFT_KINDS.index("crowding")).any()
+    on = constraint_terms(p, s, ObjectiveSettings(crowding_mm=25.0))
+    n = (on.kind[on.soft] == SOFT_KINDS.index("crowding")).sum()
+    assert n == 3                                   # (a, a), (a, b), (b, b)
+    np.testing.assert_array_equal(on.values[~on.soft], off.values[~off.soft])
+    with pytest.raises(ValueError, match="crowding_mm"):
+        ObjectiveSettings(crowding_mm=0.0)
+    with pytest.raises(ValueError, match="crowding_power"):
+        ObjectiveSettings(crowding_mm=25.0, crowding_power=-1.0)
+
+
+def test_crowding_one_pair_reads_as_its_distance_and_far_pairs_are_capped():
+    tri = np.array([[0.0, 0, 0], [50, 0, 0], [0, 70, 0]])
+    s = build_layout_structure(["a", "b"], [0, 0, 0, 1, 1, 1])
+    for delta, expect in ((8.0, None), (90.0, 100.0)):
+        other = tri.copy()
+        other[2, 1] += delta                        # sides 50, 70 + delta, hypotenuse grows less
+        sides_a = np.sort([50, 70, np.hypot(50, 70)])
+        sides_b = np.sort([50, 70 + delta, np.hypot(50, 70 + delta)])
+        gap = np.abs(sides_a - sides_b).max()
+        c, pairs, _, _ = crowding_rows(np.concatenate([tri, other]), s, ObjectiveSettings(crowding_mm=25.0))
+        assert pairs.tolist() == [[0, 1]]
+        if expect is None:                          # one near pair: about its own congruence distance
+            assert gap <= c[0] <= 1.08 * gap
+        else:                                       # beyond the tolerance: the cap, 4 * tau
+            assert c[0] == expect
+
+
+def test_crowding_adds_up_the_pairs_of_two_groups():
+    """c**-q is the sum over triangle pairs of the one-pair terms: more near pairs, lower row."""
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(3, 3)) * 40
+    b = a[[0, 1, 2, 0]] + rng.normal(size=(4, 3)) * 6      # near-copies (and degenerate ones), all within tau
+    settings_ = ObjectiveSettings(crowding_mm=200.0)
+    s = build_layout_structure(["a", "b"], [0] * 3 + [1] * 4)
+    c, pairs, _, _ = crowding_rows(np.concatenate([a, b]), s, settings_)
+    cross = c[pairs.tolist().index([0, 1])]
+    q = settings_.crowding_power
+    singles = []
+    two = build_layout_structure(["a", "b"], [0] * 3 + [1] * 3)
+    for k in itertools.combinations(range(4), 3):
+        one, _, _, _ = crowding_rows(np.concatenate([a, b[list(k)]]), two, settings_)
+        singles.append(one[0])
+    singles = np.array(singles)
+    np.testing.assert_allclose(cross ** -q, np.sum(singles ** -q), rtol=1e-9)
+    assert (singles < 4 * settings_.crowding_mm).all() and cross < singles.min()

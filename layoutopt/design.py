@@ -112,6 +112,9 @@ DEFAULT_SHORTLIST_FRAMES = 300
 #: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
 SHORTLIST_TIME_SHARE = 0.2
 
+#: Share of a design's time limit kept for the end: markers put on the skin, margins, the file written.
+FINISH_TIME_SHARE = 0.1
+
 #: The scoring mode of the shortlist: the causal labeler (what a live system gets).
 DEFAULT_SHORTLIST_MODE = "online"
 
@@ -375,7 +378,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                           shortlist_frames: int = DEFAULT_SHORTLIST_FRAMES,
                           score_mode: str = DEFAULT_SHORTLIST_MODE,
                           on_task_done: Callable | None = None, counts_from: str | None = None,
-                          spread_from: str | None = None) -> DesignOutcome:
+                          spread_from: str | None = None, started: float | None = None) -> DesignOutcome:
     """Design an asymmetric layout on ``body`` with nlopt, multi-start, within a time limit.
 
     Parameters
@@ -422,12 +425,15 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         0 or 1: the best margin is written.
     on_task_done : callable, optional
         Called with no argument as each shortlist scoring run finishes.
+    started : float, optional
+        ``time.perf_counter()`` when the run's clock started (a command's start, before it built
+        ``setup``); ``time_limit_s`` counts from there. Default: when this is called.
 
     Returns
     -------
     DesignOutcome
     """
-    started = time.perf_counter()
+    started = time.perf_counter() if started is None else float(started)
     if setup is None:
         setup = build_design_problem(body, per_group, min_spacing_mm=min_spacing_mm,
                                      marker_diameter_mm=marker_diameter_mm, regions=regions)
@@ -437,9 +443,11 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     max_total_evals = DEFAULT_TOTAL_EVALS if max_total_evals is None else int(max_total_evals)
     budget = Budget(max_evals=int(max_evals_per_start))
     starts_limit_s = time_limit_s
-    if time_limit_s is not None and shortlist and shortlist > 1:
-        # the shortlist's simulated labeling is part of the run: the starts leave it a share of the time
-        starts_limit_s = (1.0 - SHORTLIST_TIME_SHARE) * float(time_limit_s)
+    if time_limit_s is not None:
+        # the shortlist's simulated labeling and the final layout are part of the run: the starts
+        # leave them a share of the time, and what the setup took is spent
+        share = 1.0 - FINISH_TIME_SHARE - (SHORTLIST_TIME_SHARE if shortlist and shortlist > 1 else 0.0)
+        starts_limit_s = max(share * float(time_limit_s) - (time.perf_counter() - started), 1e-3)
     result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,
                            max_total_evals=max_total_evals, seed=int(seed), time_limit_s=starts_limit_s,
                            algorithm=ALGORITHM, callback=callback, checkpoint_path=checkpoint_path,
@@ -461,7 +469,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         settings["min_visibility"] = float(setup.problem.visibility.min_fraction)
     x = result.x
     left_s = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - started)
-    if shortlist and shortlist > 1 and left_s is not None and left_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
+    if shortlist and shortlist > 1 and left_s is not None and left_s - FINISH_TIME_SHARE * time_limit_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
         # the starts overran their share (a large suit's evaluations are slow): scoring would break the limit
         settings["shortlist_skipped"] = f"time: {max(left_s, 0.0):.0f} s left of {float(time_limit_s):g}"
         log.info("shortlist skipped: %s", settings["shortlist_skipped"])
@@ -471,7 +479,9 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                                            frames=int(shortlist_frames), mode=score_mode, runner=runner,
                                            on_task_done=on_task_done)
         settings.update(recorded)
+    log.info("design: starts done at %.1f s", time.perf_counter() - started)
     layout = layout_from_params(setup, x, settings=settings, body_name=body_name, body_scale=body_scale)
+    log.info("design: layout placed at %.1f s", time.perf_counter() - started)
     return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))
 
 

@@ -82,6 +82,12 @@ _FEASIBLE_TOL_MM = 1e-2
 _ROUND_COST_FACTOR = 4.0
 #: Most soft rows passed to nlopt in one round (48-marker suits have a few thousand in all).
 _MAX_ROUND_ROWS = 20000
+#: Most rows (soft and hard) of a start's first round, before the cost of an nlopt step is measured.
+_FIRST_ROUND_ROWS = 600
+#: Share of the time left that one nlopt step (its subproblem and an evaluation) may be predicted to take.
+_STEP_TIME_SHARE = 0.2
+#: Fewest rows a round passes when the clock limits them.
+_MIN_ROUND_ROWS = 50
 #: Share of a design's time limit the starting layouts may take (:func:`initial_layouts`).
 _INITIAL_TIME_SHARE = 0.25
 
@@ -335,6 +341,10 @@ class _Tracker:
         self.history = []
         self.soft_mask = self.hard_mask = self.soft_rows = self.hard_rows = None
         self.radius = budget.trust_radius
+        # cost of one nlopt step: seconds per (rows passed)**2 (SLSQP's subproblem, dense in the rows,
+        # is solved in C between two evaluations, where no clock is looked at), the largest seen
+        self.step_cost, self.round_rows, self.last_eval_t = None, 0, None
+        self.time_cut = False   # a round passed fewer rows than the screen asked for, for the clock
 
     def rank(self, score, violation):
         return (0, score) if violation <= _FEASIBLE_TOL_MM else (-1, -violation)
@@ -355,6 +365,11 @@ class _Tracker:
                                       hard_rows=self.hard_rows, with_jacobian=with_jacobian)
             self.key, self.values, self.with_jacobian = key, (x, values), with_jacobian
             self.n_evals += 1
+            now = time.perf_counter()
+            if self.last_eval_t is not None and self.round_rows:
+                cost = (now - self.last_eval_t) / self.round_rows ** 2
+                self.step_cost = cost if self.step_cost is None else max(self.step_cost, cost)
+            self.last_eval_t = now
             if self.rank(values.score, values.violation_mm) > self.rank(*self.best[:2]):
                 self.best = (values.score, values.violation_mm, x.copy())
             self.history.append(self.best[0] if self.best[1] <= _FEASIBLE_TOL_MM else math.nan)
@@ -365,6 +380,14 @@ class _Tracker:
 
     def elapsed(self):
         return time.perf_counter() - self.t0
+
+    def row_limit(self, time_left):
+        """Most rows (soft and hard) the next round may pass so that one nlopt step fits the clock."""
+        if time_left is None:
+            return math.inf
+        if self.step_cost is None:
+            return _FIRST_ROUND_ROWS
+        return max(int(math.sqrt(_STEP_TIME_SHARE * time_left / self.step_cost)), _MIN_ROUND_ROWS)
 
 
 def _round(tracker: _Tracker, x_start, algorithm, formulation, max_evals, time_left, softmin_beta):
@@ -390,8 +413,23 @@ def _round(tracker: _Tracker, x_start, algorithm, formulation, max_evals, time_l
         keep = keep[np.argsort(ratio[keep], kind="stable")[:_MAX_ROUND_ROWS]]
         soft_mask = np.zeros_like(soft_mask)
         soft_mask[keep] = True
+    limit = tracker.row_limit(time_left)
+    if soft_mask.sum() + hard_mask.sum() > limit:
+        # SLSQP's step costs about the square of the rows passed and cannot be stopped inside: with
+        # the clock running, pass the rows closest to binding that fit (hard ones up to half)
+        hard = np.flatnonzero(hard_mask)
+        if hard.size > limit // 2:
+            hard = hard[np.argsort(values.hard_values[hard], kind="stable")[:limit // 2]]
+            hard_mask = np.zeros_like(hard_mask)
+            hard_mask[hard] = True
+        keep = np.flatnonzero(soft_mask)
+        keep = keep[np.argsort(ratio[keep], kind="stable")[:max(limit - hard.size, 1)]]
+        soft_mask = np.zeros_like(soft_mask)
+        soft_mask[keep] = True
+        tracker.time_cut = True
     tracker.soft_mask, tracker.hard_mask = soft_mask, hard_mask
     soft_rows, hard_rows = np.flatnonzero(soft_mask), np.flatnonzero(hard_mask)
+    tracker.round_rows, tracker.last_eval_t = len(soft_rows) + len(hard_rows), None
     tracker.soft_rows, tracker.hard_rows, tracker.key = soft_rows, hard_rows, None
     n = problem.parameterization.n_params
     y0 = np.clip((x_start - tracker.lower) / tracker.span, 0, 1)
@@ -462,7 +500,9 @@ def _round(tracker: _Tracker, x_start, algorithm, formulation, max_evals, time_l
         opt.set_param("dual_maxeval", 200)
     opt.set_maxeval(int(max_evals))
     if time_left is not None:
-        opt.set_maxtime(max(time_left, 1e-3))
+        # nlopt looks at its clock after each evaluation: the step begun last must end by the limit
+        step_s = 0.0 if tracker.step_cost is None else tracker.step_cost * tracker.round_rows ** 2
+        opt.set_maxtime(max(time_left - step_s, 1e-3))
     try:
         opt.optimize(z0)
     except (nlopt.RoundoffLimited, nlopt.runtime_error, RuntimeError) as exc:
@@ -527,7 +567,8 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
             time_left = None
             if budget.time_limit_s is not None:
                 time_left = budget.time_limit_s - tracker.elapsed()
-                if time_left <= round_s:
+                if time_left <= round_s or (tracker.step_cost is not None and
+                                            tracker.step_cost * _MIN_ROUND_ROWS ** 2 > time_left):
                     stopped_by = "time"
                     break
             before = tracker.best[:2]
@@ -548,6 +589,8 @@ def run_start(problem: LayoutProblem, x0, seed, budget: Budget = Budget(), *,
             x_round = tracker.best[2] if tracker.best[1] <= _FEASIBLE_TOL_MM else tracker.values[0]
     except KeyboardInterrupt:
         interrupted, stopped_by = True, "interrupt"
+    if tracker.time_cut and stopped_by in ("budget", "converged"):
+        stopped_by = "time"     # rows were left out for the clock: not the run the budget alone gives
     score, violation, x = tracker.best
     return StartResult(x=x, x0=x0, score=float(score), start_score=float(start.score),
                        violation_mm=float(violation), n_evals=tracker.n_evals,

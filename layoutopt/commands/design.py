@@ -175,6 +175,9 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
+    import time
+
+    started = time.perf_counter()   # --time-limit-s counts from here: the setup is part of the run
     from layoutopt.design import (DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
                                   DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
                                   design_layout_on_body, measured_group_spreads, read_per_group_file,
@@ -251,7 +254,8 @@ def _run(args) -> int:
                 callback=bar, checkpoint_path=checkpoint,
                 resume=resume, body_name=body_name, body_scale=scale, runner=runner,
                 shortlist=shortlist, score_mode=args.shortlist_mode or DEFAULT_SHORTLIST_MODE,
-                on_task_done=bar.task_done, counts_from=counts_from, spread_from="soft-tissue simulation")
+                on_task_done=bar.task_done, counts_from=counts_from, spread_from="soft-tissue simulation",
+                started=started)
     finally:
         bar.close()
     write_layout(out, outcome.layout)

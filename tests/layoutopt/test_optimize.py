@@ -1,6 +1,7 @@
 """Tests of the nlopt layout optimizer (layoutopt.optimize) on analytic cylinders and spheres."""
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -146,6 +147,37 @@ def test_time_limit(problem, start):
     result = run_start(problem, start, 0, Budget(max_evals=10 ** 6, time_limit_s=0.3, round_evals=50))
     assert result.stopped_by in ("time", "converged")
     assert result.elapsed_s < 5.0
+
+
+def test_clock_limits_the_rows_a_round_passes(problem, start, monkeypatch):
+    # SLSQP's step costs about rows**2 and cannot be stopped inside: with a clock, a round passes
+    # only the rows one step can take in time (here the first round's cap, made tiny), and says so
+    import layoutopt.optimize as optimize
+
+    passed = []
+    real = optimize.evaluate_problem
+
+    def spy(problem, x, *, soft_rows=None, hard_rows=None, **kw):
+        if soft_rows is not None:
+            passed.append(len(soft_rows) + len(hard_rows))
+        return real(problem, x, soft_rows=soft_rows, hard_rows=hard_rows, **kw)
+
+    monkeypatch.setattr(optimize, "evaluate_problem", spy)
+    free = run_start(problem, start, 0, SMALL_BUDGET)
+    assert free.stopped_by != "time" and max(passed) > 3
+    monkeypatch.setattr(optimize, "_FIRST_ROUND_ROWS", 3)
+    passed.clear()
+    cut = run_start(problem, start, 0, Budget(max_evals=5, round_evals=5, time_limit_s=1e4))
+    assert cut.n_evals == 5 and max(passed) <= 3
+    assert cut.stopped_by == "time"        # not reproducible as a budget's end would be
+
+
+def test_a_clock_that_never_binds_changes_nothing(problem, start):
+    free = run_start(problem, start, 0, SMALL_BUDGET)
+    timed = run_start(problem, start, 0, replace(SMALL_BUDGET, time_limit_s=1e4))
+    assert timed.stopped_by == free.stopped_by != "time"
+    np.testing.assert_array_equal(timed.x, free.x)
+    assert timed.n_evals == free.n_evals
 
 
 def test_run_start_errors(problem, start):

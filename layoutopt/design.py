@@ -112,8 +112,12 @@ DEFAULT_SHORTLIST_FRAMES = 300
 #: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
 SHORTLIST_TIME_SHARE = 0.2
 
-#: Share of a design's time limit kept for the end: markers put on the skin, margins, the file written.
+#: Share of a design's time limit kept for the end: markers put on the skin, margins, the file
+#: written and checked; plus :data:`FINISH_S_PER_MARKER` (the command's check of a 120-marker
+#: layout took 5.5 s on the shared 2-core machine), at most :data:`FINISH_MAX_SHARE` in all.
 FINISH_TIME_SHARE = 0.1
+FINISH_S_PER_MARKER = 0.05
+FINISH_MAX_SHARE = 0.3
 
 #: The scoring mode of the shortlist: the causal labeler (what a live system gets).
 DEFAULT_SHORTLIST_MODE = "online"
@@ -446,8 +450,10 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if time_limit_s is not None:
         # the shortlist's simulated labeling and the final layout are part of the run: the starts
         # leave them a share of the time, and what the setup took is spent
-        share = 1.0 - FINISH_TIME_SHARE - (SHORTLIST_TIME_SHARE if shortlist and shortlist > 1 else 0.0)
-        starts_limit_s = max(share * float(time_limit_s) - (time.perf_counter() - started), 1e-3)
+        finish_s = min(FINISH_TIME_SHARE * float(time_limit_s) + FINISH_S_PER_MARKER * len(setup.marker_group),
+                       FINISH_MAX_SHARE * float(time_limit_s))
+        share = 1.0 - (SHORTLIST_TIME_SHARE if shortlist and shortlist > 1 else 0.0)
+        starts_limit_s = max(share * float(time_limit_s) - finish_s - (time.perf_counter() - started), 1e-3)
     result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,
                            max_total_evals=max_total_evals, seed=int(seed), time_limit_s=starts_limit_s,
                            algorithm=ALGORITHM, callback=callback, checkpoint_path=checkpoint_path,
@@ -469,7 +475,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         settings["min_visibility"] = float(setup.problem.visibility.min_fraction)
     x = result.x
     left_s = None if time_limit_s is None else float(time_limit_s) - (time.perf_counter() - started)
-    if shortlist and shortlist > 1 and left_s is not None and left_s - FINISH_TIME_SHARE * time_limit_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
+    if shortlist and shortlist > 1 and left_s is not None and left_s - finish_s < 0.5 * SHORTLIST_TIME_SHARE * time_limit_s:
         # the starts overran their share (a large suit's evaluations are slow): scoring would break the limit
         settings["shortlist_skipped"] = f"time: {max(left_s, 0.0):.0f} s left of {float(time_limit_s):g}"
         log.info("shortlist skipped: %s", settings["shortlist_skipped"])

@@ -844,6 +844,10 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
                     tasks_done[0] += 1
                     if wave[-1].interrupted:
                         break
+                    if wave[-1].stopped_by == "time":
+                        # it had all the time left and judged it too short for a round: so would the next
+                        stopped_by = "time"
+                        break
                     try:
                         progress(Progress(task.start_index, wave[-1].n_evals, wave[-1].score,
                                           wave[-1].score, 0.0, n_tasks_done=tasks_done[0]))

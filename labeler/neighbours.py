@@ -35,7 +35,7 @@ from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 from labeler.tables import SearchTables
-from labeler.ties import settle_ties
+from labeler.ties import option_z2, settle_ties
 
 _OBSERVED = int(STATUS_OBSERVED)
 
@@ -311,8 +311,8 @@ def _option_cost(tables, table, g, a, lm, lp):
     if len(lm) == 0:
         return None
     tb = tables
-    c = _option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
-                     np.asarray(a, dtype=np.int64), lm, lp)
+    c = option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
+                  np.asarray(a, dtype=np.int64), lm, lp, len(lm))
     return None if c < 0 else c
 
 def refine(tables: SearchTables, state: FrameState, cands) -> None:
@@ -539,28 +539,6 @@ def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, acc
         float(tb.settings.neighbour_margin), acc, pair)
     for mk, p, st, c in zip(out_m.tolist(), out_p.tolist(), out_s.tolist(), out_c.tolist()):
         child_result[mk] = (p, st, c)
-
-
-@njit(cache=True, nogil=True)
-def _option_z2(range_known, mean, zden, d, members, a, lm, lp):
-    """Sum of squared z-scores of assignment ``a``'s distances to the located markers; -1 when none is known.
-
-    ``members`` (S,) are the group's markers per slot, ``a`` (S,) its points
-    (-1 unseen), ``lm``, ``lp`` (L,) the located markers and their points.
-    """
-    total = 0.0
-    any_known = False
-    for s in range(len(a)):
-        p = a[s]
-        if p < 0:
-            continue
-        m = members[s]
-        for b in range(len(lm)):
-            if range_known[m, lm[b]]:
-                any_known = True
-                z = (d[p, lp[b]] - mean[m, lm[b]]) / zden[m, lm[b]]
-                total += z * z
-    return total if any_known else -1.0
 
 
 @njit(cache=True, nogil=True)

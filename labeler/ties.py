@@ -16,12 +16,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["settle_ties"]
+__all__ = ["option_z2", "settle_ties"]
 
 
 @njit(cache=True, nogil=True)
-def _z2(range_known, mean, zden, d, members, a, lm, lp, n_l):
-    """Sum of squared z-scores of assignment ``a`` to the first ``n_l`` located markers; -1 when none is known."""
+def option_z2(range_known, mean, zden, d, members, a, lm, lp, n_l):
+    """Sum of squared z-scores of assignment ``a``'s distances to the first ``n_l`` located markers; -1 when none is known.
+
+    ``members`` (S,) are the group's markers per slot, ``a`` (S,) its points
+    (-1 unseen), ``lm``, ``lp`` (L,) the located markers and their points.
+    """
     total = 0.0
     any_known = False
     for s in range(len(a)):
@@ -207,7 +211,7 @@ def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, ass
         known = True
         for u in range(n_pick):
             i = picked[u]
-            c = _z2(range_known, mean, zden, d, member_table[g], assign[i], lm, lp, n_l)
+            c = option_z2(range_known, mean, zden, d, member_table[g], assign[i], lm, lp, n_l)
             if c < 0:
                 known = False
                 break

@@ -110,7 +110,9 @@ def test_a_rig_bone_without_segment_is_named(default_yaml):
 
 
 @settings(max_examples=40, deadline=None)
-@given(arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(1, 9)), elements=st.floats(0.0, 1.0)))
+# subnormal weights (5e-324) underflow to 0 when renormalised: a weight that small is no influence
+@given(arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(1, 9)),
+              elements=st.floats(0.0, 1.0, allow_subnormal=False)))
 def test_top_weights_keeps_the_largest_and_sums_to_one(dense):
     dense = dense.copy()
     dense[:, 0] += 1e-3  # at least one positive weight per row

@@ -37,6 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
+# the shared real trials and how `labeler evaluate` builds their frames: one home, the speed benchmark
+from label_speed import REAL_TRIALS, real_trial_case
+
 KEYS = ("accuracy", "wrong_label_rate", "ambiguous_rate", "frames_fully_correct", "median_ms_per_frame",
         "p99_ms_per_frame")
 CONDITIONS = {
@@ -45,8 +48,6 @@ CONDITIONS = {
 }
 LAGS = (0, 10)
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
-REAL = (("cmu_c3d/01_01.c3d", "cmu41"), ("opensim_core/subject01_walk1.trc", "gait2392"),
-        ("c3d_org_samples/vicon_zerowire.c3d", "pig"))
 
 
 def _design(path: Path | None) -> Path:
@@ -83,22 +84,11 @@ def simulated(layout_path: Path, seeds, frames: int) -> dict:
     return out
 
 
-def _overhead(trial, spec) -> tuple[float, float]:
+def _overhead(path, groups) -> tuple[float, float]:
     """Median and p99 (ms) of the online labeler's own work per push, beyond the per-frame search."""
-    from labeler.evaluate import corrupt_points, default_fit_frames
-    from labeler.markerset import markerset_from_trajectories
     from labeler.online import label_trial_online
-    from labeler.search import Labeler
 
-    cols = spec.marker_columns(trial.labels)
-    n_fit = default_fit_frames(trial.n_frames)
-    ms = markerset_from_trajectories(trial.points[:n_fit, cols], spec.markers, dict(spec.groups),
-                                     parents=dict(spec.parents))
-    truth_col = np.full(trial.n_markers, -1, dtype=np.int64)
-    truth_col[cols] = np.arange(len(cols))
-    obs = corrupt_points(trial.points[n_fit:], truth_col, dropout=0.1, ghosts=3, rng=0)
-    frames = [obs.points[f, obs.point_mask[f]] for f in range(obs.true_labels.shape[0])]
-    lab = Labeler(ms)
+    lab, frames, _ = real_trial_case(path, groups, dropout=0.1, ghosts=3, seed=0)
     own = lab.label_trial(frames, trajectories=False)
     live = label_trial_online(lab, frames, search=own)
     extra = live.elapsed_ms - own.elapsed_ms
@@ -111,7 +101,7 @@ def real_trials() -> list:
     from labeler.trials import read_trial
 
     out = []
-    for rel, groups in REAL:
+    for rel, groups in REAL_TRIALS:
         path = DATA / rel
         if not path.exists():
             print(f"skipping {rel}: {path} not found", file=sys.stderr)
@@ -123,7 +113,7 @@ def real_trials() -> list:
             d = ev.score.as_dict()
             row = {"trial": rel, "groups": groups, "lag": lag, **{k: float(d[k]) for k in KEYS}}
             if lag == 0:
-                row["overhead_median_ms_per_frame"], row["overhead_p99_ms_per_frame"] = _overhead(trial, spec)
+                row["overhead_median_ms_per_frame"], row["overhead_p99_ms_per_frame"] = _overhead(path, groups)
             print(f"{rel} lag {lag}: " + ", ".join(f"{k} {v:.5g}" for k, v in row.items() if isinstance(v, float)),
                   file=sys.stderr, flush=True)
             out.append(row)

@@ -9,6 +9,8 @@ go through :func:`triangle_mesh`. Queries:
 
 - :func:`cast_rays`: hits of rays (first, or all along each ray);
 - :func:`closest_points`: the closest surface point, its distance and face;
+- :func:`surface_normals`: smooth unit normals at surface points (vertex
+  normals interpolated by barycentric coordinates);
 - :func:`segments_blocked`: whether each segment crosses a mesh (occlusion;
   one embree scene per call, for meshes posed anew every frame).
 
@@ -22,9 +24,16 @@ import weakref
 import numpy as np
 import trimesh
 
-__all__ = ["body_mesh", "cast_rays", "closest_points", "segments_blocked", "triangle_mesh"]
+try:  # the one guard of embreex: a dependency on x86_64 only (trimesh's numpy ray cast elsewhere)
+    from embreex import rtcore, rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+except ImportError:
+    rtcore = rtcore_scene = TriangleMesh = None
+
+__all__ = ["body_mesh", "cast_rays", "closest_points", "segments_blocked", "surface_normals", "triangle_mesh"]
 
 _BODY_MESHES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_UNSCALED_INTERSECTORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def triangle_mesh(vertices, faces) -> trimesh.Trimesh:
@@ -60,7 +69,7 @@ def body_mesh(body) -> trimesh.Trimesh:
     return mesh
 
 
-def cast_rays(mesh: trimesh.Trimesh, origins, directions, *, multiple_hits: bool):
+def cast_rays(mesh: trimesh.Trimesh, origins, directions, *, multiple_hits: bool, scale_to_box: bool = True):
     """Hits of rays ``origins + t * directions`` (t > 0) on ``mesh``.
 
     Parameters
@@ -69,6 +78,11 @@ def cast_rays(mesh: trimesh.Trimesh, origins, directions, *, multiple_hits: bool
     origins, directions : (R, 3) float, mm
     multiple_hits : bool
         Every hit along each ray, or only the first.
+    scale_to_box : bool
+        With embree, cast in a copy of the mesh scaled to a unit box
+        (trimesh's ``mesh.ray``, the default); False casts in the mesh's own
+        millimetres (embree's float32 there; its intersector is kept per mesh
+        like ``mesh.ray``). Without embree both are trimesh's numpy ray cast.
 
     Returns
     -------
@@ -78,8 +92,17 @@ def cast_rays(mesh: trimesh.Trimesh, origins, directions, *, multiple_hits: bool
     index_tri : (H,) int64
         The face of each hit.
     """
-    locations, index_ray, index_tri = mesh.ray.intersects_location(origins, directions, multiple_hits=multiple_hits)
+    intersector = mesh.ray if scale_to_box or not trimesh.ray.has_embree else _unscaled_intersector(mesh)
+    locations, index_ray, index_tri = intersector.intersects_location(origins, directions, multiple_hits=multiple_hits)
     return locations, index_ray, index_tri
+
+
+def _unscaled_intersector(mesh: trimesh.Trimesh):
+    """Embree's intersector on ``mesh`` in its own units, built once per mesh (its scene is cached on it)."""
+    intersector = _UNSCALED_INTERSECTORS.get(mesh)
+    if intersector is None:
+        intersector = _UNSCALED_INTERSECTORS[mesh] = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh, scale_to_box=False)
+    return intersector
 
 
 def closest_points(mesh: trimesh.Trimesh, points):
@@ -87,11 +110,35 @@ def closest_points(mesh: trimesh.Trimesh, points):
     return trimesh.proximity.closest_point(mesh, points)
 
 
+def surface_normals(mesh: trimesh.Trimesh, face_index, barycentric) -> np.ndarray:
+    """Smooth unit normals at surface points: the vertex normals interpolated.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    face_index : (P,) int
+        The face of each point.
+    barycentric : (P, 3) float
+        The point's barycentric coordinates in its face.
+
+    Returns
+    -------
+    (P, 3) float64
+        Outward unit normals; the face normal where the interpolated one
+        vanishes (opposite vertex normals).
+    """
+    face_index = np.asarray(face_index, dtype=np.int64)
+    n = np.einsum("pk,pkj->pj", barycentric, mesh.vertex_normals[mesh.faces[face_index]])
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    bad = norm[:, 0] < 1e-9
+    n[bad] = mesh.face_normals[face_index[bad]]
+    norm[bad] = 1.0
+    return n / norm
+
+
 @functools.lru_cache(maxsize=1)
 def _embree_device():
     """One embree device for every scene (creating a device per frame costs milliseconds)."""
-    from embreex import rtcore
-
     return rtcore.EmbreeDevice()
 
 
@@ -115,13 +162,8 @@ def segments_blocked(vertices: np.ndarray, faces: np.ndarray, origins: np.ndarra
     """
     if len(faces) == 0 or len(origins) == 0:
         return np.zeros(len(origins), dtype=bool)
-    try:
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:  # embreex is a dependency on x86_64 only: trimesh's numpy ray cast
-        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
-        intersector = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
-        locations, ray_index, _ = intersector.intersects_location(origins, directions, multiple_hits=False)
+    if rtcore_scene is None:  # no embreex: trimesh's numpy ray cast
+        locations, ray_index, _ = cast_rays(triangle_mesh(vertices, faces), origins, directions, multiple_hits=False)
         out = np.zeros(len(origins), dtype=bool)
         ray_index = np.asarray(ray_index, dtype=np.int64)
         locations = np.asarray(locations, dtype=np.float64).reshape(-1, 3)

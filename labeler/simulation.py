@@ -68,6 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from body_models.meshqueries import body_mesh, cast_rays, closest_points, surface_normals
 from body_models.skeleton import forward_kinematics
 from body_models.skinning import skin_points, surface_skin_weights
 from labeler.cameras import CameraRing, SimulationError, _fail
@@ -155,20 +156,6 @@ def _number(name: str, value, lo: float = 0.0, hi: float = np.inf) -> float:
     return x
 
 
-def _rest_mesh(body) -> trimesh.Trimesh:
-    return trimesh.Trimesh(vertices=np.asarray(body.vertices, dtype=np.float64), faces=np.asarray(body.faces), process=False)
-
-
-def _surface_normals(mesh: trimesh.Trimesh, face_index: np.ndarray, barycentric: np.ndarray) -> np.ndarray:
-    """Smooth (vertex-normal interpolated) unit normals at surface points."""
-    n = np.einsum("pk,pkj->pj", barycentric, mesh.vertex_normals[mesh.faces[face_index]])
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    bad = norm[:, 0] < 1e-9
-    n[bad] = mesh.face_normals[face_index[bad]]
-    norm[bad] = 1.0
-    return n / norm
-
-
 def place_markers(body, markerset, *, marker_radius_mm: float = 7.0, skinning: str = "surface") -> PlacedMarkers:
     """Place a marker set on a body in its rest pose.
 
@@ -239,13 +226,13 @@ def place_markers(body, markerset, *, marker_radius_mm: float = 7.0, skinning: s
         i = int(np.flatnonzero(~np.all(np.isfinite(local), axis=1))[0])
         _fail(f"place_markers(markerset) position of {markerset.names[i]!r}", "finite group-frame coordinates", local[i])
     world = np.einsum("mij,mj->mi", rest[segment, :3, :3], local) + rest[segment, :3, 3]
-    mesh = _rest_mesh(body)
-    closest, _, face_index = trimesh.proximity.closest_point(mesh, world)
+    mesh = body_mesh(body)
+    closest, _, face_index = closest_points(mesh, world)
     face_index = np.asarray(face_index, dtype=np.int64)
     bary = trimesh.triangles.points_to_barycentric(mesh.triangles[face_index], closest)
     bary = np.clip(bary, 0.0, None)
     bary /= bary.sum(axis=1, keepdims=True)
-    normals = _surface_normals(mesh, face_index, bary)
+    normals = surface_normals(mesh, face_index, bary)
     height = np.einsum("mj,mj->m", world - closest, normals)
     on_skin = height < 0.5 * radius
     centre = np.where(on_skin[:, None], closest + radius * normals, world)
@@ -291,23 +278,17 @@ def _ghosts_inside(body, transforms, rest, frame_index, rng) -> np.ndarray:
     p = len(frame_index)
     if p == 0:
         return np.zeros((0, 3))
-    mesh = _rest_mesh(body)
+    mesh = body_mesh(body)
     area = mesh.area_faces
     face = rng.choice(len(area), size=p, p=area / area.sum())
     r1, r2 = rng.random(p), rng.random(p)
     s = np.sqrt(r1)
     bary = np.column_stack([1 - s, s * (1 - r2), s * r2])
     surface = np.einsum("pk,pkj->pj", bary, mesh.triangles[face])
-    normal = _surface_normals(mesh, face, bary)
+    normal = surface_normals(mesh, face, bary)
     depth = rng.uniform(*_GHOST_DEPTH_MM, size=p)
     origin = surface - 0.01 * normal
-    if trimesh.ray.has_embree:
-        from trimesh.ray.ray_pyembree import RayMeshIntersector
-
-        intersector = RayMeshIntersector(mesh, scale_to_box=False)
-    else:
-        intersector = mesh.ray
-    loc, ray, _ = intersector.intersects_location(origin, -normal, multiple_hits=False)
+    loc, ray, _ = cast_rays(mesh, origin, -normal, multiple_hits=False, scale_to_box=False)
     thickness = np.zeros(p)
     thickness[ray] = np.linalg.norm(loc - origin[ray], axis=1)
     depth = np.minimum(depth, _GHOST_MAX_THICKNESS_FRACTION * thickness)

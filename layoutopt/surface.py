@@ -82,7 +82,7 @@ from scipy.interpolate import RectBivariateSpline
 from scipy.spatial import cKDTree
 
 from body_models.groups import GROUP_NAMES, LIMB_GROUPS
-from body_models.meshqueries import body_mesh, cast_rays, closest_points, triangle_mesh
+from body_models.meshqueries import body_mesh, cast_rays, closest_points, surface_normals, triangle_mesh
 from layoutopt.errors import LayoutoptError
 from layoutopt.regions import allowed_mask, bounds_for_group, chart_kind, region_margin, region_weight
 
@@ -927,11 +927,8 @@ def project_to_surface(body, world_points, *, faces_mask=None) -> SurfaceProject
     points, _, tri = closest_points(mesh, pts)
     tri = np.asarray(tri, dtype=np.int64)
     bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], points)
-    full = body_mesh(body)
-    vn = np.asarray(full.vertex_normals)
     body_face = index[tri]
-    normal = np.einsum("ij,ijk->ik", bary, vn[faces[body_face]])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), _EPS)
+    normal = surface_normals(body_mesh(body), body_face, bary)
     return SurfaceProjection(body_face, bary, normal, points)
 
 

@@ -53,6 +53,7 @@ __all__ = [
     "key_node_at",
     "load_yaml_data",
     "load_yaml_file",
+    "read_yaml_text",
     "node_at",
     "node_data",
 ]
@@ -194,12 +195,26 @@ def load_yaml_file(path, *, error=YamlFileError, what: str = "YAML file", syntax
     ...
     body_models.yamlfiles.YamlFileError: absent.yaml: expected a readable groups YAML file, got No such file or directory
     """
+    text = read_yaml_text(path, error=error, what=what)
+    return load_yaml_data(text, source=str(path), error=error, syntax_message=syntax_message)
+
+
+def read_yaml_text(path, *, error=YamlFileError, what: str = "YAML file") -> str:
+    """The text of a YAML file (UTF-8), or ``error("PATH: expected a readable WHAT, got REASON")``.
+
+    How :func:`load_yaml_file` reads a file; a reader that walks the nodes
+    alone (:func:`load_yaml` of the text, no plain data) calls it directly.
+
+    >>> read_yaml_text("absent.yaml", what="layout file")
+    Traceback (most recent call last):
+    ...
+    body_models.yamlfiles.YamlFileError: absent.yaml: expected a readable layout file, got No such file or directory
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise error(f"{path}: expected a readable {what}, got {getattr(exc, 'strerror', None) or exc}") from None
-    return load_yaml_data(text, source=str(path), error=error, syntax_message=syntax_message)
 
 
 def node_at(root, *keys):

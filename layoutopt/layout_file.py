@@ -54,7 +54,7 @@ from body_models.commandline import software_version
 from body_models.files import write_text_atomic
 from body_models.mesh import load_default_body
 from body_models.meshqueries import body_mesh, closest_points
-from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml
+from body_models.yamlfiles import Flow, YamlReader, dump_yaml, line_of, load_yaml, read_yaml_text
 from labeler.markerset_file import LAYOUT_SCHEMA
 from layoutopt.describe import describe_layout_markers
 from layoutopt.errors import LayoutoptError
@@ -994,16 +994,11 @@ def read_layout(path, *, body=None, tol_mm: float = 2.0) -> Layout:
     Raises
     ------
     LayoutFileError
-        Naming the file and line: YAML syntax errors, missing or unknown
-        fields, wrong types, unknown groups, markers off the surface.
+        ``PATH: expected a readable layout file, got REASON`` for a file that
+        cannot be read; naming the file and line: YAML syntax errors, missing
+        or unknown fields, wrong types, unknown groups, markers off the surface.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LayoutFileError(f"{path}: no such layout file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LayoutFileError(f"{path}: cannot read layout file: {exc}") from None
+    text = read_yaml_text(path, error=LayoutFileError, what="layout file")
     return layout_from_yaml(text, source=str(path), body=body, tol_mm=tol_mm)
 
 

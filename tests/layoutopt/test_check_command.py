@@ -128,7 +128,7 @@ def test_bad_files_exit_2_with_the_line(tmp_path, capsys):
     assert err == (f"layoutopt: error: {path} line {line}: markers[8].group: unknown group 'thigh_x' "
                    "(expected one of pelvis, thigh_l, thigh_r)\n")
     assert main(["check", str(tmp_path / "missing.yaml")]) == 2
-    assert "no such layout file" in capsys.readouterr().err
+    assert "missing.yaml: expected a readable layout file, got No such file or directory" in capsys.readouterr().err
 
 
 def test_without_surface_records_another_body_is_refused():

@@ -231,7 +231,7 @@ def test_bad_fields_are_refused_with_their_line(edit, message):
 
 
 def test_missing_file_and_empty_document(tmp_path):
-    with pytest.raises(LayoutFileError, match="no such layout file"):
+    with pytest.raises(LayoutFileError, match=r"nope\.yaml: expected a readable layout file, got No such file or directory"):
         read_layout(tmp_path / "nope.yaml")
     with pytest.raises(LayoutFileError, match=r"e\.yaml line 1: expected a layout \(asymmark-layout/1\), got an empty"):
         layout_from_yaml("# nothing\n", source="e.yaml")

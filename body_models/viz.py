@@ -1,7 +1,7 @@
 """Off-screen pictures of bodies: coloured by segment group, at rest or posed.
 
-pyvista is imported inside the functions, so importing this module is cheap;
-rendering happens off-screen (``pyvista.OFF_SCREEN = True``).
+Imports pyvista and matplotlib (import this module only where pictures are
+made); rendering happens off-screen (``pyvista.OFF_SCREEN = True``).
 """
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ import logging
 from pathlib import Path
 
 import numpy as np
+import pyvista as pv
+from matplotlib import colormaps
+from matplotlib.colors import to_rgb
 
 from body_models.errors import BodyModelError
 from body_models.skinning import skin_points
@@ -60,9 +63,6 @@ def group_colours(group_names) -> np.ndarray:
     >>> group_colours(["head", "my_group"]).shape
     (2, 3)
     """
-    from matplotlib import colormaps
-    from matplotlib.colors import to_rgb
-
     tab = colormaps["tab20"]
     out = []
     for i, name in enumerate(group_names):
@@ -77,8 +77,6 @@ def vertex_colours(body, *, show_bands: bool = True) -> np.ndarray:
     -------
     (V, 3) uint8
     """
-    from matplotlib.colors import to_rgb
-
     palette = np.vstack([group_colours(body.group_names), to_rgb(NO_GROUP_COLOUR)])
     colours = palette[np.where(body.vertex_group >= 0, body.vertex_group, len(body.group_names))]
     if show_bands:
@@ -106,8 +104,6 @@ def posed_vertices(body, transforms) -> np.ndarray:
 
 
 def _polydata(vertices, faces, colours):
-    import pyvista as pv
-
     cells = np.hstack([np.full((len(faces), 1), 3, dtype=np.int64), np.asarray(faces, dtype=np.int64)]).ravel()
     mesh = pv.PolyData(np.asarray(vertices, dtype=np.float64), cells)
     mesh.point_data["rgb"] = colours
@@ -137,8 +133,6 @@ def _set_view(plotter, view, bounds_centre, distance):
 
 
 def _start(window_size, shape, **kwargs):
-    import pyvista as pv
-
     pv.OFF_SCREEN = True
     try:
         pv.vtk_verbosity("off")  # silences VTK's "bad X server connection" notice
@@ -148,7 +142,6 @@ def _start(window_size, shape, **kwargs):
 
 
 def _check_view_names(views):
-
     unknown = [v for v in views if v not in VIEWS]
     if unknown:
         raise BodyModelError(f"views: expected names among {list(VIEWS)}, got {unknown}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import ezc3d
 import numpy as np
 
 from body_models.files import atomic_output
@@ -42,8 +43,6 @@ def _c3d_header_frames(path: Path) -> int | None:
 
 
 def _open_c3d(path: Path):
-    import ezc3d
-
     try:
         return ezc3d.c3d(str(path), extract_forceplat_data=False)
     except Exception as exc:  # ezc3d raises RuntimeError/IOError variants
@@ -205,8 +204,6 @@ def write_c3d(path, labels, points, *, rate_hz, status=None, ghosts=None, up: st
     >>> read_c3d(p, up="z").labels
     ('a', 'b', '*0')
     """
-    import ezc3d
-
     labels, pts, rate_hz, st, gh = check_trial_arrays(labels, points, rate_hz, status, ghosts)
     t, m = pts.shape[:2]
     g = gh.shape[1]

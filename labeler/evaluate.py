@@ -36,6 +36,7 @@ from .marker_groups import GroupSpec, load_groups
 from .markerset import MarkerSet, markerset_from_trajectories
 from .metrics import LabelingScore, point_outcomes, score_labels
 from .observations import BURST_FRAMES, GHOSTS_INSIDE_FRACTION, Observations, observe
+from .search import Labeler
 from .trials import Trial
 
 __all__ = ["Evaluation", "EvaluationError", "corrupt_points", "evaluate_trial", "default_fit_frames"]
@@ -217,8 +218,6 @@ def evaluate_trial(
         The groups do not fit the trial, or the fit frames do not show a
         group's markers together.
     """
-    from .search import Labeler
-
     if not isinstance(trial, Trial):
         raise EvaluationError(f"trial: expected a Trial, got {type(trial).__name__}")
     spec = groups if isinstance(groups, GroupSpec) else load_groups(groups)

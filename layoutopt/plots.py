@@ -29,6 +29,10 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import PercentFormatter
+
 from body_models.files import atomic_output, write_text_atomic
 from layoutopt.errors import LayoutoptError
 
@@ -222,10 +226,6 @@ def plot_robustness(curves, path=None, *, metrics: Sequence[str] = ("accuracy", 
     >>> [ax.get_xlabel() for ax in fig.axes][-1]
     'dropout rate (fraction of marker samples)'
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import PercentFormatter
-
     metrics = [metrics] if isinstance(metrics, str) else list(metrics)
     if not metrics:
         raise PlotError("metrics: expected at least one metric name, got none")

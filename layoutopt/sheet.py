@@ -33,7 +33,13 @@ import textwrap
 from pathlib import Path
 from typing import Sequence
 
+import matplotlib.image
+import matplotlib.patheffects as pe
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from body_models.files import atomic_output
 from body_models.viz import group_colours
@@ -105,9 +111,6 @@ class _Page:
     """A landscape page of ``paper`` with helpers placing axes in millimetres from the top left."""
 
     def __init__(self, paper: str):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         self.width, self.height = PAPER_SIZES_MM[paper]
         self.fig = Figure(figsize=(self.width / _MM_PER_IN, self.height / _MM_PER_IN))
         FigureCanvasAgg(self.fig)
@@ -230,8 +233,6 @@ def place_labels(points_px, marker_radius_px, label_size_px, bounds_px) -> np.nd
 
 def _draw_view(ax, view, layout, *, number_size=_FONT["number"], marker_scale=DEFAULT_MARKER_SCALE):
     """Show a rendered view in ``ax`` with its visible markers numbered."""
-    import matplotlib.patheffects as pe
-
     ax.imshow(view.image, interpolation="lanczos")
     ax.set_xlim(-0.5, view.image.shape[1] - 0.5)
     ax.set_ylim(view.image.shape[0] - 0.5, -0.5)
@@ -258,8 +259,6 @@ def _draw_view(ax, view, layout, *, number_size=_FONT["number"], marker_scale=DE
 
 
 def _legend(page: _Page, layout, y_mm: float) -> None:
-    from matplotlib.patches import Rectangle
-
     colours = group_colours(layout.group_names)
     counts = layout.group_counts()
     n = layout.n_groups
@@ -370,8 +369,6 @@ def _table_pages(paper: str, layout, top_mm: float, measurements=None) -> list[l
 
 
 def _draw_table(page: _Page, layout, rows, y_mm: float, *, first: bool, continued: bool) -> None:
-    from matplotlib.patches import Rectangle
-
     colours = dict(zip(layout.group_names, group_colours(layout.group_names)))
     width = page.width - 2 * _MARGIN_MM
     desc_w = width - sum(w for _, w, _ in _TABLE_COLUMNS)
@@ -418,8 +415,6 @@ def _draw_table(page: _Page, layout, rows, y_mm: float, *, first: bool, continue
 
 
 def _closeup_cell(page: _Page, layout, views, group: str, x_mm, y_mm, w_mm, h_mm) -> None:
-    from matplotlib.patches import Rectangle
-
     gi = layout.group_index(group)
     colour = group_colours(layout.group_names)[gi]
     members = layout.group_members(group)
@@ -516,8 +511,6 @@ def _check_paper(paper) -> str:
 
 
 def _stack_png(figures, path: Path, dpi: float) -> None:
-    import matplotlib.image
-
     images = []
     for fig in figures:
         fig.set_dpi(dpi)
@@ -565,8 +558,6 @@ def make_sheet(layout, body, path, *, paper: str = "a4", name: str | None = None
     SheetError
         Unknown paper, output type or ``png_pages``.
     """
-    from matplotlib.backends.backend_pdf import PdfPages
-
     path = Path(path)
     kind = path.suffix.lower()
     if kind not in (".pdf", ".png"):

@@ -18,7 +18,7 @@ Markers are numbered 1..M in layout order (:func:`marker_numbers`). Group
 colours are those of :func:`body_models.viz.group_colours` (one qualitative
 palette for the whole project).
 
-pyvista is imported inside the functions only.
+pyvista and matplotlib are imported at the top: import this module only where pictures are made.
 
 Marker centres in the world rest pose come from the layout's surface
 records (``surface_point + surface_offset_mm * surface_normal``) when every
@@ -37,6 +37,9 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import pyvista as pv
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from scipy import ndimage
 
 from body_models.meshqueries import body_mesh, cast_rays
@@ -349,16 +352,12 @@ def _check_views(views) -> list[str]:
 
 
 def _unit_sphere(resolution: int = 14):
-    import pyvista as pv
-
     sphere = pv.Sphere(radius=1.0, theta_resolution=resolution, phi_resolution=resolution)
     return np.asarray(sphere.points, dtype=np.float64), sphere.faces.reshape(-1, 4)[:, 1:]
 
 
 def _spheres(centres, radii, colours, resolution: int = 14):
     """One PolyData of spheres with per-point RGB (uint8) in ``rgb``."""
-    import pyvista as pv
-
     vs, fs = _unit_sphere(resolution)
     n = len(centres)
     points = (vs[None] * np.asarray(radii)[:, None, None] + np.asarray(centres)[:, None, :]).reshape(-1, 3)
@@ -370,8 +369,6 @@ def _spheres(centres, radii, colours, resolution: int = 14):
 
 
 def _body_polydata(body, colours, face_mask=None):
-    import pyvista as pv
-
     faces = np.asarray(body.faces, dtype=np.int64)
     if face_mask is not None:
         faces = faces[np.asarray(face_mask, dtype=bool)]
@@ -401,8 +398,6 @@ def _body_colours(body, *, highlight: str | None = None, tint: float = BODY_TINT
 
 def _start_plotter(size, off_screen=True):
     """A white plotter; off-screen ones skip multi-sampling (3x faster in software GL)."""
-    import pyvista as pv
-
     theme = copy.deepcopy(pv.global_theme)
     if off_screen:
         try:
@@ -433,9 +428,6 @@ def _snapshot(plotter, focal, direction, mm_per_px, size) -> np.ndarray:
 
 def _save_strip(views: Sequence[LayoutView], path) -> Path:
     """Write views side by side with their captions and numbers as a PNG (matplotlib)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     widths = [v.image.shape[1] for v in views]
     height = max(v.image.shape[0] for v in views)
     dpi = 100.0
@@ -714,8 +706,6 @@ def plot_layout_3d(body, layout, *, plotter=None, highlight_pairs=None, show_lab
     pyvista.Plotter
         Call ``.show()`` (in Jupyter see :func:`use_notebook_backend`) or ``.screenshot(path)``.
     """
-    import pyvista as pv
-
     _check_views([view])
     centres, radius = marker_display_centres(layout, body, marker_scale=marker_scale)
     shapes = highlight_shapes(layout, highlight_pairs)
@@ -768,8 +758,6 @@ def use_notebook_backend() -> str:
     Returns the backend chosen. Off-screen sessions (``PYVISTA_OFF_SCREEN``)
     always get ``'static'``.
     """
-    import pyvista as pv
-
     if not pv.OFF_SCREEN:
         try:
             pv.set_jupyter_backend("trame")

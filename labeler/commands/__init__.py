@@ -2,8 +2,8 @@
 
 Every module has the shape of :mod:`body_models.commandline`:
 ``add_parser(subparsers)`` adds its parser and ``run(args) -> int`` runs it.
-A command reads its options, calls the library (imported inside ``run``, so
-that ``labeler --help`` does not compile the search) and prints. The online
+A command imports the library at its top, reads its options, calls the
+library and prints. The online
 options shared by ``label`` and ``evaluate`` are in :mod:`labeler.commands.label`.
 """
 

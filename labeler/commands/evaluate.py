@@ -14,6 +14,10 @@ import math
 from body_models.commandline import json_value
 from labeler.commands import GROUPS_HELP
 from labeler.commands.label import add_online_arguments, check_lag
+from labeler.evaluate import evaluate_trial
+from labeler.marker_groups import load_groups
+from labeler.metrics import OUTCOMES
+from labeler.trials import read_trial
 
 __all__ = ["add_parser", "run"]
 
@@ -66,11 +70,6 @@ def _num(v, unit: str) -> str:
 
 def run(args) -> int:
     """Run ``labeler evaluate``; bad input raises a project error (printed by the CLI)."""
-    from labeler.evaluate import evaluate_trial
-    from labeler.marker_groups import load_groups
-    from labeler.metrics import OUTCOMES
-    from labeler.trials import read_trial
-
     check_lag(args)
     trial = read_trial(args.trial)
     spec = load_groups(args.groups, labels=trial.labels)

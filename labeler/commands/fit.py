@@ -13,7 +13,13 @@ import sys
 
 import numpy as np
 
+from body_models.files import check_output_path
 from labeler.commands import GROUPS_HELP
+from labeler.marker_groups import load_groups
+from labeler.markerset import markerset_from_trajectories
+from labeler.markerset_file import write_markerset
+from labeler.plausibility import trial_warnings
+from labeler.trials import TrialFileError, read_trial
 
 __all__ = ["add_parser", "run"]
 
@@ -31,13 +37,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``labeler fit``; bad input raises a project error (printed by the CLI)."""
-    from body_models.files import check_output_path
-    from labeler.marker_groups import load_groups
-    from labeler.markerset import markerset_from_trajectories
-    from labeler.markerset_file import write_markerset
-    from labeler.plausibility import trial_warnings
-    from labeler.trials import TrialFileError, read_trial
-
     check_output_path(args.out, inputs=[args.trial, args.groups])
     trial = read_trial(args.trial)
     spec = load_groups(args.groups, labels=trial.labels)

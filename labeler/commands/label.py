@@ -17,7 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from body_models.commandline import json_value
+from body_models.files import check_output_path, write_text_atomic
 from labeler.errors import LabelerError
+from labeler.markerset_file import read_markerset
+from labeler.plausibility import labeling_fit, trial_warnings
+from labeler.search import Labeler
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
+from labeler.trials import TrialFileError, read_trial, write_trial
 
 __all__ = ["add_online_arguments", "add_parser", "check_lag", "run"]
 
@@ -55,13 +61,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``labeler label``; bad input raises a project error (printed by the CLI)."""
-    from body_models.files import check_output_path, write_text_atomic
-    from labeler.markerset_file import read_markerset
-    from labeler.plausibility import labeling_fit, trial_warnings
-    from labeler.search import Labeler
-    from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
-    from labeler.trials import TrialFileError, read_trial, write_trial
-
     ext = Path(args.out).suffix.lower()
     if ext not in (".c3d", ".trc"):
         raise TrialFileError(f"--out: expected a .c3d or .trc file, got {args.out!r}")

@@ -18,8 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
+from body_models import viz
+from body_models.bvh import load_bvh
+from body_models.mesh import load_body_mesh, load_default_body, scale_body
+from body_models.motion import SYNTHETIC_MOTIONS, synthetic_motion
+from body_models.segments import segment_areas
+from body_models.skeleton import forward_kinematics
 from layoutopt.errors import CommandLineError
-from layoutopt.layout_file import layout_body
+from layoutopt.layout_file import LayoutError, layout_body, validate_layout_on_body
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -55,8 +61,6 @@ def load_body(args, *, layout=None):
     With a ``layout`` and no ``--mesh``, the default body is the layout's
     (:func:`layoutopt.layout_file.layout_body`), at ``--height-mm`` when given.
     """
-    from body_models.mesh import load_body_mesh, load_default_body, scale_body
-
     if args.mesh is None:
         given = [f"--{name}" for name in ("joints", "rig", "weights") if getattr(args, name) is not None]
         if given:
@@ -104,10 +108,6 @@ def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
     LayoutError
         No body for a layout not on the default body, or markers off the body's skin.
     """
-    from body_models.mesh import load_body_mesh, scale_body
-
-    from layoutopt.layout_file import LayoutError, validate_layout_on_body
-
     if mesh is None:
         if joints is not None or units is not None or up is not None:
             raise CommandLineError("--joints/--units/--up: expected together with --mesh, got no --mesh")
@@ -130,11 +130,7 @@ def body_for_layout(layout, *, mesh=None, joints=None, units=None, up=None):
 
 
 def load_motion(name: str, body, seed: int):
-    from body_models.motion import SYNTHETIC_MOTIONS, synthetic_motion
-
     if name.lower().endswith(".bvh"):
-        from body_models.bvh import load_bvh
-
         return load_bvh(Path(name), body.skeleton)
     if name not in SYNTHETIC_MOTIONS:
         raise CommandLineError(f"--motion: expected a synthetic motion ({', '.join(SYNTHETIC_MOTIONS)}) or a .bvh file, got {name!r}")
@@ -151,8 +147,6 @@ def summarise(body, motion=None) -> dict:
         ``n_vertices``, ``n_faces``, ``source``, and with a motion ``motion``
         {name, n_frames, rate_hz, duration_s}.
     """
-    from body_models.segments import segment_areas
-
     areas = segment_areas(body.vertices, body.faces, body.vertex_group, body.n_groups)
     counts = np.bincount(body.vertex_group[body.vertex_group >= 0], minlength=body.n_groups)
     out = {
@@ -189,13 +183,9 @@ def run(args) -> int:
     motion = load_motion(args.motion, body, args.seed) if args.motion else None
     summary = summarise(body, motion)
     if args.render is not None:
-        from body_models import viz
-
         if motion is None:
             viz.render_body(body, args.render)
         else:
-            from body_models.skeleton import forward_kinematics
-
             viz.render_pose_strip(body, forward_kinematics(body.skeleton, motion.q), args.render, title=motion.name)
         summary["render"] = str(args.render)
     if args.json:

@@ -18,6 +18,10 @@ import argparse
 import json
 from pathlib import Path
 
+from body_models.files import check_output_path
+from layoutopt.errors import CommandLineError
+from layoutopt.plots import MAX_PLOT_DPI, merge_curves, plot_robustness, read_curves
+
 __all__ = ["add_parser", "run"]
 
 
@@ -40,11 +44,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``layoutopt plot``; bad input raises a project error (printed by the CLI)."""
-    from body_models.files import check_output_path
-
-    from layoutopt.errors import CommandLineError
-    from layoutopt.plots import MAX_PLOT_DPI, merge_curves, plot_robustness, read_curves
-
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise CommandLineError(f"--out: expected a .png, .pdf or .svg file, got {str(args.out)!r}")
     if not 0 < args.dpi <= MAX_PLOT_DPI:

@@ -19,8 +19,13 @@ import json
 import logging
 from pathlib import Path
 
+from body_models.files import check_output_path
 from layoutopt.commands.body import body_for_layout
 from layoutopt.errors import CommandLineError
+from layoutopt.landmarks import marker_measurements
+from layoutopt.layout_file import read_layout
+from layoutopt.sheet import MAX_SHEET_DPI, make_sheet, table_rows
+from layoutopt.viz import VIEW_DIRECTIONS
 
 __all__ = ["add_parser", "run"]
 
@@ -29,8 +34,6 @@ _log = logging.getLogger(__name__)
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sheet`` on the ``layoutopt`` subparsers."""
-    from layoutopt.viz import VIEW_DIRECTIONS
-
     parser = subparsers.add_parser(
         "sheet", help="placement sheet of a layout (PDF pages or PNG) for suit makers",
         description="Draw a layout's placement sheet: front, back, left and right views of the body with numbered "
@@ -58,15 +61,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``layoutopt sheet``; bad input raises a project error (printed by the CLI)."""
-    from body_models.files import check_output_path
-
-    from layoutopt.layout_file import read_layout
-    from layoutopt.sheet import make_sheet
-
     if args.out.suffix.lower() not in (".pdf", ".png"):
         raise CommandLineError(f"--out: expected a .pdf or .png file, got {str(args.out)!r}")
-    from layoutopt.sheet import MAX_SHEET_DPI
-
     if not 0 < args.dpi <= MAX_SHEET_DPI:
         raise CommandLineError(f"--dpi: expected a resolution above 0 and at most {MAX_SHEET_DPI:g}, got {args.dpi}")
     check_output_path(args.out, inputs=[args.layout, args.mesh, args.joints])
@@ -75,9 +71,6 @@ def run(args) -> int:
     out = make_sheet(layout, body, args.out, paper=args.paper, name=args.name or args.layout.stem,
                      body_views=args.body_views, png_pages=args.png_pages, dpi=args.dpi)
     if args.json:
-        from layoutopt.landmarks import marker_measurements
-        from layoutopt.sheet import table_rows
-
         keys = ("number", "name", "group", "description", "x_mm", "y_mm", "z_mm", "diameter_mm")
         rows = [dict(zip(keys, r)) for r in table_rows(layout)]
         for r, m in zip(rows, marker_measurements(layout, body)):

@@ -8,8 +8,11 @@ of :data:`body_models.groups.GROUP_NAMES`), then :mod:`body_models.skeleton`
 (linear blend skinning) and :mod:`body_models.motion` (synthetic motions;
 :mod:`body_models.bvh` imports BVH). Other bodies come from mesh files through
 :mod:`body_models.meshfiles`; :mod:`body_models.segments` splits a mesh into the
-groups; :mod:`body_models.viz` renders. Every bad input raises
-:class:`body_models.errors.BodyModelError` or a subclass. The package also
+groups; :mod:`body_models.meshqueries` is the one place for queries on a mesh
+(one cached trimesh per body: closest points, normals, ray casts, occlusion);
+:mod:`body_models.viz` renders. Every bad input raises
+:class:`body_models.errors.BodyModelError` or a subclass (a failed write raises
+:class:`body_models.files.FileWriteError`, an ``OSError``). The package also
 holds what every layer shares: :mod:`body_models.files` (atomic writes),
 :mod:`body_models.yamlfiles` (the YAML layer) and
 :mod:`body_models.commandline` (the shape of the command lines).

@@ -5,6 +5,8 @@ fail if one of them shadows ours.
 """
 import importlib
 import importlib.metadata as metadata
+import inspect
+import pkgutil
 from importlib import resources
 from pathlib import Path
 
@@ -43,3 +45,25 @@ def test_body_data_ships_inside_the_package():
     assert data.joinpath("groups.yaml").is_file()
     size = Path(str(data.joinpath("default_body.npz"))).stat().st_size
     assert 100_000 < size < 1_000_000, f"default_body.npz is {size} bytes, expected a few hundred KB"
+
+
+ERROR_BASES = {"body_models": "BodyModelError", "labeler": "LabelerError", "layoutopt": "LayoutoptError"}
+
+
+@pytest.mark.parametrize("name", PACKAGES)
+def test_every_exception_derives_from_its_package_base(name):
+    base = getattr(importlib.import_module(f"{name}.errors"), ERROR_BASES[name])
+    assert issubclass(base, ValueError)
+    package = importlib.import_module(name)
+    classes = {}
+    for info in pkgutil.walk_packages(package.__path__, f"{name}."):
+        module = importlib.import_module(info.name)
+        for cls in vars(module).values():
+            if inspect.isclass(cls) and issubclass(cls, BaseException) and cls.__module__ == info.name:
+                classes[f"{info.name}.{cls.__name__}"] = cls
+    assert len(classes) > 5
+    # a failed write is an OSError (body_models.files), not bad input
+    stray = sorted(n for n, c in classes.items() if not issubclass(c, base) and n != "body_models.files.FileWriteError")
+    assert stray == [], f"exceptions not derived from {base.__name__}: {stray}"
+    if name == "body_models":
+        assert issubclass(classes["body_models.files.FileWriteError"], OSError)

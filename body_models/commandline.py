@@ -21,7 +21,6 @@ It lives in the lowest layer so that both command lines import it.
 from __future__ import annotations
 
 import argparse
-import importlib
 import importlib.metadata
 import logging
 import math
@@ -55,24 +54,25 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog.split()[0]}: error: {message}\n")
 
 
-def build_parser(prog: str, description: str, command_modules: Sequence[str]) -> argparse.ArgumentParser:
-    """The parser of a command line with the subcommands of ``command_modules``.
+def build_parser(prog: str, description: str, commands: Sequence) -> argparse.ArgumentParser:
+    """The parser of a command line with the subcommands of ``commands``.
 
     Parameters
     ----------
     prog : str
         The program name (``labeler``, ``layoutopt``).
     description : str
-    command_modules : sequence of str
-        Modules with ``add_parser(subparsers)``, in the order of ``--help``.
+    commands : sequence of modules
+        The command modules (each with ``add_parser(subparsers)``), in the
+        order of ``--help``.
     """
     parser = _Parser(prog=prog, description=description)
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="log progress (-v) or debug details and tracebacks (-vv)")
     parser.add_argument("--version", action="version", version=f"{prog} {software_version()}")
     subparsers = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for name in command_modules:
-        importlib.import_module(name).add_parser(subparsers)
+    for command in commands:
+        command.add_parser(subparsers)
     return parser
 
 

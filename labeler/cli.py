@@ -28,12 +28,15 @@ import argparse
 from body_models.commandline import build_parser as _build_parser
 from body_models.commandline import run_command_line
 from body_models.errors import BodyModelError
-from labeler.commands import COMMAND_MODULES
+from labeler.commands import evaluate, fit, label
 from labeler.errors import LabelerError
 
 __all__ = ["build_parser", "main"]
 
 PROG = "labeler"
+
+COMMANDS = (fit, label, evaluate)
+"""The subcommand modules, in the order of ``--help``."""
 
 ERRORS = (BodyModelError, LabelerError)
 """The project's errors ``labeler`` prints as one line."""
@@ -41,7 +44,7 @@ ERRORS = (BodyModelError, LabelerError)
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``labeler`` (for documentation and tests)."""
-    return _build_parser(PROG, "Label motion-capture points by polyhedron search.", COMMAND_MODULES)
+    return _build_parser(PROG, "Label motion-capture points by polyhedron search.", COMMANDS)
 
 
 def main(argv=None) -> int:

@@ -14,12 +14,15 @@ from body_models.commandline import build_parser as _build_parser
 from body_models.commandline import run_command_line
 from body_models.errors import BodyModelError
 from labeler.errors import LabelerError
-from layoutopt.commands import COMMAND_MODULES
+from layoutopt.commands import body, check, design, export, plot, score, sheet
 from layoutopt.errors import CommandLineError, LayoutoptError
 
 __all__ = ["CommandLineError", "PROG", "build_parser", "main"]
 
 PROG = "layoutopt"
+
+COMMANDS = (body, design, check, score, sheet, plot, export)
+"""The subcommand modules, in the order of ``--help``."""
 
 ERRORS = (BodyModelError, LabelerError, LayoutoptError)
 """The project's errors ``layoutopt`` prints as one line."""
@@ -27,7 +30,7 @@ ERRORS = (BodyModelError, LabelerError, LayoutoptError)
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``layoutopt`` parser with every subcommand registered."""
-    return _build_parser(PROG, "Design asymmetric motion-capture marker layouts on a human body.", COMMAND_MODULES)
+    return _build_parser(PROG, "Design asymmetric motion-capture marker layouts on a human body.", COMMANDS)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -81,7 +81,6 @@ from scipy import ndimage
 from scipy.interpolate import RectBivariateSpline
 from scipy.spatial import cKDTree
 
-from body_models.groups import GROUP_NAMES, LIMB_GROUPS
 from body_models.meshqueries import body_mesh, cast_rays, closest_points, surface_normals, triangle_mesh
 from layoutopt.errors import LayoutoptError
 from layoutopt.regions import allowed_mask, bounds_for_group, chart_kind, region_margin, region_weight
@@ -91,9 +90,6 @@ __all__ = [
     "SurfaceChart",
     "SurfaceProjection",
     "SurfaceParameterization",
-    "GROUP_NAMES",
-    "LIMB_GROUPS",
-    "chart_kind",
     "face_groups",
     "build_chart",
     "build_charts",

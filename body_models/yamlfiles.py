@@ -1,6 +1,8 @@
 """The one reading and writing layer for the project's YAML files.
 
-Every YAML file the three packages read goes through :func:`load_yaml`
+Every YAML file the three packages read is opened by :func:`read_yaml_text`
+(through :func:`load_yaml_file`, or directly by a reader that walks the nodes
+alone, the layout's), goes through :func:`load_yaml`
 (PyYAML's safe composer, so each value keeps its line) and, for fields,
 :class:`YamlReader` (typed readers for mappings, lists, names, numbers and
 vectors). Every YAML file they write is produced by :func:`dump_yaml` and

@@ -60,10 +60,15 @@ def test_neighbours_are_the_skeleton_parent_child_pairs(body):
 
 
 def test_tiny_design_improves_on_its_start_and_is_reproducible(body):
+    # one start and two refinements of 60 evaluations, the shortlist scored on one seed of 100 frames
+    # (the default budget, 6,000 evaluations, and 2 x 300 frames per layout took minutes, twice)
     runs = [design_layout_on_body(body, per_group=TINY, seed=3, time_limit_s=None, n_starts=1,
-                                  max_evals_per_start=60) for _ in range(2)]
+                                  max_evals_per_start=60, max_total_evals=180, shortlist_seeds=(0,),
+                                  shortlist_frames=100) for _ in range(2)]
     result = runs[0].result
     assert result.stopped_by in ("budget", "converged")
+    assert len(result.starts) == 3 and result.n_evals <= 180
+    assert runs[0].layout.settings["shortlist_size"] >= 2 and "shortlist_selected" in runs[0].layout.settings
     assert result.score > result.starts[0].start_score
     assert runs[0].layout == runs[1].layout
     layout = runs[0].layout

@@ -15,9 +15,12 @@ from layoutopt.optimize import DesignCheckpoint, load_checkpoint, save_checkpoin
 
 
 def tiny_args(tmp_path, *extra):
+    # 2 starts and a refinement of 20 evaluations, no shortlist to score (the default budget,
+    # 6,000 evaluations, and the shortlist's simulated labeling took minutes)
     counts = tmp_path / "counts.yaml"
     counts.write_text("head: 3\nshank_l: 3\nshank_r: 3\n", encoding="utf-8")
-    return ["design", "--per-group", str(counts), "--starts", "2", "--evals-per-start", "20", "--quiet", *extra]
+    return ["design", "--per-group", str(counts), "--starts", "2", "--evals-per-start", "20", "--max-evals", "60",
+            "--shortlist", "1", "--quiet", *extra]
 
 
 def test_sigterm_writes_the_best_layout_and_a_checkpoint(tmp_path):

@@ -19,8 +19,10 @@ KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_
 
 @pytest.fixture(scope="module")
 def layout(body):
+    # a start and two refinements, no shortlist (the default budget, 6,000 evaluations, and the
+    # shortlist's simulated labeling took minutes; these tests score the layout themselves)
     return design_layout_on_body(body, per_group=PER_GROUP, seed=0, time_limit_s=None, n_starts=1,
-                                 max_evals_per_start=150).layout
+                                 max_evals_per_start=150, max_total_evals=450, shortlist=1).layout
 
 
 def test_clean_captures_of_a_designed_layout_label_perfectly(layout, body):

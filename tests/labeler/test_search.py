@@ -345,12 +345,14 @@ def test_triangle_search_finds_every_congruent_triple(seed, n_ghosts):
     d = table.d
     n = len(table.x)
     want = set()
-    for task in tasks.tolist():
+    distinct = np.ones((n, n, n), dtype=bool)  # every ordered (a, b, c) of three different points
+    index = np.arange(n)
+    distinct[index, index, :] = distinct[index, :, index] = distinct[:, index, index] = False
+    for task in tasks.tolist():  # brute force over all n**3 triples, as arrays
         L, T = tris.length[task], tris.tol[task]
-        for a, b, c in product(range(n), repeat=3):
-            if len({a, b, c}) == 3 and abs(d[a, b] - L[0]) <= T[0] and abs(d[a, c] - L[1]) <= T[1] \
-                    and abs(d[b, c] - L[2]) <= T[2]:
-                want.add((task, a, b, c))
+        ab, ac, bc = (np.abs(d - L[0]) <= T[0]), (np.abs(d - L[1]) <= T[1]), (np.abs(d - L[2]) <= T[2])
+        a, b, c = np.nonzero(ab[:, :, None] & ac[:, None, :] & bc[None, :, :] & distinct)
+        want |= {(task, int(x), int(y), int(z)) for x, y, z in zip(a, b, c)}
     assert got == want
     expect = (((np.stack([d[i, j], d[i, k], d[j, k]], 1) - tris.length[t]) / tris.tol[t]) ** 2).sum(axis=1)
     np.testing.assert_allclose(res, expect)

@@ -25,6 +25,11 @@ def test_the_design_session_notebook_runs_headless(tmp_path, monkeypatch):
     monkeypatch.setenv("PYVISTA_OFF_SCREEN", "true")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     notebook = nbformat.read(NOTEBOOK, as_version=4)
+    # a shorter session than the notebook's own (20 s of design, 200 frames per curve point: minutes here)
+    cell = next(c for c in notebook.cells if "parameters" in c.metadata.get("tags", []))
+    for old, new in (("TIME_LIMIT_S = 20 ", "TIME_LIMIT_S = 10 "), ("FRAMES = 200 ", "FRAMES = 60 ")):
+        assert old in cell.source, f"the parameters cell has no {old.strip()!r}"
+        cell.source = cell.source.replace(old, new)
     client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})
     client.execute()

@@ -31,10 +31,10 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from body_models.errors import BodyModelError
 from body_models.meshfiles import default_body_arrays
+from body_models.meshqueries import triangle_mesh
 
 from body_models import meshfiles as _files
 from body_models import segments as _segments
@@ -160,7 +160,7 @@ class Body:
 
         For queries, :func:`body_models.meshqueries.body_mesh` keeps one per body.
         """
-        return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
+        return triangle_mesh(self.vertices.copy(), self.faces.copy())
 
 
 # --------------------------------------------------------------------------- default body

@@ -47,7 +47,7 @@ from labeler.markerset_file import MARKERSET_SCHEMA
 from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import read_layout
 
-__all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_export_layout", "read_mapping",
+__all__ = ["ExportError", "OpenSimMarker", "RAJAGOPAL_MAPPING", "LAYOUT_JOINTS", "read_export_layout", "file_schema", "read_mapping",
            "model_joint_frames", "opensim_markers", "opensim_markerset_xml", "write_opensim_markers",
            "vsk_text", "write_vsk", "read_vsk", "read_vsk_text"]
 
@@ -82,9 +82,14 @@ RAJAGOPAL_MAPPING = {
     "upperarm_r": {"body": "humerus_r", "from": "acromial_r", "to": "elbow_r"},
     "forearm_l": {"body": "radius_l", "from": "elbow_l", "to": "radius_hand_l"},
     "forearm_r": {"body": "radius_r", "from": "elbow_r", "to": "radius_hand_r"},
+    "foot_l": {"body": "calcn_l", "from": "ankle_l", "to": "mtp_l"},
+    "foot_r": {"body": "calcn_r", "from": "ankle_r", "to": "mtp_r"},
 }
-"""Layout group -> model body and the model joints (names of its JointSet) matched to the layout's
-joint centres of :data:`LAYOUT_JOINTS`; a list of joints means their midpoint."""
+"""Group -> model body and the model joints (names of its JointSet) matched to the layout's
+joint centres of :data:`LAYOUT_JOINTS`; a list of joints means their midpoint. For a marker set
+fitted by ``labeler fit`` (:mod:`layoutopt.fitted_export`), ``from`` names the model joint matched
+to the functional centre between the group and its parent (``pelvis``-``thigh_l``: ``hip_l``) and
+``to`` the segment's distal joint; the feet (``foot_l``, ``foot_r``: a layout has none) go on ``calcn``."""
 
 # OpenSim's ground: X anterior, Y up, Z to the subject's right. The layout world: Z up, facing -Y, left +X.
 _MODEL_ANTERIOR, _MODEL_UP = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
@@ -104,7 +109,9 @@ def read_mapping(path) -> dict:
     """Read a group -> model body mapping (YAML) in the shape of :data:`RAJAGOPAL_MAPPING`.
 
     Every entry needs ``body``, ``from`` and ``to`` (a joint name or a list of
-    joint names); groups not named keep the Rajagopal mapping.
+    joint names); groups not named keep the Rajagopal mapping. Any group name
+    is accepted (a fitted marker set names its own groups); a layout's export
+    refuses a layout group without an entry.
 
     Raises
     ------
@@ -118,12 +125,20 @@ def read_mapping(path) -> dict:
         raise ExportError(f"{path}: expected a mapping group -> {{body, from, to}}, got {type(data).__name__}")
     out = dict(RAJAGOPAL_MAPPING)
     for group, entry in data.items():
-        if group not in LAYOUT_JOINTS:
-            raise ExportError(f"{path}: {group!r}: expected one of the groups {sorted(LAYOUT_JOINTS)}")
         if not isinstance(entry, Mapping) or any(k not in entry for k in ("body", "from", "to")):
             raise ExportError(f"{path}: {group}: expected a mapping with body, from and to, got {entry!r:.80}")
         out[str(group)] = {"body": str(entry["body"]), "from": entry["from"], "to": entry["to"]}
     return out
+
+
+def file_schema(path):
+    """The ``schema`` a YAML file names, or None when it cannot tell (the readers then say what is wrong)."""
+    path = Path(path)
+    try:
+        data, _ = load_yaml_data(path.read_text(encoding="utf-8"), source=str(path), error=ExportError)
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return data.get("schema") if isinstance(data, Mapping) else None
 
 
 def read_export_layout(path, *, export_format: str = "opensim"):
@@ -135,9 +150,10 @@ def read_export_layout(path, *, export_format: str = "opensim"):
     anatomical frames; the joint centres it learned give a bone's axis and
     length but not its rotation about that axis (nor the hands' and feet's
     distal joints); and a group of fewer than 3 markers has no frame at all.
-    The message says what to use instead: the layout the suit was designed as,
-    or OpenSim's own marker placement (the Scale tool's MarkerPlacer, from a
-    model marker set of the same names) on a static trial labeled with the set.
+    For OpenSim a static trial supplies what is missing (``layoutopt export
+    MARKERSET.yaml --format opensim --static STATIC.trc``, see
+    :mod:`layoutopt.fitted_export`); the message says so. For a VSK it says
+    to export the layout the suit was designed as.
 
     Parameters
     ----------
@@ -158,23 +174,21 @@ def read_export_layout(path, *, export_format: str = "opensim"):
         Not a readable layout file.
     """
     path = Path(path)
-    schema = None
-    try:
-        data, _ = load_yaml_data(path.read_text(encoding="utf-8"), source=str(path), error=ExportError)
-        schema = data.get("schema") if isinstance(data, Mapping) else None
-    except (OSError, UnicodeDecodeError, ValueError):
-        pass  # read_layout says what is wrong with the file
-    if schema == MARKERSET_SCHEMA:
-        what = "an OpenSim marker set" if export_format == "opensim" else "a Vicon skeleton template (VSK)"
+    if file_schema(path) == MARKERSET_SCHEMA:
+        why = ("its group frames are the principal axes of each group's markers, not anatomical frames, so where "
+               "its markers sit on the model's bodies is unknown (the learned joint centres give a bone's axis and "
+               "length, not its rotation about the axis, and a group of fewer than 3 markers has no frame)")
+        if export_format == "opensim":
+            raise ExportError(
+                f"{path}: a marker set fitted by labeler fit ({MARKERSET_SCHEMA}) exports as an OpenSim marker set "
+                f"only with a static trial: expected --static STATIC.trc|c3d (the subject standing, labeled with "
+                f"this set: labeler label STATIC.c3d --markers {path.name} --out static.trc), got none; without "
+                f"one, {why}")
         raise ExportError(
             f"{path}: expected a layout (schema asymmark-layout/1), got a marker set fitted by labeler fit "
-            f"({MARKERSET_SCHEMA}), which cannot be exported as {what}: its group frames are the principal "
-            "axes of each group's markers, not anatomical frames, so where its markers sit on the model's bodies "
-            "is unknown (the learned joint centres give a bone's axis and length, not its rotation about the "
-            "axis, and a group of fewer than 3 markers has no frame). Export the layout the suit was designed "
-            "as (layoutopt export LAYOUT.yaml ...), or, from a model marker set with the same marker names, "
-            "move its markers with OpenSim's Scale tool (MarkerPlacer) to a static trial labeled by "
-            f"labeler label STATIC.c3d --markers {path.name} --out static.trc")
+            f"({MARKERSET_SCHEMA}), which cannot be exported as a Vicon skeleton template (VSK): {why}. Export "
+            "the layout the suit was designed as (layoutopt export LAYOUT.yaml --format vsk ...), or the fitted "
+            "set as an OpenSim marker set with a static trial (--format opensim --static STATIC.trc)")
     return read_layout(path)
 
 
@@ -206,6 +220,7 @@ def model_joint_frames(model_path) -> tuple[dict, dict]:
     path = Path(model_path)
     if not path.is_file():
         raise ExportError(f"--model {path}: expected an OpenSim model file (.osim), got no such file")
+    osim.Logger.setLevelString("error")  # its info lines go to stdout, where --json prints (left so: restoring logs)
     try:
         model = osim.Model(str(path))
         state = model.initSystem()

@@ -5,17 +5,23 @@ Examples::
     layoutopt export layout.yaml --format opensim --model Rajagopal_2015.osim --out markers.xml
     layoutopt export layout.yaml --format opensim --model my.osim --mapping my_mapping.yaml --out markers.xml
     layoutopt export layout.yaml --format vsk --out suit.vsk
+    layoutopt export markerset.yaml --format opensim --model Rajagopal_2015.osim --static static.trc --out markers.xml
 
 ``--format opensim`` places every marker on the model's bodies, registered by
 the joint centres (see :mod:`layoutopt.export`; the ``opensim`` package reads
 the model: ``pip install 'asymmark[opensim]'``). ``--format vsk`` writes a
 Vicon labeling skeleton template. The body is the layout's own (as for
 ``layoutopt sheet``: ``--mesh``/``--joints`` for a layout designed on a mesh).
+A marker set fitted by ``labeler fit`` exports to OpenSim with a static trial
+of the subject (``--static``), which registers it to the model's default pose
+(see :mod:`layoutopt.fitted_export`); markers that cannot be placed are
+listed on stderr (and under ``skipped`` in ``--json``).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 __all__ = ["add_parser", "run"]
@@ -29,11 +35,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "export", help="export a layout as an OpenSim marker set or a Vicon skeleton template (VSK)",
         description="Write a layout for OpenSim (a MarkerSet on a model's bodies, registered by joint centres) "
                     "or Vicon (a labeling skeleton template, .vsk).")
-    p.add_argument("layout", type=Path, help="layout YAML file (asymmark-layout/1)")
+    p.add_argument("layout", type=Path,
+                   help="layout YAML file (asymmark-layout/1), or with --static a marker set fitted by labeler fit")
     p.add_argument("--format", required=True, choices=FORMATS, help="opensim (MarkerSet XML) or vsk")
     p.add_argument("--model", type=Path, metavar="MODEL.osim", help="with --format opensim: the OpenSim model")
     p.add_argument("--mapping", type=Path, metavar="FILE",
                    help="with --format opensim: YAML group -> {body, from, to} overriding the Rajagopal mapping")
+    p.add_argument("--static", type=Path, metavar="STATIC.trc|c3d",
+                   help="with a fitted marker set and --format opensim: a static trial of the subject standing, "
+                        "labeled with the set's names")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="file to write (.xml or .vsk)")
     p.add_argument("--mesh", type=Path, metavar="PATH", help="the body mesh the layout was designed on")
     p.add_argument("--joints", type=Path, metavar="PATH", help="joint-centre YAML file of --mesh")
@@ -49,15 +59,45 @@ def run(args) -> int:
     from body_models.files import check_output_path
 
     from layoutopt.errors import CommandLineError
-    from layoutopt.export import (RAJAGOPAL_MAPPING, read_export_layout, read_mapping, write_opensim_markers,
-                                  write_vsk)
+    from labeler.markerset_file import MARKERSET_SCHEMA
+    from layoutopt.export import (RAJAGOPAL_MAPPING, file_schema, read_export_layout, read_mapping,
+                                  write_opensim_markers, write_vsk)
+    from layoutopt.fitted_export import write_fitted_opensim_markers
     from layoutopt.commands.body import body_for_layout
 
     if args.format == "opensim" and args.model is None:
         raise CommandLineError("--format opensim: expected --model MODEL.osim, got none")
     if args.format != "opensim" and (args.model is not None or args.mapping is not None):
         raise CommandLineError(f"--model/--mapping: expected only with --format opensim, got --format {args.format}")
-    check_output_path(args.out, inputs=[args.layout, args.model, args.mapping, args.mesh, args.joints])
+    check_output_path(args.out, inputs=[args.layout, args.model, args.mapping, args.mesh, args.joints, args.static])
+    fitted = file_schema(args.layout) == MARKERSET_SCHEMA
+    if args.static is not None and not fitted:
+        raise CommandLineError(f"--static: expected only with a marker set fitted by labeler fit "
+                               f"({MARKERSET_SCHEMA}), got the layout {args.layout}")
+    if fitted and args.static is not None and args.format == "opensim":
+        if args.mesh is not None or args.joints is not None:
+            raise CommandLineError("--mesh/--joints: expected only with a layout, got a fitted marker set")
+        mapping = RAJAGOPAL_MAPPING if args.mapping is None else read_mapping(args.mapping)
+        result = write_fitted_opensim_markers(args.out, args.layout, args.static, args.model, mapping=mapping)
+        markers = result.markers
+        bodies = sorted({m.body for m in markers})
+        for note in result.notes:
+            print(f"layoutopt: warning: --static {args.static}: {note}", file=sys.stderr)
+        if result.skipped:
+            print(f"layoutopt: warning: {len(result.skipped)} marker(s) not exported: "
+                  + "; ".join(f"{m} ({why})" for m, _, why in result.skipped), file=sys.stderr)
+        summary = {"output": str(args.out), "format": "opensim", "model": str(args.model), "static": str(args.static),
+                   "n_markers": len(markers), "bodies": bodies, "scale": result.scale,
+                   "joints": list(result.joints), "reposed_deg": result.reposed,
+                   "skipped": [{"name": m, "group": g, "reason": why} for m, g, why in result.skipped],
+                   "notes": list(result.notes),
+                   "markers": [{"name": m.name, "body": m.body, "location_m": list(m.location_m)} for m in markers]}
+        text = (f"wrote {args.out}: {len(markers)} markers on {len(bodies)} bodies of {args.model} "
+                f"({', '.join(bodies)}), registered by {args.static} (model/subject size {result.scale:.3f}"
+                + (", re-posed " + ", ".join(f"{g} {a:g} deg" for g, a in result.reposed.items()) if result.reposed
+                   else "") + ")")
+        print(json.dumps(summary) if args.json else text)
+        return 0
     layout = read_export_layout(args.layout, export_format=args.format)
     body = body_for_layout(layout, mesh=args.mesh, joints=args.joints, units=args.units, up=args.up)
     if args.format == "opensim":

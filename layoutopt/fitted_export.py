@@ -330,7 +330,7 @@ def fitted_opensim_markers(ms, static_points: np.ndarray, model_joints: Mapping,
                           f"ratio model/subject of {scale:.3g} from the joint centres' heights")
     m0 = scale * yaw @ _LAB_TO_GROUND
     t0 = cm - m0 @ (_LAB_TO_GROUND.T @ cs)
-    transforms, reposed, skipped, out = {}, {}, [], {}
+    transforms, reposed, skipped, out, unplaced = {}, {}, [], {}, {}
 
     def mapped(tf, p):
         return tf[0] @ p + tf[1]
@@ -369,9 +369,22 @@ def fitted_opensim_markers(ms, static_points: np.ndarray, model_joints: Mapping,
             if dist is not None:
                 model_from = _point(model_joints, frm, g)
                 rot, angle = _rotation_between(dist - prox, model_dist - model_from)
-                if angle > repose_limit_deg:
+                if angle > repose_limit_deg and not framed:
+                    unplaced[gi] = (
+                        f"group {g!r} of {len(mem)} marker(s) stands {angle:.0f} deg from the model's default pose in "
+                        "the static trial, and re-posing it needs the centre of its joint with its parent, which the "
+                        "set does not know (labeler fit learns joint centres only between groups of 3 or more "
+                        "markers): give a static trial in the model's default pose (arms at the sides), or groups of "
+                        "3 markers on this segment")
+                elif angle > repose_limit_deg:
                     tf = (rot @ tf[0], rot @ (tf[1] - prox) + prox)
                     reposed[g] = round(angle, 1)
+        if pi >= 0 and pi in unplaced and gi not in unplaced:
+            unplaced[gi] = f"its parent group {groups[pi]!r} is not placed"
+        if gi in unplaced:
+            skipped += [(ms.names[k], g, unplaced[gi]) for k in mem]
+            transforms[gi] = tf
+            continue
         transforms[gi] = tf
         x_gb = np.asarray(model_bodies[e["body"]], dtype=np.float64)
         for k in mem:

@@ -83,9 +83,11 @@ def run(args) -> int:
         bodies = sorted({m.body for m in markers})
         for note in result.notes:
             print(f"layoutopt: warning: --static {args.static}: {note}", file=sys.stderr)
-        if result.skipped:
-            print(f"layoutopt: warning: {len(result.skipped)} marker(s) not exported: "
-                  + "; ".join(f"{m} ({why})" for m, _, why in result.skipped), file=sys.stderr)
+        by_group: dict = {}
+        for m, g, why in result.skipped:
+            by_group.setdefault((g, why), []).append(m)
+        for (g, why), names in by_group.items():
+            print(f"layoutopt: warning: not exported: {', '.join(names)} ({g}): {why}", file=sys.stderr)
         summary = {"output": str(args.out), "format": "opensim", "model": str(args.model), "static": str(args.static),
                    "n_markers": len(markers), "bodies": bodies, "scale": result.scale,
                    "joints": list(result.joints), "reposed_deg": result.reposed,
@@ -94,6 +96,7 @@ def run(args) -> int:
                    "markers": [{"name": m.name, "body": m.body, "location_m": list(m.location_m)} for m in markers]}
         text = (f"wrote {args.out}: {len(markers)} markers on {len(bodies)} bodies of {args.model} "
                 f"({', '.join(bodies)}), registered by {args.static} (model/subject size {result.scale:.3f}"
+                + (f", {len(result.skipped)} not exported" if result.skipped else "")
                 + (", re-posed " + ", ".join(f"{g} {a:g} deg" for g, a in result.reposed.items()) if result.reposed
                    else "") + ")")
         print(json.dumps(summary) if args.json else text)

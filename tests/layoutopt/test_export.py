@@ -98,7 +98,7 @@ def test_markerset_xml_is_an_opensim_document():
     assert root.tag == "OpenSimDocument" and root.get("Version") == "40000"
     markers = root.findall("./MarkerSet/objects/Marker")
     assert len(markers) == 33
-    assert {m.find("socket_parent_frame").text for m in markers} == {f"/bodyset/{e['body']}" for e in RAJAGOPAL_MAPPING.values()}
+    assert {m.find("socket_parent_frame").text for m in markers} == {f"/bodyset/{RAJAGOPAL_MAPPING[g]['body']}" for g in GROUPS}
 
 
 def test_export_opensim_loads_in_the_rajagopal_model(layout_file, tmp_path, capsys):
@@ -179,7 +179,8 @@ def test_vsk_with_an_unknown_parameter_is_refused():
 
 
 def test_layout_joints_cover_every_group():
-    assert set(LAYOUT_JOINTS) == set(GROUPS) == set(RAJAGOPAL_MAPPING)
+    # the mapping also places the feet of fitted marker sets (a layout has none)
+    assert set(LAYOUT_JOINTS) == set(GROUPS) == set(RAJAGOPAL_MAPPING) - {"foot_l", "foot_r"}
     assert "layoutopt" in vsk_text.__module__
 
 
@@ -206,17 +207,31 @@ def _fitted_markerset_file(tmp_path):
 
 
 @pytest.mark.parametrize("fmt", ["opensim", "vsk"])
-def test_a_fitted_markerset_is_refused_saying_why_and_what_to_use(tmp_path, capsys, fmt):
+def test_a_fitted_markerset_without_a_static_trial_is_refused_saying_why_and_what_to_use(tmp_path, capsys, fmt):
     fitted = _fitted_markerset_file(tmp_path)
     out = tmp_path / ("m.xml" if fmt == "opensim" else "m.vsk")
     model = ["--model", str(SHARED / "opensim_core" / "Rajagopal_2015.osim")] if fmt == "opensim" else []
     assert main(["export", str(fitted), "--format", fmt, *model, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "got a marker set fitted by labeler fit" in err and "not anatomical frames" in err
-    assert "layoutopt export LAYOUT.yaml" in err and "MarkerPlacer" in err and not out.exists()
-    with pytest.raises(ExportError, match=r"fitted\.yaml: expected a layout \(schema asymmark-layout/1\), got a "
-                                          r"marker set fitted by labeler fit"):
-        read_export_layout(fitted, export_format=fmt)
+    assert "not anatomical frames" in err and not out.exists()
+    if fmt == "opensim":
+        assert "only with a static trial: expected --static STATIC.trc|c3d" in err and "labeler label" in err
+        with pytest.raises(ExportError, match=r"fitted\.yaml: a marker set fitted by labeler fit"):
+            read_export_layout(fitted, export_format=fmt)
+    else:
+        assert "got a marker set fitted by labeler fit" in err and "layoutopt export LAYOUT.yaml" in err
+        assert "--static" in err
+        with pytest.raises(ExportError, match=r"fitted\.yaml: expected a layout \(schema asymmark-layout/1\), got a "
+                                              r"marker set fitted by labeler fit"):
+            read_export_layout(fitted, export_format=fmt)
+
+
+def test_static_is_only_for_a_fitted_markerset(layout_file, tmp_path, capsys):
+    static = SHARED / "opensim_core" / "subject01_static.trc"
+    assert main(["export", str(layout_file), "--format", "opensim", "--model",
+                 str(SHARED / "opensim_core" / "Rajagopal_2015.osim"), "--static", str(static),
+                 "--out", str(tmp_path / "m.xml")]) == 2
+    assert "--static: expected only with a marker set fitted by labeler fit" in capsys.readouterr().err
 
 
 def test_read_export_layout_reads_a_layout_and_leaves_bad_files_to_the_layout_reader(layout_file, tmp_path):

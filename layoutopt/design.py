@@ -118,6 +118,30 @@ SHORTLIST_TIME_SHARE = 0.2
 FINISH_TIME_SHARE = 0.1
 FINISH_S_PER_MARKER = 0.05
 FINISH_MAX_SHARE = 0.3
+#: ... and at least this many times what the setup took: on a loaded machine the end slows down as the
+#: setup did (120 markers, load 15-20 on 2 cores: imports and setup 19-26 s, the end 14-15 s; the
+#: fixed shares kept 12 s).
+FINISH_SETUP_RATIO = 0.7
+
+def process_started() -> float:
+    """``time.perf_counter()`` at this process's start (Linux ``/proc``; elsewhere: now).
+
+    ``--time-limit-s`` is the wall clock a user measures around the command: the interpreter's
+    start and the imports (seconds on a loaded machine) are part of it.
+    """
+    import os
+
+    now = time.perf_counter()
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime", encoding="ascii") as f:
+            uptime_s = float(f.read().split()[0])
+        age = uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return now
+    return now - min(max(age, 0.0), 600.0)
+
 
 #: The scoring mode of the shortlist: the causal labeler (what a live system gets).
 DEFAULT_SHORTLIST_MODE = "online"
@@ -450,8 +474,9 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     if time_limit_s is not None:
         # the shortlist's simulated labeling and the final layout are part of the run: the starts
         # leave them a share of the time, and what the setup took is spent
-        finish_s = min(FINISH_TIME_SHARE * float(time_limit_s) + FINISH_S_PER_MARKER * len(setup.marker_group),
-                       FINISH_MAX_SHARE * float(time_limit_s))
+        setup_s = time.perf_counter() - started
+        finish_s = min(max(FINISH_TIME_SHARE * float(time_limit_s) + FINISH_S_PER_MARKER * len(setup.marker_group),
+                           FINISH_SETUP_RATIO * setup_s), FINISH_MAX_SHARE * float(time_limit_s))
         share = 1.0 - (SHORTLIST_TIME_SHARE if shortlist and shortlist > 1 else 0.0)
         starts_limit_s = max(share * float(time_limit_s) - finish_s - (time.perf_counter() - started), 1e-3)
     result = design_layout(setup.problem, n_starts=n_starts, n_refine=n_refine, budget=budget,

@@ -234,16 +234,20 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100, deadline=Non
     return x
 
 
-def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4, deadline=None) -> np.ndarray:
+def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4, deadline=None,
+                    timings: dict | None = None) -> np.ndarray:
     """Well-spread starting layouts ``(n_starts, n_params)``.
 
     Draws ``pool_factor * n_starts`` random layouts (spacing repaired), keeps the
     better half by the exact objective and picks ``n_starts`` of them by
     farthest-point sampling in the bound-normalised parameter space, starting
     from the best. ``deadline`` (a ``time.perf_counter()`` value): past it, no
-    repair or further draw starts and the layouts not yet scored rank last
-    (large suits, whose every evaluation is slow, keep the time limit; a run
-    that meets no deadline gives the same layouts as without one).
+    repair, further draw or evaluation (but the first) starts and the layouts not yet scored
+    rank last (large suits, whose every evaluation is slow, keep the time
+    limit; a run that meets no deadline gives the same layouts as without one).
+    ``timings`` (a dict, optional) receives ``eval_s``, the quickest evaluation
+    (without Jacobian) it timed, s, and ``first``, the (score, violation_mm) of
+    the first layout returned. The first layout drawn is always scored.
     """
     rng = _rng(rng)
     if n_starts < 1:
@@ -255,15 +259,23 @@ def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4
             break
         pool.append(random_layout(problem, rng, deadline=deadline))
     pool = np.array(pool)
-    scores = []
+    scores, exact = [], []
     for x in pool:
-        if late() and scores:
+        if late() and scores:   # the first is scored: it times an evaluation (and may be the result)
             scores.append(-math.inf)
+            exact.append(None)
             continue
+        t = time.perf_counter()
         v = evaluate_problem(problem, x, with_jacobian=False)
+        if timings is not None:
+            # the quickest: the first call may also load compiled code
+            timings["eval_s"] = min(timings.get("eval_s", math.inf), time.perf_counter() - t)
         scores.append(v.score - 10.0 * v.violation_mm)
+        exact.append((float(v.score), float(v.violation_mm)))
     order = np.argsort(scores, kind="stable")[::-1][:max(n_starts, len(pool) // 2)]
     pool = pool[order]
+    if timings is not None and exact[order[0]] is not None:
+        timings["first"] = exact[order[0]]   # (score, violation_mm) of the first layout returned
     lower, upper = (np.asarray(b, float) for b in problem.parameterization.bounds)
     unit = (pool - lower) / (upper - lower)
     chosen = [0]
@@ -610,18 +622,41 @@ class _StartTask:
     formulation: str
     start_index: int
     deadline: float | None = None
+    eval_s: float | None = None
+
+
+#: A start is not run with less time left than this many evaluations (its first, then a round's worth:
+#: :data:`_ROUND_COST_FACTOR`): it would evaluate its starting layout and stop, past the limit.
+_START_COST_EVALS = 1.0 + _ROUND_COST_FACTOR
+#: With time left for fewer evaluations than this, a wave runs in this process, not on the workers.
+_SERIAL_BELOW_EVALS = 20.0
+
+
+def _too_late(time_left, eval_s) -> bool:
+    """Whether a start with ``time_left`` s would only overrun (its evaluations take ``eval_s`` s)."""
+    return time_left is not None and eval_s is not None and time_left < _START_COST_EVALS * eval_s
+
+
+def _skipped_start(x0, seed, start_index) -> StartResult:
+    """The result of a start not run for the clock: no layout met, stopped by 'time'."""
+    x0 = np.asarray(x0, dtype=float)
+    return StartResult(x=x0, x0=x0, score=-math.inf, start_score=-math.inf, violation_mm=math.inf, n_evals=0,
+                       elapsed_s=0.0, seed=int(seed), interrupted=False, stopped_by="time", history=np.zeros(0))
 
 
 def _run_start_task(problem: LayoutProblem, task: _StartTask) -> StartResult:
     """:func:`run_start` of one :class:`_StartTask` (a module-level function, so it pickles).
 
     ``deadline`` is a wall-clock time (``time.time()``): a task queued behind others gets what is
-    left of the run's time limit when it starts, not the whole of it.
+    left of the run's time limit when it starts, not the whole of it; with less than
+    :data:`_START_COST_EVALS` evaluations (``eval_s`` each) left it does not run.
     """
     budget = task.budget
     if task.deadline is not None:
-        budget = replace(budget, time_limit_s=max(min(budget.time_limit_s or math.inf,
-                                                      task.deadline - time.time()), 1e-3))
+        left = task.deadline - time.time()
+        if _too_late(left, task.eval_s):
+            return _skipped_start(task.x0, task.seed, task.start_index)
+        budget = replace(budget, time_limit_s=max(min(budget.time_limit_s or math.inf, left), 1e-3))
     return run_start(problem, task.x0, task.seed, budget, algorithm=task.algorithm,
                      formulation=task.formulation, start_index=task.start_index)
 
@@ -753,6 +788,7 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
     """
     t0 = time.perf_counter()
     n_params = problem.parameterization.n_params
+    timings: dict = {}   # eval_s: how long an evaluation took (the starts are not run without time for a round)
     if resume is not None:
         ck = resume if isinstance(resume, DesignCheckpoint) else load_checkpoint(resume)
         if ck.starts.shape[1:] != (n_params,):
@@ -767,7 +803,7 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
         rng = np.random.default_rng(seed)
         # the starting layouts may take a share of the time limit (a large suit's evaluations are slow)
         starts = initial_layouts(problem, n_starts, rng=rng, deadline=None if time_limit_s is None else
-                                 t0 + _INITIAL_TIME_SHARE * float(time_limit_s))
+                                 t0 + _INITIAL_TIME_SHARE * float(time_limit_s), timings=timings)
         done, scores, first = (-math.inf, math.inf, np.full(n_params, np.nan)), [], 0
     best = done   # best of all starts, the interrupted one included; done: of finished starts
     lower, upper = (np.asarray(b, float) for b in problem.parameterization.bounds)
@@ -800,7 +836,7 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
             wave_end = len(starts) if k < len(starts) else min(n_tasks, k + max(int(refine_batch), 1))
             if time_limit_s is not None:
                 left = time_limit_s - (time.perf_counter() - t0)
-                if left <= 0:
+                if left <= 0 or _too_late(left, timings.get("eval_s")):
                     stopped_by = "time"
                     break
             tasks = []
@@ -823,18 +859,22 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
                 deadline = None if time_limit_s is None else time.time() + left
                 tasks.append(_StartTask(x0=x0, seed=seed * 1000 + j, budget=start_budget,
                                         algorithm=algorithm, formulation=formulation, start_index=j,
-                                        deadline=deadline))
+                                        deadline=deadline, eval_s=timings.get("eval_s")))
             if not tasks:
                 break
 
             stop_requested = False
-            if runner is None or runner.client is None:
+            # with time for only a few evaluations, the workers' start-up (the problem sent to each, their
+            # first evaluation cold) would take it all: the wave runs here, the first start gets the time
+            short = (time_limit_s is not None and timings.get("eval_s") is not None
+                     and left < _SERIAL_BELOW_EVALS * timings["eval_s"])
+            if runner is None or runner.client is None or short:
                 wave = []
                 for task in tasks:
                     task_budget = task.budget
                     if time_limit_s is not None:   # one after the other: each gets what is left
                         left = time_limit_s - (time.perf_counter() - t0)
-                        if left <= 0:
+                        if left <= 0 or _too_late(left, task.eval_s):
                             stopped_by = "time"
                             break
                         task_budget = replace(task_budget, time_limit_s=min(left, task_budget.time_limit_s))
@@ -902,8 +942,11 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
     if not np.all(np.isfinite(x)):
         # no start ran (time limit spent on the starting layouts): the best starting layout
         x = starts[0]
-        v = evaluate_problem(problem, x, with_jacobian=False)
-        best = (v.score, v.violation_mm, x)
+        if "first" in timings and resume is None:   # scored by initial_layouts: not again
+            best = (*timings["first"], x)
+        else:
+            v = evaluate_problem(problem, x, with_jacobian=False)
+            best = (v.score, v.violation_mm, x)
     positions = problem.parameterization.to_positions(x)
     margins = layout_margins(positions, problem.structure,
                              tolerance_aware=problem.settings.tolerance_aware)

@@ -175,9 +175,9 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    import time
+    from layoutopt.design import process_started
 
-    started = time.perf_counter()   # --time-limit-s counts from here: the setup is part of the run
+    started = process_started()   # --time-limit-s counts from the process's start: the setup is part of the run
     from layoutopt.design import (DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
                                   DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
                                   design_layout_on_body, measured_group_spreads, read_per_group_file,

@@ -173,6 +173,11 @@ def _verdict(report: dict) -> dict:
     return out
 
 
+MAX_CHECK_MARKERS = 120
+"""Most markers :func:`check_layout` measures (the most ``layoutopt design`` makes; its check of 120 took 11-15 s
+on the loaded 2-core machine, of 240 more than 10 minutes, of 9,600 it never ended)."""
+
+
 def check_layout(layout: Layout, *, body=None, n_worst: int = 3, simulate: bool = False,
                  sta_mm: float = 5.0) -> dict:
     """The margins of a layout as a JSON-ready dict (the keys of ``check --json``).
@@ -195,6 +200,10 @@ def check_layout(layout: Layout, *, body=None, n_worst: int = 3, simulate: bool 
         (nothing to measure, e.g. no mirror margin without a 4-marker group)
         become None.
     """
+    if layout.n_markers > MAX_CHECK_MARKERS:
+        raise LayoutError(f"layout: expected at most {MAX_CHECK_MARKERS} markers to check (as layoutopt design makes; "
+                          f"the margins compare every pair of triangles: 240 markers took over 10 minutes), "
+                          f"got {layout.n_markers}")
     pairs = _neighbour_pairs(layout)
     group_to_world, rest_from = (None, "none")
     if pairs:

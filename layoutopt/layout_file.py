@@ -1002,6 +1002,8 @@ def read_layout(path, *, body=None, tol_mm: float = 2.0) -> Layout:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise LayoutFileError(f"{path}: no such layout file") from None
+    except IsADirectoryError:
+        raise LayoutFileError(f"{path}: expected a layout file, got a directory") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise LayoutFileError(f"{path}: cannot read layout file: {exc}") from None
     return layout_from_yaml(text, source=str(path), body=body, tol_mm=tol_mm)

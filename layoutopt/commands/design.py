@@ -74,6 +74,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     add_task_arguments(p)
     p.add_argument("--out", type=Path, required=True, metavar="layout.yaml", help="layout file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (the layout's check, as layoutopt check --json, and the run)")
     p.set_defaults(func=run)
     return p
 
@@ -259,8 +261,18 @@ def _run(args) -> int:
     finally:
         bar.close()
     write_layout(out, outcome.layout)
-    print(format_summary(str(out), outcome.layout, check_layout(outcome.layout, body=body, simulate=True)))
-    print(f"wrote {out} ({outcome.layout.n_markers} markers); checkpoint {checkpoint}")
+    report = check_layout(outcome.layout, body=body, simulate=True)
+    if getattr(args, "json", False):
+        import json
+
+        run_keys = ("seed", "stopped_by", "n_evals", "time_limit_s", "shortlist_skipped")
+        print(json.dumps({"output": str(out), "checkpoint": str(checkpoint), "interrupted": bool(outcome.interrupted),
+                          "elapsed_s": round(outcome.result.elapsed_s, 3),
+                          **{k: outcome.layout.settings.get(k) for k in run_keys}, "layout": str(out), **report},
+                         allow_nan=False, default=str))
+    else:
+        print(format_summary(str(out), outcome.layout, report))
+        print(f"wrote {out} ({outcome.layout.n_markers} markers); checkpoint {checkpoint}")
     if outcome.interrupted:
         print("interrupted: the layout written is the best found so far; "
               f"continue with --resume {checkpoint}", file=sys.stderr)

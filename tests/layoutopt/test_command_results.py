@@ -1,0 +1,56 @@
+"""Issue 13 audit: layoutopt design prints its result as JSON; check refuses layouts it cannot measure in time."""
+import json
+
+import numpy as np
+import pytest
+
+from body_models.mesh import load_default_body
+from layoutopt.cli import main
+from layoutopt.layout_check import MAX_CHECK_MARKERS, check_layout
+from layoutopt.layout_file import LayoutError, build_layout, write_layout
+from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
+
+GROUPS = ("head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
+          "thigh_l", "thigh_r", "shank_l", "shank_r")
+
+
+def _layout(per_group, seed=0):
+    body = load_default_body()
+    rng = np.random.default_rng(seed)
+    group = np.repeat(np.arange(len(GROUPS)), per_group)
+    uv = np.column_stack([rng.uniform(0.25, 0.75, len(group)), rng.uniform(-np.pi, np.pi, len(group))])
+    par = SurfaceParameterization(body, group, group_names=GROUPS, offset_mm=7.0)
+    placed = place_markers(body, par, uv.ravel())
+    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
+                                placed.surface_point)
+    return build_layout(body, GROUPS, group, placed.positions, surface=surface, created=None, settings={})
+
+
+def test_check_refuses_more_markers_than_it_can_measure_naming_the_limit(tmp_path, capsys):
+    big = _layout(MAX_CHECK_MARKERS // len(GROUPS) + 1)
+    assert big.n_markers > MAX_CHECK_MARKERS
+    with pytest.raises(LayoutError, match=rf"expected at most {MAX_CHECK_MARKERS} markers to check .* got "
+                                          rf"{big.n_markers}"):
+        check_layout(big)
+    path = tmp_path / "big.yaml"
+    write_layout(path, big)
+    assert main(["check", str(path), "--json"]) == 2
+    assert f"expected at most {MAX_CHECK_MARKERS} markers to check" in capsys.readouterr().err
+
+
+def test_design_prints_its_result_as_json(tmp_path, capsys):
+    per_group = tmp_path / "tiny.yaml"
+    per_group.write_text("thigh_l: 3\nthigh_r: 3\nshank_l: 3\n")
+    out = tmp_path / "l.yaml"
+    assert main(["design", "--per-group", str(per_group), "--max-evals", "20", "--shortlist", "1", "--workers", "0",
+                 "--quiet", "--json", "--out", str(out)]) == 0
+    lines = [l for l in capsys.readouterr().out.splitlines() if l.strip()]
+    assert len(lines) == 1
+    d = json.loads(lines[0])
+    assert d["output"] == str(out) and d["n_markers"] == 9 and d["stopped_by"] == "budget" and d["n_evals"] == 20
+    assert d["seed"] == 0 and d["interrupted"] is False and "congruence_margin_mm" in d and out.is_file()
+
+
+def test_a_directory_given_as_a_layout_says_so(tmp_path, capsys):
+    assert main(["check", str(tmp_path)]) == 2
+    assert f"{tmp_path}: expected a layout file, got a directory" in capsys.readouterr().err

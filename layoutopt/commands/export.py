@@ -78,6 +78,10 @@ def run(args) -> int:
         if args.mesh is not None or args.joints is not None:
             raise CommandLineError("--mesh/--joints: expected only with a layout, got a fitted marker set")
         mapping = RAJAGOPAL_MAPPING if args.mapping is None else read_mapping(args.mapping)
+        if args.mapping is not None:
+            from labeler.markerset_file import read_markerset
+
+            _warn_unused_mapping(args.mapping, read_markerset(args.layout).group_names)
         result = write_fitted_opensim_markers(args.out, args.layout, args.static, args.model, mapping=mapping)
         markers = result.markers
         bodies = sorted({m.body for m in markers})
@@ -105,6 +109,8 @@ def run(args) -> int:
     body = body_for_layout(layout, mesh=args.mesh, joints=args.joints, units=args.units, up=args.up)
     if args.format == "opensim":
         mapping = RAJAGOPAL_MAPPING if args.mapping is None else read_mapping(args.mapping)
+        if args.mapping is not None:
+            _warn_unused_mapping(args.mapping, layout.group_names)
         markers = write_opensim_markers(args.out, layout, body, args.model, mapping=mapping)
         bodies = sorted({m.body for m in markers})
         summary = {"output": str(args.out), "format": "opensim", "model": str(args.model),
@@ -118,3 +124,15 @@ def run(args) -> int:
         text = f"wrote {args.out}: {layout.n_markers} markers on {layout.n_groups} segments (Vicon VSK)"
     print(json.dumps(summary) if args.json else text)
     return 0
+
+
+def _warn_unused_mapping(path, group_names) -> None:
+    """A --mapping entry for a group the file does not have is a typo or the wrong file: say so."""
+    from body_models.yamlfiles import load_yaml_file
+    from layoutopt.export import ExportError
+
+    data, _ = load_yaml_file(path, error=ExportError, what="mapping file")
+    unused = sorted(str(g) for g in data if str(g) not in {str(n) for n in group_names})
+    if unused:
+        print(f"layoutopt: warning: --mapping {path}: {', '.join(unused)}: not a group of the exported file "
+              f"(its groups: {', '.join(map(str, group_names))}); ignored", file=sys.stderr)

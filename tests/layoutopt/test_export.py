@@ -124,6 +124,18 @@ def test_export_opensim_loads_in_the_rajagopal_model(layout_file, tmp_path, caps
         assert 0.0 < p[1] < 1.9 and abs(p[2]) < 0.45 and abs(p[0]) < 0.4
 
 
+def test_export_json_is_the_only_stdout_and_an_unused_mapping_entry_is_named(layout_file, tmp_path, capsys):
+    pytest.importorskip("opensim", reason="the opensim package (pip install 'asymmark[opensim]') is not installed")
+    model = SHARED / "opensim_core" / "Rajagopal_2015.osim"
+    mapping = tmp_path / "map.yaml"
+    mapping.write_text("thigh_L: {body: femur_l, from: hip_l, to: walker_knee_l}\n")
+    assert main(["export", str(layout_file), "--format", "opensim", "--model", str(model), "--mapping", str(mapping),
+                 "--out", str(tmp_path / "m.xml"), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["n_markers"] == 44    # OpenSim's log lines stay off stdout
+    assert "--mapping" in captured.err and "thigh_L: not a group of the exported file" in captured.err
+
+
 def test_export_opensim_needs_a_model(layout_file, tmp_path, capsys):
     assert main(["export", str(layout_file), "--format", "opensim", "--out", str(tmp_path / "m.xml")]) == 2
     assert "--model" in capsys.readouterr().err

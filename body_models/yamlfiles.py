@@ -215,6 +215,8 @@ def read_yaml_text(path, *, error=YamlFileError, what: str = "YAML file") -> str
     path = Path(path)
     try:
         return path.read_text(encoding="utf-8")
+    except IsADirectoryError:
+        raise error(f"{path}: expected a readable {what}, got a directory") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise error(f"{path}: expected a readable {what}, got {getattr(exc, 'strerror', None) or exc}") from None
 

@@ -104,6 +104,7 @@ ONLINE_DEFAULTS = {
     "decay": 0.9,
     "min_vote": 0.2,
     "min_vote_small": 0.05,
+    "min_vote_unposed": 0.05,
     "contradict_confidence": 0.9,
     "pose_check_mm": 25.0,
     "drift_step_mm": 8.0,
@@ -295,7 +296,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
+                     "min_vote", "min_vote_small", "min_vote_unposed", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
@@ -615,6 +616,14 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
         need = self._min_vote_m[best]
+        if self.min_vote_unposed < self.min_vote and len(self._jt_group):
+            # a group not posed yet, held by a tracked neighbour's joint (checked next): the search's word suffices
+            held = np.zeros(len(self._n_g), dtype=bool)
+            tracked = np.zeros(len(self._n_g), dtype=bool)
+            tracked[self._tracked()] = True
+            held[self._jt_group[tracked[self._jt_nb]]] = True
+            held &= self._pose_age < 0
+            need = np.where(held[self._marker_group[best]], np.minimum(need, self.min_vote_unposed), need)
         if pred is not None:  # the prior: a label a fresh pose puts elsewhere needs more evidence
             known = np.all(np.isfinite(pred[best]), axis=1)
             need = np.where(self._near_prediction(pred, best, x) | ~known, need,

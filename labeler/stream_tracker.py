@@ -198,11 +198,17 @@ class TrackSteps:
         out[tk >= 0] = tk[tk >= 0]
         return out
 
-    def _check_joints(self, x, out):
+    def _check_joints(self, x, out, tk=None):
         """A labeled point must sit at its marker's learned distance from every joint centre a tracked
         neighbour of its group puts (within ``joint_check_mm``); a point that does not loses its label."""
         g = self._tracked()
         lab = np.flatnonzero(out >= 0)
+        if tk is not None and len(lab):
+            # a label its own group's track puts there, with 2 more of its markers, answers for itself (the
+            # neighbour's pose may have drifted)
+            mg = self._marker_group
+            n_tk = np.bincount(mg[tk[tk >= 0]], minlength=len(self._n_g))
+            lab = lab[(tk[lab] != out[lab]) | (n_tk[mg[out[lab]]] < 3)]
         if not len(g) or not len(lab) or not len(self._jt_group):
             return out
         tracked = np.zeros(len(self._n_g), dtype=bool)
@@ -217,7 +223,10 @@ class TrackSteps:
         mine = self._marker_group[mk][:, None] == self._jt_group[use][None]  # (P, J')
         dist = np.linalg.norm(x[lab][:, None] - centre[None], axis=2)
         dev = np.abs(dist - self._jt_reach[mk][:, use])
-        out[lab[(mine & (dev > self.joint_check_mm)).any(axis=1)]] = -1
+        off = (mine & (dev > self.joint_check_mm)).sum(axis=1)
+        # a point that sits right for most of its group's tracked neighbours keeps its label (one may have drifted)
+        need = np.where(self.joint_majority, mine.sum(axis=1) // 2 + 1, 1)
+        out[lab[off >= np.maximum(need, 1)]] = -1
         return out
 
     def _rescue_tables(self) -> None:

@@ -136,6 +136,8 @@ ONLINE_DEFAULTS = {
     "check_all_pairs": False,
     "old_pair_scale": 2.0,
     "joint_check_mm": 60.0,
+    "joint_majority": True,
+    "joint_track_exempt": False,
     "rescue_min": 3,
     "rescue_vote": 0.3,
     "rescue_joint_mm": 40.0,
@@ -316,6 +318,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.track = bool(opt["track"])
         self.rescue = bool(opt["rescue"])
         self.rescue_pairs = bool(opt["rescue_pairs"])
+        self.joint_majority = bool(opt["joint_majority"])
+        self.joint_track_exempt = bool(opt["joint_track_exempt"])
         self.track_override = bool(opt["track_override"])
         self.track_fill_only = bool(opt["track_fill_only"])
         self.check_all_pairs = bool(opt["check_all_pairs"])
@@ -508,7 +512,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         if self.track and self.track_override:
             out = self._track_override(x, row, out, tk, tk_where, flab, lab_conf)
         if self.track:
-            out = self._check_joints(x, out)
+            out = self._check_joints(x, out, tk if self.joint_track_exempt else None)
         if self.rescue:
             out = self._rescue(x, row, out)
         self._check_pairs(x, row, out, before)

@@ -130,6 +130,7 @@ ONLINE_DEFAULTS = {
     "track_separation": 1.5,
     "track_separation_mm": 4.0,
     "track_vote": 0.6,
+    "track_veto_confidence": 0.5,
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
@@ -300,7 +301,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
                      "min_vote", "min_vote_small", "min_vote_unposed", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
-                     "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
+                     "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
                      "rescue_ratio", "rescue_margin_mm", "rescue_label_vote",
                      "old_pair_scale"):
@@ -497,6 +498,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         if self.track:  # the tracked poses, moved on, name the points they reach first
             tk, tk_where = self._track(x)
             hit = tk >= 0
+            # the track does not vote where the search names the point otherwise: a pose fitted to wrong
+            # labels would otherwise keep them against the search
+            hit &= ~(has & (flab != tk) & (lab_conf >= self.track_veto_confidence))
             if hit.any():
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()

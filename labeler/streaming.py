@@ -131,6 +131,8 @@ ONLINE_DEFAULTS = {
     "track_separation_mm": 4.0,
     "track_vote": 0.6,
     "track_veto_confidence": 0.5,
+    "skip_search": 10,
+    "skip_age": 4,
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
@@ -293,7 +295,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict"):
+                     "track_contradict", "skip_search", "skip_age"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -374,6 +376,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             depth[i] = d
         self._rigid_order = self._rigid[np.argsort(depth[self._rigid], kind="stable")]
         self._m = m
+        self._small_markers = np.flatnonzero(self._n_g[ms.marker_group] < 3)
 
     def reset(self) -> None:
         """Forget every trajectory, pose and pending frame (call :meth:`flush` first to keep them)."""
@@ -403,6 +406,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._ended_vote = np.zeros(0)
         self._ended_frame = np.zeros(0, dtype=np.int64)
         self._frame = 0
+        self._confirmed = False  # the last frame had every rigid group fitted and no label withheld
+        self._skipped = 0  # frames in a row without the per-frame search
+        self.last_searched = True
         self.labeler.reset()
 
     @property
@@ -440,6 +446,10 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                                        and len(search.labels) == len(pts) and len(search.status) == self._m):
             raise StreamError(f"push(search=...): expected the FrameLabels of these {len(pts)} points, "
                                f"got {type(search).__name__}")
+        skip = self._may_skip()
+        if skip:  # every group tracked and confirmed: the per-frame search is not needed (nor its given answer)
+            search = self._no_search(len(pts))
+        self.last_searched = not skip
         try:
             self._pending.append(self._step(pts, search))
         except Exception:  # never raise because of a frame's content
@@ -466,6 +476,17 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return out
 
     # ------------------------------------------------------------ one frame
+    def _may_skip(self) -> bool:
+        """Whether this frame may go without the per-frame search: every rigid group was fitted to 3 or more
+        of its markers in the previous frame with no label withheld, and the search ran in the last
+        ``skip_search`` frames."""
+        return bool(self.skip_search and self._confirmed and self._skipped < self.skip_search)
+
+    def _no_search(self, k: int) -> StreamAnswer:
+        m = self._m
+        return StreamAnswer(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
+                            np.zeros(m))
+
     def _drop_state(self):
         pending = self._pending
         frame = self._frame
@@ -525,6 +546,18 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
+        self._skipped = 0 if self.last_searched else self._skipped + 1
+        if self.skip_search:
+            held = self._tr_label[row]
+            small_ok = True
+            if len(self._small_markers):
+                seen = np.zeros(self._m, dtype=bool)
+                seen[out[out >= 0]] = True
+                small_ok = bool(seen[self._small_markers].all())
+            self._confirmed = bool(len(self._rigid) and (self._pose_age[self._rigid] >= 0).all()
+                                   and (self._pose_age[self._rigid] <= self.skip_age).all()
+                                   and (self._pose_seen[self._rigid] == 0).all() and small_ok
+                                   and not np.any((held >= 0) & (out != held)))
         labels = np.full(k, -1, dtype=np.int64)
         labels[finite] = out
         ids = np.full(k, -1, dtype=np.int64)
@@ -732,7 +765,8 @@ def stream_trial(labeler, points, *, lag: int = 0, search=None, **options):
                                  search.confidence[i])
         t0 = time.perf_counter()
         r = stream.push(f, search=given)
-        elapsed[i] = (time.perf_counter() - t0) * 1e3 + (search.elapsed_ms[i] if search is not None else 0.0)
+        elapsed[i] = (time.perf_counter() - t0) * 1e3 + (search.elapsed_ms[i] if search is not None and stream.last_searched
+                                                            else 0.0)
         if r is not None:
             answers.append(r)
     answers += stream.flush()

@@ -106,6 +106,7 @@ ONLINE_DEFAULTS = {
     "min_vote_small": 0.05,
     "min_vote_unposed": 0.05,
     "contradict_confidence": 0.9,
+    "contradict_ratio": 0.5,
     "pose_check_mm": 25.0,
     "drift_step_mm": 8.0,
     "collinear_mm": 15.0,
@@ -301,7 +302,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "min_vote_unposed", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
+                     "min_vote", "min_vote_small", "min_vote_unposed", "contradict_confidence", "contradict_ratio", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
@@ -529,6 +530,11 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._relabel(row, x, pred)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
+        if self.contradict_ratio > 0:  # or by a label of the search whose votes come near the trajectory's
+            sc = self._tr_score[row]
+            ix = np.arange(len(row))
+            contra |= has & (out >= 0) & (flab != out) & (
+                sc[ix, np.maximum(flab, 0)] >= self.contradict_ratio * sc[ix, np.maximum(out, 0)])
         if contra.any() and pred is not None:  # the prior: a pose-borne label outvotes a pose-free one
             near = self._near_prediction(pred, out, x) & ~self._near_prediction(pred, flab, x)
             contra &= ~near

@@ -222,27 +222,19 @@ class PoseSteps:
         """The pose of a group with fewer than 3 labeled points from them, its prediction and its joints."""
         if self._pose_age[gi] < 0:
             return None
+        arrays = self._anchor_arrays.get(gi)
+        if arrays is None:
+            jt = self._joints[gi]
+            arrays = self._anchor_arrays[gi] = (
+                np.array([j[0] for j in jt], dtype=np.int64),
+                np.array([j[1] for j in jt], dtype=np.float64).reshape(-1, 3),
+                np.array([j[2] for j in jt], dtype=np.float64).reshape(-1, 3))
+        nb, here, there = arrays
         mem = self._members[gi]
-        model = self._model[gi, : len(mem)]
-        lab = point_of[mem] >= 0
-        anchors_m, anchors_x = [model[lab]], [x[point_of[mem[lab]]]]
-        for nb, c_here, c_there in self._joints[gi]:
-            if posed[nb]:
-                anchors_m.append(c_here[None])
-                anchors_x.append((cur_r[nb] @ c_there + cur_t[nb])[None])
-        am, ax = np.concatenate(anchors_m), np.concatenate(anchors_x)
-        if len(am) == 0:
-            return None
         r_all, t_all = self._predicted_all(0)
-        r0, t0 = r_all[gi], t_all[gi]
-        pred = model @ r0.T + t0
-        # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
-        if np.max(np.linalg.norm(am @ r0.T + t0 - ax, axis=1)) > 2 * self.pose_check_mm:
-            return None
-        mm = np.concatenate([am, model])
-        xx = np.concatenate([ax, pred])
-        w = np.concatenate([np.ones(len(am)), np.full(len(model), 0.05)])
-        return _kabsch(mm, xx, w)
+        r, t, ok = _anchored_kernel(self._model[gi, : len(mem)], point_of[mem], x, nb, here, there, posed, cur_r, cur_t,
+                                    r_all[gi], t_all[gi], 2.0 * self.pose_check_mm)
+        return (r, t) if ok else None
 
     def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate_mm):
         hm = np.flatnonzero(hidden)
@@ -311,3 +303,45 @@ def _kabsch_kernel(model, observed, weight):
         d[2, 2] = -1.0
     r = vt.T @ d @ u.T
     return r, cq - r @ cp
+
+
+@njit(cache=True, nogil=True)
+def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r0, t0, max_mm):
+    """:meth:`PoseSteps._anchored_pose` compiled: the labeled points and the joint centres of the posed
+    neighbours (weight 1) and the predicted pose's markers (weight 0.05) fitted rigidly; ``ok`` False when
+    there is no anchor or the prediction puts one farther than ``max_mm`` from where it is."""
+    n = model.shape[0]
+    n_a = 0
+    for i in range(n):
+        if point_of[i] >= 0:
+            n_a += 1
+    for j in range(nb.shape[0]):
+        if posed[nb[j]]:
+            n_a += 1
+    mm = np.empty((n_a + n, 3))
+    xx = np.empty((n_a + n, 3))
+    w = np.empty(n_a + n)
+    k = 0
+    for i in range(n):
+        if point_of[i] >= 0:
+            mm[k] = model[i]
+            xx[k] = x[point_of[i]]
+            k += 1
+    for j in range(nb.shape[0]):
+        if posed[nb[j]]:
+            mm[k] = here[j]
+            xx[k] = cur_r[nb[j]] @ there[j] + cur_t[nb[j]]
+            k += 1
+    if n_a == 0:
+        return r0, t0, False
+    for a in range(n_a):  # the prediction must agree with the anchors: otherwise the group jumped (or was lost)
+        p = r0 @ mm[a] + t0
+        if np.sqrt(((p - xx[a]) ** 2).sum()) > max_mm:
+            return r0, t0, False
+    for i in range(n):
+        mm[n_a + i] = model[i]
+        xx[n_a + i] = r0 @ model[i] + t0
+    w[:n_a] = 1.0
+    w[n_a:] = 0.05
+    r, t = _kabsch_kernel(mm, xx, w)
+    return r, t, True

@@ -342,13 +342,16 @@ def _warm_kernels() -> None:
     """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
     if _WARM:
         return
-    from labeler.stream_poses import _kabsch
+    from labeler.stream_poses import _anchored_kernel, _kabsch
 
     p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
     wide = np.full((4, 4), 1e9)
     _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
                       p[:1], p[:1], 1.0, 8, True)
     _kabsch(p, p, np.ones(4))
+    eye = np.tile(np.eye(3), (2, 1, 1))
+    _anchored_kernel(p, np.arange(4), p, np.array([1]), p[:1], p[:1], np.ones(2, dtype=bool), eye, np.zeros((2, 3)),
+                     eye[0], np.zeros(3), 1e9)
     _predict_kernel(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)),
                     np.ones(1))
     _WARM.append(True)

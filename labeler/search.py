@@ -94,7 +94,7 @@ from typing import Sequence
 import numpy as np
 
 from labeler.engine import FrameLabels, empty_labels, label_points
-from labeler.errors import LabelerError
+from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet, concatenate_markersets
 from labeler.rigid import fit_rigid
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
@@ -326,14 +326,7 @@ class Labeler:
         -------
         FrameLabels
         """
-        try:
-            pts = np.asarray(points, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise LabelerError(f"label_frame(points): expected a (K, 3) float array, got {type(points).__name__}") from None
-        if pts.size == 0:
-            pts = pts.reshape(0, 3)
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise LabelerError(f"label_frame(points): expected shape (K, 3), got {pts.shape}")
+        pts = frame_points(points, "label_frame(points)")
         previous = self._previous if self.tracking else None
         try:
             result = label_points(self.tables, pts, self.markerset.names, previous=previous)

@@ -35,7 +35,7 @@ class PoseSteps:
             return
         lab = out[ok]
         new = lab != before[ok]
-        if not new.any() and not self.check_all_pairs:
+        if not new.any():
             return
         mg = self._marker_group[lab]
         same = mg[:, None] == mg[None, :]
@@ -43,14 +43,11 @@ class PoseSteps:
             return
         d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
         either = new[:, None] | new[None, :]
-        # a pair of labels both carried on breaks only by a wider margin (``old_pair_scale`` tolerances)
-        tol = np.where(either, self.pair_scale, self.old_pair_scale) * self._tol[np.ix_(lab, lab)]
+        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
         bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        if not self.check_all_pairs:
-            bad &= either
+        bad &= either
         if not bad.any():
             return
-        new = np.ones(len(lab), dtype=bool) if self.check_all_pairs else new
         vote = self._tr_score[row[ok], lab]
         while bad.any():
             n_bad = np.where(new, bad.sum(axis=1), -1)

@@ -159,7 +159,7 @@ class TrackSteps:
         return labels, where
 
     def _track_override(self, x, row, out, tk, where, flab, lab_conf):
-        """The tracker's labels first; the votes' labels where they agree with the tracked poses.
+        """The tracker's labels for the points the votes left unnamed (markers not named elsewhere).
 
         A group's track is dropped (and the votes decide) when the per-frame
         search labels at least ``track_contradict`` of its points otherwise,
@@ -178,37 +178,19 @@ class TrackSteps:
                 tk[mine] = -1
                 self._pose_age[gi] = -1
                 where[self._members[gi]] = np.nan
-        out = out.copy()
-        if self.track_fill_only:  # the tracker names only what the votes left unnamed
-            used = np.zeros(self._m, dtype=bool)
-            used[out[out >= 0]] = True
-            fill = np.flatnonzero((out < 0) & (tk >= 0))
-            fill = fill[~used[tk[fill]]]
-            out[fill] = tk[fill]
-            return out
-        claimed = np.zeros(self._m, dtype=bool)
-        claimed[tk[tk >= 0]] = True
-        other = (tk < 0) & (out >= 0)
-        # a voted label of a tracked group must sit where the track puts it, and not be the tracker's elsewhere
-        lab = np.maximum(out, 0)
-        at = where[lab]
-        far = other & np.all(np.isfinite(at), axis=1) & (
-            np.linalg.norm(np.where(np.isfinite(at), x - at, 0.0), axis=1) > self.new_label_gate_mm)
-        out[other & (claimed[lab] | far)] = -1
-        out[tk >= 0] = tk[tk >= 0]
+        out = out.copy()  # the tracker names only what the votes left unnamed
+        used = np.zeros(self._m, dtype=bool)
+        used[out[out >= 0]] = True
+        fill = np.flatnonzero((out < 0) & (tk >= 0))
+        fill = fill[~used[tk[fill]]]
+        out[fill] = tk[fill]
         return out
 
-    def _check_joints(self, x, out, tk=None):
+    def _check_joints(self, x, out):
         """A labeled point must sit at its marker's learned distance from every joint centre a tracked
         neighbour of its group puts (within ``joint_check_mm``); a point that does not loses its label."""
         g = self._tracked()
         lab = np.flatnonzero(out >= 0)
-        if tk is not None and len(lab):
-            # a label its own group's track puts there, with 2 more of its markers, answers for itself (the
-            # neighbour's pose may have drifted)
-            mg = self._marker_group
-            n_tk = np.bincount(mg[tk[tk >= 0]], minlength=len(self._n_g))
-            lab = lab[(tk[lab] != out[lab]) | (n_tk[mg[out[lab]]] < 3)]
         if not len(g) or not len(lab) or not len(self._jt_group):
             return out
         tracked = np.zeros(len(self._n_g), dtype=bool)

@@ -82,7 +82,7 @@ from collections import deque
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from labeler.errors import LabelerError
+from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
@@ -137,11 +137,8 @@ ONLINE_DEFAULTS = {
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
-    "check_all_pairs": False,
-    "old_pair_scale": 2.0,
     "joint_check_mm": 60.0,
     "joint_majority": True,
-    "joint_track_exempt": False,
     "rescue_min": 3,
     "rescue_vote": 0.3,
     "rescue_joint_mm": 40.0,
@@ -149,8 +146,6 @@ ONLINE_DEFAULTS = {
     "rescue_ratio": 2.0,
     "rescue_label_vote": 0.4,
     "rescue_pairs": True,
-    "track_override": True,
-    "track_fill_only": True,
     "rescue_margin_mm": 2.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
@@ -185,9 +180,16 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         label of its largest vote once that reaches ``min_vote``
         (``min_vote_small`` for a marker of a group of 1 or 2: the search
         finds those from their neighbours, with less confidence).
-    contradict_confidence : float
+    min_vote_unposed : float
+        The vote a label needs (if less than ``min_vote``) for a marker of a
+        rigid group not posed yet whose tracked neighbour holds it by a
+        learned joint (checked next, ``joint_check_mm``): the search's word,
+        at the start of a trial, where no pose exists to check it.
+    contradict_confidence, contradict_ratio : float
         A trajectory's label is withheld in a frame whose search gives its
-        point another label with at least this confidence.
+        point another label with at least ``contradict_confidence``, or one
+        whose votes on the trajectory reach ``contradict_ratio`` times the
+        label's own (0: off).
     pose_check_mm : float, mm
         A labeled point farther than this from where its group's fitted pose
         puts its marker loses its label in that frame, unless its
@@ -236,15 +238,13 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     max_points : int
         Frames with more finite points than this are linked by their first
         ``max_points`` only (the search still sees them all): bounded time.
-    check_all_pairs, old_pair_scale : bool, float
-        Check every labeled pair of a group (not only pairs with a new
-        label), a pair of carried labels breaking only outside
-        ``old_pair_scale`` tolerances (off by default: on real trials it
-        dropped correct labels).
-    track, track_override, track_fill_only : bool
-        Track the rigid groups (:mod:`labeler.stream_tracker`); let the
-        tracker's links name points; only those the votes left unnamed
-        (default) or also drop voted labels a track contradicts.
+    track : bool
+        Track the rigid groups (:mod:`labeler.stream_tracker`): the tracker's
+        links name the points the votes left unnamed.
+    track_veto_confidence : float
+        A tracked pose does not vote for a point the search labels otherwise
+        with at least this confidence (a pose fitted to wrong labels would
+        otherwise hold them against the search).
     track_age, track_unseen : int
         A pose is tracked for ``track_age`` frames after a fit to 3 or more
         markers, while it was posed in the last ``track_unseen + 1`` frames.
@@ -263,6 +263,16 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         A label whose point is farther than this from its marker's learned
         distance to a joint centre that a tracked neighbour puts is dropped
         in the frame.
+    joint_majority : bool
+        Drop it only when it is so for most of the tracked neighbours of its
+        group (one neighbour's pose may have drifted); False: for any.
+    skip_search, skip_age : int
+        Skip the per-frame search on a frame that follows one where every
+        rigid group was posed (fitted to 3 or more markers within
+        ``skip_age`` frames), every marker of a group of 1-2 was labeled and
+        no trajectory's label was withheld, at most ``skip_search`` frames
+        in a row (0: always search). A search answer given to :meth:`push`
+        for a skipped frame is not used (:attr:`last_searched` tells).
     rescue, rescue_pairs : bool
         Search for untracked groups among the free points; also from two
         points and a joint centre.
@@ -306,8 +316,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
-                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote",
-                     "old_pair_scale"):
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -323,10 +332,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.rescue = bool(opt["rescue"])
         self.rescue_pairs = bool(opt["rescue_pairs"])
         self.joint_majority = bool(opt["joint_majority"])
-        self.joint_track_exempt = bool(opt["joint_track_exempt"])
-        self.track_override = bool(opt["track_override"])
-        self.track_fill_only = bool(opt["track_fill_only"])
-        self.check_all_pairs = bool(opt["check_all_pairs"])
         if not 0 <= self.velocity_smoothing < 1:
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
@@ -541,10 +546,10 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             contra &= ~near
         out[contra] = -1
         out = self._exclusive(row, out)
-        if self.track and self.track_override:
+        if self.track:
             out = self._track_override(x, row, out, tk, tk_where, flab, lab_conf)
         if self.track:
-            out = self._check_joints(x, out, tk if self.joint_track_exempt else None)
+            out = self._check_joints(x, out)
         if self.rescue:
             out = self._rescue(x, row, out)
         self._check_pairs(x, row, out, before)
@@ -704,15 +709,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
 
 
 def _as_points(points) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise StreamError(f"push(points): expected a (K, 3) float array, got {type(points).__name__}") from None
-    if pts.size == 0:
-        pts = pts.reshape(0, 3)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise StreamError(f"push(points): expected shape (K, 3), got {pts.shape}")
-    return pts
+    return frame_points(points, "push(points)", StreamError)
 
 
 def stream_trial(labeler, points, *, lag: int = 0, search=None, **options):

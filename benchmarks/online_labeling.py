@@ -11,7 +11,7 @@ Real: the shared trials (CMU 01_01 with cmu41, OpenSim subject01_walk1 with
 gait2392, Vicon zerowire with pig) as ``labeler evaluate --online --dropout
 0.1 --ghosts 3 --seed 0``; each also times the online labeler's own work
 beyond the per-frame search (``overhead_*``: the push with the search's
-answer given, minus nothing else).
+answer given on every frame, ``skip_search=0``: its time minus the search's).
 
 Usage::
 
@@ -90,7 +90,8 @@ def _overhead(path, groups) -> tuple[float, float]:
 
     lab, frames, _ = real_trial_case(path, groups, dropout=0.1, ghosts=3, seed=0)
     own = lab.label_trial(frames, trajectories=False)
-    live = label_trial_online(lab, frames, search=own)
+    # every frame searched (skip_search=0), so that each push's own work is its time minus its search's
+    live = label_trial_online(lab, frames, search=own, skip_search=0)
     extra = live.elapsed_ms - own.elapsed_ms
     return float(np.median(extra)), float(np.percentile(extra, 99))
 

@@ -159,7 +159,7 @@ class TrackSteps:
         return labels, where
 
     def _track_override(self, x, row, out, tk, where, flab, lab_conf):
-        """The tracker's labels first; the votes' labels where they agree with the tracked poses.
+        """The tracker's labels for the points the votes left unnamed (markers not named elsewhere).
 
         A group's track is dropped (and the votes decide) when the per-frame
         search labels at least ``track_contradict`` of its points otherwise,
@@ -178,24 +178,12 @@ class TrackSteps:
                 tk[mine] = -1
                 self._pose_age[gi] = -1
                 where[self._members[gi]] = np.nan
-        out = out.copy()
-        if self.track_fill_only:  # the tracker names only what the votes left unnamed
-            used = np.zeros(self._m, dtype=bool)
-            used[out[out >= 0]] = True
-            fill = np.flatnonzero((out < 0) & (tk >= 0))
-            fill = fill[~used[tk[fill]]]
-            out[fill] = tk[fill]
-            return out
-        claimed = np.zeros(self._m, dtype=bool)
-        claimed[tk[tk >= 0]] = True
-        other = (tk < 0) & (out >= 0)
-        # a voted label of a tracked group must sit where the track puts it, and not be the tracker's elsewhere
-        lab = np.maximum(out, 0)
-        at = where[lab]
-        far = other & np.all(np.isfinite(at), axis=1) & (
-            np.linalg.norm(np.where(np.isfinite(at), x - at, 0.0), axis=1) > self.new_label_gate_mm)
-        out[other & (claimed[lab] | far)] = -1
-        out[tk >= 0] = tk[tk >= 0]
+        out = out.copy()  # the tracker names only what the votes left unnamed
+        used = np.zeros(self._m, dtype=bool)
+        used[out[out >= 0]] = True
+        fill = np.flatnonzero((out < 0) & (tk >= 0))
+        fill = fill[~used[tk[fill]]]
+        out[fill] = tk[fill]
         return out
 
     def _check_joints(self, x, out):
@@ -217,7 +205,10 @@ class TrackSteps:
         mine = self._marker_group[mk][:, None] == self._jt_group[use][None]  # (P, J')
         dist = np.linalg.norm(x[lab][:, None] - centre[None], axis=2)
         dev = np.abs(dist - self._jt_reach[mk][:, use])
-        out[lab[(mine & (dev > self.joint_check_mm)).any(axis=1)]] = -1
+        off = (mine & (dev > self.joint_check_mm)).sum(axis=1)
+        # a point that sits right for most of its group's tracked neighbours keeps its label (one may have drifted)
+        need = np.where(self.joint_majority, mine.sum(axis=1) // 2 + 1, 1)
+        out[lab[off >= np.maximum(need, 1)]] = -1
         return out
 
     def _rescue_tables(self) -> None:
@@ -333,13 +324,16 @@ def _warm_kernels() -> None:
     """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
     if _WARM:
         return
-    from labeler.stream_poses import _kabsch
+    from labeler.stream_poses import _anchored_kernel, _kabsch
 
     p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
     wide = np.full((4, 4), 1e9)
     _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
                       p[:1], p[:1], 1.0, 8, True)
     _kabsch(p, p, np.ones(4))
+    eye = np.tile(np.eye(3), (2, 1, 1))
+    _anchored_kernel(p, np.arange(4), p, np.array([1]), p[:1], p[:1], np.ones(2, dtype=bool), eye, np.zeros((2, 3)),
+                     eye[0], np.zeros(3), 1e9)
     _predict_kernel(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)),
                     np.ones(1))
     _WARM.append(True)

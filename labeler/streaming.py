@@ -82,7 +82,7 @@ from collections import deque
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from labeler.errors import LabelerError
+from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet
 from labeler.metrics import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
@@ -104,7 +104,9 @@ ONLINE_DEFAULTS = {
     "decay": 0.9,
     "min_vote": 0.2,
     "min_vote_small": 0.05,
+    "min_vote_unposed": 0.05,
     "contradict_confidence": 0.9,
+    "contradict_ratio": 0.5,
     "pose_check_mm": 25.0,
     "drift_step_mm": 8.0,
     "collinear_mm": 15.0,
@@ -129,12 +131,14 @@ ONLINE_DEFAULTS = {
     "track_separation": 1.5,
     "track_separation_mm": 4.0,
     "track_vote": 0.6,
+    "track_veto_confidence": 0.5,
+    "skip_search": 10,
+    "skip_age": 4,
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
-    "check_all_pairs": False,
-    "old_pair_scale": 2.0,
     "joint_check_mm": 60.0,
+    "joint_majority": True,
     "rescue_min": 3,
     "rescue_vote": 0.3,
     "rescue_joint_mm": 40.0,
@@ -142,8 +146,6 @@ ONLINE_DEFAULTS = {
     "rescue_ratio": 2.0,
     "rescue_label_vote": 0.4,
     "rescue_pairs": True,
-    "track_override": True,
-    "track_fill_only": True,
     "rescue_margin_mm": 2.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
@@ -178,9 +180,16 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         label of its largest vote once that reaches ``min_vote``
         (``min_vote_small`` for a marker of a group of 1 or 2: the search
         finds those from their neighbours, with less confidence).
-    contradict_confidence : float
+    min_vote_unposed : float
+        The vote a label needs (if less than ``min_vote``) for a marker of a
+        rigid group not posed yet whose tracked neighbour holds it by a
+        learned joint (checked next, ``joint_check_mm``): the search's word,
+        at the start of a trial, where no pose exists to check it.
+    contradict_confidence, contradict_ratio : float
         A trajectory's label is withheld in a frame whose search gives its
-        point another label with at least this confidence.
+        point another label with at least ``contradict_confidence``, or one
+        whose votes on the trajectory reach ``contradict_ratio`` times the
+        label's own (0: off).
     pose_check_mm : float, mm
         A labeled point farther than this from where its group's fitted pose
         puts its marker loses its label in that frame, unless its
@@ -229,15 +238,13 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     max_points : int
         Frames with more finite points than this are linked by their first
         ``max_points`` only (the search still sees them all): bounded time.
-    check_all_pairs, old_pair_scale : bool, float
-        Check every labeled pair of a group (not only pairs with a new
-        label), a pair of carried labels breaking only outside
-        ``old_pair_scale`` tolerances (off by default: on real trials it
-        dropped correct labels).
-    track, track_override, track_fill_only : bool
-        Track the rigid groups (:mod:`labeler.stream_tracker`); let the
-        tracker's links name points; only those the votes left unnamed
-        (default) or also drop voted labels a track contradicts.
+    track : bool
+        Track the rigid groups (:mod:`labeler.stream_tracker`): the tracker's
+        links name the points the votes left unnamed.
+    track_veto_confidence : float
+        A tracked pose does not vote for a point the search labels otherwise
+        with at least this confidence (a pose fitted to wrong labels would
+        otherwise hold them against the search).
     track_age, track_unseen : int
         A pose is tracked for ``track_age`` frames after a fit to 3 or more
         markers, while it was posed in the last ``track_unseen + 1`` frames.
@@ -256,6 +263,16 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         A label whose point is farther than this from its marker's learned
         distance to a joint centre that a tracked neighbour puts is dropped
         in the frame.
+    joint_majority : bool
+        Drop it only when it is so for most of the tracked neighbours of its
+        group (one neighbour's pose may have drifted); False: for any.
+    skip_search, skip_age : int
+        Skip the per-frame search on a frame that follows one where every
+        rigid group was posed (fitted to 3 or more markers within
+        ``skip_age`` frames), every marker of a group of 1-2 was labeled and
+        no trajectory's label was withheld, at most ``skip_search`` frames
+        in a row (0: always search). A search answer given to :meth:`push`
+        for a skipped frame is not used (:attr:`last_searched` tells).
     rescue, rescue_pairs : bool
         Search for untracked groups among the free points; also from two
         points and a joint centre.
@@ -289,18 +306,17 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict"):
+                     "track_contradict", "skip_search", "skip_age"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
             setattr(self, name, int(v))
         for name in ("link_gate_mm", "start_gate_mm", "separation", "separation_mm", "vote_power", "decay",
-                     "min_vote", "min_vote_small", "contradict_confidence", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
+                     "min_vote", "min_vote_small", "min_vote_unposed", "contradict_confidence", "contradict_ratio", "pose_check_mm", "drift_step_mm", "collinear_mm", "pose_gate_mm", "pose_vote", "new_label_gate_mm", "pair_scale", "backfill_vote",
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
-                     "track_separation", "track_separation_mm", "track_vote", "velocity_smoothing",
+                     "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
-                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote",
-                     "old_pair_scale"):
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -315,14 +331,13 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.track = bool(opt["track"])
         self.rescue = bool(opt["rescue"])
         self.rescue_pairs = bool(opt["rescue_pairs"])
-        self.track_override = bool(opt["track_override"])
-        self.track_fill_only = bool(opt["track_fill_only"])
-        self.check_all_pairs = bool(opt["check_all_pairs"])
+        self.joint_majority = bool(opt["joint_majority"])
         if not 0 <= self.velocity_smoothing < 1:
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
         self._tables(self.labeler.markerset)
         self._rescue_tables()
+        self._anchor_arrays = {}  # each group's joints as arrays, for the compiled anchored pose
         self.reset()
 
     # ------------------------------------------------------------------ setup
@@ -368,6 +383,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             depth[i] = d
         self._rigid_order = self._rigid[np.argsort(depth[self._rigid], kind="stable")]
         self._m = m
+        self._small_markers = np.flatnonzero(self._n_g[ms.marker_group] < 3)
 
     def reset(self) -> None:
         """Forget every trajectory, pose and pending frame (call :meth:`flush` first to keep them)."""
@@ -397,6 +413,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._ended_vote = np.zeros(0)
         self._ended_frame = np.zeros(0, dtype=np.int64)
         self._frame = 0
+        self._confirmed = False  # the last frame had every rigid group fitted and no label withheld
+        self._skipped = 0  # frames in a row without the per-frame search
+        self.last_searched = True
         self.labeler.reset()
 
     @property
@@ -434,6 +453,10 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                                        and len(search.labels) == len(pts) and len(search.status) == self._m):
             raise StreamError(f"push(search=...): expected the FrameLabels of these {len(pts)} points, "
                                f"got {type(search).__name__}")
+        skip = self._may_skip()
+        if skip:  # every group tracked and confirmed: the per-frame search is not needed (nor its given answer)
+            search = self._no_search(len(pts))
+        self.last_searched = not skip
         try:
             self._pending.append(self._step(pts, search))
         except Exception:  # never raise because of a frame's content
@@ -460,6 +483,17 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return out
 
     # ------------------------------------------------------------ one frame
+    def _may_skip(self) -> bool:
+        """Whether this frame may go without the per-frame search: every rigid group was fitted to 3 or more
+        of its markers in the previous frame with no label withheld, and the search ran in the last
+        ``skip_search`` frames."""
+        return bool(self.skip_search and self._confirmed and self._skipped < self.skip_search)
+
+    def _no_search(self, k: int) -> StreamAnswer:
+        m = self._m
+        return StreamAnswer(np.full(k, -1, np.int64), np.full((m, 3), np.nan), np.full(m, STATUS_MISSING, np.int8),
+                            np.zeros(m))
+
     def _drop_state(self):
         pending = self._pending
         frame = self._frame
@@ -492,6 +526,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         if self.track:  # the tracked poses, moved on, name the points they reach first
             tk, tk_where = self._track(x)
             hit = tk >= 0
+            # the track does not vote where the search names the point otherwise: a pose fitted to wrong
+            # labels would otherwise keep them against the search
+            hit &= ~(has & (flab != tk) & (lab_conf >= self.track_veto_confidence))
             if hit.any():
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()
@@ -499,12 +536,17 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._relabel(row, x, pred)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
+        if self.contradict_ratio > 0:  # or by a label of the search whose votes come near the trajectory's
+            sc = self._tr_score[row]
+            ix = np.arange(len(row))
+            contra |= has & (out >= 0) & (flab != out) & (
+                sc[ix, np.maximum(flab, 0)] >= self.contradict_ratio * sc[ix, np.maximum(out, 0)])
         if contra.any() and pred is not None:  # the prior: a pose-borne label outvotes a pose-free one
             near = self._near_prediction(pred, out, x) & ~self._near_prediction(pred, flab, x)
             contra &= ~near
         out[contra] = -1
         out = self._exclusive(row, out)
-        if self.track and self.track_override:
+        if self.track:
             out = self._track_override(x, row, out, tk, tk_where, flab, lab_conf)
         if self.track:
             out = self._check_joints(x, out)
@@ -516,6 +558,18 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
+        self._skipped = 0 if self.last_searched else self._skipped + 1
+        if self.skip_search:
+            held = self._tr_label[row]
+            small_ok = True
+            if len(self._small_markers):
+                seen = np.zeros(self._m, dtype=bool)
+                seen[out[out >= 0]] = True
+                small_ok = bool(seen[self._small_markers].all())
+            self._confirmed = bool(len(self._rigid) and (self._pose_age[self._rigid] >= 0).all()
+                                   and (self._pose_age[self._rigid] <= self.skip_age).all()
+                                   and (self._pose_seen[self._rigid] == 0).all() and small_ok
+                                   and not np.any((held >= 0) & (out != held)))
         labels = np.full(k, -1, dtype=np.int64)
         labels[finite] = out
         ids = np.full(k, -1, dtype=np.int64)
@@ -615,6 +669,14 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
         need = self._min_vote_m[best]
+        if self.min_vote_unposed < self.min_vote and len(self._jt_group):
+            # a group not posed yet, held by a tracked neighbour's joint (checked next): the search's word suffices
+            held = np.zeros(len(self._n_g), dtype=bool)
+            tracked = np.zeros(len(self._n_g), dtype=bool)
+            tracked[self._tracked()] = True
+            held[self._jt_group[tracked[self._jt_nb]]] = True
+            held &= self._pose_age < 0
+            need = np.where(held[self._marker_group[best]], np.minimum(need, self.min_vote_unposed), need)
         if pred is not None:  # the prior: a label a fresh pose puts elsewhere needs more evidence
             known = np.all(np.isfinite(pred[best]), axis=1)
             need = np.where(self._near_prediction(pred, best, x) | ~known, need,
@@ -647,15 +709,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
 
 
 def _as_points(points) -> np.ndarray:
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise StreamError(f"push(points): expected a (K, 3) float array, got {type(points).__name__}") from None
-    if pts.size == 0:
-        pts = pts.reshape(0, 3)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise StreamError(f"push(points): expected shape (K, 3), got {pts.shape}")
-    return pts
+    return frame_points(points, "push(points)", StreamError)
 
 
 def stream_trial(labeler, points, *, lag: int = 0, search=None, **options):
@@ -715,7 +769,8 @@ def stream_trial(labeler, points, *, lag: int = 0, search=None, **options):
                                  search.confidence[i])
         t0 = time.perf_counter()
         r = stream.push(f, search=given)
-        elapsed[i] = (time.perf_counter() - t0) * 1e3 + (search.elapsed_ms[i] if search is not None else 0.0)
+        elapsed[i] = (time.perf_counter() - t0) * 1e3 + (search.elapsed_ms[i] if search is not None and stream.last_searched
+                                                            else 0.0)
         if r is not None:
             answers.append(r)
     answers += stream.flush()

@@ -36,6 +36,7 @@ __all__ = [
     "DesignError",
     "DesignOutcome",
     "DesignSetup",
+    "body_joint_centres",
     "build_design_problem",
     "choose_marker_counts",
     "design_layout_on_body",
@@ -105,8 +106,9 @@ DEFAULT_MIN_VISIBILITY = 0.85
 #: Candidate layouts of the multi-start scored by simulated labeling.
 DEFAULT_SHORTLIST = 3
 
-#: Seeds and frames of the shortlist's simulated labeling (std condition).
-DEFAULT_SHORTLIST_SEEDS = (0, 1)
+#: Seeds and frames of the shortlist's simulated labeling (at :data:`DEFAULT_SHORTLIST_CONDITION`): other
+#: seeds than a benchmark's (0, 1, ...), so that the pick is not made on the draws it is judged by.
+DEFAULT_SHORTLIST_SEEDS = (100, 101)
 DEFAULT_SHORTLIST_FRAMES = 300
 
 #: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
@@ -121,6 +123,10 @@ FINISH_MAX_SHARE = 0.3
 
 #: The scoring mode of the shortlist: the causal labeler (what a live system gets).
 DEFAULT_SHORTLIST_MODE = "online"
+
+#: The condition of the shortlist's simulated labeling (:data:`layoutopt.scoring.CONDITIONS`): "hard", where
+#: layouts differ (at "std" the causal labeler gets nearly every label of any layout right).
+DEFAULT_SHORTLIST_CONDITION = "hard"
 
 
 class DesignError(LayoutoptError):
@@ -216,6 +222,20 @@ def fold_transforms(body, group_names) -> np.ndarray:
     return np.stack([x[:, segment.index(g)] for g in group_names], axis=1)
 
 
+def body_joint_centres(body) -> np.ndarray:
+    """Rest-pose joint centres ``(J, 3)`` mm near which the simulated skin moves more.
+
+    The proximal joint of every segment with a parent, and the wrists: the joints the
+    soft-tissue model of :mod:`labeler.simulation` boosts the amplitude near.
+    """
+    rest = np.asarray(body.skeleton.rest_transforms, dtype=float)
+    parents = np.asarray(body.skeleton.segment_parents)
+    centres = [rest[k, :3, 3] for k in range(len(parents)) if parents[k] >= 0]
+    extra = getattr(body, "joint_centres", None) or {}
+    centres += [np.asarray(extra[k], float) for k in ("wrist_l", "wrist_r") if k in extra]
+    return np.array(centres, dtype=float).reshape(-1, 3)
+
+
 def neighbour_group_pairs(body, groups) -> tuple[tuple[str, str], ...]:
     """Pairs of adjacent groups (parent and child segments of the skeleton) among ``groups``.
 
@@ -300,7 +320,8 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
     group_to_world = np.stack([rest[segment.index(g)] for g in group_names])
     structure = build_layout_structure(group_names, marker_group, neighbour_pairs=neighbours,
                                        spread_mm=spread_arr, group_to_world=group_to_world,
-                                       pose_to_world=fold_transforms(body, group_names))
+                                       pose_to_world=fold_transforms(body, group_names),
+                                       joint_centres=body_joint_centres(body))
     param = SurfaceParameterization(body, marker_group, regions=regions, group_names=group_names,
                                     offset_mm=0.5 * marker_diameter_mm)
     if settings is None:
@@ -423,7 +444,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     shortlist : int
         The best distinct layouts of the multi-start (within
         :data:`SHORTLIST_MARGIN_SLACK_MM` of the best margin) scored by simulated labeling
-        (the std condition, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
+        (the :data:`DEFAULT_SHORTLIST_CONDITION`, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
         ``score_mode`` of :data:`layoutopt.scoring.MODES`); the best by accuracy minus
         wrong-label rate is written, and the file's settings record every score.
         0 or 1: the best margin is written.
@@ -493,7 +514,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
 
 #: Shortlisted layouts are within this much of the best margin (mm at the reference spread): the
 #: simulation chooses among layouts that all keep the margins, it does not trade them away.
-SHORTLIST_MARGIN_SLACK_MM = 1.0
+SHORTLIST_MARGIN_SLACK_MM = 2.0
 
 
 def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_MARGIN_SLACK_MM) -> list:
@@ -525,11 +546,11 @@ def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, bo
     layouts = [layout_from_params(setup, x, body_name=body_name, body_scale=body_scale)
                for _, x, _ in candidates]
     tasks = [ScoringTask(layout=lay, seed=int(seed), frames=frames,
-                         settings=tuple(CONDITIONS["std"].items()), tag=(c, int(seed)))
+                         settings=tuple(CONDITIONS[DEFAULT_SHORTLIST_CONDITION].items()), tag=(c, int(seed)))
              for c, lay in enumerate(layouts) for seed in seeds]
     runs = score_tasks(tasks, setup.body, runner=runner,
                        on_done=None if on_task_done is None else (lambda k, r: on_task_done()))
-    recorded = {"shortlist_mode": mode, "shortlist_condition": "std",
+    recorded = {"shortlist_mode": mode, "shortlist_condition": DEFAULT_SHORTLIST_CONDITION,
                 "shortlist_seeds": ",".join(str(int(s)) for s in seeds), "shortlist_frames": frames,
                 "shortlist_size": len(candidates)}
     keys = []

@@ -93,6 +93,9 @@ class LayoutStructure:
     pose_to_world : (P, G, 4, 4) float64, mm
         World-from-group transforms of poses in which markers of neighbouring
         groups must keep ``min_posed_spacing_mm`` apart (P may be 0).
+    joint_centres : (J, 3) float64, mm
+        Rest-pose joint centres (world) near which skin moves more (J may be 0:
+        no such knowledge; see :func:`layoutopt.objective.joint_amplitude`).
     """
 
     group_names: tuple
@@ -111,6 +114,7 @@ class LayoutStructure:
     spread_mm: np.ndarray
     group_to_world: np.ndarray
     pose_to_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 4, 4)))
+    joint_centres: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def n_markers(self) -> int:
@@ -133,7 +137,7 @@ def _frozen(array, dtype) -> np.ndarray:
 
 def build_layout_structure(group_names, marker_group, *, marker_names=None,
                            neighbour_pairs=(), spread_mm=None,
-                           group_to_world=None, pose_to_world=None) -> LayoutStructure:
+                           group_to_world=None, pose_to_world=None, joint_centres=None) -> LayoutStructure:
     """Build the index structures of a layout from its grouping.
 
     Parameters
@@ -151,6 +155,9 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         Rest-pose world-from-group transforms; required for neighbour spacing.
     pose_to_world : (P, G, 4, 4) float, mm, optional
         Posed world-from-group transforms for the posed neighbour spacing.
+    joint_centres : (J, 3) float, mm, optional
+        Rest-pose joint centres (world); the objective counts a margin near them in the
+        larger skin motion there (:func:`layoutopt.objective.joint_amplitude`).
 
     Returns
     -------
@@ -242,6 +249,10 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         raise LayoutStructureError(
             f"pose_to_world: expected shape (P, {n_groups}, 4, 4), got {pose_to_world.shape}")
 
+    joint_centres = np.zeros((0, 3)) if joint_centres is None else np.asarray(joint_centres, float)
+    if joint_centres.ndim != 2 or joint_centres.shape[1] != 3 or not np.all(np.isfinite(joint_centres)):
+        raise LayoutStructureError(f"joint_centres: expected finite (J, 3) mm, got shape {joint_centres.shape}")
+
     def ints(rows, width):
         return _frozen(np.reshape(np.array(rows, dtype=np.int64), (-1, width)), np.int64)
 
@@ -254,7 +265,7 @@ def build_layout_structure(group_names, marker_group, *, marker_names=None,
         group_pairs=ints(group_pairs, 2), left_right_pairs=ints(lr, 2),
         neighbour_pairs=ints(neighbours, 2), cross_spacing_pairs=ints(cross, 2),
         spread_mm=_frozen(spread_mm, float), group_to_world=_frozen(group_to_world, float),
-        pose_to_world=_frozen(pose_to_world, float))
+        pose_to_world=_frozen(pose_to_world, float), joint_centres=_frozen(joint_centres, float))
 
 
 def check_positions(positions, structure: LayoutStructure, name="positions") -> np.ndarray:

@@ -56,6 +56,9 @@ __all__ = [
     "region_rows",
     "constraint_terms",
     "crowding_rows",
+    "confusion_terms",
+    "joint_amplitude",
+    "evaluate_confusion",
     "evaluate_problem",
 ]
 
@@ -126,6 +129,9 @@ class ObjectiveSettings:
     crowding_power: float = 4.0
     crowding_softness_mm: float = 2.0
     crowding_scale: float = 1.0
+    #: Divide each margin row by the skin-motion amplitude of its markers near joints
+    #: (:func:`joint_amplitude`); only where the structure has ``joint_centres``.
+    amplitude_aware: bool = True
 
     def __post_init__(self):
         if not self.p_norm >= 2:
@@ -276,6 +282,155 @@ def crowding_rows(positions, structure: LayoutStructure, settings: ObjectiveSett
     return c, group_pairs, markers, grad
 
 
+#: Width (mm) of the larger skin motion near a joint centre: the soft-tissue model of
+#: :mod:`labeler.simulation` multiplies a marker's amplitude by ``1 + exp(-(d / width)**2)``.
+JOINT_AMPLITUDE_WIDTH_MM = 100.0
+#: A margin row's amplitude factor is relative to a marker this far from every joint (and never below 1).
+JOINT_AMPLITUDE_REFERENCE_MM = 100.0
+
+
+def joint_amplitude(positions, structure: LayoutStructure):
+    """Each marker's skin-motion amplitude factor near joints and its gradient.
+
+    ``h_m = 1 + exp(-(d_m / JOINT_AMPLITUDE_WIDTH_MM)**2)``, ``d_m`` the rest-pose distance
+    of marker ``m`` to the nearest of ``structure.joint_centres`` (the factor the simulated
+    soft-tissue artifact applies, so a distance between markers near joints spreads more,
+    and the labeler learns a wider tolerance for it).
+
+    Returns
+    -------
+    h : (M,) float
+        1 .. 2; ones when the structure has no joint centres.
+    dh : (M, 3) float
+        d h / d position (group frame).
+
+    Examples
+    --------
+    >>> from layoutopt.margins import build_layout_structure
+    >>> s = build_layout_structure(["a"], [0, 0, 0], joint_centres=[[0.0, 0.0, 0.0]])
+    >>> joint_amplitude([[0, 0, 0], [100, 0, 0], [0, 1000, 0]], s)[0].round(3).tolist()
+    [2.0, 1.368, 1.0]
+    """
+    p = np.asarray(positions, dtype=float)
+    jc = structure.joint_centres
+    if not len(jc):
+        return np.ones(len(p)), np.zeros_like(p)
+    mg = structure.marker_group
+    rot = structure.group_to_world[mg, :3, :3]
+    w = np.einsum("mij,mj->mi", rot, p) + structure.group_to_world[mg, :3, 3]
+    diff = w[:, None] - jc[None]
+    d = np.linalg.norm(diff, axis=2)
+    k = np.argmin(d, axis=1)
+    near = d[np.arange(len(p)), k]
+    e = np.exp(-(near / JOINT_AMPLITUDE_WIDTH_MM) ** 2)
+    unit = diff[np.arange(len(p)), k] / np.maximum(near, _TINY)[:, None]
+    dh_world = (-2.0 * near / JOINT_AMPLITUDE_WIDTH_MM ** 2 * e)[:, None] * unit
+    return 1.0 + e, np.einsum("mji,mj->mi", rot, dh_world)
+
+
+def _amplitude_scaled(values, exact, markers, grad, h, dh, entries=None, sel=None):
+    """Rows divided by the RMS amplitude factor of their markers (relative to the reference, floored at 1).
+
+    ``entries (R, K)``: the markers defining each row's factor (default ``markers``); ``markers``
+    and ``grad`` are those of the rows ``sel`` (default all; the same entries, in order) or empty.
+    Returns the scaled values, exact values and gradients.
+    """
+    h_ref = 1.0 + np.exp(-(JOINT_AMPLITUDE_REFERENCE_MM / JOINT_AMPLITUDE_WIDTH_MM) ** 2)
+    ent = markers if entries is None else entries
+    raw = np.sqrt(np.mean(h[ent] ** 2, axis=1)) / h_ref
+    f = np.maximum(raw, 1.0)
+    out_v, out_e = values / f, exact / f
+    if grad.shape[1] == 0:
+        return out_v, out_e, grad
+    k = np.arange(len(values)) if sel is None else sel
+    fk, live = f[k], (raw[k] > 1.0)
+    d_f = (h[markers] / (ent.shape[1] * h_ref ** 2 * raw[k])[:, None])[..., None] * dh[markers]   # (Rk, K, 3)
+    grad = grad / fk[:, None, None] - (values[k] / fk ** 2 * live)[:, None, None] * d_f
+    return out_v, out_e, grad
+
+
+def confusion_terms(positions, structure: LayoutStructure, tolerance_mm, *, p_norm: float = 16.0,
+                    with_gradient: bool = True):
+    """How confusable a layout's triangles are in the labeler's tolerances: a sum over ALL pairs.
+
+    The max-min margins see only the closest triangle pair; the labeler takes one triangle for
+    another whenever their sides agree within its learned tolerance (3 spreads of each distance,
+    20-30 mm on soft limbs at the "hard" condition, against margins of about 12 mm), so a layout
+    whose many pairs all sit near the margin is worse than one with a single close pair. For
+    every triangle pair ``k`` (within and across groups) with smooth congruence value ``c_k``
+    (the p-norm of its sorted side differences, mm) and tolerance ``tau_k`` (the larger of its
+    two groups')::
+
+        confusion = sum_k exp(-(c_k / tau_k)**2 / 2)
+
+    Each pair adds about 1 when its triangles agree within a fraction of the tolerance and
+    nothing beyond 3 tolerances; the gradient is largest at one tolerance.
+
+    Parameters
+    ----------
+    positions : (M, 3) float, mm
+    structure : LayoutStructure
+    tolerance_mm : (G,) float, mm
+        The tolerance the labeler will use per group.
+    p_norm : float
+    with_gradient : bool
+
+    Returns
+    -------
+    value : float
+    gradient : (M, 3) float or None
+        d value / d position.
+
+    Examples
+    --------
+    >>> from layoutopt.margins import build_layout_structure
+    >>> s = build_layout_structure(["a", "b"], [0, 0, 0, 1, 1, 1])
+    >>> tri = [[0, 0, 0], [50, 0, 0], [0, 70, 0]]
+    >>> round(confusion_terms(tri + tri, s, [20.0, 20.0])[0], 6)   # congruent twins: one pair, 1
+    1.0
+    """
+    p = check_positions(positions, structure)
+    tol = np.asarray(tolerance_mm, dtype=float)
+    if tol.shape != (structure.n_groups,) or not np.all(np.isfinite(tol) & (tol > 0)):
+        raise ValueError(f"tolerance_mm: expected {structure.n_groups} positive values in mm, got {tol}")
+    ta, tb = structure.triangle_pairs.T
+    if not ta.size:
+        return 0.0, (np.zeros_like(p) if with_gradient else None)
+    sides, side_rows = sorted_sides(p, structure)
+    tg = structure.triangle_group
+    tau = np.maximum(tol[tg[ta]], tol[tg[tb]])
+    value, _, g_sides = _congruence_values(sides, ta, tb, p_norm, with_gradient)
+    z = value / tau
+    phi = np.exp(-0.5 * z * z)
+    if not with_gradient:
+        return float(phi.sum()), None
+    dphi = -z * phi / tau                                                   # d phi / d c
+    g_dist = dphi[:, None] * g_sides                                        # (P, 6)
+    dist_index = np.concatenate([side_rows[ta], side_rows[tb]], 1)
+    per_dist = np.bincount(dist_index.ravel(), g_dist.ravel(), minlength=len(structure.pair_index))
+    pair = structure.pair_index
+    unit, _ = _unit(p[pair[:, 0]] - p[pair[:, 1]])
+    grad = np.zeros_like(p)
+    np.add.at(grad, pair[:, 0], per_dist[:, None] * unit)
+    np.add.at(grad, pair[:, 1], -per_dist[:, None] * unit)
+    return float(phi.sum()), grad
+
+
+def evaluate_confusion(problem: "LayoutProblem", x, tolerance_mm, *, with_jacobian: bool = True):
+    """:func:`confusion_terms` at parameters ``x (n_params,)``: value and gradient ``(n_params,)``."""
+    param = problem.parameterization
+    x = np.asarray(x, dtype=float)
+    value, grad = confusion_terms(param.to_positions(x), problem.structure, tolerance_mm,
+                                  p_norm=problem.settings.p_norm, with_gradient=with_jacobian)
+    if not with_jacobian:
+        return value, None
+    local = param.jacobian(x)                                               # (M, 3, 2)
+    g = np.einsum("mc,mcp->mp", grad, local)
+    out = np.zeros(param.n_params)
+    np.add.at(out, np.asarray(param.param_index), g)
+    return value, out
+
+
 def constraint_terms(positions, structure: LayoutStructure,
                      settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True,
                      with_gradient: bool = True, gradient_soft_rows=None) -> ConstraintTerms:
@@ -305,6 +460,9 @@ def constraint_terms(positions, structure: LayoutStructure,
     scale = dict(settings.family_scale)
     tg, mg = structure.triangle_group, structure.marker_group
     blocks = []  # (values, exact, soft, kind, weights, markers, gradient)
+    # margins near joints count in the larger skin motion there (the labeler's wider tolerance)
+    amp = joint_amplitude(p, structure) if (settings.amplitude_aware and soft and
+                                            len(structure.joint_centres)) else None
 
     # congruence: p-norm of sorted side differences
     ta, tb = structure.triangle_pairs.T
@@ -326,6 +484,10 @@ def constraint_terms(positions, structure: LayoutStructure,
                                             np.concatenate([side_rows[ta[k]], side_rows[tb[k]]], 1), pair, unit)
         else:
             markers, grad = np.zeros((len(value), 0), np.int64), np.zeros((len(value), 0, 3))
+        if amp is not None:
+            rows_all = np.concatenate([side_rows[ta], side_rows[tb]], 1)
+            entries = np.concatenate([pair[rows_all, 0], pair[rows_all, 1]], axis=1)
+            value, big, grad = _amplitude_scaled(value, big, markers, grad, *amp, entries=entries, sel=sel)
         blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad, sel))
 
     # isosceles: consecutive sorted side differences
@@ -334,7 +496,10 @@ def constraint_terms(positions, structure: LayoutStructure,
         value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
         rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
         markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
-        blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad, None))
+        exact = value
+        if amp is not None:
+            value, exact, grad = _amplitude_scaled(value, value, markers, grad, *amp)
+        blocks.append((value, exact, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad, None))
 
     # mirror: |u| of each further vertex from each triangle plane
     mc = structure.mirror_combos
@@ -353,7 +518,10 @@ def constraint_terms(positions, structure: LayoutStructure,
         g_c = (dn[1] - u[:, None] * ds[1]) / s[:, None]
         g_d = dn[2] / s[:, None]
         grad = sign[:, None] * np.stack([-(g_b + g_c + g_d), g_b, g_c, g_d], axis=1)
-        blocks.append((np.abs(u), np.abs(u), True, 2,
+        value = exact = np.abs(u)
+        if amp is not None:
+            value, exact, grad = _amplitude_scaled(value, exact, mc, grad, *amp)
+        blocks.append((value, exact, True, 2,
                        weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad, None))
 
     # crowding (opt-in): every triangle pair within the labeler's tolerance, per pair of groups

@@ -64,7 +64,9 @@ __all__ = [
     "StartResult",
     "design_layout",
     "initial_layouts",
+    "PolishResult",
     "load_checkpoint",
+    "polish_confusion",
     "random_layout",
     "run_start",
     "save_checkpoint",
@@ -911,3 +913,136 @@ def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.0
                         violation_mm=float(best[1]), starts=tuple(results), n_evals=n_evals,
                         elapsed_s=time.perf_counter() - t0, interrupted=interrupted,
                         stopped_by=stopped_by, checkpoint=final)
+
+
+# --------------------------------------------------------------------------- confusion polish
+@dataclass(frozen=True)
+class PolishResult:
+    """Outcome of :func:`polish_confusion`: the least confusable layout met that keeps the margin floor."""
+
+    x: np.ndarray
+    confusion: float
+    start_confusion: float
+    score: float
+    n_evals: int
+    elapsed_s: float
+    stopped_by: str
+
+
+def polish_confusion(problem: LayoutProblem, x0, tolerance_mm, *, floor_mm: float, max_evals: int = 400,
+                     time_limit_s: float | None = None, round_evals: int = 60, screen_mm: float = 6.0,
+                     trust_radius: float = 0.05, min_trust_radius: float = 2e-3, seed: int = 0) -> PolishResult:
+    """Lower the confusability of a designed layout while keeping its margins above a floor.
+
+    Minimizes :func:`layoutopt.objective.confusion_terms` (every triangle pair, within and
+    across groups, counted in the labeler's tolerances) subject to every soft row of the
+    max-min at least ``floor_mm`` times its weight (the margins kept as constraints) and every
+    hard row met, by nlopt's SLSQP in rounds: each round passes the rows within ``screen_mm``
+    of binding at its start point and keeps the parameters in a trust box about it (halved
+    after a round without progress). The layout kept is the best by confusion among those met
+    whose exact margin (:attr:`ProblemValues.score`) is at least ``floor_mm`` and whose hard
+    rows hold; ``x0`` itself when none is better. Deterministic for a given ``max_evals``
+    unless the clock ends it.
+
+    Parameters
+    ----------
+    problem : LayoutProblem
+    x0 : (n_params,) float
+        A feasible design (the multi-start's best).
+    tolerance_mm : (G,) float, mm
+        The labeler's tolerance per group (:func:`layoutopt.objective.confusion_terms`).
+    floor_mm : float
+        Least exact margin kept (mm at the reference spread).
+    max_evals : int
+    time_limit_s : float, optional
+    round_evals, screen_mm, trust_radius, min_trust_radius, seed
+        As :class:`Budget`.
+
+    Returns
+    -------
+    PolishResult
+        ``stopped_by``: "budget", "time" or "converged".
+    """
+    from layoutopt.objective import evaluate_confusion
+
+    t0 = time.perf_counter()
+    param = problem.parameterization
+    lower, upper = (np.asarray(b, float) for b in param.bounds)
+    span = upper - lower
+    x0 = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    nlopt.srand(int(seed))
+    n = param.n_params
+    start_conf = evaluate_confusion(problem, x0, tolerance_mm, with_jacobian=False)[0]
+    v0 = evaluate_problem(problem, x0, with_jacobian=False)
+    best = [start_conf, x0.copy(), v0.score]
+    n_evals, radius, stopped_by = 1, float(trust_radius), "budget"
+    x_round = x0
+    cache = {}
+
+    def at(y, soft_rows, hard_rows):
+        nonlocal n_evals
+        key = y.tobytes()
+        if key not in cache:
+            cache.clear()
+            x = lower + np.clip(y, 0, 1) * span
+            v = evaluate_problem(problem, x, soft_rows=soft_rows, hard_rows=hard_rows)
+            c, g = evaluate_confusion(problem, x, tolerance_mm)
+            n_evals += 1
+            if v.score >= floor_mm and v.violation_mm <= _FEASIBLE_TOL_MM and c < best[0]:
+                best[:] = [c, x.copy(), v.score]
+            cache[key] = (v, c, g)
+        return cache[key]
+
+    while n_evals < max_evals:
+        if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
+            stopped_by = "time"
+            break
+        v = evaluate_problem(problem, x_round, with_jacobian=False)
+        n_evals += 1
+        ratio = v.soft_values / v.soft_weights
+        soft_rows = np.flatnonzero(ratio <= floor_mm + screen_mm)
+        hard_rows = np.flatnonzero(v.hard_values <= screen_mm)
+        y0 = np.clip((x_round - lower) / span, 0, 1)
+        opt = nlopt.opt(nlopt.LD_SLSQP, n)
+        opt.set_lower_bounds(np.maximum(y0 - radius, 0.0))
+        opt.set_upper_bounds(np.minimum(y0 + radius, 1.0))
+        scale = max(best[0], 1.0)
+
+        def objective(y, grad):
+            _, c, g = at(y, soft_rows, hard_rows)
+            if grad.size:
+                grad[:] = g * span / scale
+            return c / scale
+
+        def constraints(result, y, grad):
+            vv, _, _ = at(y, soft_rows, hard_rows)
+            w = vv.soft_weights[soft_rows]
+            result[:len(soft_rows)] = (floor_mm * w - vv.soft_values[soft_rows]) / _T_SCALE_MM
+            result[len(soft_rows):] = -vv.hard_values[hard_rows] / _T_SCALE_MM
+            if grad.size:
+                grad[:len(soft_rows)] = -vv.soft_jac * span / _T_SCALE_MM
+                grad[len(soft_rows):] = -vv.hard_jac * span / _T_SCALE_MM
+
+        opt.set_min_objective(objective)
+        if len(soft_rows) + len(hard_rows):
+            opt.add_inequality_mconstraint(constraints, np.full(len(soft_rows) + len(hard_rows), 1e-6))
+        opt.set_xtol_rel(1e-6)
+        opt.set_maxeval(int(min(round_evals, max_evals - n_evals)))
+        if time_limit_s is not None:
+            opt.set_maxtime(max(time_limit_s - (time.perf_counter() - t0), 1e-3))
+        before = best[0]
+        try:
+            opt.optimize(y0)
+        except (nlopt.RoundoffLimited, nlopt.runtime_error, RuntimeError, ValueError) as exc:
+            log.debug("polish round stopped: %r", exc)
+        if best[0] < before - 1e-3 * max(before, 1.0):
+            radius = min(2 * radius, 0.2)
+        else:
+            radius /= 2
+        if radius < min_trust_radius:
+            stopped_by = "converged"
+            break
+        x_round = best[1]
+    return PolishResult(x=best[1], confusion=float(best[0]), start_confusion=float(start_conf),
+                        score=float(best[2]), n_evals=int(n_evals), elapsed_s=time.perf_counter() - t0,
+                        stopped_by=stopped_by)

@@ -521,3 +521,46 @@ def test_crowding_adds_up_the_pairs_of_two_groups():
     singles = np.array(singles)
     np.testing.assert_allclose(cross ** -q, np.sum(singles ** -q), rtol=1e-9)
     assert (singles < 4 * settings_.crowding_mm).all() and cross < singles.min()
+
+
+# --------------------------------------------------------------------------- skin motion near joints
+def joint_structure(world_structure, joints):
+    s = world_structure
+    return build_layout_structure(GROUPS, MARKER_GROUP, neighbour_pairs=[("thigh_l", "head"), ("head", "thigh_r")],
+                                  group_to_world=s.group_to_world, spread_mm=s.spread_mm, joint_centres=joints)
+
+
+def test_joint_amplitude_is_the_soft_tissue_models_factor(world_structure):
+    from layoutopt.objective import joint_amplitude
+
+    s = joint_structure(world_structure, [[150.0, 0, 0], [0, 0, 0]])
+    # thigh_r's frame sits at (150, 0, 0): its marker at the origin is on the first joint
+    p = np.zeros((12, 3))
+    p[:4] = [[-100.0, 0, 0]] * 4
+    h, dh = joint_amplitude(p, s)
+    np.testing.assert_allclose(h[:4], 1 + np.exp(-1.0))
+    np.testing.assert_allclose(h[4:9], 2.0)
+    np.testing.assert_allclose(dh[4:9], 0.0, atol=1e-12)
+    h0, dh0 = joint_amplitude(p, world_structure)   # no joint centres: no factor
+    assert np.all(h0 == 1) and np.all(dh0 == 0)
+
+
+def test_margins_near_joints_count_less_and_gradients_stay_exact(world_structure):
+    p = random_positions(np.random.default_rng(5))
+    s = joint_structure(world_structure, [[0.0, 0, 0], [150.0, 0, 0], [20.0, 80.0, 60.0]])
+    t = constraint_terms(p, s, ObjectiveSettings())
+    plain = constraint_terms(p, s, ObjectiveSettings(amplitude_aware=False))
+    soft = t.soft
+    ratio = t.values[soft] / plain.values[soft]
+    assert np.all(ratio <= 1 + 1e-12) and ratio.min() < 0.9      # divided by a factor >= 1, some near joints
+    np.testing.assert_array_equal(t.values[~soft], plain.values[~soft])   # hard rows untouched
+    np.testing.assert_allclose(t.exact[soft] / plain.exact[soft], ratio)
+    analytic = np.zeros((len(t.values), len(p), 3))
+    for k in range(t.markers.shape[1]):
+        np.add.at(analytic, (np.arange(len(t.values)), t.markers[:, k]), t.gradient[:, k])
+    numeric = numeric_position_jacobian(p, s, ObjectiveSettings())
+    np.testing.assert_allclose(analytic[soft], numeric[soft], atol=1e-5)
+    # a subset of congruence rows gets the same gradients
+    sel = np.array([1, 4, 9])
+    sub = constraint_terms(p, s, ObjectiveSettings(), gradient_soft_rows=sel)
+    np.testing.assert_allclose(sub.gradient[:3], t.gradient[sel])

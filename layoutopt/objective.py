@@ -29,6 +29,12 @@ Rows (all mm):
   triangle (only the smallest binds); optionally the RMS spread about the
   group centroid minus ``min_rms_spread_mm``.
 
+With ``ObjectiveSettings.amplitude_aware`` (default) and a structure that knows its joint
+centres, each soft row is divided by the RMS skin-motion factor of its markers
+(:func:`joint_amplitude`, relative to a marker 100 mm from every joint, never below 1): a
+margin between markers near joints counts in the larger soft-tissue motion there, as the
+labeler's tolerance learned from it does.
+
 Sorting is piecewise smooth: the gradient is exact wherever the sides of each
 triangle are distinct, which the isosceles rows enforce once ``t > 0``.
 """
@@ -56,9 +62,7 @@ __all__ = [
     "region_rows",
     "constraint_terms",
     "crowding_rows",
-    "confusion_terms",
     "joint_amplitude",
-    "evaluate_confusion",
     "evaluate_problem",
 ]
 
@@ -347,88 +351,6 @@ def _amplitude_scaled(values, exact, markers, grad, h, dh, entries=None, sel=Non
     d_f = (h[markers] / (ent.shape[1] * h_ref ** 2 * raw[k])[:, None])[..., None] * dh[markers]   # (Rk, K, 3)
     grad = grad / fk[:, None, None] - (values[k] / fk ** 2 * live)[:, None, None] * d_f
     return out_v, out_e, grad
-
-
-def confusion_terms(positions, structure: LayoutStructure, tolerance_mm, *, p_norm: float = 16.0,
-                    with_gradient: bool = True):
-    """How confusable a layout's triangles are in the labeler's tolerances: a sum over ALL pairs.
-
-    The max-min margins see only the closest triangle pair; the labeler takes one triangle for
-    another whenever their sides agree within its learned tolerance (3 spreads of each distance,
-    20-30 mm on soft limbs at the "hard" condition, against margins of about 12 mm), so a layout
-    whose many pairs all sit near the margin is worse than one with a single close pair. For
-    every triangle pair ``k`` (within and across groups) with smooth congruence value ``c_k``
-    (the p-norm of its sorted side differences, mm) and tolerance ``tau_k`` (the larger of its
-    two groups')::
-
-        confusion = sum_k exp(-(c_k / tau_k)**2 / 2)
-
-    Each pair adds about 1 when its triangles agree within a fraction of the tolerance and
-    nothing beyond 3 tolerances; the gradient is largest at one tolerance.
-
-    Parameters
-    ----------
-    positions : (M, 3) float, mm
-    structure : LayoutStructure
-    tolerance_mm : (G,) float, mm
-        The tolerance the labeler will use per group.
-    p_norm : float
-    with_gradient : bool
-
-    Returns
-    -------
-    value : float
-    gradient : (M, 3) float or None
-        d value / d position.
-
-    Examples
-    --------
-    >>> from layoutopt.margins import build_layout_structure
-    >>> s = build_layout_structure(["a", "b"], [0, 0, 0, 1, 1, 1])
-    >>> tri = [[0, 0, 0], [50, 0, 0], [0, 70, 0]]
-    >>> round(confusion_terms(tri + tri, s, [20.0, 20.0])[0], 6)   # congruent twins: one pair, 1
-    1.0
-    """
-    p = check_positions(positions, structure)
-    tol = np.asarray(tolerance_mm, dtype=float)
-    if tol.shape != (structure.n_groups,) or not np.all(np.isfinite(tol) & (tol > 0)):
-        raise ValueError(f"tolerance_mm: expected {structure.n_groups} positive values in mm, got {tol}")
-    ta, tb = structure.triangle_pairs.T
-    if not ta.size:
-        return 0.0, (np.zeros_like(p) if with_gradient else None)
-    sides, side_rows = sorted_sides(p, structure)
-    tg = structure.triangle_group
-    tau = np.maximum(tol[tg[ta]], tol[tg[tb]])
-    value, _, g_sides = _congruence_values(sides, ta, tb, p_norm, with_gradient)
-    z = value / tau
-    phi = np.exp(-0.5 * z * z)
-    if not with_gradient:
-        return float(phi.sum()), None
-    dphi = -z * phi / tau                                                   # d phi / d c
-    g_dist = dphi[:, None] * g_sides                                        # (P, 6)
-    dist_index = np.concatenate([side_rows[ta], side_rows[tb]], 1)
-    per_dist = np.bincount(dist_index.ravel(), g_dist.ravel(), minlength=len(structure.pair_index))
-    pair = structure.pair_index
-    unit, _ = _unit(p[pair[:, 0]] - p[pair[:, 1]])
-    grad = np.zeros_like(p)
-    np.add.at(grad, pair[:, 0], per_dist[:, None] * unit)
-    np.add.at(grad, pair[:, 1], -per_dist[:, None] * unit)
-    return float(phi.sum()), grad
-
-
-def evaluate_confusion(problem: "LayoutProblem", x, tolerance_mm, *, with_jacobian: bool = True):
-    """:func:`confusion_terms` at parameters ``x (n_params,)``: value and gradient ``(n_params,)``."""
-    param = problem.parameterization
-    x = np.asarray(x, dtype=float)
-    value, grad = confusion_terms(param.to_positions(x), problem.structure, tolerance_mm,
-                                  p_norm=problem.settings.p_norm, with_gradient=with_jacobian)
-    if not with_jacobian:
-        return value, None
-    local = param.jacobian(x)                                               # (M, 3, 2)
-    g = np.einsum("mc,mcp->mp", grad, local)
-    out = np.zeros(param.n_params)
-    np.add.at(out, np.asarray(param.param_index), g)
-    return value, out
 
 
 def constraint_terms(positions, structure: LayoutStructure,

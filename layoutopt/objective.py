@@ -29,7 +29,7 @@ Rows (all mm):
   triangle (only the smallest binds); optionally the RMS spread about the
   group centroid minus ``min_rms_spread_mm``.
 
-With ``ObjectiveSettings.amplitude_aware`` (default) and a structure that knows its joint
+With ``ObjectiveSettings.amplitude_aware`` (opt-in) and a structure that knows its joint
 centres, each soft row is divided by the RMS skin-motion factor of its markers
 (:func:`joint_amplitude`, relative to a marker 100 mm from every joint, never below 1): a
 margin between markers near joints counts in the larger soft-tissue motion there, as the
@@ -133,9 +133,11 @@ class ObjectiveSettings:
     crowding_power: float = 4.0
     crowding_softness_mm: float = 2.0
     crowding_scale: float = 1.0
-    #: Divide each margin row by the skin-motion amplitude of its markers near joints
-    #: (:func:`joint_amplitude`); only where the structure has ``joint_centres``.
-    amplitude_aware: bool = True
+    #: Opt-in: divide each margin row by the skin-motion amplitude of its markers near joints
+    #: (:func:`joint_amplitude`); only where the structure has ``joint_centres``. Off by default:
+    #: one 300 s design with it (323 evaluations on a loaded machine) labeled no better at "hard"
+    #: (0.851 against 0.873 without) and kept less margin (10.9 mm against 12.8).
+    amplitude_aware: bool = False
 
     def __post_init__(self):
         if not self.p_norm >= 2:

@@ -548,8 +548,9 @@ def test_joint_amplitude_is_the_soft_tissue_models_factor(world_structure):
 def test_margins_near_joints_count_less_and_gradients_stay_exact(world_structure):
     p = random_positions(np.random.default_rng(5))
     s = joint_structure(world_structure, [[0.0, 0, 0], [150.0, 0, 0], [20.0, 80.0, 60.0]])
-    t = constraint_terms(p, s, ObjectiveSettings())
-    plain = constraint_terms(p, s, ObjectiveSettings(amplitude_aware=False))
+    on = ObjectiveSettings(amplitude_aware=True)
+    t = constraint_terms(p, s, on)
+    plain = constraint_terms(p, s, ObjectiveSettings())
     soft = t.soft
     ratio = t.values[soft] / plain.values[soft]
     assert np.all(ratio <= 1 + 1e-12) and ratio.min() < 0.9      # divided by a factor >= 1, some near joints
@@ -558,9 +559,9 @@ def test_margins_near_joints_count_less_and_gradients_stay_exact(world_structure
     analytic = np.zeros((len(t.values), len(p), 3))
     for k in range(t.markers.shape[1]):
         np.add.at(analytic, (np.arange(len(t.values)), t.markers[:, k]), t.gradient[:, k])
-    numeric = numeric_position_jacobian(p, s, ObjectiveSettings())
+    numeric = numeric_position_jacobian(p, s, on)
     np.testing.assert_allclose(analytic[soft], numeric[soft], atol=1e-5)
     # a subset of congruence rows gets the same gradients
     sel = np.array([1, 4, 9])
-    sub = constraint_terms(p, s, ObjectiveSettings(), gradient_soft_rows=sel)
+    sub = constraint_terms(p, s, on, gradient_soft_rows=sel)
     np.testing.assert_allclose(sub.gradient[:3], t.gradient[sel])

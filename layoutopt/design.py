@@ -516,16 +516,24 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
 #: simulation chooses among layouts that all keep the margins, it does not trade them away.
 SHORTLIST_MARGIN_SLACK_MM = 2.0
 
+#: Besides the best layout, only layouts with at least this margin (mm at the reference spread; the
+#: issue's congruence target) are shortlisted: at "hard" the causal labeler's accuracy differs by about
+#: 4 points from one layout to the next, margins alike, and the simulation picks among those, but not
+#: at the price of the margin target.
+SHORTLIST_MIN_MARGIN_MM = 12.0
 
-def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_MARGIN_SLACK_MM) -> list:
+
+def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_MARGIN_SLACK_MM,
+                      min_margin_mm: float = SHORTLIST_MIN_MARGIN_MM) -> list:
     """The ``n`` best feasible distinct layouts met by the starts, best margin first, each within
-    ``slack_mm`` of the best margin: [(start, x, score)]."""
+    ``slack_mm`` of the best margin and, but for the best, at least ``min_margin_mm``: [(start, x, score)]."""
     feasible = [(k, s) for k, s in enumerate(result.starts)
                 if s.x is not None and s.violation_mm <= 1e-2 and np.all(np.isfinite(s.x))]
     feasible.sort(key=lambda ks: -ks[1].score)
     if feasible:
         top = feasible[0][1].score
-        feasible = [(k, s) for k, s in feasible if s.score >= top - slack_mm]
+        feasible = feasible[:1] + [(k, s) for k, s in feasible[1:]
+                                   if s.score >= top - slack_mm and s.score >= min_margin_mm]
     out = []
     for k, s in feasible:
         if all(np.max(np.abs(s.x - x)) > 1e-6 for _, x, _ in out):

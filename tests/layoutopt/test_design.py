@@ -184,7 +184,10 @@ def test_shortlist_keeps_the_best_distinct_feasible_starts():
 
     result = SimpleNamespace(starts=(start(5.0, [0, 0]), start(9.0, [1, 0]), start(9.0, [1, 0]),
                                      start(20.0, [2, 0], violation=3.0), start(7.0, [3, 0])))
-    picked = _shortlist_params(result, 3, slack_mm=5.0)
+    picked = _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=0.0)
     assert [(k, s) for k, _, s in picked] == [(1, 9.0), (4, 7.0), (0, 5.0)]   # the twin and the infeasible left out
     assert len(_shortlist_params(result, 1)) == 1
-    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=2.5)] == [1, 4]   # far below the best: out
+    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=2.5, min_margin_mm=0.0)] == [1, 4]  # far below
+    # below the margin floor only the best stays
+    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=6.0)] == [1, 4]
+    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=12.0)] == [1]

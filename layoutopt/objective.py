@@ -29,6 +29,12 @@ Rows (all mm):
   triangle (only the smallest binds); optionally the RMS spread about the
   group centroid minus ``min_rms_spread_mm``.
 
+With ``ObjectiveSettings.amplitude_aware`` (opt-in) and a structure that knows its joint
+centres, each soft row is divided by the RMS skin-motion factor of its markers
+(:func:`joint_amplitude`, relative to a marker 100 mm from every joint, never below 1): a
+margin between markers near joints counts in the larger soft-tissue motion there, as the
+labeler's tolerance learned from it does.
+
 Sorting is piecewise smooth: the gradient is exact wherever the sides of each
 triangle are distinct, which the isosceles rows enforce once ``t > 0``.
 """
@@ -56,6 +62,7 @@ __all__ = [
     "region_rows",
     "constraint_terms",
     "crowding_rows",
+    "joint_amplitude",
     "evaluate_problem",
 ]
 
@@ -126,6 +133,11 @@ class ObjectiveSettings:
     crowding_power: float = 4.0
     crowding_softness_mm: float = 2.0
     crowding_scale: float = 1.0
+    #: Opt-in: divide each margin row by the skin-motion amplitude of its markers near joints
+    #: (:func:`joint_amplitude`); only where the structure has ``joint_centres``. Off by default:
+    #: one 300 s design with it (323 evaluations on a loaded machine) labeled no better at "hard"
+    #: (0.851 against 0.873 without) and kept less margin (10.9 mm against 12.8).
+    amplitude_aware: bool = False
 
     def __post_init__(self):
         if not self.p_norm >= 2:
@@ -276,6 +288,73 @@ def crowding_rows(positions, structure: LayoutStructure, settings: ObjectiveSett
     return c, group_pairs, markers, grad
 
 
+#: Width (mm) of the larger skin motion near a joint centre: the soft-tissue model of
+#: :mod:`labeler.simulation` multiplies a marker's amplitude by ``1 + exp(-(d / width)**2)``.
+JOINT_AMPLITUDE_WIDTH_MM = 100.0
+#: A margin row's amplitude factor is relative to a marker this far from every joint (and never below 1).
+JOINT_AMPLITUDE_REFERENCE_MM = 100.0
+
+
+def joint_amplitude(positions, structure: LayoutStructure):
+    """Each marker's skin-motion amplitude factor near joints and its gradient.
+
+    ``h_m = 1 + exp(-(d_m / JOINT_AMPLITUDE_WIDTH_MM)**2)``, ``d_m`` the rest-pose distance
+    of marker ``m`` to the nearest of ``structure.joint_centres`` (the factor the simulated
+    soft-tissue artifact applies, so a distance between markers near joints spreads more,
+    and the labeler learns a wider tolerance for it).
+
+    Returns
+    -------
+    h : (M,) float
+        1 .. 2; ones when the structure has no joint centres.
+    dh : (M, 3) float
+        d h / d position (group frame).
+
+    Examples
+    --------
+    >>> from layoutopt.margins import build_layout_structure
+    >>> s = build_layout_structure(["a"], [0, 0, 0], joint_centres=[[0.0, 0.0, 0.0]])
+    >>> joint_amplitude([[0, 0, 0], [100, 0, 0], [0, 1000, 0]], s)[0].round(3).tolist()
+    [2.0, 1.368, 1.0]
+    """
+    p = np.asarray(positions, dtype=float)
+    jc = structure.joint_centres
+    if not len(jc):
+        return np.ones(len(p)), np.zeros_like(p)
+    mg = structure.marker_group
+    rot = structure.group_to_world[mg, :3, :3]
+    w = np.einsum("mij,mj->mi", rot, p) + structure.group_to_world[mg, :3, 3]
+    diff = w[:, None] - jc[None]
+    d = np.linalg.norm(diff, axis=2)
+    k = np.argmin(d, axis=1)
+    near = d[np.arange(len(p)), k]
+    e = np.exp(-(near / JOINT_AMPLITUDE_WIDTH_MM) ** 2)
+    unit = diff[np.arange(len(p)), k] / np.maximum(near, _TINY)[:, None]
+    dh_world = (-2.0 * near / JOINT_AMPLITUDE_WIDTH_MM ** 2 * e)[:, None] * unit
+    return 1.0 + e, np.einsum("mji,mj->mi", rot, dh_world)
+
+
+def _amplitude_scaled(values, exact, markers, grad, h, dh, entries=None, sel=None):
+    """Rows divided by the RMS amplitude factor of their markers (relative to the reference, floored at 1).
+
+    ``entries (R, K)``: the markers defining each row's factor (default ``markers``); ``markers``
+    and ``grad`` are those of the rows ``sel`` (default all; the same entries, in order) or empty.
+    Returns the scaled values, exact values and gradients.
+    """
+    h_ref = 1.0 + np.exp(-(JOINT_AMPLITUDE_REFERENCE_MM / JOINT_AMPLITUDE_WIDTH_MM) ** 2)
+    ent = markers if entries is None else entries
+    raw = np.sqrt(np.mean(h[ent] ** 2, axis=1)) / h_ref
+    f = np.maximum(raw, 1.0)
+    out_v, out_e = values / f, exact / f
+    if grad.shape[1] == 0:
+        return out_v, out_e, grad
+    k = np.arange(len(values)) if sel is None else sel
+    fk, live = f[k], (raw[k] > 1.0)
+    d_f = (h[markers] / (ent.shape[1] * h_ref ** 2 * raw[k])[:, None])[..., None] * dh[markers]   # (Rk, K, 3)
+    grad = grad / fk[:, None, None] - (values[k] / fk ** 2 * live)[:, None, None] * d_f
+    return out_v, out_e, grad
+
+
 def constraint_terms(positions, structure: LayoutStructure,
                      settings: ObjectiveSettings = ObjectiveSettings(), *, soft: bool = True,
                      with_gradient: bool = True, gradient_soft_rows=None) -> ConstraintTerms:
@@ -305,6 +384,9 @@ def constraint_terms(positions, structure: LayoutStructure,
     scale = dict(settings.family_scale)
     tg, mg = structure.triangle_group, structure.marker_group
     blocks = []  # (values, exact, soft, kind, weights, markers, gradient)
+    # margins near joints count in the larger skin motion there (the labeler's wider tolerance)
+    amp = joint_amplitude(p, structure) if (settings.amplitude_aware and soft and
+                                            len(structure.joint_centres)) else None
 
     # congruence: p-norm of sorted side differences
     ta, tb = structure.triangle_pairs.T
@@ -326,6 +408,10 @@ def constraint_terms(positions, structure: LayoutStructure,
                                             np.concatenate([side_rows[ta[k]], side_rows[tb[k]]], 1), pair, unit)
         else:
             markers, grad = np.zeros((len(value), 0), np.int64), np.zeros((len(value), 0, 3))
+        if amp is not None:
+            rows_all = np.concatenate([side_rows[ta], side_rows[tb]], 1)
+            entries = np.concatenate([pair[rows_all, 0], pair[rows_all, 1]], axis=1)
+            value, big, grad = _amplitude_scaled(value, big, markers, grad, *amp, entries=entries, sel=sel)
         blocks.append((value, big, True, 0, weight[tg[ta], tg[tb]] * scale["congruence"], markers, grad, sel))
 
     # isosceles: consecutive sorted side differences
@@ -334,7 +420,10 @@ def constraint_terms(positions, structure: LayoutStructure,
         value = np.concatenate([sides[:, 1] - sides[:, 0], sides[:, 2] - sides[:, 1]])
         rows_d = np.concatenate([side_rows[:, [1, 0]], side_rows[:, [2, 1]]])
         markers, grad = _from_distances(np.tile([1.0, -1.0], (2 * n_tri, 1)), rows_d, pair, unit)
-        blocks.append((value, value, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad, None))
+        exact = value
+        if amp is not None:
+            value, exact, grad = _amplitude_scaled(value, value, markers, grad, *amp)
+        blocks.append((value, exact, True, 1, np.tile(weight[tg, tg], 2) * scale["isosceles"], markers, grad, None))
 
     # mirror: |u| of each further vertex from each triangle plane
     mc = structure.mirror_combos
@@ -353,7 +442,10 @@ def constraint_terms(positions, structure: LayoutStructure,
         g_c = (dn[1] - u[:, None] * ds[1]) / s[:, None]
         g_d = dn[2] / s[:, None]
         grad = sign[:, None] * np.stack([-(g_b + g_c + g_d), g_b, g_c, g_d], axis=1)
-        blocks.append((np.abs(u), np.abs(u), True, 2,
+        value = exact = np.abs(u)
+        if amp is not None:
+            value, exact, grad = _amplitude_scaled(value, exact, mc, grad, *amp)
+        blocks.append((value, exact, True, 2,
                        weight[mg[mc[:, 0]], mg[mc[:, 0]]] * scale["mirror"], mc, grad, None))
 
     # crowding (opt-in): every triangle pair within the labeler's tolerance, per pair of groups

@@ -18,10 +18,13 @@ distances in mm.
 """
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 from numba import njit
 from scipy.spatial.distance import cdist
 
+from labeler.stream_poses import _anchored_kernel, _kabsch
 from labeler.trajectories import clear_matches
 
 __all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices"]
@@ -214,7 +217,6 @@ class TrackSteps:
     def _rescue_tables(self) -> None:
         """Marker triples of each rigid group (the group search's seeds) and the joints as arrays, computed once;
         the compiled kernels are loaded here (not in the first frame's push)."""
-        from itertools import combinations
 
         _warm_kernels()
         self._pair_lo, self._pair_hi = self._dmin - self._tol, self._dmax + self._tol
@@ -324,7 +326,6 @@ def _warm_kernels() -> None:
     """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
     if _WARM:
         return
-    from labeler.stream_poses import _anchored_kernel, _kabsch
 
     p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
     wide = np.full((4, 4), 1e9)

@@ -14,6 +14,7 @@ Examples
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,14 +22,18 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from body_models.skeleton import forward_kinematics
 from body_models.yamlfiles import load_yaml_file
 from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, build_layout
-from layoutopt.margins import build_layout_structure
-from layoutopt.objective import LayoutProblem, ObjectiveSettings
+from layoutopt.margins import build_layout_structure, layout_margins
+from layoutopt.objective import LayoutProblem, ObjectiveSettings, VisibilityRows
 from layoutopt.optimize import Budget, DesignResult, design_layout
 from layoutopt.regions import load_regions
-from layoutopt.surface import SurfaceParameterization, place_markers
+from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
+from layoutopt.spreads import pair_distance_spreads
+from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
+from layoutopt.visibility import VisibilityField, load_visibility
 
 __all__ = [
     "DEFAULT_PER_GROUP",
@@ -131,7 +136,6 @@ def process_started() -> float:
     ``--time-limit-s`` is the wall clock a user measures around the command: the interpreter's
     start and the imports (seconds on a loaded machine) are part of it.
     """
-    import os
 
     now = time.perf_counter()
     try:
@@ -229,7 +233,6 @@ def fold_transforms(body, group_names) -> np.ndarray:
     >>> fold_transforms(load_default_body(), ["thigh_l", "shank_l"]).shape
     (5, 2, 4, 4)
     """
-    from body_models.skeleton import forward_kinematics
 
     sk = body.skeleton
     dofs = list(sk.dof_names)
@@ -358,9 +361,6 @@ def build_design_problem(body, per_group: Mapping[str, int] | None = None, *,
                                      min_posed_spacing_mm=DEFAULT_POSED_SPACING_MM + _PLACEMENT_SLACK_MM)
     vis_rows = None
     if visibility is not None and visibility is not False:
-        from layoutopt.objective import VisibilityRows
-        from layoutopt.visibility import VisibilityField, load_visibility
-
         vmap = load_visibility(body, param.charts) if visibility is True else visibility
         vis_rows = VisibilityRows(field=VisibilityField(vmap),
                                   group_of_marker=tuple(group_names[g] for g in marker_group),
@@ -388,8 +388,6 @@ def layout_from_params(setup: DesignSetup, x, *, settings: Mapping | None = None
     -------
     Layout
     """
-    from layoutopt.margins import layout_margins
-    from layoutopt.surface import SurfaceProjection
 
     placed = place_markers(setup.body, setup.parameterization, x)
     margins = layout_margins(placed.positions, setup.problem.structure)
@@ -571,7 +569,6 @@ def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_
 def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, body_name, body_scale,
                          seeds, frames, mode, runner, on_task_done):
     """Score the shortlist by simulated labeling; the best parameters and the settings to record."""
-    from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
 
     candidates = _shortlist_params(result, n)
     if len(candidates) < 2:   # nothing to choose between: the best margin, and the file says so
@@ -615,7 +612,6 @@ def measured_group_spreads(body, per_group: Mapping[str, int] | None = None, *, 
     -------
     dict of str -> float, mm
     """
-    from layoutopt.spreads import pair_distance_spreads
 
     setup = build_design_problem(body, per_group, regions=regions)
     x = setup.parameterization.random_params(seed)

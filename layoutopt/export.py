@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
@@ -402,7 +403,6 @@ def vsk_text(layout, body=None, *, name: str = "asymmark") -> str:
     >>> [m["position"][1] for m in read_vsk_text(vsk_text(lay))["markers"]]
     [90.0, 40.0, -20.0]
     """
-    from scipy.spatial.transform import Rotation
 
     groups = [str(g) for g in layout.group_names]
     parents = {g: (None if p is None or str(p) not in groups else str(p)) for g, p in zip(groups, layout.group_parents)}

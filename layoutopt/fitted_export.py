@@ -53,11 +53,23 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from layoutopt.export import RAJAGOPAL_MAPPING, ExportError, OpenSimMarker, _point
+from body_models.files import write_text_atomic
+from labeler.markerset_file import read_markerset
+from labeler.rigid import rigid_align
+from labeler.trials import read_trial
+from layoutopt.export import (
+    RAJAGOPAL_MAPPING,
+    ExportError,
+    OpenSimMarker,
+    _point,
+    model_joint_frames,
+    opensim_markerset_xml,
+)
 
 __all__ = ["FittedExport", "REPOSE_LIMIT_DEG", "MAX_STATIC_MOTION_MM", "OUTLIER_JOINT_MM", "static_positions", "lab_joint_centres",
            "fitted_opensim_markers", "write_fitted_opensim_markers"]
@@ -134,7 +146,6 @@ def static_positions(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 def _group_poses(ms, lab: np.ndarray) -> dict:
     """Rigid poses (R, t) at the static positions of the groups of 3 or more markers seen there."""
-    from labeler.rigid import rigid_align
 
     poses = {}
     for gi in range(ms.n_groups):
@@ -422,12 +433,6 @@ def write_fitted_opensim_markers(path, markerset_path, static_path, model_path, 
     -------
     FittedExport
     """
-    from pathlib import Path
-
-    from body_models.files import write_text_atomic
-    from labeler.markerset_file import read_markerset
-    from labeler.trials import read_trial
-    from layoutopt.export import model_joint_frames, opensim_markerset_xml
 
     ms = read_markerset(markerset_path)
     trial = read_trial(static_path)

@@ -49,9 +49,8 @@ import nlopt
 import numpy as np
 
 from body_models.files import atomic_output
-
 from layoutopt.margins import LayoutStructureError, layout_margins
-from layoutopt.objective import LayoutProblem, Parameterization, constraint_terms, evaluate_problem
+from layoutopt.objective import LayoutProblem, Parameterization, constraint_terms, evaluate_problem, visibility_rows
 
 __all__ = [
     "Budget",
@@ -224,7 +223,6 @@ def random_layout(problem: LayoutProblem, rng=None, *, repairs=100, deadline=Non
             break
         bad = _hard_conflicts(problem, x)
         if getattr(problem, "visibility", None) is not None:   # and markers where the cameras do not look
-            from layoutopt.objective import visibility_rows
 
             bad = np.union1d(bad, np.flatnonzero(visibility_rows(problem, x, with_jacobian=False)[0] < 0))
         if not bad.size:

@@ -32,8 +32,17 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from body_models.bvh import load_bvh
+from body_models.motion import SYNTHETIC_MOTIONS, Motion, synthetic_motion
+from labeler.markerset import markerset_from_trajectories
+from labeler.markerset_file import markerset_from_layout
+from labeler.metrics import score_labels
+from labeler.online import label_trial_online
+from labeler.search import Labeler
+from labeler.simulation import place_markers, simulate_observations
 from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, layout_body
+from layoutopt.tasks import TaskRunner
 
 __all__ = [
     "CONDITIONS",
@@ -81,7 +90,6 @@ def layout_markerset(layout: Layout):
     the layout gives none: :func:`labeler.markerset_file.markerset_from_layout`,
     the rule a layout file read by the labeler follows too.
     """
-    from labeler.markerset_file import markerset_from_layout
 
     return markerset_from_layout(layout.names, layout.group_names, layout.group_parents, layout.marker_group,
                                  layout.positions, layout.group_tolerance_mm)
@@ -89,7 +97,6 @@ def layout_markerset(layout: Layout):
 
 def _library_counts(frames: int) -> np.ndarray:
     """Frames of each motion of the library when ``frames`` are shared between them."""
-    from body_models.motion import SYNTHETIC_MOTIONS
 
     counts = np.full(len(SYNTHETIC_MOTIONS), int(frames) // len(SYNTHETIC_MOTIONS))
     counts[: int(frames) - counts.sum()] += 1
@@ -117,15 +124,12 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
     A BVH file is used whole when ``frames`` exceeds its length, otherwise its
     first ``frames`` frames.
     """
-    from body_models.motion import SYNTHETIC_MOTIONS, Motion, synthetic_motion
 
     if int(frames) != frames or frames < 1:
         raise ScoringError(f"frames: expected a positive integer, got {frames}")
     frames = int(frames)
     rng = np.random.default_rng(rng)
     if str(motion).lower().endswith(".bvh"):
-        from body_models.bvh import load_bvh
-
         m = load_bvh(Path(motion), body.skeleton)
         return Motion(m.name, m.q[:frames], m.rate_hz, m.dof_names)
     if motion == LIBRARY:
@@ -159,7 +163,6 @@ def scoring_motion(body, motion: str = LIBRARY, *, frames: int = 1000, rate_hz: 
 
 def _calibration_motion(body, seed: int, rate_hz: float = 120.0):
     """The calibration trial's motion: a range of motion, then the library once more (another seed)."""
-    from body_models.motion import Motion, synthetic_motion
 
     n = int(round(_CALIBRATION_S * rate_hz))
     rom = synthetic_motion("rom", body.skeleton, duration_s=n / rate_hz, rate_hz=rate_hz, rng=seed)
@@ -188,9 +191,6 @@ def _labeled_trajectories(obs, n_markers: int) -> np.ndarray:
 
 def _scene(layout: Layout, body, moving, *, noise_mm, sta_mm, seed, skinning="rigid") -> _Scene:
     """Markers placed on the body, the session's motion, and the model learned from its calibration part."""
-    from body_models.motion import Motion
-    from labeler.markerset import markerset_from_trajectories
-    from labeler.simulation import place_markers, simulate_observations
 
     truth = layout_markerset(layout)
     radius = float(np.median(layout.marker_diameter_mm)) / 2.0 if layout.marker_diameter_mm is not None else 7.0
@@ -264,10 +264,6 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         without the help of the trial; and ``online``: the same keys of the
         causal labeler at lag 0 over the same run (what a live system gets).
     """
-    from labeler.metrics import score_labels
-    from labeler.online import label_trial_online
-    from labeler.search import Labeler
-    from labeler.simulation import simulate_observations
 
     for name, value, lo, hi in (("dropout", dropout, 0.0, 0.95), ("ghosts", ghosts, 0.0, 10000.0),
                                 ("noise_mm", noise_mm, 0.0, 100.0), ("sta_mm", sta_mm, 0.0, 100.0)):
@@ -476,7 +472,5 @@ def run_scoring_task(body, task: ScoringTask) -> dict:
 def score_tasks(tasks: Sequence[ScoringTask], body, *, runner=None, on_done=None) -> list:
     """Run scoring tasks, serially or on a :class:`layoutopt.tasks.TaskRunner`; results in task order."""
     if runner is None:
-        from layoutopt.tasks import TaskRunner
-
         runner = TaskRunner(workers=0)
     return runner.map(run_scoring_task, list(tasks), shared=body, on_done=on_done)

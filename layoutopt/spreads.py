@@ -27,7 +27,9 @@ import math
 
 import numpy as np
 
+from labeler.simulation import place_markers, simulate_observations
 from layoutopt.margins import LayoutStructure, check_positions, polyhedron_distance, sorted_sides
+from layoutopt.scoring import LIBRARY, layout_markerset, scoring_motion
 
 __all__ = ["DEFAULT_SPREAD_FRAMES", "pair_distance_spreads", "sigma_margins", "SIGMA_KEYS"]
 
@@ -61,8 +63,6 @@ def pair_distance_spreads(layout, body, *, frames: int = DEFAULT_SPREAD_FRAMES, 
         Standard deviation of ``|p_i - p_j|`` over the frames (deviations from each
         draw's own mean, pooled); NaN for markers of different groups, 0 on the diagonal.
     """
-    from labeler.simulation import place_markers, simulate_observations
-    from layoutopt.scoring import LIBRARY, layout_markerset, scoring_motion
 
     truth = layout_markerset(layout)
     radius = float(np.median(layout.marker_diameter_mm)) / 2.0 if layout.marker_diameter_mm is not None else 7.0

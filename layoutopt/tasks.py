@@ -21,6 +21,8 @@ import logging
 import os
 from typing import Callable, Sequence
 
+from distributed import Client, LocalCluster, as_completed
+
 from layoutopt.errors import LayoutoptError
 
 __all__ = ["TaskError", "TaskRunner", "add_task_arguments", "runner_from_args"]
@@ -72,11 +74,6 @@ class TaskRunner:
         """Connect to the scheduler or start the local cluster (nothing for serial runs)."""
         if self.client is not None or (self.scheduler is None and self.requested == 0):
             return
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError as exc:  # pragma: no cover - a dependency of the package
-            raise TaskError("workers: expected the dask.distributed package for parallel runs "
-                            "(pip install 'dask[distributed]'), got none") from exc
         if self.scheduler is not None:
             try:
                 self.client = Client(self.scheduler, timeout="20s")
@@ -140,8 +137,6 @@ class TaskRunner:
                 if on_done is not None:
                     on_done(k, out[-1])
             return out
-        from distributed import as_completed
-
         shared_future = None if shared is None else self.client.scatter(shared, broadcast=True, hash=False)
         futures = [self.client.submit(_call, func, shared_future, item, pure=False) for item in items]
         index = {f.key: k for k, f in enumerate(futures)}

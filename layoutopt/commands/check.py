@@ -31,6 +31,7 @@ import json
 
 import numpy as np
 
+from layoutopt.layout_check import check_layout
 from layoutopt.layout_file import Layout, LayoutError, read_layout
 
 __all__ = ["add_parser", "format_summary", "run"]
@@ -108,7 +109,6 @@ def add_parser(subparsers):
 
 def run(args) -> int:
     """Run ``layoutopt check``; bad input raises a project error (printed by the CLI)."""
-    from layoutopt.layout_check import check_layout
 
     if args.n_worst < 1:
         raise LayoutError(f"--n-worst: expected a positive integer, got {args.n_worst}")

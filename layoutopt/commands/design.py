@@ -9,16 +9,42 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import logging
 import math
 import signal
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
+from body_models.files import check_output_path
+from body_models.mesh import load_default_body
 from layoutopt.commands.body import add_body_arguments, load_body
-from layoutopt.design import DEFAULT_EVALS_PER_START, DEFAULT_N_STARTS, DEFAULT_TOTAL_EVALS
+from layoutopt.commands.check import format_summary
+from layoutopt.design import (
+    DEFAULT_EVALS_PER_START,
+    DEFAULT_N_STARTS,
+    DEFAULT_PER_GROUP,
+    DEFAULT_SHORTLIST,
+    DEFAULT_SHORTLIST_MODE,
+    DEFAULT_SHORTLIST_SEEDS,
+    DEFAULT_TOTAL_EVALS,
+    build_design_problem,
+    choose_marker_counts,
+    design_layout_on_body,
+    measured_group_spreads,
+    process_started,
+    read_per_group_file,
+    split_marker_count,
+)
 from layoutopt.errors import CommandLineError
+from layoutopt.layout_check import check_layout
+from layoutopt.layout_file import write_layout
+from layoutopt.optimize import load_checkpoint
+from layoutopt.surface import build_charts
 from layoutopt.tasks import add_task_arguments, runner_from_args
+from layoutopt.visibility import load_visibility
 
 __all__ = ["add_parser", "run"]
 
@@ -125,8 +151,6 @@ class _ProgressBar:
     def __init__(self, total_tasks, quiet):
         self.bar = None
         if not quiet:
-            from tqdm import tqdm
-
             self.bar = tqdm(total=total_tasks, unit="task", file=sys.stderr, dynamic_ncols=True,
                             bar_format="{desc} {bar} {n_fmt}/{total_fmt} tasks {elapsed}")
         self.margin = float("nan")
@@ -177,19 +201,7 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from layoutopt.design import process_started
-
     started = process_started()   # --time-limit-s counts from the process's start: the setup is part of the run
-    from layoutopt.design import (DEFAULT_PER_GROUP, DEFAULT_SHORTLIST, DEFAULT_SHORTLIST_MODE,
-                                  DEFAULT_SHORTLIST_SEEDS, build_design_problem, choose_marker_counts,
-                                  design_layout_on_body, measured_group_spreads, read_per_group_file,
-                                  split_marker_count)
-    from layoutopt.layout_file import write_layout
-    from layoutopt.commands.check import format_summary
-    from layoutopt.layout_check import check_layout
-
-    from body_models.files import check_output_path
-    from layoutopt.optimize import load_checkpoint
 
     check_design_arguments(args)
     if args.resume is not None and not args.resume.is_file():
@@ -211,9 +223,6 @@ def _run(args) -> int:
     groups = tuple(str(g) for g in body.group_names)
     visibility = None
     if not args.no_visibility:
-        from layoutopt.surface import build_charts
-        from layoutopt.visibility import load_visibility
-
         visibility = load_visibility(body, build_charts(body, list(groups)))
     counts_from = "per-group file"
     if args.per_group is not None:
@@ -243,8 +252,6 @@ def _run(args) -> int:
     bar = _ProgressBar(planned, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:
-        from body_models.mesh import load_default_body
-
         scale = {"height": float(body.height_mm) / float(load_default_body().height_mm)}
     runner = runner_from_args(args)
     try:
@@ -263,8 +270,6 @@ def _run(args) -> int:
     write_layout(out, outcome.layout)
     report = check_layout(outcome.layout, body=body, simulate=True)
     if getattr(args, "json", False):
-        import json
-
         run_keys = ("seed", "stopped_by", "n_evals", "time_limit_s", "shortlist_skipped")
         print(json.dumps({"output": str(out), "checkpoint": str(checkpoint), "interrupted": bool(outcome.interrupted),
                           "elapsed_s": round(outcome.result.elapsed_s, 3),

@@ -24,6 +24,22 @@ import json
 import sys
 from pathlib import Path
 
+from body_models.files import check_output_path
+from body_models.yamlfiles import load_yaml_file
+from labeler.markerset_file import MARKERSET_SCHEMA, read_markerset
+from layoutopt.commands.body import body_for_layout
+from layoutopt.errors import CommandLineError
+from layoutopt.export import (
+    RAJAGOPAL_MAPPING,
+    ExportError,
+    file_schema,
+    read_export_layout,
+    read_mapping,
+    write_opensim_markers,
+    write_vsk,
+)
+from layoutopt.fitted_export import write_fitted_opensim_markers
+
 __all__ = ["add_parser", "run"]
 
 FORMATS = ("opensim", "vsk")
@@ -56,14 +72,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run ``layoutopt export``; bad input raises a ValueError/OSError subclass (printed by the CLI)."""
-    from body_models.files import check_output_path
-
-    from layoutopt.errors import CommandLineError
-    from labeler.markerset_file import MARKERSET_SCHEMA
-    from layoutopt.export import (RAJAGOPAL_MAPPING, file_schema, read_export_layout, read_mapping,
-                                  write_opensim_markers, write_vsk)
-    from layoutopt.fitted_export import write_fitted_opensim_markers
-    from layoutopt.commands.body import body_for_layout
 
     if args.format == "opensim" and args.model is None:
         raise CommandLineError("--format opensim: expected --model MODEL.osim, got none")
@@ -79,8 +87,6 @@ def run(args) -> int:
             raise CommandLineError("--mesh/--joints: expected only with a layout, got a fitted marker set")
         mapping = RAJAGOPAL_MAPPING if args.mapping is None else read_mapping(args.mapping)
         if args.mapping is not None:
-            from labeler.markerset_file import read_markerset
-
             _warn_unused_mapping(args.mapping, read_markerset(args.layout).group_names)
         result = write_fitted_opensim_markers(args.out, args.layout, args.static, args.model, mapping=mapping)
         markers = result.markers
@@ -128,8 +134,6 @@ def run(args) -> int:
 
 def _warn_unused_mapping(path, group_names) -> None:
     """A --mapping entry for a group the file does not have is a typo or the wrong file: say so."""
-    from body_models.yamlfiles import load_yaml_file
-    from layoutopt.export import ExportError
 
     data, _ = load_yaml_file(path, error=ExportError, what="mapping file")
     unused = sorted(str(g) for g in data if str(g) not in {str(n) for n in group_names})

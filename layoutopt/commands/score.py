@@ -11,8 +11,12 @@ import argparse
 import json
 from pathlib import Path
 
+from layoutopt.baselines import symmetric_layout
 from layoutopt.commands.body import add_body_arguments, load_body
 from layoutopt.errors import CommandLineError
+from layoutopt.layout_file import read_layout
+from layoutopt.plots import curves_data_path, plot_robustness, write_curves
+from layoutopt.scoring import causal_mode_available, robustness_curves, score_layout
 from layoutopt.tasks import add_task_arguments, runner_from_args
 
 __all__ = ["add_parser", "run"]
@@ -127,7 +131,6 @@ def curve_mode(args) -> str:
         return args.curve_mode
     if args.frame_independent:
         return "frame_independent"
-    from layoutopt.scoring import causal_mode_available
 
     return "online" if causal_mode_available() else "trial"
 
@@ -140,8 +143,6 @@ def curve_title(layout_name: str, mode: str, frames: int, motion: str, seed: int
 
 def run(args) -> int:
     """Run ``layoutopt score``; returns the exit status."""
-    from layoutopt.layout_file import read_layout
-    from layoutopt.scoring import robustness_curves, score_layout
 
     if args.frames < 1:
         raise CommandLineError(f"--frames: expected a positive number of frames, got {args.frames}")
@@ -161,12 +162,8 @@ def run(args) -> int:
                          trajectories=not args.frame_independent, skinning=args.skinning,
                          online=args.online, lag=args.lag)
     if args.plot is not None:
-        from layoutopt.plots import curves_data_path, plot_robustness, write_curves
-
         layouts = {Path(args.layout).stem: layout}
         if args.baseline:
-            from layoutopt.baselines import symmetric_layout
-
             layouts["symmetric baseline"] = symmetric_layout(layout, body)
         base = {"dropout": args.dropout, "ghosts": args.ghosts, "noise_mm": args.noise_mm,
                 "sta_mm": args.sta_mm, "cameras": args.cameras}

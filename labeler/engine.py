@@ -39,7 +39,7 @@ from labeler.frame_state import FrameState
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, pose_fit
-from labeler.selection import near_optimal_packings, selection_rows
+from labeler.selection import component_packings, packing_plan
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
@@ -204,35 +204,40 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
     taken = np.zeros(tables.n_groups, dtype=bool)
     if assigned:
         taken[list(assigned)] = True
-    grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used, tables.min_confirmed)
+    lam = 0.05
+    margin = lam * tables.settings.tie_margin
+    # a triangle alone is weak evidence (among K points many triples match some triangle); every
+    # further vertex confirmed at its predicted place is strong evidence: weight 1 + 5 (n - 3) - lam * residual
+    grp, assign, pen, res, n_conf, weight, order, start, sol_start, entry_start, entry, fallback = packing_plan(
+        grp, assign, pen, res, taken, used, tables.min_confirmed, lam=lam, margin=margin)
     if len(grp) == 0:
         return []
-    lam = 0.05
-    # a triangle alone is weak evidence (among K points many triples match some triangle); every
-    # further vertex confirmed at its predicted place is strong evidence
-    weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
-    comps = near_optimal_packings(grp, assign, weight, margin=lam * tables.settings.tie_margin)
-    multi = []
-    rows_l, grp_l, n_l, pen_l = assign.tolist(), grp.tolist(), n_conf.tolist(), pen.tolist()
+    n_comp = len(fallback)
+    if sol_start[n_comp] == n_comp and not fallback.any():  # one solution each: accepted, in component order
+        for g, a, n, pe in zip(grp[entry].tolist(), assign[entry].tolist(), n_conf[entry].tolist(),
+                               pen[entry].tolist()):
+            assigned[g] = (tuple(a), n, pe)
+        return []
+    grp_l, n_l, pen_l, res_l, rows_l = grp.tolist(), n_conf.tolist(), pen.tolist(), res.tolist(), assign.tolist()
+    sol_l, es_l, ent_l = sol_start.tolist(), entry_start.tolist(), entry.tolist()
+    pending = []
     taken_pts = []
-    for sols in comps:
+    for q in range(n_comp):
+        if fallback[q]:  # exact ties: the reference order (points marked used below)
+            sols = component_packings(grp, assign, weight, order[start[q]:start[q + 1]].tolist(), margin=margin)
+            if len(sols) > 1:
+                for sol in sols:
+                    for i in sol:
+                        taken_pts += rows_l[i]
+        else:
+            sols = [ent_l[es_l[n]:es_l[n + 1]] for n in range(sol_l[q], sol_l[q + 1])]
         if len(sols) == 1:
             for i in sols[0]:
-                a = tuple(rows_l[i])
-                assigned[grp_l[i]] = (a, n_l[i], pen_l[i])
-                taken_pts += a
-        else:
-            multi.append(sols)
-    # several equally good answers: decided later, with every located marker (children too)
-    pending = []
-    if multi:
-        res_l = res.tolist()
-        for sols in multi:
-            comp = [[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
-            pending.append(comp)
-            for sol in comp:
-                for _, a, _, _, _ in sol:
-                    taken_pts += a
+                assigned[grp_l[i]] = (tuple(rows_l[i]), n_l[i], pen_l[i])
+                if fallback[q]:
+                    taken_pts += rows_l[i]
+        else:  # several equally good answers: decided later, with every located marker (children too)
+            pending.append([[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols])
     if taken_pts:
         pts = np.array(taken_pts, dtype=np.int64)
         used[pts[pts >= 0]] = True

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["near_optimal_packings", "selection_rows"]
+__all__ = ["near_optimal_packings", "component_packings", "packing_plan", "selection_rows"]
 
 
 def near_optimal_packings(
@@ -59,53 +59,273 @@ def near_optimal_packings(
     >>> near_optimal_packings(g, a, np.array([3.0, 2.5, 3.0]), margin=0.1)
     [[(1, 2)]]
     """
-    c = len(group)
-    if c == 0:
+    if len(group) == 0:
         return []
     # components of the conflict graph (same group, or a shared point): compiled union-find, the
     # components strongest first (their best candidate's weight), each best candidate first
-    order, start, settled = _component_order(np.asarray(group, dtype=np.int64), np.asarray(assign, dtype=np.int64),
-                                             np.asarray(weight, dtype=np.float64), float(margin))
+    group = np.asarray(group, dtype=np.int64)
+    assign = np.asarray(assign, dtype=np.int64)
+    weight = np.asarray(weight, dtype=np.float64)
+    order, start, settled = _component_order(group, assign, weight, float(margin))
     order_l, start_l, settled_l = order.tolist(), start.tolist(), settled.tolist()
-    grp_all = None
     out = []
     for q in range(len(settled_l)):
         comp = order_l[start_l[q]:start_l[q + 1]]
         if settled_l[q]:  # one candidate, or one group's alternatives with a clear winner
             out.append([(comp[0],)])
-            continue
-        if grp_all is None:
-            grp_all = group.tolist()
-            w_all = weight.tolist()
-        idx = comp
-        k = len(idx)
-        grp = [grp_all[i] for i in idx]
-        w = [w_all[i] for i in idx]
-        # branch group by group (best groups first): each of its unblocked candidates, or none;
-        # bound: the total so far plus the best unblocked candidate of every group still open
-        of_group: dict = {}
-        for t in range(k):
-            of_group.setdefault(grp[t], []).append(t)
-        # the component is weight-descending: each group's first candidate is its best
-        best_w = {x: w[ts[0]] for x, ts in of_group.items()}
-        order_g = sorted(set(grp), key=lambda x: -best_w[x])
-        cand_of = [of_group[x] for x in order_g]  # positions, weight-descending
-        lv_start = np.cumsum([0] + [len(c) for c in cand_of])
-        ia = np.asarray(idx, dtype=np.int64)
-        f_tot, f_sol, f_len = _branch_and_bound(group[ia], assign[ia], np.asarray(w), lv_start,
-                                                np.asarray([t for c in cand_of for t in c], dtype=np.int64),
-                                                float(margin), int(max_nodes), 8 * int(max_solutions))
-        found = [(tt, tuple(row[:n])) for tt, row, n in zip(f_tot.tolist(), f_sol.tolist(), f_len.tolist())]
-        top = max(s for s, _ in found)
-        sols = sorted({sol for s, sol in found if s >= top - margin}, key=lambda sol: -sum(w[t] for t in sol))
-        # drop non-maximal duplicates of a better solution (a subset of another kept solution)
-        keep = []
-        for sol in sols:
-            ss = set(sol)
-            if not any(ss < set(o) for o in sols):
-                keep.append(tuple(sorted(idx[t] for t in sol)))
-        out.append(keep[:max_solutions])
+        else:
+            out.append(component_packings(group, assign, weight, comp, margin=margin, max_solutions=max_solutions,
+                                          max_nodes=max_nodes))
     return out
+
+
+def component_packings(group, assign, weight, comp, *, margin, max_solutions=32, max_nodes=5000):
+    """The best and near-best packings of one conflict component (branch and bound, compiled).
+
+    Parameters
+    ----------
+    group, assign, weight
+        As :func:`near_optimal_packings`.
+    comp : list of int
+        The component's candidates, best (largest weight) first, as
+        :func:`packing_plan` orders them.
+    margin, max_solutions, max_nodes
+        As :func:`near_optimal_packings`.
+
+    Returns
+    -------
+    list of tuple of int
+        Its solutions (best first), each a sorted tuple of candidate indices.
+    """
+    idx = comp
+    k = len(idx)
+    grp = group[idx].tolist()
+    w = weight[idx].tolist()
+    # branch group by group (best groups first): each of its unblocked candidates, or none;
+    # bound: the total so far plus the best unblocked candidate of every group still open
+    of_group: dict = {}
+    for t in range(k):
+        of_group.setdefault(grp[t], []).append(t)
+    # the component is weight-descending: each group's first candidate is its best
+    best_w = {x: w[ts[0]] for x, ts in of_group.items()}
+    order_g = sorted(set(grp), key=lambda x: -best_w[x])
+    cand_of = [of_group[x] for x in order_g]  # positions, weight-descending
+    lv_start = np.cumsum([0] + [len(c) for c in cand_of])
+    ia = np.asarray(idx, dtype=np.int64)
+    f_tot, f_sol, f_len = _branch_and_bound(group[ia], assign[ia], np.asarray(w), lv_start,
+                                            np.asarray([t for c in cand_of for t in c], dtype=np.int64),
+                                            float(margin), int(max_nodes), 8 * int(max_solutions))
+    found = [(tt, tuple(row[:n])) for tt, row, n in zip(f_tot.tolist(), f_sol.tolist(), f_len.tolist())]
+    top = max(s for s, _ in found)
+    sols = sorted({sol for s, sol in found if s >= top - margin}, key=lambda sol: -sum(w[t] for t in sol))
+    # drop non-maximal duplicates of a better solution (a subset of another kept solution)
+    keep = []
+    for sol in sols:
+        ss = set(sol)
+        if not any(ss < set(o) for o in sols):
+            keep.append(tuple(sorted(idx[t] for t in sol)))
+    return keep[:max_solutions]
+
+
+def packing_plan(group, assign, penalty, residual, taken_group, used, min_confirmed, *, lam, margin,
+                 max_solutions=32, max_nodes=5000):
+    """The packings of a frame's candidates, in one compiled pass.
+
+    :func:`selection_rows`, then each row's weight ``1 + 5 (n_confirmed - 3)
+    - lam * min(residual, 12)``, then the components of
+    :func:`near_optimal_packings` (strongest first, each best candidate
+    first), each solved: one solution for a component settled alone (a
+    single candidate, or one group's alternatives with a clear winner),
+    otherwise the solutions of :func:`component_packings`, computed
+    compiled. A component whose groups' best weights, or whose kept
+    solutions' totals, tie exactly is left to :func:`component_packings`
+    (``fallback``): Python orders such ties by set iteration, and the answer
+    must not depend on which code ordered them. The points of every
+    component solved here are marked in ``used`` (in place).
+
+    Returns
+    -------
+    group, assign, penalty, residual, n_confirmed, weight : (C,) arrays, assign (C, S)
+        The rows (:func:`selection_rows`) and their weights.
+    order, start : (C,), (Q + 1,) int64
+        Component q's candidates are ``order[start[q]:start[q + 1]]``, best first.
+    sol_start : (Q + 1,) int64
+        Component q's solutions are ``sol_start[q]:sol_start[q + 1]`` (none when ``fallback[q]``).
+    entry_start, entry : (N + 1,), (E,) int64
+        Solution n's candidates are ``entry[entry_start[n]:entry_start[n + 1]]`` (ascending).
+    fallback : (Q,) bool
+    """
+    return _packing_plan(np.asarray(group, dtype=np.int64), np.asarray(assign, dtype=np.int64),
+                         np.asarray(penalty, dtype=np.float64), np.asarray(residual, dtype=np.float64),
+                         taken_group, used, np.asarray(min_confirmed, dtype=np.int64), float(lam), float(margin),
+                         int(max_solutions), int(max_nodes))
+
+
+@njit(cache=True, nogil=True)
+def _packing_plan(group, assign, penalty, residual, taken_group, used, min_confirmed, lam, margin, max_solutions,
+                  max_nodes):
+    g, a, pe, re, nc = _selection_rows(group, assign, penalty, residual, taken_group, used, min_confirmed)
+    n = len(g)
+    weight = np.empty(n)
+    for i in range(n):
+        weight[i] = 1.0 + 5.0 * (nc[i] - 3) - lam * min(re[i], 12.0)
+    if n == 0:
+        z = np.zeros(0, np.int64)
+        return g, a, pe, re, nc, weight, z, np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64), z, \
+            np.zeros(0, np.bool_)
+    order, start, settled = _component_order(g, a, weight, margin)
+    n_comp = len(settled)
+    s_n = a.shape[1]
+    sol_start = np.zeros(n_comp + 1, np.int64)
+    entry_start = np.zeros(n + 1, np.int64)  # grown below when needed
+    entry = np.empty(n, np.int64)
+    fallback = np.zeros(n_comp, np.bool_)
+    n_sol = 0
+    n_ent = 0
+    for q in range(n_comp):
+        comp = order[start[q]:start[q + 1]]
+        if settled[q]:
+            sols_e, sols_s = comp[:1].copy(), np.array([0, 1], np.int64)
+        else:
+            sols_e, sols_s, ok = _solve_component(g, a, weight, comp, margin, max_nodes, max_solutions)
+            if not ok:
+                fallback[q] = True
+                sol_start[q + 1] = n_sol
+                continue
+        m = len(sols_s) - 1
+        while n_sol + m + 1 > len(entry_start):
+            entry_start = _grow_i(entry_start, 2 * len(entry_start))
+        while n_ent + len(sols_e) > len(entry):
+            entry = _grow_i(entry, 2 * len(entry) + 1)
+        for j in range(m):
+            entry_start[n_sol + j + 1] = n_ent + sols_s[j + 1]
+        entry[n_ent:n_ent + len(sols_e)] = sols_e
+        for r in sols_e:
+            for s in range(s_n):
+                if a[r, s] >= 0:
+                    used[a[r, s]] = True
+        n_sol += m
+        n_ent += len(sols_e)
+        sol_start[q + 1] = n_sol
+    return g, a, pe, re, nc, weight, order, start, sol_start, entry_start[:n_sol + 1].copy(), entry[:n_ent].copy(), \
+        fallback
+
+
+@njit(cache=True, nogil=True)
+def _grow_i(x, cap):
+    y = np.zeros(cap, np.int64)
+    y[:len(x)] = x
+    return y
+
+
+@njit(cache=True, nogil=True)
+def _solve_component(group, assign, weight, comp, margin, max_nodes, max_solutions):
+    """:func:`component_packings` compiled: (entries, solution starts, ok); ok False on an exact tie."""
+    k = len(comp)
+    # groups in order of first appearance (the component is weight-descending: a group's first is its best)
+    grp_ids = np.empty(k, np.int64)
+    best_w = np.empty(k)
+    lv_of = np.empty(k, np.int64)
+    n_grp = 0
+    for t in range(k):
+        x = group[comp[t]]
+        j = -1
+        for u in range(n_grp):
+            if grp_ids[u] == x:
+                j = u
+                break
+        if j < 0:
+            j = n_grp
+            grp_ids[j] = x
+            best_w[j] = weight[comp[t]]
+            n_grp += 1
+        lv_of[t] = j
+    for u in range(n_grp):  # exact ties between groups' best weights: Python's set order decides
+        for v in range(u):
+            if best_w[u] == best_w[v]:
+                return np.zeros(0, np.int64), np.zeros(1, np.int64), False
+    lv_order = np.argsort(-best_w[:n_grp])
+    lv_rank = np.empty(n_grp, np.int64)
+    for r in range(n_grp):
+        lv_rank[lv_order[r]] = r
+    lv_start = np.zeros(n_grp + 1, np.int64)
+    for t in range(k):
+        lv_start[lv_rank[lv_of[t]] + 1] += 1
+    for r in range(n_grp):
+        lv_start[r + 1] += lv_start[r]
+    fill = lv_start[:n_grp].copy()
+    lv_cand = np.empty(k, np.int64)
+    for t in range(k):
+        r = lv_rank[lv_of[t]]
+        lv_cand[fill[r]] = t
+        fill[r] += 1
+    w = weight[comp]
+    f_tot, f_sol, f_len = _branch_and_bound(group[comp], assign[comp], w, lv_start, lv_cand, margin, max_nodes,
+                                            8 * max_solutions)
+    nf = len(f_tot)
+    top = -np.inf
+    for i in range(nf):
+        top = max(top, f_tot[i])
+    kept = np.empty(nf, np.int64)
+    n_kept = 0
+    for i in range(nf):
+        if f_tot[i] >= top - margin:
+            dup = False
+            for j in range(n_kept):
+                e = kept[j]
+                if f_len[e] == f_len[i]:
+                    same = True
+                    for c in range(f_len[i]):
+                        if f_sol[e, c] != f_sol[i, c]:
+                            same = False
+                            break
+                    if same:
+                        dup = True
+                        break
+            if not dup:
+                kept[n_kept] = i
+                n_kept += 1
+    kept = kept[:n_kept]
+    tots = f_tot[kept]
+    for u in range(n_kept):  # exact ties between totals: Python's set order decides
+        for v in range(u):
+            if tots[u] == tots[v]:
+                return np.zeros(0, np.int64), np.zeros(1, np.int64), False
+    kept = kept[np.argsort(-tots)]
+    # drop a solution that is a strict subset of another kept solution
+    member = np.zeros((n_kept, k), np.bool_)
+    for u in range(n_kept):
+        for c in range(f_len[kept[u]]):
+            member[u, f_sol[kept[u], c]] = True
+    out_e = np.empty(n_kept * max(n_grp, 1), np.int64)
+    out_s = np.zeros(n_kept + 1, np.int64)
+    m = 0
+    e = 0
+    for u in range(n_kept):
+        if m == max_solutions:
+            break
+        lu = f_len[kept[u]]
+        strict_sub = False
+        for v in range(n_kept):
+            lv = f_len[kept[v]]
+            if v == u or lv <= lu:
+                continue
+            sub = True
+            for c in range(lu):
+                if not member[v, f_sol[kept[u], c]]:
+                    sub = False
+                    break
+            if sub:
+                strict_sub = True
+                break
+        if strict_sub:
+            continue
+        rows = np.sort(comp[f_sol[kept[u], :lu]])
+        out_e[e:e + lu] = rows
+        e += lu
+        m += 1
+        out_s[m] = e
+    return out_e[:e], out_s[:m + 1], True
 
 
 @njit(cache=True, nogil=True)

@@ -25,7 +25,15 @@ from numba import njit
 
 from labeler.markerset import MarkerSet
 
-__all__ = ["TriangleTable", "FrameTable", "build_triangle_table", "frame_table", "triangle_candidates", "group_candidates"]
+__all__ = ["TriangleTable", "FrameTable", "build_triangle_table", "frame_table", "triangle_candidates", "group_candidates",
+           "search_frame"]
+
+
+# the search's constants (:func:`triangle_candidates`): candidates kept per triangle, and the confirmation of
+# a further vertex (each distance error within CONFIRM_MAX tolerances, their squares summing to CONFIRM_CHI2)
+MAX_PER_TASK = 64
+CONFIRM_MAX = 1.5
+CONFIRM_CHI2 = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -551,9 +559,9 @@ def triangle_candidates(
     tris: TriangleTable,
     tasks: np.ndarray,
     *,
-    max_per_task: int = 64,
-    confirm_max: float = 1.5,
-    confirm_chi2: float = 3.0,
+    max_per_task: int = MAX_PER_TASK,
+    confirm_max: float = CONFIRM_MAX,
+    confirm_chi2: float = CONFIRM_CHI2,
 ) -> TriangleCandidates:
     """Every triple of points congruent (SSS within tolerance) to the given triangles.
 
@@ -702,3 +710,73 @@ def group_candidates(tri, pts, opts, pen, tri_group, tri_slot, other_slot, slots
         start = end
     sel = out[:m]
     return sel, assign, grp, n_conf, score
+
+
+@njit(cache=True, nogil=True)
+def _alive_candidates(x, d, bin_start, pair_i, pair_j, tasks, length, tol, other, stu, other_length, other_tol, gate,
+                      gate_min, mirror_gap, max_per_task, confirm_max, confirm_chi2):
+    """:func:`triangle_candidates` on arrays: (triangle, points (C, 3), other points, n_confirmed, penalty, residual)."""
+    ct, ci, cj, ck, tri_res = _congruent_triples(d, bin_start, pair_i, pair_j, length[tasks], tol[tasks],
+                                                 max_per_task)
+    tri = tasks[ct]
+    alive, other_pts, n_conf, res_sum, penalty = _confirm_vertices(
+        x, d, tri, ci, cj, ck, tri_res, other, stu, other_length, other_tol, gate, gate_min, mirror_gap, confirm_max,
+        confirm_chi2)
+    keep = np.flatnonzero(alive)
+    pts = np.empty((len(keep), 3), np.int64)
+    for r in range(len(keep)):
+        c = keep[r]
+        pts[r, 0], pts[r, 1], pts[r, 2] = ci[c], cj[c], ck[c]
+    return tri[keep], pts, other_pts[keep], n_conf[keep], penalty[keep], res_sum[keep]
+
+
+@njit(cache=True, nogil=True)
+def search_frame(x, d, bin_start, pair_i, pair_j, tasks, two_pass, need, rest_start, rest_flat, length, tol, other,
+                 stu, other_length, other_tol, gate, gate_min, mirror_gap, tri_group, tri_slot, other_slot, slots,
+                 n_groups, max_candidates, max_per_task, confirm_max, confirm_chi2):
+    """The triangle search of a frame and its candidates per group, in one compiled call.
+
+    :func:`triangle_candidates` over ``tasks``, then (``two_pass``: the
+    tasks are each group's best triangle) over the other triangles
+    (``rest_flat[rest_start[g]:rest_start[g + 1]]``) of the groups whose
+    best candidate confirmed fewer than ``need[g]`` markers, in the order of
+    ``tasks``; then :func:`group_candidates`.
+
+    Returns
+    -------
+    group, assign, n_confirmed, penalty, residual, score : (C,), (C, S), (C,) ...
+        The kept candidates, by group then best score first (empty: none).
+    """
+    tri, pts, opts, n1, pen, res = _alive_candidates(x, d, bin_start, pair_i, pair_j, tasks, length, tol, other, stu,
+                                                     other_length, other_tol, gate, gate_min, mirror_gap,
+                                                     max_per_task, confirm_max, confirm_chi2)
+    if two_pass:
+        best = np.zeros(n_groups, np.int64)
+        for c in range(len(tri)):
+            g = tri_group[tri[c]]
+            best[g] = max(best[g], n1[c])
+        n_rest = 0
+        for t in tasks:
+            g = tri_group[t]
+            if best[g] < need[g]:
+                n_rest += rest_start[g + 1] - rest_start[g]
+        if n_rest:
+            rest = np.empty(n_rest, np.int64)
+            e = 0
+            for t in tasks:
+                g = tri_group[t]
+                if best[g] < need[g]:
+                    m = rest_start[g + 1] - rest_start[g]
+                    rest[e:e + m] = rest_flat[rest_start[g]:rest_start[g + 1]]
+                    e += m
+            tri2, pts2, opts2, _, pen2, res2 = _alive_candidates(x, d, bin_start, pair_i, pair_j, rest, length, tol,
+                                                                 other, stu, other_length, other_tol, gate, gate_min,
+                                                                 mirror_gap, max_per_task, confirm_max, confirm_chi2)
+            tri = np.concatenate((tri, tri2))
+            pts = np.concatenate((pts, pts2))
+            opts = np.concatenate((opts, opts2))
+            pen = np.concatenate((pen, pen2))
+            res = np.concatenate((res, res2))
+    sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tri_group, tri_slot, other_slot, slots,
+                                                        n_groups, max_candidates)
+    return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]

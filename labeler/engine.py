@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from labeler.distances import FrameTable, frame_table, group_candidates, triangle_candidates
+from labeler.distances import CONFIRM_CHI2, CONFIRM_MAX, MAX_PER_TASK, FrameTable, frame_table, search_frame
 from labeler.frame_state import FrameState
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
@@ -144,36 +144,19 @@ def search_candidates(tables: SearchTables, table: FrameTable, groups: np.ndarra
     tris = tables.tris
     if len(groups) == 0 or len(table.x) < 3:
         return None
-    if len(table.x) <= tables.single_pass_max_points:
+    two_pass = len(table.x) > tables.single_pass_max_points
+    if two_pass:
+        tasks = tables.first_task if len(groups) == len(tables.rigid) else tables.first_task[
+            np.searchsorted(tables.rigid, groups)]
+    else:
         tasks = tables.all_tasks_flat if len(groups) == len(tables.rigid) else np.concatenate(
             [tables.all_tasks[i] for i in groups])
-        parts = [triangle_candidates(table, tris, tasks)]
-    else:
-        first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
-        c1 = triangle_candidates(table, tris, first)
-        best = np.zeros(tables.n_groups, dtype=np.int64)
-        if len(c1.triangle):
-            np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
-        pending = [i for i in groups if best[i] < tables.need[i] and len(tables.rest_tasks[i])]
-        parts = [c1]
-        if pending:
-            rest = np.concatenate([tables.rest_tasks[i] for i in pending])
-            parts.append(triangle_candidates(table, tris, rest))
-    if len(parts) == 1:
-        c0 = parts[0]
-        tri, pts, opts, pen, res = c0.triangle, c0.points, c0.other_points, c0.penalty, c0.residual
-    else:
-        tri = np.concatenate([p.triangle for p in parts])
-        pts = np.concatenate([p.points for p in parts])
-        opts = np.concatenate([p.other_points for p in parts])
-        pen = np.concatenate([p.penalty for p in parts])
-        res = np.concatenate([p.residual for p in parts])
-    if len(tri) == 0:
-        return None
-    sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tables.tri_slot,
-                                                        tables.other_slot, tables.slots, tables.n_groups,
-                                                        tables.settings.max_candidates)
-    return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
+    out = search_frame(table.x, table.d, table.bin_start, table.pair_i, table.pair_j, tasks, two_pass, tables.need,
+                       tables.rest_start, tables.rest_flat, tris.length, tris.tol, tris.other, tris.stu,
+                       tris.other_length, tris.other_tol, tris.gate, tris.gate_min, tris.mirror_gap, tris.group,
+                       tables.tri_slot, tables.other_slot, tables.slots, tables.n_groups,
+                       tables.settings.max_candidates, MAX_PER_TASK, CONFIRM_MAX, CONFIRM_CHI2)
+    return out if len(out[0]) else None
 
 
 def select(tables: SearchTables, state: FrameState, cands) -> list:

@@ -95,6 +95,8 @@ class SearchTables:
         Per group, its first ``max_triangles`` triangles, and those but the first.
     all_tasks_flat : (N',) int64
         ``all_tasks`` of every rigid group, concatenated (the tasks of a frame with no group tracked).
+    rest_start, rest_flat : (G + 1,), (N'',) int64
+        ``rest_tasks`` concatenated: group g's are ``rest_flat[rest_start[g]:rest_start[g + 1]]``.
     single_pass_max_points : int
         Frames of at most this many points search every triangle at once.
     child_order : tuple of int
@@ -144,6 +146,8 @@ class SearchTables:
     all_tasks: tuple
     rest_tasks: tuple
     all_tasks_flat: np.ndarray
+    rest_start: np.ndarray
+    rest_flat: np.ndarray
     single_pass_max_points: int
     child_order: tuple
     child_levels: tuple
@@ -242,6 +246,8 @@ class SearchTables:
             range_known=range_known, any_ranges=bool(range_known.any()), gate_pos=gate_pos, tris=tris,
             tri_slot=tri_slot, other_slot=other_slot, first_task=first_task, all_tasks=all_tasks,
             rest_tasks=rest_tasks,
+            rest_start=np.concatenate([[0], np.cumsum([len(r) for r in rest_tasks])]).astype(np.int64),
+            rest_flat=np.concatenate(list(rest_tasks) + [np.zeros(0, dtype=np.int64)]).astype(np.int64),
             all_tasks_flat=np.concatenate([all_tasks[i] for i in rigid] + [np.zeros(0, dtype=np.int64)]).astype(np.int64),
             # few points: every triangle at once (fewer calls); many points: the best triangle of each group
             # first, the others only for the groups it did not find with a 4th marker

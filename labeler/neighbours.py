@@ -24,8 +24,6 @@ in order.
 """
 from __future__ import annotations
 
-from itertools import combinations
-
 import numpy as np
 from numba import njit
 
@@ -41,13 +39,6 @@ _OBSERVED = int(STATUS_OBSERVED)
 
 __all__ = ["resolve_pending", "check_joints", "validate_weak", "refine", "find_children", "find_by_joints",
            "find_leftovers", "assign_children"]
-
-
-def _ix(rows, cols):
-    """``np.ix_`` for two index sequences, without its checks (an index pair for a sub-table)."""
-    return np.asarray(rows, dtype=np.int64)[:, None], np.asarray(cols, dtype=np.int64)[None, :]
-
-
 
 
 def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, final: bool = True) -> list:
@@ -221,30 +212,78 @@ def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: flo
     ranges fall outside them, or, for a group of exactly 3 markers, when
     :func:`_contested` finds a second explanation of one of its points.
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
     if not tables.any_ranges:
         return
-    located = None  # everything located, rebuilt after a group is dropped
-    for g in [g for g, (a, n, pe) in assigned.items() if n == 3]:
-        a = assigned[g][0]
-        if located is None:
-            located = _located_split(tables, assigned, child_result)
-        lm, lp = _located_but(tables, located, g)
-        if len(lm) == 0:
+    assigned, child_result = state.assigned, state.children
+    if not any(n == 3 for _, n, _ in assigned.values()):
+        return
+    tb = tables
+    keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+    vals = list(assigned.values())
+    rows = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(keys), tb.slots)
+    n_conf = np.array([v[1] for v in vals], dtype=np.int64)
+    ch_m = np.fromiter(child_result, dtype=np.int64, count=len(child_result))
+    ch_obs = np.array([p >= 0 and st == STATUS_OBSERVED for p, st, _ in child_result.values()], dtype=bool)
+    ch_p = np.array([p for p, _, _ in child_result.values()], dtype=np.int64)
+    dropped = _validate_weak(keys, rows, n_conf, ch_m, ch_obs, ch_p, state.used, tb.member_table, tb.n_g,
+                             tb.n_groups, tb.n_markers, tb.marker_group, tb.range_known, tb.range_lo, tb.range_hi,
+                             tb.mean, tb.tol, tb.contest_pairs, state.table.d, float(max_violation))
+    for g in keys[dropped].tolist():
+        del assigned[g]
+
+
+@njit(cache=True, nogil=True)
+def _validate_weak(keys, rows, n_conf, ch_m, ch_obs, ch_p, used, member_table, n_g, n_groups, n_markers,
+                   marker_group, range_known, range_lo, range_hi, mean, tol, contest_pairs, d, max_violation):
+    """:func:`validate_weak` on arrays (compiled): which assigned groups (in ``keys`` order) are dropped.
+
+    ``keys``, ``rows``, ``n_conf``: the assigned groups in the order decided; ``ch_*``: the children
+    placed (marker, observed with a point, point). The points of a dropped group are freed in ``used``.
+    """
+    n_a, s_n = rows.shape
+    alive = np.ones(n_a, np.bool_)
+    lm = np.empty(n_a * s_n + len(ch_m), np.int64)
+    lp = np.empty(n_a * s_n + len(ch_m), np.int64)
+    for r0 in range(n_a):
+        if n_conf[r0] != 3:
             continue
-        tb = tables
-        n_known, n_bad = _range_violations(tb.range_known, tb.range_lo, tb.range_hi, table.d, tb.member_table[g],
-                                           np.asarray(a, dtype=np.int64), lm, lp)
+        g = keys[r0]
+        # everything located (assigned groups still kept, then observed children), but g's own markers
+        n_l = 0
+        for r in range(n_a):
+            if not alive[r] or keys[r] == g:
+                continue
+            for s in range(s_n):
+                if rows[r, s] >= 0:
+                    lm[n_l] = member_table[keys[r], s]
+                    lp[n_l] = rows[r, s]
+                    n_l += 1
+        for c in range(len(ch_m)):
+            if ch_obs[c]:
+                lm[n_l] = ch_m[c]
+                lp[n_l] = ch_p[c]
+                n_l += 1
+        if n_l == 0:
+            continue
+        lm_g, lp_g = lm[:n_l], lp[:n_l]
+        n_known, n_bad = _range_violations(range_known, range_lo, range_hi, d, member_table[g], rows[r0], lm_g,
+                                           lp_g)
         if n_known < 3:
             continue
-        if n_bad > max_violation * n_known or (tb.n_g[g] == 3 and _contested(tables, state, g, lm, lp)):
-            del assigned[g]
-            located = None
-            for p in a:
-                if p >= 0:
-                    used[p] = False
+        drop = n_bad > max_violation * n_known
+        if not drop and n_g[g] == 3:
+            drop = _contested(g, r0, keys, rows, alive, ch_m, used, n_groups, n_markers, contest_pairs, mean,
+                                     tol, range_known, range_lo, range_hi, d, lm_g, lp_g)
+        if drop:
+            alive[r0] = False
+            for s in range(s_n):
+                if rows[r0, s] >= 0:
+                    used[rows[r0, s]] = False
+    return ~alive
 
-def _contested(tables, state, g, lm, lp):
+
+@njit(cache=True, nogil=True)
+def _contested(g, r0, keys, rows, alive, ch_m, used, n_groups, n_markers, contest_pairs, mean, tol, range_known, range_lo, range_hi, d, lm, lp):
     """Whether a point of group ``g``'s triangle-only answer is as well explained by another group.
 
     True when one of its points ``p`` and a free point ``q`` are at the
@@ -254,27 +293,46 @@ def _contested(tables, state, g, lm, lp):
     made of two markers of one segment and one of the next, across a
     joint, often fits a 3-marker group at some joint angle).
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
-    a = assigned[g][0]
-    mine = np.array([p for p in a if p >= 0], dtype=np.int64)
+    # (compiled; lm, lp: everything located but g)
+    s_n = rows.shape[1]
+    n_mine = 0
+    for s in range(s_n):
+        if rows[r0, s] >= 0:
+            n_mine += 1
+    mine = np.empty(n_mine, np.int64)
+    e = 0
+    for s in range(s_n):
+        if rows[r0, s] >= 0:
+            mine[e] = rows[r0, s]
+            e += 1
     free = np.flatnonzero(~used)
     if len(free) == 0 or len(lm) < 2:
         return False
-    tb = tables
-    pairs = tb.contest_pairs
-    open_g = np.ones(tb.n_groups, dtype=bool)  # another group, not located
+    open_g = np.ones(n_groups, np.bool_)  # another group, not located
     open_g[g] = False
-    open_g[list(assigned)] = False
-    free_m = np.ones(tb.n_markers, dtype=bool)  # markers neither located nor placed as children
-    free_m[lm] = False
-    if child_result:
-        free_m[list(child_result)] = False
-    ok = open_g[pairs[:, 0]] & free_m[pairs[:, 1]] & free_m[pairs[:, 2]]
-    if not ok.any():
+    for r in range(len(keys)):
+        if alive[r]:
+            open_g[keys[r]] = False
+    free_m = np.ones(n_markers, np.bool_)  # markers neither located nor placed as children
+    for b in range(len(lm)):
+        free_m[lm[b]] = False
+    for c in range(len(ch_m)):
+        free_m[ch_m[c]] = False
+    n_ok = 0
+    for e in range(len(contest_pairs)):
+        if open_g[contest_pairs[e, 0]] and free_m[contest_pairs[e, 1]] and free_m[contest_pairs[e, 2]]:
+            n_ok += 1
+    if n_ok == 0:
         return False
-    pr = pairs[ok]
-    return _second_explanation(tb.mean, tb.tol, tb.range_known, tb.range_lo, tb.range_hi, table.d,
-                               pr[:, 1], pr[:, 2], mine, free, lm, lp)
+    m1 = np.empty(n_ok, np.int64)
+    m2 = np.empty(n_ok, np.int64)
+    e2 = 0
+    for e in range(len(contest_pairs)):
+        if open_g[contest_pairs[e, 0]] and free_m[contest_pairs[e, 1]] and free_m[contest_pairs[e, 2]]:
+            m1[e2], m2[e2] = contest_pairs[e, 1], contest_pairs[e, 2]
+            e2 += 1
+    return _second_explanation(mean, tol, range_known, range_lo, range_hi, d, m1, m2, mine, free, lm, lp)
+
 
 def _located(tables, assigned, child_result=None, exclude=None):
     """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
@@ -436,38 +494,67 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
                         else (tb.joint_in_parent[k], tb.joint_in_group[k]))
         centre = r[row[h]] @ theirs + t[row[h]]
         targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
-    x, d = table.x, table.d
-    for g, joints in targets.items():
-        mem = tables.members[g]
+    tg = list(targets)
+    entries = [e for g in tg for e in targets[g]]
+    start = np.cumsum([0] + [len(targets[g]) for g in tg])
+    placed_m = np.zeros(tb.n_markers, dtype=bool)
+    if child_result:
+        placed_m[list(child_result)] = True
+    out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start,
+                                    np.array([e[0] for e in entries]), np.array([e[1] for e in entries]),
+                                    np.array([e[2] for e in entries]), tb.member_table, tb.n_g, tb.model, tb.mean,
+                                    tb.tol)
+    for mk, q in zip(out_m.tolist(), out_p.tolist()):
+        child_result[mk] = (q, STATUS_OBSERVED, confidence)
+
+
+@njit(cache=True, nogil=True)
+def _place_by_joints(x, d, used, placed_m, groups, start, centre, mine, tol_j, member_table, n_g, model, mean, tol):
+    """:func:`find_by_joints`'s search per missing group, in order (compiled; ``used``, ``placed_m`` updated).
+
+    Group ``groups[r]`` has the joint centres ``centre[start[r]:start[r + 1]]`` (its model point
+    ``mine``, gate ``tol_j``). Returns the markers placed and their points, pairs in order.
+    """
+    out_m = np.empty(2 * len(groups), np.int64)
+    out_p = np.empty(2 * len(groups), np.int64)
+    n_out = 0
+    for r in range(len(groups)):
+        g = groups[r]
+        n = n_g[g]
+        mem = member_table[g, :n]
         free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
-        if len(free) < 2 or any(int(mk) in child_result for mk in mem):
+        if len(free) < 2:
             continue
-        model = tables.model[g, : len(mem)]
+        seen = False
+        for i in range(n):
+            if placed_m[mem[i]]:
+                seen = True
+        if seen:
+            continue
         # (markers, free points) at the right distance from every joint centre
-        fits = np.ones((len(mem), len(free)), dtype=bool)
-        for centre, mine, tol_j in joints:
-            radius = np.linalg.norm(model - mine, axis=1)
-            fits &= np.abs(np.linalg.norm(x[free] - centre, axis=1)[None] - radius[:, None]) <= tol_j
-        found = []
-        for i, j in combinations(range(len(mem)), 2):
-            pi, pj = np.flatnonzero(fits[i]), np.flatnonzero(fits[j])
-            if len(pi) == 0 or len(pj) == 0:
-                continue
-            dd = d[_ix(free[pi], free[pj])]
-            ok = np.abs(dd - tables.mean[mem[i], mem[j]]) <= tables.tol[mem[i], mem[j]]
-            for u, v in zip(*np.nonzero(ok)):
-                if pi[u] != pj[v]:
-                    found.append((i, int(free[pi[u]]), j, int(free[pj[v]])))
-                    if len(found) > 1:
-                        break
-            if len(found) > 1:
-                break
-        if len(found) != 1:
+        fits = np.ones((n, len(free)), np.bool_)
+        for e in range(start[r], start[r + 1]):
+            for i in range(n):
+                a0 = model[g, i, 0] - mine[e, 0]
+                a1 = model[g, i, 1] - mine[e, 1]
+                a2 = model[g, i, 2] - mine[e, 2]
+                radius = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+                for u in range(len(free)):
+                    b0 = x[free[u], 0] - centre[e, 0]
+                    b1 = x[free[u], 1] - centre[e, 1]
+                    b2 = x[free[u], 2] - centre[e, 2]
+                    if not abs(np.sqrt(b0 * b0 + b1 * b1 + b2 * b2) - radius) <= tol_j[e]:
+                        fits[i, u] = False
+        n_found, i, p_i, j, p_j = _joint_pair(fits, free, d, mem, mean, tol)
+        if n_found != 1:
             continue
-        i, p_i, j, p_j = found[0]
-        for s, q in ((i, p_i), (j, p_j)):
-            child_result[int(mem[s])] = (q, STATUS_OBSERVED, confidence)
+        for mk, q in ((mem[i], p_i), (mem[j], p_j)):
+            out_m[n_out], out_p[n_out] = mk, q
+            n_out += 1
+            placed_m[mk] = True
             used[q] = True
+    return out_m[:n_out], out_p[:n_out]
+
 
 def find_leftovers(tables: SearchTables, state: FrameState) -> None:
     """Rigid groups the triangle search could not place (fewer than 3 of their markers seen).
@@ -539,6 +626,33 @@ def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, acc
         float(tb.settings.neighbour_margin), acc, pair)
     for mk, p, st, c in zip(out_m.tolist(), out_p.tolist(), out_s.tolist(), out_c.tolist()):
         child_result[mk] = (p, st, c)
+
+
+@njit(cache=True, nogil=True)
+def _joint_pair(fits, free, d, mem, mean, tol):
+    """The pairs of a group's markers on free points that fit the joint centres and their own distance (compiled).
+
+    Marker pairs (i, j) in order, their points (``free[u]`` fitting marker i,
+    ``free[v]`` marker j, ``u != v``) row by row: the count found (stopping
+    at 2) and the first, ``(n, i, point of i, j, point of j)``.
+    """
+    n = len(mem)
+    found = 0
+    fi = fpi = fj = fpj = -1
+    for i in range(n):
+        for j in range(i + 1, n):
+            mu, tl = mean[mem[i], mem[j]], tol[mem[i], mem[j]]
+            for u in range(len(free)):
+                if not fits[i, u]:
+                    continue
+                for v in range(len(free)):
+                    if not fits[j, v] or abs(d[free[u], free[v]] - mu) > tl or u == v:
+                        continue
+                    found += 1
+                    if found > 1:
+                        return found, fi, fpi, fj, fpj
+                    fi, fpi, fj, fpj = i, free[u], j, free[v]
+    return found, fi, fpi, fj, fpj
 
 
 @njit(cache=True, nogil=True)

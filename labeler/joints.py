@@ -16,7 +16,7 @@ from numba import njit
 from labeler.rigid import pose_fit
 from labeler.tables import SearchTables
 
-__all__ = ["joint_edges"]
+__all__ = ["joint_edges", "joint_tallies"]
 
 
 def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray):
@@ -95,3 +95,70 @@ def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint
             dist2 += (xc - xp) * (xc - xp)
         bad[e] = np.sqrt(dist2) > joint_gate[k]
     return edges, bad
+
+
+def joint_tallies(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray, sol_start: np.ndarray,
+                  sol_groups: np.ndarray, sol_assign: np.ndarray):
+    """Per answer of a tied component, its (agreeing, broken) learned joints with the located groups.
+
+    Parameters
+    ----------
+    tables : SearchTables
+    x : (K, 3) float64, mm
+    groups, assign : (P,), (P, S) int64
+        The located groups and their points per slot.
+    sol_start : (N + 1,) int64
+        Answer n is the entries ``sol_start[n]:sol_start[n + 1]`` of ``sol_groups``, ``sol_assign``
+        ((E,), (E, S)); an entry takes the place of the located answer of its group.
+
+    Returns
+    -------
+    agree, broken : (N,) int64
+        Counts over :func:`joint_edges` of the located groups with the answer's entries.
+    """
+    return _joint_tallies(tables.n_g, tables.member_table, tables.model, x, groups, assign, sol_start, sol_groups,
+                          sol_assign, tables.joint_child, tables.joint_parent, tables.joint_in_group,
+                          tables.joint_in_parent, tables.joint_gate)
+
+
+@njit(cache=True, nogil=True)
+def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_groups, sol_assign, joint_child,
+                   joint_parent, joint_in_group, joint_in_parent, joint_gate):
+    n_sol = len(sol_start) - 1
+    agree = np.zeros(n_sol, np.int64)
+    broken = np.zeros(n_sol, np.int64)
+    s_n = member_table.shape[1]
+    for n in range(n_sol):
+        e0, e1 = sol_start[n], sol_start[n + 1]
+        n_keep = 0
+        for r in range(len(groups)):
+            over = False
+            for e in range(e0, e1):
+                if sol_groups[e] == groups[r]:
+                    over = True
+            if not over:
+                n_keep += 1
+        gs = np.empty(n_keep + e1 - e0, np.int64)
+        aa = np.empty((n_keep + e1 - e0, s_n), np.int64)
+        i = 0
+        for r in range(len(groups)):
+            over = False
+            for e in range(e0, e1):
+                if sol_groups[e] == groups[r]:
+                    over = True
+            if not over:
+                gs[i] = groups[r]
+                aa[i] = assign[r]
+                i += 1
+        for e in range(e0, e1):
+            gs[i] = sol_groups[e]
+            aa[i] = sol_assign[e]
+            i += 1
+        _, bad = _joint_edges(n_g, member_table, model, x, gs, aa, joint_child, joint_parent, joint_in_group,
+                              joint_in_parent, joint_gate)
+        for b in bad:
+            if b:
+                broken[n] += 1
+            else:
+                agree[n] += 1
+    return agree, broken

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from labeler.joints import joint_edges
+from labeler.joints import joint_edges, joint_tallies
 from labeler.rigid import rigid_poses
 from labeler.children import place_children
 from labeler.frame_state import FrameState
@@ -155,11 +155,19 @@ def _pick_by_joints(tables, table, comp, assigned):
     """The answer of a component that agrees best with the learned joints, when it is clearly best.
 
     Each answer, together with the groups located outside the component,
-    is checked joint by joint (:func:`_joint_tally`); an answer that
+    is checked joint by joint (:func:`labeler.joints.joint_tallies`); an answer that
     breaks no joint and has more agreeing joints than every other answer
     (which then break one, or explain less) is taken. None otherwise.
     """
-    tallies = [_joint_tally(tables, table, [(g, a) for g, a, *_ in sol], assigned) for sol in comp]
+    s_n = tables.slots
+    keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+    rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(keys), s_n)
+    entries = [x for sol in comp for x in sol]
+    sol_start = np.cumsum([0] + [len(sol) for sol in comp])
+    agree, broken = joint_tallies(tables, table.x, keys, rows, sol_start,
+                                  np.array([x[0] for x in entries], dtype=np.int64),
+                                  np.array([x[1] for x in entries], dtype=np.int64).reshape(len(entries), s_n))
+    tallies = list(zip(agree.tolist(), broken.tolist()))
     if not any(n for n, _ in tallies):
         return None
     score = [n - 3 * b for n, b in tallies]
@@ -169,16 +177,6 @@ def _pick_by_joints(tables, table, comp, assigned):
         return best
     return None
 
-def _joint_tally(tables, table, entries, assigned):
-    """(agreeing, broken) learned joints among the groups of ``entries`` and the located ones.
-
-    ``entries`` are (group, assignment) pairs, taking the place of a
-    located answer of the same group.
-    """
-    placed = {g: a for g, (a, _, _) in assigned.items()}
-    placed.update(dict(entries))
-    _, bad = _joint_edges(tables, table, placed)
-    return int((~bad).sum()), int(bad.sum())
 
 def _joint_edges(tables, table, placed):
     """The learned joints between placed rigid groups, and which of them disagree.
@@ -474,7 +472,8 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     free = np.flatnonzero(~used)
     if len(free) < 2:
         return
-    placed = {g: a for g, (a, _, _) in assigned.items() if tables.n_g[g] >= 3 and sum(p >= 0 for p in a) >= 3}
+    n_g = tables.n_g
+    placed = {g: a for g, (a, _, _) in assigned.items() if n_g[g] >= 3 and len(a) - a.count(-1) >= 3}
     if not placed:
         return
     tb = tables

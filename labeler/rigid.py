@@ -101,7 +101,9 @@ def rigid_poses(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
     """
     q = np.asarray(observed, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)
-    p = np.broadcast_to(np.asarray(model, dtype=np.float64), q.shape)
+    p = np.asarray(model, dtype=np.float64)
+    if p.shape != q.shape:
+        p = np.broadcast_to(p, q.shape)
     if q.shape[0] == 0:
         return np.zeros((0, 3, 3)), np.zeros((0, 3))
     return _kabsch(np.ascontiguousarray(p), np.ascontiguousarray(q), np.ascontiguousarray(w))

@@ -131,9 +131,11 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
         Per located group, the number of its learned joints that agree
         with a located neighbour (evidence like a confirmed marker).
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
+        return {}
+    table, used, assigned = state.table, state.used, state.assigned
     while True:
-        edges, bad = _joint_edges(tables, table, {g: a for g, (a, _, _) in assigned.items()})
+        edges, bad = _assigned_joint_edges(tables, table, assigned)
         if not len(edges):
             return {}
         agree: dict = {}
@@ -178,29 +180,14 @@ def _pick_by_joints(tables, table, comp, assigned):
     return None
 
 
-def _joint_edges(tables, table, placed):
-    """The learned joints between placed rigid groups, and which of them disagree.
-
-    Parameters
-    ----------
-    placed : dict of int -> assignment
-        Group -> point index per group slot (-1 unseen); groups showing
-        fewer than 3 markers take no part.
-
-    Returns
-    -------
-    edges : (E,) int64
-        Rows of the labeler's joint tables.
-    bad : (E,) bool
-        The two groups' poses put the joint centre farther apart than its gate.
-    """
-    if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
+def _assigned_joint_edges(tables, table, assigned):
+    """:func:`_joint_edges` of the assigned groups (``assigned``: group -> (assignment, n, penalty))."""
+    if not assigned:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-    if not placed:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-    gs = np.fromiter(placed, dtype=np.int64, count=len(placed))
-    aa = np.array(list(placed.values()), dtype=np.int64).reshape(len(gs), tables.slots)
+    gs = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
+    aa = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(gs), tables.slots)
     return joint_edges(tables, table.x, gs, aa)
+
 
 def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: float = 0.25) -> None:
     """Drop triangle-only groups that break the learned ranges, or (3 markers) that another group contests.
@@ -432,7 +419,7 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     each point used once) is taken. A marker whose next best free point
     costs within ``neighbour_margin`` (in total squared z) is ambiguous.
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    assigned, child_result = state.assigned, state.children
     if not tables.any_ranges:
         return
     lm, lp = _located(tables, assigned, child_result)
@@ -564,7 +551,7 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
     only when at least 2 of its markers are found (at their learned
     distance to each other, checked by :func:`_assign_children`).
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    assigned, ambiguous, child_result = state.assigned, state.ambiguous, state.children
     if not tables.any_ranges:
         return
     tb = tables

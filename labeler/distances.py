@@ -14,6 +14,9 @@ Two halves:
 
 These are internal building blocks of :mod:`labeler.search`; the arrays are
 plain numpy so that the fast path has no Python loop over points.
+:func:`search_frame` is the engine's step 3 in one compiled call (the search,
+the second pass of a crowded frame and :func:`group_candidates`), so that a
+frame pays one call, not one per stage.
 """
 from __future__ import annotations
 

@@ -11,12 +11,13 @@ groups assigned so far):
 2. optional tracking (:func:`labeler.tracking.track_groups`): the previous
    frame's groups verified first;
 3. :func:`search_candidates`: the triangle search over every rigid group at
-   once (:func:`labeler.distances.triangle_candidates`, compiled), further
-   vertices predicted and confirmed, mirrors rejected, then the candidates
-   per group (:func:`labeler.distances.group_candidates`);
+   once, further vertices predicted and confirmed, mirrors rejected, then the
+   candidates per group, in one compiled call
+   (:func:`labeler.distances.search_frame`);
 4. :func:`select`: one consistent answer, the weighted set packing of
-   :mod:`labeler.selection`; components with one best answer are accepted,
-   the others pending;
+   :mod:`labeler.selection` in one compiled call
+   (:func:`labeler.selection.packing_plan`); components with one best answer
+   are accepted, the others pending;
 5. :mod:`labeler.neighbours`: pending ties and self-symmetric groups settled
    by the learned ranges to located markers and by the learned joints, the
    skeleton check, child groups, weak answers dropped, groups seen by 2
@@ -163,8 +164,9 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
     """One consistent answer over all groups' candidates; the components left tied.
 
     The candidates (plus, for two candidates of different groups sharing
-    one point, copies of each without it) are packed by
-    :func:`labeler.selection.near_optimal_packings`: compatible candidates
+    one point, copies of each without it) are packed as
+    :func:`labeler.selection.near_optimal_packings` packs them (compiled:
+    :func:`labeler.selection.packing_plan`): compatible candidates
     of largest total weight (1 for the triangle, 5 per further confirmed
     marker, minus ``0.05`` per unit of residual), every solution within
     ``0.05 * tie_margin`` of the best kept. A component with one solution is

@@ -8,7 +8,7 @@ full and beyond where the paper is silent:
 2. per rigid group (3 or more markers) a side-side-side triangle search within
    tolerance over the group's triangles, most distinctive first (up to
    ``max_triangles``, so any 3 visible markers find the group), vectorised
-   over all groups (:func:`labeler.distances.triangle_candidates`): in one
+   over all groups (:func:`labeler.distances.search_frame`): in one
    pass when the frame has at most 80 points, otherwise the best triangle of
    every group first and the others only for the groups it did not find
    with a confirmed 4th marker;

@@ -9,6 +9,13 @@ branch and bound inside each connected component of the conflict graph
 across groups), with every solution within ``margin`` of the best kept, so
 that ties (self-symmetric groups, triangles that fit two groups) are seen and
 never guessed.
+
+:func:`packing_plan` is the engine's whole step 4 in one compiled call (the
+rows, their weights, the components and every component's solutions, in
+the order :func:`near_optimal_packings` gives them); the Python
+:func:`component_packings` is the reference it follows, and orders the
+rare components whose weights or totals tie exactly (Python orders those by
+set iteration).
 """
 from __future__ import annotations
 

@@ -33,7 +33,7 @@ from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 from labeler.tables import SearchTables
-from labeler.ties import option_z2, settle_ties
+from labeler.ties import option_z2, settle_ties, solution_costs
 
 _OBSERVED = int(STATUS_OBSERVED)
 
@@ -61,26 +61,22 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
         lm, lp = (_located(tables, {k: v for k, v in assigned.items() if k not in groups}, child_result)
                   if tables.any_ranges else ([], []))
         pick = None
+        entries = [x for sol in comp for x in sol]
+        s_n = tables.slots
+        sol_start = np.cumsum([0] + [len(sol) for sol in comp])
+        sol_groups = np.array([x[0] for x in entries], dtype=np.int64)
+        sol_assign = np.array([x[1] for x in entries], dtype=np.int64).reshape(len(entries), s_n)
         if tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
-            costs = []
-            for sol in comp:
-                total = 0.0
-                for g, a, n, pe, rs in sol:
-                    c = _option_cost(tables, table, g, a, lm, lp)
-                    if c is None:
-                        total = None
-                        break
-                    total += chi * rs + c
-                if total is None:
-                    costs = None
-                    break
-                costs.append(total)
-            if costs:
+            costs, ok = solution_costs(tables.range_known, tables.mean, tables.zden, table.d, tables.member_table,
+                                       sol_start, sol_groups, sol_assign,
+                                       np.array([x[4] for x in entries], dtype=np.float64), lm, lp, float(chi))
+            if ok:
+                costs = costs.tolist()
                 order = sorted(range(len(comp)), key=lambda j: costs[j])
                 if costs[order[1]] - costs[order[0]] > tables.settings.neighbour_margin:
                     pick = order[0]
         if pick is None and len(tables.joint_child):
-            pick = _pick_by_joints(tables, table, comp, assigned)
+            pick = _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned)
         if pick is None and not final:
             undecided.append(comp)
             continue
@@ -153,27 +149,23 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
                 if q >= 0:
                     used[q] = False
 
-def _pick_by_joints(tables, table, comp, assigned):
+def _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned):
     """The answer of a component that agrees best with the learned joints, when it is clearly best.
 
-    Each answer, together with the groups located outside the component,
+    Each answer (the entries ``sol_start[n]:sol_start[n + 1]`` of
+    ``sol_groups``, ``sol_assign``), together with the groups located outside the component,
     is checked joint by joint (:func:`labeler.joints.joint_tallies`); an answer that
     breaks no joint and has more agreeing joints than every other answer
     (which then break one, or explain less) is taken. None otherwise.
     """
-    s_n = tables.slots
     keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-    rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(keys), s_n)
-    entries = [x for sol in comp for x in sol]
-    sol_start = np.cumsum([0] + [len(sol) for sol in comp])
-    agree, broken = joint_tallies(tables, table.x, keys, rows, sol_start,
-                                  np.array([x[0] for x in entries], dtype=np.int64),
-                                  np.array([x[1] for x in entries], dtype=np.int64).reshape(len(entries), s_n))
+    rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(keys), tables.slots)
+    agree, broken = joint_tallies(tables, table.x, keys, rows, sol_start, sol_groups, sol_assign)
     tallies = list(zip(agree.tolist(), broken.tolist()))
     if not any(n for n, _ in tallies):
         return None
     score = [n - 3 * b for n, b in tallies]
-    order = sorted(range(len(comp)), key=lambda i: -score[i])
+    order = sorted(range(len(tallies)), key=lambda i: -score[i])
     best = order[0]
     if tallies[best][1] == 0 and score[best] >= score[order[1]] + 1:
         return best
@@ -348,15 +340,6 @@ def _located_split(tables, assigned, child_result=None, exclude=None):
                 lm_l.append(mk)
                 lp_l.append(p)
     return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
-
-def _option_cost(tables, table, g, a, lm, lp):
-    """Sum of squared z-scores of an option's distances to located markers of other groups."""
-    if len(lm) == 0:
-        return None
-    tb = tables
-    c = option_z2(tb.range_known, tb.mean, tb.zden, table.d, tb.member_table[g],
-                  np.asarray(a, dtype=np.int64), lm, lp, len(lm))
-    return None if c < 0 else c
 
 def refine(tables: SearchTables, state: FrameState, cands) -> None:
     """Settle each rigid group among its equally complete candidates with its neighbours.

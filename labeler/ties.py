@@ -42,6 +42,27 @@ def option_z2(range_known, mean, zden, d, members, a, lm, lp, n_l):
 
 
 @njit(cache=True, nogil=True)
+def solution_costs(range_known, mean, zden, d, member_table, sol_start, sol_groups, sol_assign, sol_res, lm, lp, chi):
+    """Per answer of a tied component, ``chi`` times its residual sum plus its :func:`option_z2` (compiled).
+
+    Answer n is the entries ``sol_start[n]:sol_start[n + 1]`` (group ``sol_groups``, points
+    ``sol_assign`` (E, S), residual ``sol_res``), summed in order. Returns (costs (N,), ok): ok is
+    False when some entry has no known range to the located markers ``lm`` (at ``lp``).
+    """
+    n_sol = len(sol_start) - 1
+    costs = np.zeros(n_sol)
+    for n in range(n_sol):
+        total = 0.0
+        for e in range(sol_start[n], sol_start[n + 1]):
+            c = option_z2(range_known, mean, zden, d, member_table[sol_groups[e]], sol_assign[e], lm, lp, len(lm))
+            if c < 0:
+                return costs, False
+            total += chi * sol_res[e] + c
+        costs[n] = total
+    return costs, True
+
+
+@njit(cache=True, nogil=True)
 def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, assign, n_conf, pen, res,
                 a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p, todo, used, chi, margin):
     """Decide, group by group in ``todo``, among its equally complete candidates (compiled).

@@ -199,9 +199,12 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
         return []
     n_comp = len(fallback)
     if sol_start[n_comp] == n_comp and not fallback.any():  # one solution each: accepted, in component order
-        for g, a, n, pe in zip(grp[entry].tolist(), assign[entry].tolist(), n_conf[entry].tolist(),
-                               pen[entry].tolist()):
+        was_empty = not assigned
+        g_e, a_e, n_e, pe_e = grp[entry], assign[entry], n_conf[entry], pen[entry]
+        for g, a, n, pe in zip(g_e.tolist(), a_e.tolist(), n_e.tolist(), pe_e.tolist()):
             assigned[g] = (tuple(a), n, pe)
+        if was_empty:  # the whole dict, as arrays (for assemble, until a later step changes it)
+            assigned.arrays = (g_e, a_e, n_e, pe_e)
         return []
     grp_l, n_l, pen_l, res_l, rows_l = grp.tolist(), n_conf.tolist(), pen.tolist(), res.tolist(), assign.tolist()
     sol_l, es_l, ent_l = sol_start.tolist(), entry_start.tolist(), entry.tolist()
@@ -314,7 +317,12 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     positions = np.full((m, 3), np.nan)
     status = np.full(m, _MISSING, dtype=np.int8)
     confidence = np.zeros(m)
-    if assigned:
+    cached = getattr(assigned, "arrays", None)
+    if cached is not None and not joints_agree:  # as the selection left it (n_confirmed <= n_g)
+        ga, a_arr, n_c, pe_arr = cached
+        _place_groups(ga, a_arr, n_c.astype(np.float64), pe_arr, tb.member_table, tb.n_g, tb.model, table.x,
+                      table.index, labels, positions, status, confidence)
+    elif assigned:
         agree = joints_agree or {}
         ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
         vals = list(assigned.values())

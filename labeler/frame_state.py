@@ -17,7 +17,55 @@ import numpy as np
 
 from labeler.distances import FrameTable
 
-__all__ = ["FrameState"]
+__all__ = ["FrameState", "Assignments"]
+
+
+class Assignments(dict):
+    """Group -> (point per slot, confirmed markers, penalty): a dict that remembers its arrays.
+
+    ``arrays`` is ``(groups (A,), assign (A, S), n_confirmed (A,), penalty (A,))`` of the
+    whole dict in its order when a step that had them at hand set it (the selection), and
+    None after any change: :func:`labeler.engine.assemble` then reads them instead of
+    converting the dict back to arrays.
+    """
+
+    __slots__ = ("arrays",)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.arrays = None
+
+    def __setitem__(self, key, value):
+        self.arrays = None
+        super().__setitem__(key, value)
+
+    def __delitem__(self, key):
+        self.arrays = None
+        super().__delitem__(key)
+
+    def pop(self, *args):
+        self.arrays = None
+        return super().pop(*args)
+
+    def popitem(self):
+        self.arrays = None
+        return super().popitem()
+
+    def setdefault(self, *args):
+        self.arrays = None
+        return super().setdefault(*args)
+
+    def update(self, *args, **kwargs):
+        self.arrays = None
+        super().update(*args, **kwargs)
+
+    def clear(self):
+        self.arrays = None
+        super().clear()
+
+    def __ior__(self, other):
+        self.arrays = None
+        return super().__ior__(other)
 
 
 @dataclass(eq=False)
@@ -30,7 +78,7 @@ class FrameState:
         The frame's points ``x (K', 3)`` mm, their input rows ``index (K',)`` and distances ``d (K', K')``.
     used : (K',) bool
         Points taken (or reserved) by an answer so far.
-    assigned : dict of int -> (tuple of int (S,), int, float)
+    assigned : Assignments (dict of int -> (tuple of int (S,), int, float))
         Group -> (point per group slot, -1 unseen; confirmed markers; penalty), in the order decided.
     ambiguous : dict of int -> list of tuple of int (S,)
         Group -> its equally good assignments (an all -1 assignment: the group absent in that answer).
@@ -40,7 +88,7 @@ class FrameState:
 
     table: FrameTable
     used: np.ndarray
-    assigned: dict = field(default_factory=dict)
+    assigned: Assignments = field(default_factory=Assignments)
     ambiguous: dict = field(default_factory=dict)
     children: dict = field(default_factory=dict)
 

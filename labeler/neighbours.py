@@ -33,7 +33,7 @@ from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
 from labeler.tables import SearchTables
-from labeler.ties import option_z2, settle_ties, solution_costs
+from labeler.ties import settle_ties, solution_costs
 
 _OBSERVED = int(STATUS_OBSERVED)
 

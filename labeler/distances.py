@@ -240,8 +240,15 @@ def frame_table(points: np.ndarray, *, duplicate_mm: float = 0.5) -> FrameTable:
     ([0, 2], [[0.0, 5.0], [5.0, 0.0]])
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-    x, index, d = _frame_arrays(pts, float(duplicate_mm))
-    return FrameTable(x, index, d, *_pair_buckets(d))
+    return FrameTable(*_frame_table_arrays(pts, float(duplicate_mm)))
+
+
+@njit(cache=True, nogil=True)
+def _frame_table_arrays(pts, duplicate_mm):
+    """The fields of :class:`FrameTable` in one compiled call (:func:`_frame_arrays`, :func:`_pair_buckets`)."""
+    x, index, d = _frame_arrays(pts, duplicate_mm)
+    bin_start, pair_i, pair_j = _pair_buckets(d)
+    return x, index, d, bin_start, pair_i, pair_j
 
 
 @njit(cache=True, nogil=True)

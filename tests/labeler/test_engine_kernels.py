@@ -91,3 +91,64 @@ def test_compiled_assignment_is_scipys(seed, r, extra, kind, tall):
     want_rows, want_cols = linear_sum_assignment(cost)
     np.testing.assert_array_equal(rows, want_rows)
     np.testing.assert_array_equal(cols, want_cols)
+
+
+def _random_candidates(rng, n_groups, n_points, n_cands, slots, tie):
+    """Candidates of a frame: groups, assignments (distinct points per row, -1 unseen), weights."""
+    group = rng.integers(0, n_groups, n_cands)
+    assign = np.full((n_cands, slots), -1, dtype=np.int64)
+    for c in range(n_cands):
+        k = rng.integers(3, slots + 1)
+        assign[c, :k] = rng.choice(n_points, k, replace=False)
+    residual = rng.choice([0.5, 1.25, 2.0], n_cands) if tie else rng.uniform(0, 6, n_cands)
+    return group, assign, residual
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=seeds, n_groups=st.integers(1, 5), n_cands=st.integers(1, 14), tie=st.booleans())
+def test_compiled_packing_is_the_reference_packing(seed, n_groups, n_cands, tie):
+    """packing_plan's solutions are near_optimal_packings' (the Python reference), component by component."""
+    from labeler.selection import component_packings, packing_plan, _component_order, selection_rows
+
+    rng = np.random.default_rng(seed)
+    slots = 5
+    group, assign, residual = _random_candidates(rng, n_groups, 12, n_cands, slots, tie)
+    taken = np.zeros(n_groups, dtype=bool)
+    used = np.zeros(12, dtype=bool)
+    min_conf = np.full(n_groups, 3, dtype=np.int64)
+    penalty = np.zeros(n_cands)
+    lam, margin = 0.05, 0.05 * rng.choice([0.0, 1.0, 20.0])
+    g, a, pe, re, nc, w, order, start, sol_start, entry_start, entry, fallback = packing_plan(
+        group, assign, penalty, residual, taken, used, min_conf, lam=lam, margin=margin)
+    g0, a0, _, re0, nc0 = selection_rows(group, assign, penalty, residual, taken, np.zeros(12, dtype=bool), min_conf)
+    assert np.array_equal(g, g0) and np.array_equal(a, a0) and np.array_equal(nc, nc0)
+    np.testing.assert_array_equal(w, 1.0 + 5.0 * (nc0 - 3) - lam * np.minimum(re0, 12.0))
+    if len(g) == 0:
+        return
+    o_ref, s_ref, settled = _component_order(g, a, w, margin)
+    assert np.array_equal(order, o_ref) and np.array_equal(start, s_ref)
+    marked = np.zeros(12, dtype=bool)
+    for q in range(len(settled)):
+        comp = order[start[q]:start[q + 1]].tolist()
+        if fallback[q]:
+            assert not settled[q]
+            continue
+        got = [tuple(entry[entry_start[n]:entry_start[n + 1]].tolist()) for n in range(sol_start[q], sol_start[q + 1])]
+        ref = [(comp[0],)] if settled[q] else component_packings(g, a, w, comp, margin=margin)
+        assert got == ref
+        for sol in ref:
+            for i in sol:
+                marked[a[i][a[i] >= 0]] = True
+    assert np.array_equal(used, marked)  # the points of every component solved here are used
+
+
+def test_assignments_forget_their_arrays_on_any_change():
+    from labeler.frame_state import Assignments
+
+    for change in (lambda d: d.__setitem__(2, ((1,), 3, 0.0)), lambda d: d.__delitem__(0), lambda d: d.pop(0),
+                   lambda d: d.popitem(), lambda d: d.update({5: ((2,), 3, 0.0)}), lambda d: d.clear(),
+                   lambda d: d.setdefault(7, ((3,), 3, 0.0))):
+        d = Assignments({0: ((4,), 3, 0.0)})
+        d.arrays = ("groups", "assign", "n", "penalty")
+        change(d)
+        assert d.arrays is None

@@ -11,12 +11,13 @@ groups assigned so far):
 2. optional tracking (:func:`labeler.tracking.track_groups`): the previous
    frame's groups verified first;
 3. :func:`search_candidates`: the triangle search over every rigid group at
-   once (:func:`labeler.distances.triangle_candidates`, compiled), further
-   vertices predicted and confirmed, mirrors rejected, then the candidates
-   per group (:func:`labeler.distances.group_candidates`);
+   once, further vertices predicted and confirmed, mirrors rejected, then the
+   candidates per group, in one compiled call
+   (:func:`labeler.distances.search_frame`);
 4. :func:`select`: one consistent answer, the weighted set packing of
-   :mod:`labeler.selection`; components with one best answer are accepted,
-   the others pending;
+   :mod:`labeler.selection` in one compiled call
+   (:func:`labeler.selection.packing_plan`); components with one best answer
+   are accepted, the others pending;
 5. :mod:`labeler.neighbours`: pending ties and self-symmetric groups settled
    by the learned ranges to located markers and by the learned joints, the
    skeleton check, child groups, weak answers dropped, groups seen by 2
@@ -34,12 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from labeler.distances import FrameTable, frame_table, group_candidates, triangle_candidates
+from labeler.distances import CONFIRM_CHI2, CONFIRM_MAX, MAX_PER_TASK, FrameTable, frame_table, search_frame
 from labeler.frame_state import FrameState
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, pose_fit
-from labeler.selection import near_optimal_packings, selection_rows
+from labeler.selection import component_packings, packing_plan
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
@@ -144,44 +145,28 @@ def search_candidates(tables: SearchTables, table: FrameTable, groups: np.ndarra
     tris = tables.tris
     if len(groups) == 0 or len(table.x) < 3:
         return None
-    if len(table.x) <= tables.single_pass_max_points:
+    two_pass = len(table.x) > tables.single_pass_max_points
+    if two_pass:
+        tasks = tables.first_task if len(groups) == len(tables.rigid) else tables.first_task[
+            np.searchsorted(tables.rigid, groups)]
+    else:
         tasks = tables.all_tasks_flat if len(groups) == len(tables.rigid) else np.concatenate(
             [tables.all_tasks[i] for i in groups])
-        parts = [triangle_candidates(table, tris, tasks)]
-    else:
-        first = np.array([tris.group_order[i][0] for i in groups], dtype=np.int64)
-        c1 = triangle_candidates(table, tris, first)
-        best = np.zeros(tables.n_groups, dtype=np.int64)
-        if len(c1.triangle):
-            np.maximum.at(best, tris.group[c1.triangle], c1.n_confirmed)
-        pending = [i for i in groups if best[i] < tables.need[i] and len(tables.rest_tasks[i])]
-        parts = [c1]
-        if pending:
-            rest = np.concatenate([tables.rest_tasks[i] for i in pending])
-            parts.append(triangle_candidates(table, tris, rest))
-    if len(parts) == 1:
-        c0 = parts[0]
-        tri, pts, opts, pen, res = c0.triangle, c0.points, c0.other_points, c0.penalty, c0.residual
-    else:
-        tri = np.concatenate([p.triangle for p in parts])
-        pts = np.concatenate([p.points for p in parts])
-        opts = np.concatenate([p.other_points for p in parts])
-        pen = np.concatenate([p.penalty for p in parts])
-        res = np.concatenate([p.residual for p in parts])
-    if len(tri) == 0:
-        return None
-    sel, assign, grp, n_conf, score = group_candidates(tri, pts, opts, pen, tris.group, tables.tri_slot,
-                                                        tables.other_slot, tables.slots, tables.n_groups,
-                                                        tables.settings.max_candidates)
-    return grp[sel], assign[sel], n_conf[sel], pen[sel], res[sel], score[sel]
+    out = search_frame(table.x, table.d, table.bin_start, table.pair_i, table.pair_j, tasks, two_pass, tables.need,
+                       tables.rest_start, tables.rest_flat, tris.length, tris.tol, tris.other, tris.stu,
+                       tris.other_length, tris.other_tol, tris.gate, tris.gate_min, tris.mirror_gap, tris.group,
+                       tables.tri_slot, tables.other_slot, tables.slots, tables.n_groups,
+                       tables.settings.max_candidates, MAX_PER_TASK, CONFIRM_MAX, CONFIRM_CHI2)
+    return out if len(out[0]) else None
 
 
 def select(tables: SearchTables, state: FrameState, cands) -> list:
     """One consistent answer over all groups' candidates; the components left tied.
 
     The candidates (plus, for two candidates of different groups sharing
-    one point, copies of each without it) are packed by
-    :func:`labeler.selection.near_optimal_packings`: compatible candidates
+    one point, copies of each without it) are packed as
+    :func:`labeler.selection.near_optimal_packings` packs them (compiled:
+    :func:`labeler.selection.packing_plan`): compatible candidates
     of largest total weight (1 for the triangle, 5 per further confirmed
     marker, minus ``0.05`` per unit of residual), every solution within
     ``0.05 * tie_margin`` of the best kept. A component with one solution is
@@ -204,35 +189,43 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
     taken = np.zeros(tables.n_groups, dtype=bool)
     if assigned:
         taken[list(assigned)] = True
-    grp, assign, pen, res, n_conf = selection_rows(grp, assign, pen, res, taken, used, tables.min_confirmed)
+    lam = 0.05
+    margin = lam * tables.settings.tie_margin
+    # a triangle alone is weak evidence (among K points many triples match some triangle); every
+    # further vertex confirmed at its predicted place is strong evidence: weight 1 + 5 (n - 3) - lam * residual
+    grp, assign, pen, res, n_conf, weight, order, start, sol_start, entry_start, entry, fallback = packing_plan(
+        grp, assign, pen, res, taken, used, tables.min_confirmed, lam=lam, margin=margin)
     if len(grp) == 0:
         return []
-    lam = 0.05
-    # a triangle alone is weak evidence (among K points many triples match some triangle); every
-    # further vertex confirmed at its predicted place is strong evidence
-    weight = 1.0 + 5.0 * (n_conf - 3) - lam * np.minimum(res, 12.0)
-    comps = near_optimal_packings(grp, assign, weight, margin=lam * tables.settings.tie_margin)
-    multi = []
-    rows_l, grp_l, n_l, pen_l = assign.tolist(), grp.tolist(), n_conf.tolist(), pen.tolist()
+    n_comp = len(fallback)
+    if sol_start[n_comp] == n_comp and not fallback.any():  # one solution each: accepted, in component order
+        was_empty = not assigned
+        g_e, a_e, n_e, pe_e = grp[entry], assign[entry], n_conf[entry], pen[entry]
+        for g, a, n, pe in zip(g_e.tolist(), a_e.tolist(), n_e.tolist(), pe_e.tolist()):
+            assigned[g] = (tuple(a), n, pe)
+        if was_empty:  # the whole dict, as arrays (for assemble, until a later step changes it)
+            assigned.arrays = (g_e, a_e, n_e, pe_e)
+        return []
+    grp_l, n_l, pen_l, res_l, rows_l = grp.tolist(), n_conf.tolist(), pen.tolist(), res.tolist(), assign.tolist()
+    sol_l, es_l, ent_l = sol_start.tolist(), entry_start.tolist(), entry.tolist()
+    pending = []
     taken_pts = []
-    for sols in comps:
+    for q in range(n_comp):
+        if fallback[q]:  # exact ties: the reference order (points marked used below)
+            sols = component_packings(grp, assign, weight, order[start[q]:start[q + 1]].tolist(), margin=margin)
+            if len(sols) > 1:
+                for sol in sols:
+                    for i in sol:
+                        taken_pts += rows_l[i]
+        else:
+            sols = [ent_l[es_l[n]:es_l[n + 1]] for n in range(sol_l[q], sol_l[q + 1])]
         if len(sols) == 1:
             for i in sols[0]:
-                a = tuple(rows_l[i])
-                assigned[grp_l[i]] = (a, n_l[i], pen_l[i])
-                taken_pts += a
-        else:
-            multi.append(sols)
-    # several equally good answers: decided later, with every located marker (children too)
-    pending = []
-    if multi:
-        res_l = res.tolist()
-        for sols in multi:
-            comp = [[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
-            pending.append(comp)
-            for sol in comp:
-                for _, a, _, _, _ in sol:
-                    taken_pts += a
+                assigned[grp_l[i]] = (tuple(rows_l[i]), n_l[i], pen_l[i])
+                if fallback[q]:
+                    taken_pts += rows_l[i]
+        else:  # several equally good answers: decided later, with every located marker (children too)
+            pending.append([[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols])
     if taken_pts:
         pts = np.array(taken_pts, dtype=np.int64)
         used[pts[pts >= 0]] = True
@@ -324,7 +317,12 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     positions = np.full((m, 3), np.nan)
     status = np.full(m, _MISSING, dtype=np.int8)
     confidence = np.zeros(m)
-    if assigned:
+    cached = getattr(assigned, "arrays", None)
+    if cached is not None and not joints_agree:  # as the selection left it (n_confirmed <= n_g)
+        ga, a_arr, n_c, pe_arr = cached
+        _place_groups(ga, a_arr, n_c.astype(np.float64), pe_arr, tb.member_table, tb.n_g, tb.model, table.x,
+                      table.index, labels, positions, status, confidence)
+    elif assigned:
         agree = joints_agree or {}
         ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
         vals = list(assigned.values())

@@ -93,12 +93,22 @@ from typing import Sequence
 
 import numpy as np
 
+from labeler.agreement import keep_unanimous_labels
 from labeler.engine import FrameLabels, empty_labels, label_points
 from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet, concatenate_markersets
 from labeler.rigid import fit_rigid
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_NAMES, STATUS_OBSERVED, Status
+from labeler.streaming import stream_trial
 from labeler.tables import SearchSettings, SearchTables
+from labeler.trajectories import (
+    bridge_gaps,
+    consensus_labels,
+    joint_mates,
+    label_by_group_distances,
+    label_by_group_pose,
+    link_points,
+)
 
 __all__ = [
     "Labeler",
@@ -363,7 +373,6 @@ class Labeler:
         TrialLabels
         """
         if online:  # the causal labeler (labeler.streaming, which does not import this module)
-            from labeler.streaming import stream_trial
 
             labels, positions, status, confidence, elapsed = stream_trial(self, points, lag=lag)
             return TrialLabels(labels, positions, status, confidence, self.markerset.names, elapsed)
@@ -435,9 +444,6 @@ class Labeler:
     def _agree_trajectories(self, pts, labels, positions, status, confidence):
         """Labels agreed along trajectories (joined across short gaps); positions, statuses and
         confidences to match."""
-        from labeler.agreement import keep_unanimous_labels
-        from labeler.trajectories import (bridge_gaps, consensus_labels, joint_mates, label_by_group_distances,
-                                          label_by_group_pose, link_points)
 
         bad = ~np.all(np.isfinite(pts), axis=2)
         pts = np.where(bad[..., None], np.nan, pts)

@@ -45,6 +45,7 @@ from scipy.spatial.distance import cdist
 
 from labeler.assignment import solve_assignment
 from labeler.errors import LabelerError
+from labeler.rigid import rigid_poses
 
 __all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
            "label_by_group_pose", "joint_mates"]
@@ -668,7 +669,6 @@ def _group_poses(pts, lab, grp, model_all, gate_mm):
     where unlabeled, labeled (T, n) bool, rotation (T, 3, 3), shift (T, 3))``, the pose fitted to the
     labeled markers where 3 or more are labeled and every one lies within ``gate_mm`` of the fitted
     pose; NaN elsewhere."""
-    from labeler.rigid import rigid_poses
 
     n_t = len(lab)
     t_l, k_l = np.nonzero(lab >= 0)

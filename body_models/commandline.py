@@ -24,7 +24,9 @@ import argparse
 import importlib.metadata
 import logging
 import math
+import os
 import sys
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -76,6 +78,25 @@ def build_parser(prog: str, description: str, commands: Sequence) -> argparse.Ar
     return parser
 
 
+def process_started() -> float:
+    """``time.perf_counter()`` at this process's start (Linux ``/proc``; elsewhere: now).
+
+    A command's time limit is the wall clock a user measures around it: the
+    interpreter's start and the imports (seconds on a loaded machine) are part
+    of it. At most 600 s back.
+    """
+    now = time.perf_counter()
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime", encoding="ascii") as f:
+            uptime_s = float(f.read().split()[0])
+        age = uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return now
+    return now - min(max(age, 0.0), 600.0)
+
+
 def run_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
                      errors: tuple[type[BaseException], ...]) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``) and run its subcommand; returns the exit status.
@@ -89,7 +110,12 @@ def run_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | None
         The project's own errors (each package's base class): printed as one
         line with status 2, like ``OSError``. Anything else keeps its traceback.
     """
+    # the command's clock (``args.command_started``, ``time.perf_counter()`` seconds): from the
+    # process's start for the real command line; from now when called with ``argv`` from a
+    # longer-lived program (a notebook, a test), whose age is not the command's
+    started = process_started() if argv is None else time.perf_counter()
     args = parser.parse_args(argv)
+    args.command_started = started
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
                         format="%(levelname)s %(name)s: %(message)s")
     run = getattr(args, "func", None)

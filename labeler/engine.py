@@ -41,7 +41,7 @@ from labeler.neighbours import (check_joints, find_by_joints, find_children, fin
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, pose_fit
 from labeler.selection import component_packings, packing_plan
-from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED, Status
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
 

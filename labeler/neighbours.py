@@ -31,7 +31,7 @@ from labeler.joints import joint_edges, joint_tallies
 from labeler.rigid import rigid_poses
 from labeler.children import place_children
 from labeler.frame_state import FrameState
-from labeler.status import STATUS_AMBIGUOUS, STATUS_OBSERVED
+from labeler.status import STATUS_OBSERVED
 from labeler.tables import SearchTables
 from labeler.ties import settle_ties, solution_costs
 

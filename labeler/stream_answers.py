@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from labeler.metrics import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
 from labeler.rigid import rigid_poses
+from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_MISSING, STATUS_OBSERVED
 
 __all__ = ["AnswerSteps", "StreamAnswer"]
 

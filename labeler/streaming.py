@@ -84,7 +84,7 @@ from scipy.spatial.distance import cdist
 
 from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet
-from labeler.metrics import STATUS_MISSING
+from labeler.status import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
 from labeler.stream_tracker import TrackSteps

@@ -41,7 +41,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial.distance import cdist
 
 from labeler.assignment import solve_assignment
 from labeler.errors import LabelerError

@@ -14,7 +14,6 @@ Examples
 from __future__ import annotations
 
 import logging
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,14 @@ from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import Layout, build_layout
 from layoutopt.margins import build_layout_structure, layout_margins
 from layoutopt.objective import LayoutProblem, ObjectiveSettings, VisibilityRows
-from layoutopt.optimize import Budget, DesignResult, design_layout
+from layoutopt.optimize import (
+    DEFAULT_EVALS_PER_START,
+    DEFAULT_N_STARTS,
+    DEFAULT_TOTAL_EVALS,
+    Budget,
+    DesignResult,
+    design_layout,
+)
 from layoutopt.regions import load_regions
 from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
 from layoutopt.spreads import pair_distance_spreads
@@ -72,15 +78,6 @@ DEFAULT_SPREAD_MM = {
     "upperarm_l": 4.0, "upperarm_r": 4.0, "forearm_l": 3.0, "forearm_r": 3.0,
     "thigh_l": 4.5, "thigh_r": 4.5, "shank_l": 3.5, "shank_r": 3.5,
 }
-
-#: Objective evaluations per start of a design (each start is one nlopt run in rounds).
-DEFAULT_EVALS_PER_START = 1500
-
-#: Independent starts of a design (``layoutopt design --starts``).
-DEFAULT_N_STARTS = 4
-
-#: Objective evaluations of a whole design run: it ends by this budget well inside the time limit.
-DEFAULT_TOTAL_EVALS = 6000
 
 #: The nlopt algorithm of the design (the epigraph max-min with analytic gradients).
 ALGORITHM = "LD_SLSQP"
@@ -129,25 +126,6 @@ FINISH_MAX_SHARE = 0.3
 #: setup did (120 markers, load 15-20 on 2 cores: imports and setup 19-26 s, the end 14-15 s; the
 #: fixed shares kept 12 s).
 FINISH_SETUP_RATIO = 0.7
-
-def process_started() -> float:
-    """``time.perf_counter()`` at this process's start (Linux ``/proc``; elsewhere: now).
-
-    ``--time-limit-s`` is the wall clock a user measures around the command: the interpreter's
-    start and the imports (seconds on a loaded machine) are part of it.
-    """
-
-    now = time.perf_counter()
-    try:
-        with open("/proc/self/stat", encoding="ascii") as f:
-            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
-        with open("/proc/uptime", encoding="ascii") as f:
-            uptime_s = float(f.read().split()[0])
-        age = uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return now
-    return now - min(max(age, 0.0), 600.0)
-
 
 #: The scoring mode of the shortlist: the causal labeler (what a live system gets).
 DEFAULT_SHORTLIST_MODE = "online"

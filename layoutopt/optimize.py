@@ -286,6 +286,16 @@ def initial_layouts(problem: LayoutProblem, n_starts, *, rng=None, pool_factor=4
 
 
 # --------------------------------------------------------------------------- one start
+#: Objective evaluations per start of a design (each start is one nlopt run in rounds).
+DEFAULT_EVALS_PER_START = 1500
+
+#: Independent starts of a design (``layoutopt design --starts``).
+DEFAULT_N_STARTS = 4
+
+#: Objective evaluations of a whole design run: it ends by this budget well inside the time limit.
+DEFAULT_TOTAL_EVALS = 6000
+
+
 @dataclass(frozen=True)
 class Budget:
     """Work allowed to one start.
@@ -299,7 +309,7 @@ class Budget:
     ends when it falls below ``min_trust_radius``).
     """
 
-    max_evals: int = 2000
+    max_evals: int = DEFAULT_EVALS_PER_START
     time_limit_s: float | None = None
     round_evals: int = 250
     screen_mm: float = 20.0
@@ -726,7 +736,7 @@ class DesignResult:
     checkpoint: DesignCheckpoint
 
 
-def design_layout(problem: LayoutProblem, *, n_starts=8, n_refine=0, perturb=0.05,
+def design_layout(problem: LayoutProblem, *, n_starts=DEFAULT_N_STARTS, n_refine=0, perturb=0.05,
                   budget: Budget = Budget(), max_total_evals=None, seed=0, time_limit_s=None,
                   algorithm="LD_SLSQP",
                   formulation="epigraph", callback=None, checkpoint_path=None,

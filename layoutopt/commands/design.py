@@ -14,6 +14,7 @@ import logging
 import math
 import signal
 import sys
+import time
 from pathlib import Path
 
 from tqdm import tqdm
@@ -34,7 +35,6 @@ from layoutopt.design import (
     choose_marker_counts,
     design_layout_on_body,
     measured_group_spreads,
-    process_started,
     read_per_group_file,
     split_marker_count,
 )
@@ -201,7 +201,8 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    started = process_started()   # --time-limit-s counts from the process's start: the setup is part of the run
+    # --time-limit-s counts from the command's start (body_models.commandline.run_command_line): the setup is part of it
+    started = getattr(args, "command_started", None) or time.perf_counter()
 
     check_design_arguments(args)
     if args.resume is not None and not args.resume.is_file():

@@ -75,8 +75,11 @@ def test_score_plot_writes_the_curves_data_beside_the_picture(body, tmp_path, ca
     import layoutopt.scoring as scoring
 
     curves = {"l": {"dropout": {"x": [0.0, 0.1], "accuracy": [1.0, 0.98], "wrong_label_rate": [0.0, 0.002]}}}
-    monkeypatch.setattr(scoring, "score_layout", lambda *a, **k: {"accuracy": 1.0})
-    monkeypatch.setattr(scoring, "robustness_curves", lambda *a, **k: curves)
+    import layoutopt.commands.score as score_command
+
+    for module in (scoring, score_command):  # the command imports them by name
+        monkeypatch.setattr(module, "score_layout", lambda *a, **k: {"accuracy": 1.0})
+        monkeypatch.setattr(module, "robustness_curves", lambda *a, **k: curves)
     path = tmp_path / "l.yaml"
     write_layout(path, small_layout(body))
     picture = tmp_path / "curves.png"

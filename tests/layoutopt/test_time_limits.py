@@ -5,7 +5,10 @@ import time
 import numpy as np
 import pytest
 
+from body_models.commandline import process_started
 from layoutopt import design as design_module
+from layoutopt.cli import main as layoutopt_main
+from layoutopt.commands import design as design_command
 from layoutopt.margins import build_layout_structure
 from layoutopt.objective import LayoutProblem, ObjectiveSettings, evaluate_problem
 from layoutopt.optimize import (_START_COST_EVALS, Budget, CylinderParameterization, GroupShape, _run_start_task,
@@ -75,8 +78,22 @@ def test_a_design_whose_evaluations_outlast_its_limit_returns_the_scored_startin
 
 def test_process_started_counts_the_interpreter_start():
     now = time.perf_counter()
-    started = design_module.process_started()
-    assert 0.0 < now - started < 600.0 or started == pytest.approx(now, abs=0.1)
+    started = process_started()
+    assert 0.0 < now - started <= 600.0 or started == pytest.approx(now, abs=0.1)
+
+
+def test_a_command_called_with_argv_counts_from_its_own_start(monkeypatch):
+    """main([...]) in a long-lived process (a notebook, this test run) does not inherit the process's age."""
+    seen = {}
+
+    def fake_run(args):
+        seen["started"] = args.command_started
+        return 0
+
+    monkeypatch.setattr(design_command, "_run", fake_run)
+    before = time.perf_counter()
+    assert layoutopt_main(["design", "--quiet", "--out", "unused.yaml"]) == 0
+    assert before <= seen["started"] <= time.perf_counter()
 
 
 def test_the_end_reserve_grows_with_a_slow_setup(monkeypatch):

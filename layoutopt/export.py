@@ -43,7 +43,7 @@ from scipy.spatial.transform import Rotation
 
 from body_models.files import write_text_atomic
 from body_models.segments import segment_frames
-from body_models.yamlfiles import load_yaml_data, load_yaml_file
+from body_models.yamlfiles import load_yaml_file
 from labeler.markerset_file import MARKERSET_SCHEMA
 from layoutopt.errors import LayoutoptError
 from layoutopt.layout_file import read_layout
@@ -134,10 +134,9 @@ def read_mapping(path) -> dict:
 
 def file_schema(path):
     """The ``schema`` a YAML file names, or None when it cannot tell (the readers then say what is wrong)."""
-    path = Path(path)
     try:
-        data, _ = load_yaml_data(path.read_text(encoding="utf-8"), source=str(path), error=ExportError)
-    except (OSError, UnicodeDecodeError, ValueError):
+        data, _ = load_yaml_file(path, error=ExportError, what="YAML file")
+    except ValueError:
         return None
     return data.get("schema") if isinstance(data, Mapping) else None
 

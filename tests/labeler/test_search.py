@@ -472,10 +472,16 @@ def test_status_codes_have_one_home():
     import labeler.c3d_files as c3d_files
     import labeler.metrics as metrics
     import labeler.neighbours as nb
+    import labeler.stream_answers as stream_answers
+    import labeler.streaming as streaming
     from labeler.status import Status
 
-    for mod in (nb, metrics, c3d_files):  # c3d_files: the statuses written as C3D residuals
-        assert mod.STATUS_OBSERVED is Status.OBSERVED and mod.STATUS_AMBIGUOUS is Status.AMBIGUOUS
+    # c3d_files: the statuses written as C3D residuals; each module's codes are labeler.status's own
+    for mod in (nb, metrics, c3d_files, streaming, stream_answers):
+        names = [n for n in ("STATUS_OBSERVED", "STATUS_ESTIMATED", "STATUS_MISSING", "STATUS_AMBIGUOUS") if hasattr(mod, n)]
+        assert names, mod.__name__
+        for n in names:
+            assert getattr(mod, n) is Status[n.removeprefix("STATUS_")], (mod.__name__, n)
     assert STATUS_ESTIMATED is Status.ESTIMATED and STATUS_MISSING is Status.MISSING
     assert [int(s) for s in Status] == [0, 1, 2, 3]
     assert [s.name for s in Status] == ["OBSERVED", "ESTIMATED", "MISSING", "AMBIGUOUS"]

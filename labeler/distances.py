@@ -444,11 +444,11 @@ def _congruent_triples(d, bin_start, pair_i, pair_j, length, tol, max_per_task):
                         continue
                     if n == cap:
                         cap *= 2
-                        out_t = _grow_int(out_t, cap)
-                        out_i = _grow_int(out_i, cap)
-                        out_j = _grow_int(out_j, cap)
-                        out_k = _grow_int(out_k, cap)
-                        out_r = _grow_float(out_r, cap)
+                        out_t = grow_int(out_t, cap)
+                        out_i = grow_int(out_i, cap)
+                        out_j = grow_int(out_j, cap)
+                        out_k = grow_int(out_k, cap)
+                        out_r = grow_float(out_r, cap)
                     e0 = (d[i, j] - l0) / t0
                     e1 = (d[i, k] - l1) / t1
                     e2 = (djk - l2) / t2
@@ -471,14 +471,16 @@ def _congruent_triples(d, bin_start, pair_i, pair_j, length, tol, max_per_task):
 
 
 @njit(cache=True, nogil=True)
-def _grow_int(a, cap):
+def grow_int(a, cap):
+    """``a`` (N,) int64 copied into a new (cap,) buffer, cap >= N; the rest unset (compiled growth of an output)."""
     b = np.empty(cap, np.int64)
     b[: len(a)] = a
     return b
 
 
 @njit(cache=True, nogil=True)
-def _grow_float(a, cap):
+def grow_float(a, cap):
+    """As :func:`grow_int` for float64."""
     b = np.empty(cap, np.float64)
     b[: len(a)] = a
     return b

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from labeler.distances import grow_int
+
 __all__ = ["near_optimal_packings", "component_packings", "packing_plan", "selection_rows"]
 
 
@@ -201,9 +203,9 @@ def _packing_plan(group, assign, penalty, residual, taken_group, used, min_confi
                 continue
         m = len(sols_s) - 1
         while n_sol + m + 1 > len(entry_start):
-            entry_start = _grow_i(entry_start, 2 * len(entry_start))
+            entry_start = grow_int(entry_start, 2 * len(entry_start))
         while n_ent + len(sols_e) > len(entry):
-            entry = _grow_i(entry, 2 * len(entry) + 1)
+            entry = grow_int(entry, 2 * len(entry) + 1)
         for j in range(m):
             entry_start[n_sol + j + 1] = n_ent + sols_s[j + 1]
         entry[n_ent:n_ent + len(sols_e)] = sols_e
@@ -216,13 +218,6 @@ def _packing_plan(group, assign, penalty, residual, taken_group, used, min_confi
         sol_start[q + 1] = n_sol
     return g, a, pe, re, nc, weight, order, start, sol_start, entry_start[:n_sol + 1].copy(), entry[:n_ent].copy(), \
         fallback
-
-
-@njit(cache=True, nogil=True)
-def _grow_i(x, cap):
-    y = np.zeros(cap, np.int64)
-    y[:len(x)] = x
-    return y
 
 
 @njit(cache=True, nogil=True)

@@ -7,6 +7,7 @@ groups), no flat group, no 4 markers matching themselves under a permutation.
 from itertools import combinations, permutations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from labeler.markerset import markerset_from_positions
 
@@ -64,3 +65,21 @@ def random_set(rng, sizes=(4, 5, 4), extent=150.0, spread_mm=1.0):
     ms = markerset_from_positions(names, groups, np.concatenate(pos), spread_mm=spread_mm)
     centres = np.array([[500.0 * g, 0, 1000] for g in range(len(sizes))])
     return ms, centres
+
+
+def smooth_motion(ms, centres, rng, n_frames):
+    """Every group of ``ms`` turning and drifting smoothly about its centre: true positions (T, M, 3), mm.
+
+    Per group, from ``rng``: a random start rotation, 0.01-0.03 rad per frame about a random
+    axis and a drift of up to 3 mm per frame along each axis.
+    """
+    out = np.zeros((n_frames, ms.n_markers, 3))
+    for g in range(ms.n_groups):
+        mem = ms.group_members(g)
+        rot0 = Rotation.random(random_state=rng.integers(1 << 31))
+        axis = rng.normal(size=3)
+        axis *= rng.uniform(0.01, 0.03) / np.linalg.norm(axis)
+        drift = rng.uniform(-3, 3, 3)
+        for i in range(n_frames):
+            out[i, mem] = (Rotation.from_rotvec(axis * i) * rot0).apply(ms.positions[mem]) + centres[g] + drift * i
+    return out

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from labeler.online import OnlineLabeler, label_trial_online
 from labeler.search import STATUS_ESTIMATED, STATUS_OBSERVED, Labeler, LabelerError
 
-from asymmetric_sets import random_set
+from asymmetric_sets import random_set, smooth_motion
 
 _SET_CACHE = {}
 
@@ -19,22 +19,6 @@ def _markerset(seed=0):
     if seed not in _SET_CACHE:
         _SET_CACHE[seed] = random_set(np.random.default_rng(seed))
     return _SET_CACHE[seed]
-
-
-def _motion(ms, centres, rng, n_frames):
-    """Every group turning and drifting smoothly: true positions (T, M, 3)."""
-    out = np.zeros((n_frames, ms.n_markers, 3))
-    for g in range(ms.n_groups):
-        mem = ms.group_members(g)
-        rot0 = Rotation.random(random_state=rng.integers(1 << 31))
-        axis = rng.normal(size=3)
-        axis *= rng.uniform(0.01, 0.03) / np.linalg.norm(axis)
-        drift = rng.uniform(-3, 3, 3)
-        t = np.arange(n_frames)
-        for i in range(n_frames):
-            out[i, mem] = (Rotation.from_rotvec(axis * t[i]) * rot0).apply(ms.positions[mem]) + centres[g] \
-                + drift * t[i]
-    return out
 
 
 def _frames(truth, rng, *, dropout=0.0, ghosts=0, noise_mm=0.0):
@@ -62,7 +46,7 @@ def _frames(truth, rng, *, dropout=0.0, ghosts=0, noise_mm=0.0):
 def _trial(seed=0, n_frames=60, **kw):
     ms, centres = _markerset(seed % 3)
     rng = np.random.default_rng(seed)
-    truth = _motion(ms, centres, rng, n_frames)
+    truth = smooth_motion(ms, centres, rng, n_frames)
     pts, lab = _frames(truth, rng, **kw)
     return ms, truth, pts, lab
 
@@ -338,7 +322,7 @@ def test_reset_starts_again_from_the_search():
 def test_state_stays_bounded_over_a_long_trial():
     ms, centres = _markerset(0)
     rng = np.random.default_rng(12)
-    truth = _motion(ms, centres, rng, 200)
+    truth = smooth_motion(ms, centres, rng, 200)
     online = OnlineLabeler(Labeler(ms), lag=5)
     sizes = []
     tracemalloc.start()

@@ -1,11 +1,10 @@
 """The causal labeler skips the per-frame search where every group is tracked and confirmed (labeler.streaming)."""
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from labeler.online import OnlineLabeler, label_trial_online
 from labeler.search import Labeler
 
-from asymmetric_sets import random_set
+from asymmetric_sets import random_set, smooth_motion
 
 
 def _trial(seed, n_frames):
@@ -13,15 +12,7 @@ def _trial(seed, n_frames):
     the set, true positions (T, M, 3), points (T, M, 3) and their true labels (T, M)."""
     rng = np.random.default_rng(seed)
     ms, centres = random_set(np.random.default_rng(seed % 3))
-    truth = np.zeros((n_frames, ms.n_markers, 3))
-    for g in range(ms.n_groups):
-        mem = ms.group_members(g)
-        rot0 = Rotation.random(random_state=rng.integers(1 << 31))
-        axis = rng.normal(size=3)
-        axis *= rng.uniform(0.01, 0.03) / np.linalg.norm(axis)
-        drift = rng.uniform(-3, 3, 3)
-        for i in range(n_frames):
-            truth[i, mem] = (Rotation.from_rotvec(axis * i) * rot0).apply(ms.positions[mem]) + centres[g] + drift * i
+    truth = smooth_motion(ms, centres, rng, n_frames)
     lab = np.stack([rng.permutation(ms.n_markers) for _ in range(n_frames)])
     pts = np.take_along_axis(truth, lab[..., None], axis=1)
     return ms, truth, pts, lab

@@ -7,27 +7,28 @@ import numpy as np
 import pytest
 from scipy.optimize import check_grad
 
-from layoutopt.margins import LayoutStructureError, build_layout_structure, layout_margins
-from layoutopt.objective import LayoutProblem, ObjectiveSettings, Parameterization, evaluate_problem
-from layoutopt.optimize import (Budget, CylinderParameterization, DesignCheckpoint, GroupShape,
-                                design_layout, initial_layouts, load_checkpoint, run_start,
-                                save_checkpoint)
+from layoutopt.margins import LayoutStructureError, layout_margins
+from layoutopt.objective import Parameterization, evaluate_problem
+from layoutopt.optimize import (
+    Budget,
+    CylinderParameterization,
+    DesignCheckpoint,
+    GroupShape,
+    design_layout,
+    initial_layouts,
+    load_checkpoint,
+    run_start,
+    save_checkpoint,
+)
+from tests.layouts import CYLINDER_MARKER_GROUP, CYLINDER_SHAPES, cylinder_problem
 
-SHAPES = [GroupShape.limb(60.0, 400.0), GroupShape.limb(60.0, 400.0),
-          GroupShape("sphere", (95.0, 95.0), (-math.pi, math.pi), (-0.3, 1.2), (0.0, 0.0, 120.0))]
-MARKER_GROUP = np.array([0] * 4 + [1] * 4 + [2] * 3)
+SHAPES, MARKER_GROUP = CYLINDER_SHAPES, CYLINDER_MARKER_GROUP
 SMALL_BUDGET = Budget(max_evals=150, round_evals=60)
 
 
 @pytest.fixture(scope="module")
 def problem():
-    x = np.stack([np.eye(4)] * 3)
-    x[0, :3, 3], x[1, :3, 3], x[2, :3, 3] = [100.0, 0, 0], [-100.0, 0, 0], [0, 0, 500.0]
-    structure = build_layout_structure(["thigh_l", "thigh_r", "head"], MARKER_GROUP,
-                                       neighbour_pairs=[("thigh_l", "thigh_r")], group_to_world=x,
-                                       spread_mm=[3.0, 3.0, 1.0])
-    return LayoutProblem(structure, CylinderParameterization.from_shapes(SHAPES, MARKER_GROUP),
-                         ObjectiveSettings(min_spacing_mm=40.0))
+    return cylinder_problem()
 
 
 @pytest.fixture(scope="module")

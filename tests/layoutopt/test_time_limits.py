@@ -9,25 +9,21 @@ from body_models.commandline import process_started
 from layoutopt import design as design_module
 from layoutopt.cli import main as layoutopt_main
 from layoutopt.commands import design as design_command
-from layoutopt.margins import build_layout_structure
-from layoutopt.objective import LayoutProblem, ObjectiveSettings, evaluate_problem
-from layoutopt.optimize import (_START_COST_EVALS, Budget, CylinderParameterization, GroupShape, _run_start_task,
-                                _StartTask, design_layout, initial_layouts)
-
-SHAPES = [GroupShape.limb(60.0, 400.0), GroupShape.limb(60.0, 400.0),
-          GroupShape("sphere", (95.0, 95.0), (-math.pi, math.pi), (-0.3, 1.2), (0.0, 0.0, 120.0))]
-MARKER_GROUP = np.array([0] * 4 + [1] * 4 + [2] * 3)
+from layoutopt.objective import evaluate_problem
+from layoutopt.optimize import (
+    _START_COST_EVALS,
+    Budget,
+    _run_start_task,
+    _StartTask,
+    design_layout,
+    initial_layouts,
+)
+from tests.layouts import cylinder_problem
 
 
 @pytest.fixture(scope="module")
 def problem():
-    x = np.stack([np.eye(4)] * 3)
-    x[0, :3, 3], x[1, :3, 3], x[2, :3, 3] = [100.0, 0, 0], [-100.0, 0, 0], [0, 0, 500.0]
-    structure = build_layout_structure(["thigh_l", "thigh_r", "head"], MARKER_GROUP,
-                                       neighbour_pairs=[("thigh_l", "thigh_r")], group_to_world=x,
-                                       spread_mm=[3.0, 3.0, 1.0])
-    return LayoutProblem(structure, CylinderParameterization.from_shapes(SHAPES, MARKER_GROUP),
-                         ObjectiveSettings(min_spacing_mm=40.0))
+    return cylinder_problem()
 
 
 def test_initial_layouts_time_an_evaluation_and_score_the_first_even_past_the_deadline(problem):

@@ -317,19 +317,11 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     positions = np.full((m, 3), np.nan)
     status = np.full(m, _MISSING, dtype=np.int8)
     confidence = np.zeros(m)
-    cached = getattr(assigned, "arrays", None)
-    if cached is not None and not joints_agree:  # as the selection left it (n_confirmed <= n_g)
-        ga, a_arr, n_c, pe_arr = cached
-        _place_groups(ga, a_arr, n_c.astype(np.float64), pe_arr, tb.member_table, tb.n_g, tb.model, table.x,
-                      table.index, labels, positions, status, confidence)
-    elif assigned:
-        agree = joints_agree or {}
-        ga = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-        vals = list(assigned.values())
-        a_arr = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(ga), tb.slots)
-        n_arr = np.array([min(v[1] + agree.get(g, 0), tb.n_g[g]) for g, v in zip(ga.tolist(), vals)],
-                         dtype=np.float64)
-        pe_arr = np.array([v[2] for v in vals], dtype=np.float64)
+    if assigned:
+        ga, a_arr, n_c, pe_arr = assigned.as_arrays(tb.slots)
+        if joints_agree:
+            n_c = n_c + np.array([joints_agree.get(g, 0) for g in ga.tolist()], dtype=np.int64)
+        n_arr = np.minimum(n_c, tb.n_g[ga]).astype(np.float64)
         _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
                       labels, positions, status, confidence)
     rows = [(g, o) for g, options in ambiguous.items() for o in options]
@@ -361,10 +353,11 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
                 status[mk] = STATUS_AMBIGUOUS
                 confidence[mk] = 1.0 / n_opt
         row += n_opt
-    for mk, (p, st, c) in child_result.items():
+    if child_result:
+        mk, p, st, c, _, _ = child_result.as_arrays()
         status[mk] = st
         confidence[mk] = c
-        if p >= 0:
-            positions[mk] = table.x[p]
-            labels[table.index[p]] = mk
+        on = p >= 0
+        positions[mk[on]] = table.x[p[on]]
+        labels[table.index[p[on]]] = mk[on]
     return FrameLabels(labels, positions, status, confidence, names)

@@ -24,6 +24,8 @@ in order.
 """
 from __future__ import annotations
 
+from itertools import accumulate
+
 import numpy as np
 from numba import njit
 
@@ -51,19 +53,26 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
     component whose assignment differs between answers is ambiguous;
     when not, the component is returned undecided (its points stay reserved).
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
+    table, used, assigned, ambiguous = state.table, state.used, state.assigned, state.ambiguous
     none = tuple([-1] * tables.slots)
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
+    s_n = tables.slots
     undecided = []
     for comp in pending:
         groups = sorted({g for sol in comp for g, *_ in sol})
         presence = [frozenset(g for g, *_ in sol) for sol in comp]
-        lm, lp = (_located(tables, {k: v for k, v in assigned.items() if k not in groups}, child_result)
-                  if tables.any_ranges else ([], []))
+        lm, lp = [], []
+        if tables.any_ranges:  # everything located but the component's own groups
+            lm, lp, n_a = state.located(tables.member_table)
+            if any(g in assigned for g in groups):
+                mine = np.zeros(tables.n_groups, dtype=bool)
+                mine[groups] = True
+                keep = np.ones(len(lm), dtype=bool)
+                keep[:n_a] = ~mine[tables.marker_group[lm[:n_a]]]
+                lm, lp = lm[keep], lp[keep]
         pick = None
         entries = [x for sol in comp for x in sol]
-        s_n = tables.slots
-        sol_start = np.cumsum([0] + [len(sol) for sol in comp])
+        sol_start = np.array(list(accumulate([len(sol) for sol in comp], initial=0)), dtype=np.int64)
         sol_groups = np.array([x[0] for x in entries], dtype=np.int64)
         sol_assign = np.array([x[1] for x in entries], dtype=np.int64).reshape(len(entries), s_n)
         if tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
@@ -130,18 +139,20 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
     if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
         return {}
     table, used, assigned = state.table, state.used, state.assigned
+    joints = tables.joint_list
     while True:
         edges, bad = _assigned_joint_edges(tables, table, assigned)
         if not len(edges):
             return {}
         agree: dict = {}
+        edges, bad = edges.tolist(), bad.tolist()
         for k, b in zip(edges, bad):
-            for g in (int(tables.joint_child[k]), int(tables.joint_parent[k])):
+            for g in joints[k]:
                 agree[g] = agree.get(g, 0) + (0 if b else 1)
-        if not bad.any():
+        if not any(bad):
             return agree
-        k = int(edges[np.flatnonzero(bad)[0]])
-        c, p = int(tables.joint_child[k]), int(tables.joint_parent[k])
+        k = edges[bad.index(True)]
+        c, p = joints[k]
         kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
         drop = [c] if kc < kp else [p] if kp < kc else [c, p]
         for g in drop:
@@ -158,8 +169,7 @@ def _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned):
     breaks no joint and has more agreeing joints than every other answer
     (which then break one, or explain less) is taken. None otherwise.
     """
-    keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-    rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(keys), tables.slots)
+    keys, rows = assigned.as_arrays(tables.slots)[:2]
     agree, broken = joint_tallies(tables, table.x, keys, rows, sol_start, sol_groups, sol_assign)
     tallies = list(zip(agree.tolist(), broken.tolist()))
     if not any(n for n, _ in tallies):
@@ -176,8 +186,7 @@ def _assigned_joint_edges(tables, table, assigned):
     """:func:`_joint_edges` of the assigned groups (``assigned``: group -> (assignment, n, penalty))."""
     if not assigned:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-    gs = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-    aa = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(gs), tables.slots)
+    gs, aa = assigned.as_arrays(tables.slots)[:2]
     return joint_edges(tables, table.x, gs, aa)
 
 
@@ -195,13 +204,9 @@ def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: flo
     if not any(n == 3 for _, n, _ in assigned.values()):
         return
     tb = tables
-    keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-    vals = list(assigned.values())
-    rows = np.array([v[0] for v in vals], dtype=np.int64).reshape(len(keys), tb.slots)
-    n_conf = np.array([v[1] for v in vals], dtype=np.int64)
-    ch_m = np.fromiter(child_result, dtype=np.int64, count=len(child_result))
-    ch_obs = np.array([p >= 0 and st == STATUS_OBSERVED for p, st, _ in child_result.values()], dtype=bool)
-    ch_p = np.array([p for p, _, _ in child_result.values()], dtype=np.int64)
+    keys, rows, n_conf, _ = assigned.as_arrays(tb.slots)
+    ch_m, ch_p, ch_st, _, _, _ = child_result.as_arrays()
+    ch_obs = (ch_p >= 0) & (ch_st == _OBSERVED)
     dropped = _validate_weak(keys, rows, n_conf, ch_m, ch_obs, ch_p, state.used, tb.member_table, tb.n_g,
                              tb.n_groups, tb.n_markers, tb.marker_group, tb.range_known, tb.range_lo, tb.range_hi,
                              tb.mean, tb.tol, tb.contest_pairs, state.table.d, float(max_violation))
@@ -311,36 +316,6 @@ def _contested(g, r0, keys, rows, alive, ch_m, used, n_groups, n_markers, contes
     return _second_explanation(mean, tol, range_known, range_lo, range_hi, d, m1, m2, mine, free, lm, lp)
 
 
-def _located(tables, assigned, child_result=None, exclude=None):
-    """Marker and point index arrays of everything placed so far (but group ``exclude``)."""
-    return _located_split(tables, assigned, child_result, exclude)[:2]
-
-def _located_but(tables, located, g):
-    """:func:`_located` without group ``g``, from ``located = _located_split(assigned, child_result)``."""
-    lm, lp, n_a = located
-    keep = np.ones(len(lm), dtype=bool)
-    keep[:n_a] = tables.marker_group[lm[:n_a]] != g
-    return lm[keep], lp[keep]
-
-def _located_split(tables, assigned, child_result=None, exclude=None):
-    """:func:`_located` and how many of its entries come from ``assigned`` (the first ones)."""
-    members = tables.member_lists
-    lm_l, lp_l = [], []
-    for g, v in assigned.items():
-        if g == exclude:
-            continue
-        for mk, p in zip(members[g], v[0]):
-            if p >= 0:
-                lm_l.append(mk)
-                lp_l.append(p)
-    n_a = len(lm_l)
-    if child_result:
-        for mk, (p, st, _) in child_result.items():
-            if p >= 0 and st == STATUS_OBSERVED:
-                lm_l.append(mk)
-                lp_l.append(p)
-    return np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a
-
 def refine(tables: SearchTables, state: FrameState, cands) -> None:
     """Settle each rigid group among its equally complete candidates with its neighbours.
 
@@ -355,30 +330,25 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
     if not tables.any_ranges or cands is None:
         return
     assigned, ambiguous = state.assigned, state.ambiguous
-    todo = sorted(set(assigned) | set(ambiguous))
-    if not todo:
+    if not assigned and not ambiguous:
         return
     grp, assign, n_conf, pen, res, _ = cands
     # only groups with 2 candidates or more
-    n_per = np.bincount(grp, minlength=tables.n_groups)
-    todo = [g for g in todo if n_per[g] >= 2]
+    n_per = np.bincount(grp, minlength=tables.n_groups).tolist()
+    todo = [g for g in sorted(set(assigned) | set(ambiguous)) if n_per[g] >= 2]
     if not todo:
         return
     s_n = tables.slots
-    a_keys = np.fromiter(assigned, dtype=np.int64, count=len(assigned))
-    a_rows = np.array([v[0] for v in assigned.values()], dtype=np.int64).reshape(len(a_keys), s_n)
+    a_keys, a_rows = assigned.as_arrays(s_n)[:2]
     amb_keys = np.fromiter(ambiguous, dtype=np.int64, count=len(ambiguous))
     amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
-    amb_start = np.zeros(len(amb_keys) + 1, dtype=np.int64)
-    amb_start[1:] = np.cumsum([len(v) for v in ambiguous.values()])
-    ch = [(mk, v[0]) for mk, v in state.children.items() if v[0] >= 0 and v[1] == _OBSERVED]
-    ch = np.array(ch, dtype=np.int64).reshape(-1, 2)
+    amb_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
+    ch_m, ch_p = state.children.as_arrays()[4:]
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
     kind, opts, n_opts, n_best, pe_best = settle_ties(
         tables.member_table, tables.marker_group, tables.range_known, tables.mean, tables.zden, state.table.d,
-        grp, assign, n_conf, pen, res, a_keys, a_rows, amb_keys, amb_start, amb_opts, ch[:, 0].copy(),
-        ch[:, 1].copy(), np.array(todo, dtype=np.int64), state.used, float(chi),
-        float(tables.settings.neighbour_margin))
+        grp, assign, n_conf, pen, res, a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p,
+        np.array(todo, dtype=np.int64), state.used, float(chi), float(tables.settings.neighbour_margin))
     for t in np.flatnonzero(kind).tolist():
         g = todo[t]
         if kind[t] == 1:
@@ -402,28 +372,23 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     each point used once) is taken. A marker whose next best free point
     costs within ``neighbour_margin`` (in total squared z) is ambiguous.
     """
-    assigned, child_result = state.assigned, state.children
-    if not tables.any_ranges:
+    if not tables.any_ranges or not tables.child_levels:
         return
-    lm, lp = _located(tables, assigned, child_result)
+    parent = tables.parent_list
+    lm, lp, _ = state.located(tables.member_table)
     for level in tables.child_levels:
-        located_groups = np.bincount(tables.marker_group[lm], minlength=tables.n_groups)
+        located_groups = np.bincount(tables.marker_group[lm], minlength=tables.n_groups).tolist()
         ready = []
         for g in level:
-            p = int(tables.parent[g])
-            gp = int(tables.parent[p]) if p >= 0 else -1
+            p = parent[g]
+            gp = parent[p] if p >= 0 else -1
             near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
             if p >= 0 and located_groups[p] >= 1 and near >= 2:
                 ready.append(g)
         if ready:
-            n_before = len(child_result)
             assign_children(tables, state, ready, lm, lp)
-            # placing children only adds markers (at the end of child_result): located grows by them
-            extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
-                     if p >= 0 and st == STATUS_OBSERVED]
-            if extra:
-                e = np.array(extra, dtype=np.int64)
-                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
+            # placing children only adds markers (at the end of the children): located grows by them
+            lm, lp, _ = state.located(tables.member_table)
 
 def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float = 0.8) -> None:
     """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
@@ -439,22 +404,24 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
     if not len(tables.joint_child):
         return
-    free = np.flatnonzero(~used)
-    if len(free) < 2:
-        return
-    n_g = tables.n_g
-    placed = {g: a for g, (a, _, _) in assigned.items() if n_g[g] >= 3 and len(a) - a.count(-1) >= 3}
-    if not placed:
+    if len(used) - np.count_nonzero(used) < 2:
         return
     tb = tables
-    wanted = [(k, g, h, side) for k, (c, p) in enumerate(zip(tb.joint_child.tolist(), tb.joint_parent.tolist()))
+    keys, rows = assigned.as_arrays(tb.slots)[:2]
+    placed = keys[(tb.n_g[keys] >= 3) & (np.count_nonzero(rows >= 0, axis=1) >= 3)].tolist()
+    if not placed:
+        return
+    placed = set(placed)
+    wanted = [(k, g, h, side) for k, (c, p) in enumerate(tb.joint_list)
               for g, h, side in ((c, p, 0), (p, c, 1))
               if h in placed and g not in assigned and g not in ambiguous]
     if not wanted:  # no missing group next to a placed one: nothing to pose
         return
-    groups = sorted(placed)
-    gi = np.array(groups)
-    aa = np.array([placed[g] for g in groups], dtype=np.int64)
+    # the poses of the placed groups next to a missing one (each fit on its own: the same as all at once)
+    groups = sorted({h for _, _, h, _ in wanted})
+    at = {g: i for i, g in enumerate(keys.tolist())}
+    gi = np.array(groups, dtype=np.int64)
+    aa = rows[[at[g] for g in groups]]
     r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
     row = {g: i for i, g in enumerate(groups)}
     targets: dict = {}
@@ -465,10 +432,10 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
         targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
     tg = list(targets)
     entries = [e for g in tg for e in targets[g]]
-    start = np.cumsum([0] + [len(targets[g]) for g in tg])
+    start = np.array(list(accumulate([len(targets[g]) for g in tg], initial=0)), dtype=np.int64)
     placed_m = np.zeros(tb.n_markers, dtype=bool)
     if child_result:
-        placed_m[list(child_result)] = True
+        placed_m[child_result.as_arrays()[0]] = True
     out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start,
                                     np.array([e[0] for e in entries]), np.array([e[1] for e in entries]),
                                     np.array([e[2] for e in entries]), tb.member_table, tb.n_g, tb.model, tb.mean,
@@ -538,21 +505,17 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
     if not tables.any_ranges:
         return
     tb = tables
-    todo = [int(g) for g in tables.rigid if int(g) not in assigned and int(g) not in ambiguous]
-    todo += [g for g in tables.child_order if any(int(m) not in child_result for m in tables.members[g])]
+    todo = [g for g in tb.rigid_list if g not in assigned and g not in ambiguous]
+    todo += [g for g in tb.child_order if any(m not in child_result for m in tb.member_lists[g])]
     if not todo:
         return
-    lm, lp = _located(tables, assigned, child_result)
+    lm, lp, _ = state.located(tb.member_table)
     if len(lm) < 2:
         return
-    located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups)
+    located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups).tolist()
     ready = []
-    for g in todo:
-        near = [int(tb.parent[g])]
-        if near[0] >= 0:
-            near.append(int(tb.parent[near[0]]))
-        near += np.flatnonzero(tb.parent == g).tolist()
-        if sum(located_groups[x] for x in near if x >= 0) >= 2:
+    for g in todo:  # its parent, grandparent and children hold 2 located markers or more
+        if sum(located_groups[x] for x in tb.near_groups[g]) >= 2:
             ready.append(g)
     if ready:
         # the groups not ready take part too, so that a point that fits one of their markers

@@ -51,6 +51,10 @@ class SearchTables:
         Group of each marker.
     parent : (G,) int64
         Parent group of each group, -1 for a root.
+    parent_list : tuple of int
+        The same as plain Python ints.
+    near_groups : tuple of tuple of int
+        Per group, its parent, grandparent and child groups (those that exist), in that order.
     members : tuple of (n_g,) int64
         Markers of each group.
     member_lists : tuple of tuple of int
@@ -65,6 +69,8 @@ class SearchTables:
         Slot of each marker in its group.
     rigid : (R,) int64
         Groups of 3 or more markers (found by the triangle search).
+    rigid_list : tuple of int
+        The same as plain Python ints.
     need : (G,) int64
         Confirmed markers that make a group's first triangle enough (min(n_g, 4)).
     min_confirmed : (G,) int64
@@ -111,6 +117,8 @@ class SearchTables:
         The joint centre in the child's and in the parent's model frame.
     joint_gate : (J,) float64, mm
         ``joint_gate_mm + joint_gate_scale * joint_spread_mm``.
+    joint_list : tuple of (int, int)
+        ``(joint_child, joint_parent)`` of each joint as plain Python ints.
     joints_by_group : (parent (G,), centre in parent (G, 3), centre in group (G, 3))
         The same per group, as :func:`labeler.trajectories.joint_mates` takes them.
     settings : SearchSettings
@@ -121,6 +129,8 @@ class SearchTables:
     n_groups: int
     marker_group: np.ndarray
     parent: np.ndarray
+    parent_list: tuple
+    near_groups: tuple
     members: tuple
     member_lists: tuple
     n_g: np.ndarray
@@ -128,6 +138,7 @@ class SearchTables:
     member_table: np.ndarray
     slot: np.ndarray
     rigid: np.ndarray
+    rigid_list: tuple
     need: np.ndarray
     min_confirmed: np.ndarray
     model: np.ndarray
@@ -157,6 +168,7 @@ class SearchTables:
     joint_in_group: np.ndarray
     joint_in_parent: np.ndarray
     joint_gate: np.ndarray
+    joint_list: tuple
     joints_by_group: tuple
     settings: SearchSettings
 
@@ -235,8 +247,18 @@ class SearchTables:
         gate_pos = settings.gate_scale * np.array(
             [np.nanmax(np.where(np.isfinite(tol[mem][:, mem]), tol[mem][:, mem], 0.0)) for mem in members]
         )
+        parent_list = tuple(parent.tolist())
+        near_groups = []
+        for i in range(g):
+            near = [parent_list[i]]
+            if near[0] >= 0:
+                near.append(parent_list[near[0]])
+            near += [c for c in range(g) if parent_list[c] == i]
+            near_groups.append(tuple(x for x in near if x >= 0))
         return cls(
             n_markers=m, n_groups=g, marker_group=np.asarray(ms.marker_group, dtype=np.int64), parent=parent,
+            parent_list=parent_list, near_groups=tuple(near_groups), rigid_list=tuple(rigid.tolist()),
+            joint_list=tuple(zip(joint_child.tolist(), joint_parent.tolist())),
             members=members, member_lists=tuple(tuple(x.tolist()) for x in members), n_g=n_g, slots=s, member_table=table, slot=slot, rigid=rigid,
             need=np.minimum(n_g, 4),
             # a large group seen by its triangle only is more likely a chance triple of other points than a

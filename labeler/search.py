@@ -104,11 +104,14 @@ from labeler.tables import SearchSettings, SearchTables
 from labeler.trajectories import (
     bridge_gaps,
     consensus_labels,
+    group_poses,
     joint_mates,
     label_by_group_distances,
     label_by_group_pose,
     link_points,
 )
+
+_JOINT_MATES_GATE_MM = 10.0  # the pose gate of the joint centres placed as mates (joint_mates' default)
 
 __all__ = [
     "Labeler",
@@ -453,12 +456,16 @@ class Labeler:
         vote[ti, ki] = confidence[ti, labels[ti, ki]] ** self.vote_power
         new, support = consensus_labels(traj, labels, weights=vote, min_support=self.min_support,
                                         exclusive=True)
+        ms = self.markerset
+        reuse = None  # the groups' poses for joint_mates, refitted by label_by_group_pose only where labels changed
         if self.group_fill_frames:
-            ms = self.markerset
             extra = None
             if len(self.tables.joint_child):  # the learned joint centres, placed by posed neighbours, are mates too
+                poses = group_poses(pts, new, self.tables.marker_group, ms.positions, gate_mm=_JOINT_MATES_GATE_MM)
+                reuse = (poses, new.copy())
                 x_pts, x_grp, x_mean, x_joint = joint_mates(pts, new, ms.marker_group, ms.positions,
-                                                            *self.tables.joints_by_group)
+                                                            *self.tables.joints_by_group,
+                                                            gate_mm=_JOINT_MATES_GATE_MM, poses=poses)
                 # as a marker pair's: tolerance_scale times the spread (the joint's RMS disagreement), floored
                 x_tol = np.broadcast_to(np.maximum(self.tolerance_floor_mm,
                                                    self.tolerance_scale * ms.joint_spread_mm[x_joint]), x_mean.shape)
@@ -469,7 +476,8 @@ class Labeler:
             new = filled
         if self.group_pose_gate_mm:
             filled = label_by_group_pose(pts, traj, new, self.markerset.marker_group, self.markerset.positions,
-                                         gate_mm=self.group_pose_gate_mm)
+                                         gate_mm=self.group_pose_gate_mm,
+                                         reuse=reuse if self.group_pose_gate_mm == _JOINT_MATES_GATE_MM else None)
             support = np.where((filled >= 0) & (new < 0), self.min_support, support)
             new = filled
         # a unanimous trajectory too short to gather min_support, still unlabeled, keeps its frames' labels

@@ -47,7 +47,7 @@ from labeler.errors import LabelerError
 from labeler.rigid import rigid_poses
 
 __all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
-           "label_by_group_pose", "joint_mates"]
+           "label_by_group_pose", "group_poses", "joint_mates"]
 
 _BIG = 1e12
 
@@ -663,21 +663,59 @@ def _turn_onto(u, v):
     return r
 
 
-def _group_poses(pts, lab, grp, model_all, gate_mm):
-    """Per rigid group (3 or more markers with finite positions): ``(g, members, seen (T, n, 3) NaN
-    where unlabeled, labeled (T, n) bool, rotation (T, 3, 3), shift (T, 3))``, the pose fitted to the
-    labeled markers where 3 or more are labeled and every one lies within ``gate_mm`` of the fitted
-    pose; NaN elsewhere."""
+def group_poses(points, labels, marker_group, positions, *, gate_mm: float = 10.0, reuse=None) -> dict:
+    """Per rigid group, its pose in every frame where 3 or more of its markers are labeled.
 
+    The pose is fitted to the labeled markers (:func:`labeler.rigid.rigid_poses`) and kept
+    where every one of them lies within ``gate_mm`` of it; NaN elsewhere. Only groups of 3
+    or more markers with finite model positions are posed.
+
+    Parameters
+    ----------
+    points : (T, K, 3) float64, mm
+    labels : (T, K) int64
+        Marker of each point, -1 unlabeled.
+    marker_group : (M,) int64
+    positions : (M, 3) float64, mm
+        Each marker in its group's frame.
+    gate_mm : float
+    reuse : (dict, (T, K) int64), optional
+        The result for the same points, positions and gate with other labels, and those
+        labels: a group none of whose markers changed points keeps its entry (the same
+        arrays, fitted once).
+
+    Returns
+    -------
+    dict of int -> (members (n,), seen (T, n, 3), labeled (T, n) bool, rotation (T, 3, 3), shift (T, 3))
+        ``seen`` the labeled points (NaN where unlabeled), in group order. Shared with
+        ``reuse``: read them, do not change them.
+    """
+    pts, lab, grp, model_all = points, labels, marker_group, positions
     n_t = len(lab)
-    t_l, k_l = np.nonzero(lab >= 0)
-    seen = np.full((n_t, len(grp), 3), np.nan)
-    seen[t_l, lab[t_l, k_l]] = pts[t_l, k_l]
-    for g in np.unique(grp).tolist():
+    groups = np.unique(grp).tolist()
+    changed = None
+    if reuse is not None:
+        old, old_lab = reuse
+        diff = lab != old_lab
+        moved = np.zeros(len(grp) + 1, dtype=bool)  # markers that gained or lost a point (index -1: none)
+        moved[lab[diff]] = True
+        moved[old_lab[diff]] = True
+        changed = set(grp[moved[:-1]].tolist())
+    out = {}
+    seen = None
+    for g in groups:
+        if changed is not None and g not in changed:
+            if g in old:
+                out[g] = old[g]
+            continue
         mem = np.flatnonzero(grp == g)
         model = model_all[mem]
         if len(mem) < 3 or not np.all(np.isfinite(model)):
             continue
+        if seen is None:
+            t_l, k_l = np.nonzero(lab >= 0)
+            seen = np.full((n_t, len(grp), 3), np.nan)
+            seen[t_l, lab[t_l, k_l]] = pts[t_l, k_l]
         x = seen[:, mem]
         w = np.isfinite(x[..., 0])
         rot = np.full((n_t, 3, 3), np.nan)
@@ -688,11 +726,12 @@ def _group_poses(pts, lab, grp, model_all, gate_mm):
             miss = np.linalg.norm(model @ r.transpose(0, 2, 1) + s[:, None] - x[full], axis=2)
             good = np.all((miss <= gate_mm) | ~w[full], axis=1)
             rot[full[good]], shift[full[good]] = r[good], s[good]
-        yield g, mem, x, w, rot, shift
+        out[g] = (mem, x, w, rot, shift)
+    return out
 
 
 def joint_mates(points, labels, marker_group, positions, group_parent, joint_in_parent, joint_in_group, *,
-                gate_mm: float = 10.0):
+                gate_mm: float = 10.0, poses=None):
     """Joint centres placed by posed groups: mates for :func:`label_by_group_distances` (``extra``).
 
     Where a group is posed by 3 or more labeled markers (within ``gate_mm``
@@ -716,6 +755,8 @@ def joint_mates(points, labels, marker_group, positions, group_parent, joint_in_
         Centre of each group's joint with its parent in the parent's and in
         the group's frame (NaN unknown: no mate).
     gate_mm : float
+    poses : dict, optional
+        :func:`group_poses` of these points, labels, positions and gate, when already at hand.
 
     Returns
     -------
@@ -741,7 +782,9 @@ def joint_mates(points, labels, marker_group, positions, group_parent, joint_in_
                               f"joints ({n_g}, 3), got {pts.shape}, {lab.shape}, {pos.shape}, {jp.shape}, "
                               f"{jg.shape}")
     gate_mm = _positive("gate_mm", gate_mm)
-    poses = {g: (rot, shift) for g, _, _, _, rot, shift in _group_poses(pts, lab, grp, pos, gate_mm)}
+    if poses is None:
+        poses = group_poses(pts, lab, grp, pos, gate_mm=gate_mm)
+    poses = {g: (rot, shift) for g, (_, _, _, rot, shift) in poses.items()}
     where, owner, joint, dist = [], [], [], []
     for c in range(n_g):
         p = int(parent[c])
@@ -832,7 +875,7 @@ def _edge_votes_loop(pts, pred, t_o, k_o, ids, starts, ends, edge_frames, gate_m
 
 def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, gate_mm: float = 10.0,
                         reference_frames: int = 10, edge_frames: int = 3, separation: float = 2.0,
-                        separation_mm: float = 5.0) -> np.ndarray:
+                        separation_mm: float = 5.0, reuse=None) -> np.ndarray:
     """Name unlabeled trajectories that sit where their group's pose puts a hidden marker.
 
     In each frame, a rigid group with 3 or more labeled markers has its pose
@@ -865,6 +908,9 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
         Each marker in its group's frame (NaN for groups of fewer than 3).
     gate_mm, separation, separation_mm : float
     reference_frames, edge_frames : int
+    reuse : (dict, (T, K) int64), optional
+        :func:`group_poses` of these points and positions with this gate for other labels,
+        and those labels (the groups whose points did not change are not fitted again).
 
     Returns
     -------
@@ -905,7 +951,8 @@ def label_by_group_pose(points, trajectory, labels, marker_group, positions, *, 
     if not open_pt.any():
         return lab.copy()
     pred = np.full((n_t, m, 3), np.nan)  # where each hidden marker of a posed group is predicted
-    for g, mem, x, w, rot, shift in _group_poses(pts, lab, grp, model_all, gate_mm):
+    for g, (mem, x, w, rot, shift) in group_poses(pts, lab, grp, model_all, gate_mm=gate_mm, reuse=reuse).items():
+        rot, shift = rot.copy(), shift.copy()  # completed below with the poses of 2-marker frames
         model = model_all[mem]
         n_seen = w.sum(axis=1)
         full = np.flatnonzero(np.isfinite(shift[:, 0]))

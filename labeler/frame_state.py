@@ -12,7 +12,6 @@ state); nothing in it outlives the frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from itertools import chain
 
 import numpy as np
 
@@ -25,44 +24,56 @@ _OBSERVED = int(Status.OBSERVED)
 
 
 class _Remembering(dict):
-    """A dict that remembers its array form (``arrays``) until any change (then None)."""
+    """A dict that remembers its array form (``arrays``) until any change (then None).
 
-    __slots__ = ("arrays",)
+    ``version`` counts the changes (so that what was derived from the dict can tell it is stale).
+    """
+
+    __slots__ = ("arrays", "version")
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.arrays = None
+        self.version = 0
 
     def __setitem__(self, key, value):
         self.arrays = None
+        self.version += 1
         super().__setitem__(key, value)
 
     def __delitem__(self, key):
         self.arrays = None
+        self.version += 1
         super().__delitem__(key)
 
     def pop(self, *args):
         self.arrays = None
+        self.version += 1
         return super().pop(*args)
 
     def popitem(self):
         self.arrays = None
+        self.version += 1
         return super().popitem()
 
     def setdefault(self, *args):
         self.arrays = None
+        self.version += 1
         return super().setdefault(*args)
 
     def update(self, *args, **kwargs):
         self.arrays = None
+        self.version += 1
         super().update(*args, **kwargs)
 
     def clear(self):
         self.arrays = None
+        self.version += 1
         super().clear()
 
     def __ior__(self, other):
         self.arrays = None
+        self.version += 1
         return super().__ior__(other)
 
 
@@ -80,13 +91,11 @@ class Assignments(_Remembering):
     def as_arrays(self, slots: int):
         """``(groups (A,) int64, assign (A, S) int64, n_confirmed (A,) int64, penalty (A,) float64)``, in order."""
         if self.arrays is None:
-            n = len(self)
             vals = list(self.values())
-            self.arrays = (np.fromiter(self, dtype=np.int64, count=n),
-                           np.fromiter(chain.from_iterable(v[0] for v in vals), dtype=np.int64,
-                                       count=n * slots).reshape(n, slots),
-                           np.fromiter((v[1] for v in vals), dtype=np.int64, count=n),
-                           np.fromiter((v[2] for v in vals), dtype=np.float64, count=n))
+            self.arrays = (np.array(list(self), dtype=np.int64),
+                           np.array([v[0] for v in vals], dtype=np.int64).reshape(len(vals), slots),
+                           np.array([v[1] for v in vals], dtype=np.int64),
+                           np.array([v[2] for v in vals], dtype=np.float64))
         return self.arrays
 
 
@@ -103,14 +112,11 @@ class Children(_Remembering):
     def as_arrays(self):
         """The arrays of ``arrays`` (built once between changes)."""
         if self.arrays is None:
-            n = len(self)
-            vals = list(self.values())
-            mk = np.fromiter(self, dtype=np.int64, count=n)
-            p = np.fromiter((v[0] for v in vals), dtype=np.int64, count=n)
-            st = np.fromiter((v[1] for v in vals), dtype=np.int64, count=n)
-            c = np.fromiter((v[2] for v in vals), dtype=np.float64, count=n)
+            mk = np.array(list(self), dtype=np.int64)
+            v = np.array(list(self.values()), dtype=np.float64).reshape(len(mk), 3)  # exact for the ints
+            p, st = v[:, 0].astype(np.int64), v[:, 1].astype(np.int64)
             obs = (p >= 0) & (st == _OBSERVED)
-            self.arrays = (mk, p, st, c, mk[obs], p[obs])
+            self.arrays = (mk, p, st, v[:, 2].copy(), mk[obs], p[obs])
         return self.arrays
 
 
@@ -141,7 +147,7 @@ class FrameState:
     children: Children = field(default_factory=Children)
     _located: tuple = field(default=None, repr=False)
 
-    def located(self, member_table: np.ndarray):
+    def located(self, member_lists: tuple):
         """Everything located so far: ``(marker (L,), point (L,), n_assigned)`` int64.
 
         The assigned groups' observed markers in the order assigned (slot by slot), then
@@ -150,24 +156,27 @@ class FrameState:
 
         Parameters
         ----------
-        member_table : (G, S) int64
-            Marker of each group slot, -1 padding (:class:`labeler.tables.SearchTables`).
+        member_lists : tuple of tuple of int
+            Markers of each group (:class:`labeler.tables.SearchTables`).
         """
-        s_n = member_table.shape[1]
-        a_arr = self.assigned.as_arrays(s_n)
-        c_arr = self.children.as_arrays()
+        assigned, children = self.assigned, self.children
+        key = (assigned.version, children.version)
         cached = self._located
-        if cached is not None and cached[0] is a_arr and cached[1] is c_arr:
-            return cached[2]
-        keys, rows = a_arr[0], a_arr[1]
-        mt = member_table[keys]
-        seen = (rows >= 0) & (mt >= 0)
-        lm_a, lp_a = mt[seen], rows[seen]
-        if len(c_arr[4]):
-            out = (np.concatenate([lm_a, c_arr[4]]), np.concatenate([lp_a, c_arr[5]]), len(lm_a))
-        else:
-            out = (lm_a, lp_a, len(lm_a))
-        self._located = (a_arr, c_arr, out)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        lm_l, lp_l = [], []
+        for g, v in assigned.items():
+            for mk, p in zip(member_lists[g], v[0]):
+                if p >= 0:
+                    lm_l.append(mk)
+                    lp_l.append(p)
+        n_a = len(lm_l)
+        for mk, (p, st, _) in children.items():
+            if p >= 0 and st == _OBSERVED:
+                lm_l.append(mk)
+                lp_l.append(p)
+        out = (np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a)
+        self._located = (key, out)
         return out
 
     @classmethod

@@ -63,7 +63,7 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
         presence = [frozenset(g for g, *_ in sol) for sol in comp]
         lm, lp = [], []
         if tables.any_ranges:  # everything located but the component's own groups
-            lm, lp, n_a = state.located(tables.member_table)
+            lm, lp, n_a = state.located(tables.member_lists)
             if any(g in assigned for g in groups):
                 mine = np.zeros(tables.n_groups, dtype=bool)
                 mine[groups] = True
@@ -374,8 +374,8 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     """
     if not tables.any_ranges or not tables.child_levels:
         return
-    parent = tables.parent_list
-    lm, lp, _ = state.located(tables.member_table)
+    parent, child_result = tables.parent_list, state.children
+    lm, lp, _ = state.located(tables.member_lists)
     for level in tables.child_levels:
         located_groups = np.bincount(tables.marker_group[lm], minlength=tables.n_groups).tolist()
         ready = []
@@ -386,9 +386,14 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
             if p >= 0 and located_groups[p] >= 1 and near >= 2:
                 ready.append(g)
         if ready:
+            n_before = len(child_result)
             assign_children(tables, state, ready, lm, lp)
             # placing children only adds markers (at the end of the children): located grows by them
-            lm, lp, _ = state.located(tables.member_table)
+            extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
+                     if p >= 0 and st == _OBSERVED]
+            if extra:
+                e = np.array(extra, dtype=np.int64)
+                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
 
 def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float = 0.8) -> None:
     """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
@@ -509,7 +514,7 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
     todo += [g for g in tb.child_order if any(m not in child_result for m in tb.member_lists[g])]
     if not todo:
         return
-    lm, lp, _ = state.located(tb.member_table)
+    lm, lp, _ = state.located(tb.member_lists)
     if len(lm) < 2:
         return
     located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups).tolist()

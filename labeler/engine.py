@@ -354,7 +354,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
                 confidence[mk] = 1.0 / n_opt
         row += n_opt
     if child_result:
-        mk, p, st, c, _, _ = child_result.as_arrays()
+        mk, p, st, c = child_result.as_arrays()
         status[mk] = st
         confidence[mk] = c
         on = p >= 0

@@ -103,21 +103,34 @@ class Children(_Remembering):
     """Marker -> (point or -1, status code, confidence): a dict that remembers its arrays.
 
     ``arrays`` (set by :meth:`as_arrays`, None after any change) is ``(marker (H,),
-    point (H,), status (H,) int64, confidence (H,) float64, observed marker (H',),
-    observed point (H',))``, the last two the children observed on a point, in order.
+    point (H,), status (H,) int64, confidence (H,) float64)`` in order; :meth:`observed`
+    gives the children observed on a point.
     """
 
-    __slots__ = ()
+    __slots__ = ("_observed",)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._observed = None
 
     def as_arrays(self):
         """The arrays of ``arrays`` (built once between changes)."""
         if self.arrays is None:
-            mk = np.array(list(self), dtype=np.int64)
-            v = np.array(list(self.values()), dtype=np.float64).reshape(len(mk), 3)  # exact for the ints
-            p, st = v[:, 0].astype(np.int64), v[:, 1].astype(np.int64)
-            obs = (p >= 0) & (st == _OBSERVED)
-            self.arrays = (mk, p, st, v[:, 2].copy(), mk[obs], p[obs])
+            vals = list(self.values())
+            self.arrays = (np.array(list(self), dtype=np.int64), np.array([v[0] for v in vals], dtype=np.int64),
+                           np.array([v[1] for v in vals], dtype=np.int64),
+                           np.array([v[2] for v in vals], dtype=np.float64))
         return self.arrays
+
+    def observed(self):
+        """``(marker (H',), point (H',))`` int64 of the children observed on a point, in order (cached)."""
+        cached = self._observed
+        if cached is None or cached[0] != self.version:
+            on = [(mk, p) for mk, (p, st, _) in self.items() if p >= 0 and st == _OBSERVED]
+            cached = (self.version, np.array([x[0] for x in on], dtype=np.int64),
+                      np.array([x[1] for x in on], dtype=np.int64))
+            self._observed = cached
+        return cached[1], cached[2]
 
 
 @dataclass(eq=False)

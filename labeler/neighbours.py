@@ -205,7 +205,7 @@ def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: flo
         return
     tb = tables
     keys, rows, n_conf, _ = assigned.as_arrays(tb.slots)
-    ch_m, ch_p, ch_st, _, _, _ = child_result.as_arrays()
+    ch_m, ch_p, ch_st, _ = child_result.as_arrays()
     ch_obs = (ch_p >= 0) & (ch_st == _OBSERVED)
     dropped = _validate_weak(keys, rows, n_conf, ch_m, ch_obs, ch_p, state.used, tb.member_table, tb.n_g,
                              tb.n_groups, tb.n_markers, tb.marker_group, tb.range_known, tb.range_lo, tb.range_hi,
@@ -343,7 +343,7 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
     amb_keys = np.fromiter(ambiguous, dtype=np.int64, count=len(ambiguous))
     amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
     amb_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
-    ch_m, ch_p = state.children.as_arrays()[4:]
+    ch_m, ch_p = state.children.observed()
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
     kind, opts, n_opts, n_best, pe_best = settle_ties(
         tables.member_table, tables.marker_group, tables.range_known, tables.mean, tables.zden, state.table.d,
@@ -409,14 +409,15 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
     if not len(tables.joint_child):
         return
+    tb = tables
+    if all((c in assigned or c in ambiguous) and (p in assigned or p in ambiguous) for c, p in tb.joint_list):
+        return  # no group of a joint missing
     if len(used) - np.count_nonzero(used) < 2:
         return
-    tb = tables
-    keys, rows = assigned.as_arrays(tb.slots)[:2]
-    placed = keys[(tb.n_g[keys] >= 3) & (np.count_nonzero(rows >= 0, axis=1) >= 3)].tolist()
+    members = tb.member_lists
+    placed = {g for g, (a, _, _) in assigned.items() if len(members[g]) >= 3 and len(a) - a.count(-1) >= 3}
     if not placed:
         return
-    placed = set(placed)
     wanted = [(k, g, h, side) for k, (c, p) in enumerate(tb.joint_list)
               for g, h, side in ((c, p, 0), (p, c, 1))
               if h in placed and g not in assigned and g not in ambiguous]
@@ -424,9 +425,8 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
         return
     # the poses of the placed groups next to a missing one (each fit on its own: the same as all at once)
     groups = sorted({h for _, _, h, _ in wanted})
-    at = {g: i for i, g in enumerate(keys.tolist())}
     gi = np.array(groups, dtype=np.int64)
-    aa = rows[[at[g] for g in groups]]
+    aa = np.array([assigned[g][0] for g in groups], dtype=np.int64)
     r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
     row = {g: i for i, g in enumerate(groups)}
     targets: dict = {}
@@ -440,7 +440,7 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     start = np.array(list(accumulate([len(targets[g]) for g in tg], initial=0)), dtype=np.int64)
     placed_m = np.zeros(tb.n_markers, dtype=bool)
     if child_result:
-        placed_m[child_result.as_arrays()[0]] = True
+        placed_m[list(child_result)] = True
     out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start,
                                     np.array([e[0] for e in entries]), np.array([e[1] for e in entries]),
                                     np.array([e[2] for e in entries]), tb.member_table, tb.n_g, tb.model, tb.mean,
@@ -550,12 +550,13 @@ def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, acc
     if not child:
         return
     tb = tables
-    acc = np.ones(tb.n_groups, dtype=bool)
+    acc = tb.all_groups  # read only below
     if accept is not None:
-        acc[:] = False
+        acc = np.zeros(tb.n_groups, dtype=bool)
         acc[list(accept)] = True
-    pair = np.zeros(tb.n_groups, dtype=bool)
+    pair = tb.no_groups
     if min_pair:
+        pair = np.zeros(tb.n_groups, dtype=bool)
         pair[list(min_pair)] = True
     out_m, out_p, out_s, out_c = place_children(
         tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, tb.tol, tb.marker_group, state.table.d,

@@ -23,6 +23,11 @@ from labeler.markerset import MarkerSet
 __all__ = ["SearchSettings", "SearchTables"]
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True)
 class SearchSettings:
     """Numeric options of the per-frame search (see :class:`labeler.search.Labeler` for each)."""
@@ -121,6 +126,8 @@ class SearchTables:
         ``(joint_child, joint_parent)`` of each joint as plain Python ints.
     joints_by_group : (parent (G,), centre in parent (G, 3), centre in group (G, 3))
         The same per group, as :func:`labeler.trajectories.joint_mates` takes them.
+    all_groups, no_groups : (G,) bool
+        All True, all False (read-only masks for the steps that take a mask of groups).
     settings : SearchSettings
         The options the tables were built with (the steps read their margins here).
     """
@@ -170,6 +177,8 @@ class SearchTables:
     joint_gate: np.ndarray
     joint_list: tuple
     joints_by_group: tuple
+    all_groups: np.ndarray
+    no_groups: np.ndarray
     settings: SearchSettings
 
     @classmethod
@@ -277,5 +286,6 @@ class SearchTables:
             child_order=tuple(ordered), child_levels=child_levels, contest_pairs=contest_pairs,
             joint_child=joint_child, joint_parent=joint_parent, joint_in_group=joint_in_group,
             joint_in_parent=joint_in_parent, joint_gate=joint_gate, joints_by_group=(jparent, jp, jg),
+            all_groups=_read_only(np.ones(g, dtype=bool)), no_groups=_read_only(np.zeros(g, dtype=bool)),
             settings=settings,
         )

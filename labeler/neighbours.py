@@ -340,20 +340,29 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
         return
     s_n = tables.slots
     a_keys, a_rows = assigned.as_arrays(s_n)[:2]
-    amb_keys = np.fromiter(ambiguous, dtype=np.int64, count=len(ambiguous))
-    amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
-    amb_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
+    if ambiguous:
+        amb_keys = np.array(list(ambiguous), dtype=np.int64)
+        amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
+        amb_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
+    else:
+        amb_keys, amb_opts, amb_start = np.zeros(0, np.int64), np.zeros((0, s_n), np.int64), np.zeros(1, np.int64)
     ch_m, ch_p = state.children.observed()
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
     kind, opts, n_opts, n_best, pe_best = settle_ties(
         tables.member_table, tables.marker_group, tables.range_known, tables.mean, tables.zden, state.table.d,
         grp, assign, n_conf, pen, res, a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p,
         np.array(todo, dtype=np.int64), state.used, float(chi), float(tables.settings.neighbour_margin))
-    for t in np.flatnonzero(kind).tolist():
+    kind = kind.tolist()
+    if not any(kind):
+        return
+    n_opts, n_best, pe_best = n_opts.tolist(), n_best.tolist(), pe_best.tolist()
+    for t, k in enumerate(kind):
+        if not k:
+            continue
         g = todo[t]
-        if kind[t] == 1:
+        if k == 1:
             ambiguous.pop(g, None)
-            assigned[g] = (tuple(opts[t, 0].tolist()), int(n_best[t]), float(pe_best[t]))
+            assigned[g] = (tuple(opts[t, 0].tolist()), n_best[t], pe_best[t])
         else:
             assigned.pop(g, None)
             ambiguous[g] = [tuple(o) for o in opts[t, : n_opts[t]].tolist()]

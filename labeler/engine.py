@@ -37,6 +37,7 @@ from numba import njit
 
 from labeler.distances import CONFIRM_CHI2, CONFIRM_MAX, MAX_PER_TASK, FrameTable, frame_table, search_frame
 from labeler.frame_state import FrameState
+from labeler.joints import cached_pose
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, pose_fit
@@ -80,16 +81,14 @@ _OBSERVED, _ESTIMATED, _MISSING = int(Status.OBSERVED), int(Status.ESTIMATED), i
 
 @njit(cache=True, nogil=True)
 def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
-                  confidence):
+                  confidence, key, rot, trans):
     """Write the located rigid and small groups' markers into a frame's answer (in place).
 
     Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
     group's unobserved markers are estimated at the pose fitted to its observed ones (half that
-    confidence).
+    confidence; the pose from the frame's cache ``key, rot, trans``, :func:`labeler.joints.cached_pose`).
     """
     slots = member_table.shape[1]
-    q = np.zeros((slots, 3))
-    w = np.zeros(slots)
     for r in range(len(groups)):
         g = groups[r]
         base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
@@ -108,20 +107,15 @@ def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, 
                 need = True
         if not need or n_g[g] < 3:
             continue
-        for s in range(slots):
-            p = assign[r, s]
-            ok = p >= 0 and member_table[g, s] >= 0
-            w[s] = 1.0 if ok else 0.0
-            for c in range(3):
-                q[s, c] = x[max(p, 0), c]
-        rot, t = pose_fit(model[g], q, w)
+        cached_pose(g, assign[r], model, member_table, x, key, rot, trans)
+        rot_g, t = rot[g], trans[g]
         for s in range(slots):
             mk = member_table[g, s]
             if mk < 0 or assign[r, s] >= 0:
                 continue
             for c in range(3):
-                positions[mk, c] = (model[g, s, 0] * rot[c, 0] + model[g, s, 1] * rot[c, 1]
-                                    + model[g, s, 2] * rot[c, 2]) + t[c]
+                positions[mk, c] = (model[g, s, 0] * rot_g[c, 0] + model[g, s, 1] * rot_g[c, 1]
+                                    + model[g, s, 2] * rot_g[c, 2]) + t[c]
             status[mk] = _ESTIMATED
             confidence[mk] = 0.5 * base
 
@@ -323,7 +317,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
             n_c = n_c + np.array([joints_agree.get(g, 0) for g in ga.tolist()], dtype=np.int64)
         n_arr = np.minimum(n_c, tb.n_g[ga]).astype(np.float64)
         _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
-                      labels, positions, status, confidence)
+                      labels, positions, status, confidence, *state.poses(tb.n_groups, tb.slots))
     rows = [(g, o) for g, options in ambiguous.items() for o in options]
     est = None
     if rows:  # batched weighted fits of the model onto each ambiguous option's points

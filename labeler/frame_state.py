@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from labeler.distances import FrameTable
+from labeler.joints import pose_cache
 from labeler.status import Status
 
 __all__ = ["FrameState", "Assignments", "Children"]
@@ -151,6 +152,9 @@ class FrameState:
     children : Children (dict of int -> (int, int, float))
         Marker placed from its neighbours -> (point or -1, status code, confidence), in the order placed
         (its arrays: :meth:`Children.as_arrays`).
+
+    The derived arrays (:meth:`located`, :meth:`poses`) are kept with the state, so that the
+    steps between two changes share them.
     """
 
     table: FrameTable
@@ -159,6 +163,13 @@ class FrameState:
     ambiguous: dict = field(default_factory=dict)
     children: Children = field(default_factory=Children)
     _located: tuple = field(default=None, repr=False)
+    _poses: tuple = field(default=None, repr=False)
+
+    def poses(self, n_groups: int, slots: int) -> tuple:
+        """The frame's pose cache (:func:`labeler.joints.pose_cache`): each group's pose, fitted once per assignment."""
+        if self._poses is None:
+            self._poses = pose_cache(n_groups, slots)
+        return self._poses
 
     def located(self, member_lists: tuple):
         """Everything located so far: ``(marker (L,), point (L,), n_assigned)`` int64.

@@ -6,7 +6,10 @@ rigid parent, the joint centre in both groups' model frames
 located in a frame (their point per slot), :func:`joint_edges` fits each
 group's pose to its points and tells, joint by joint, whether the two poses
 place the centre within the joint's gate of each other. Compiled (numba):
-:mod:`labeler.neighbours` calls it several times per frame.
+:mod:`labeler.neighbours` calls it several times per frame, so the poses are
+kept in a per-frame cache (:func:`pose_cache`, :func:`cached_pose`: a group's
+pose is fitted once per assignment) that the answer's estimates
+(:func:`labeler.engine.assemble`) read too.
 """
 from __future__ import annotations
 
@@ -16,10 +19,58 @@ from numba import njit
 from labeler.rigid import pose_fit
 from labeler.tables import SearchTables
 
-__all__ = ["joint_edges", "joint_tallies"]
+__all__ = ["joint_edges", "joint_tallies", "pose_cache", "cached_pose", "cached_poses"]
 
 
-def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray):
+def pose_cache(n_groups: int, slots: int):
+    """An empty per-frame pose cache: ``(key (G, S) int64, rotation (G, 3, 3), translation (G, 3))``.
+
+    ``key[g]`` is the assignment (point per slot) group g's pose was fitted to, -2 for none yet.
+    """
+    return np.full((n_groups, slots), -2, dtype=np.int64), np.zeros((n_groups, 3, 3)), np.zeros((n_groups, 3))
+
+
+@njit(cache=True, nogil=True)
+def cached_pose(g, a_row, model, member_table, x, key, rot, trans):
+    """Make ``rot[g]``, ``trans[g]`` the pose of group ``g`` fitted to assignment ``a_row`` (S,) (compiled).
+
+    The weighted fit (:func:`labeler.rigid.pose_fit`) of the group's model onto its observed points
+    ``x[a_row]``, once per assignment: when ``key[g]`` already equals ``a_row`` nothing is fitted.
+    """
+    slots = member_table.shape[1]
+    same = True
+    for s in range(slots):
+        if key[g, s] != a_row[s]:
+            same = False
+            break
+    if same:
+        return
+    q = np.empty((slots, 3))
+    w = np.zeros(slots)
+    for s in range(slots):
+        p = a_row[s]
+        ok = p >= 0 and member_table[g, s] >= 0
+        w[s] = 1.0 if ok else 0.0
+        for c in range(3):
+            q[s, c] = x[max(p, 0), c]
+    rot[g], trans[g] = pose_fit(model[g], q, w)
+    for s in range(slots):
+        key[g, s] = a_row[s]
+
+
+@njit(cache=True, nogil=True)
+def cached_poses(groups, assign, model, member_table, x, key, rot, trans):
+    """:func:`cached_pose` of each ``groups[r]`` with ``assign[r]``; their rotations (R, 3, 3) and translations (R, 3)."""
+    out_r = np.empty((len(groups), 3, 3))
+    out_t = np.empty((len(groups), 3))
+    for r in range(len(groups)):
+        cached_pose(groups[r], assign[r], model, member_table, x, key, rot, trans)
+        out_r[r] = rot[groups[r]]
+        out_t[r] = trans[groups[r]]
+    return out_r, out_t
+
+
+def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray, cache=None):
     """The learned joints between located rigid groups, and which of them disagree.
 
     Parameters
@@ -32,6 +83,8 @@ def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign:
         fewer than 3, take no part.
     assign : (P, S) int64
         Point index per group slot, -1 unseen.
+    cache : tuple, optional
+        The frame's :func:`pose_cache` (poses fitted here are kept in it).
 
     Returns
     -------
@@ -40,13 +93,15 @@ def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign:
     bad : (E,) bool
         The two groups' poses put the joint centre farther apart than its gate.
     """
+    key, rot, trans = cache if cache is not None else pose_cache(tables.n_groups, tables.slots)
     return _joint_edges(tables.n_g, tables.member_table, tables.model, x, groups, assign, tables.joint_child,
-                        tables.joint_parent, tables.joint_in_group, tables.joint_in_parent, tables.joint_gate)
+                        tables.joint_parent, tables.joint_in_group, tables.joint_in_parent, tables.joint_gate, key, rot,
+                        trans)
 
 
 @njit(cache=True, nogil=True)
 def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint_parent, joint_in_group,
-                 joint_in_parent, joint_gate):
+                 joint_in_parent, joint_gate, key, rot, trans):
     n_groups = len(n_g)
     slots = member_table.shape[1]
     row = np.full(n_groups, -1, np.int64)
@@ -66,25 +121,10 @@ def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint
     bad = np.zeros(len(edges), np.bool_)
     if len(edges) == 0:
         return edges, bad
-    fitted = np.zeros(n_groups, np.bool_)
-    rot = np.zeros((n_groups, 3, 3))
-    trans = np.zeros((n_groups, 3))
-    q = np.zeros((slots, 3))
-    w = np.zeros(slots)
     for e in range(len(edges)):
         k = edges[e]
         for g in (joint_child[k], joint_parent[k]):
-            if fitted[g]:
-                continue
-            r = row[g]
-            for s in range(slots):
-                p = assign[r, s]
-                ok = p >= 0 and member_table[g, s] >= 0
-                w[s] = 1.0 if ok else 0.0
-                for c in range(3):
-                    q[s, c] = x[max(p, 0), c]
-            rot[g], trans[g] = pose_fit(model[g], q, w)
-            fitted[g] = True
+            cached_pose(g, assign[row[g]], model, member_table, x, key, rot, trans)
         c_, p_ = joint_child[k], joint_parent[k]
         dist2 = 0.0
         for i in range(3):
@@ -98,7 +138,7 @@ def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint
 
 
 def joint_tallies(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign: np.ndarray, sol_start: np.ndarray,
-                  sol_groups: np.ndarray, sol_assign: np.ndarray):
+                  sol_groups: np.ndarray, sol_assign: np.ndarray, cache=None):
     """Per answer of a tied component, its (agreeing, broken) learned joints with the located groups.
 
     Parameters
@@ -110,20 +150,23 @@ def joint_tallies(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assig
     sol_start : (N + 1,) int64
         Answer n is the entries ``sol_start[n]:sol_start[n + 1]`` of ``sol_groups``, ``sol_assign``
         ((E,), (E, S)); an entry takes the place of the located answer of its group.
+    cache : tuple, optional
+        The frame's :func:`pose_cache`.
 
     Returns
     -------
     agree, broken : (N,) int64
         Counts over :func:`joint_edges` of the located groups with the answer's entries.
     """
+    key, rot, trans = cache if cache is not None else pose_cache(tables.n_groups, tables.slots)
     return _joint_tallies(tables.n_g, tables.member_table, tables.model, x, groups, assign, sol_start, sol_groups,
                           sol_assign, tables.joint_child, tables.joint_parent, tables.joint_in_group,
-                          tables.joint_in_parent, tables.joint_gate)
+                          tables.joint_in_parent, tables.joint_gate, key, rot, trans)
 
 
 @njit(cache=True, nogil=True)
 def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_groups, sol_assign, joint_child,
-                   joint_parent, joint_in_group, joint_in_parent, joint_gate):
+                   joint_parent, joint_in_group, joint_in_parent, joint_gate, key, rot, trans):
     n_sol = len(sol_start) - 1
     agree = np.zeros(n_sol, np.int64)
     broken = np.zeros(n_sol, np.int64)
@@ -155,7 +198,7 @@ def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_g
             aa[i] = sol_assign[e]
             i += 1
         _, bad = _joint_edges(n_g, member_table, model, x, gs, aa, joint_child, joint_parent, joint_in_group,
-                              joint_in_parent, joint_gate)
+                              joint_in_parent, joint_gate, key, rot, trans)
         for b in bad:
             if b:
                 broken[n] += 1

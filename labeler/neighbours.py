@@ -29,8 +29,7 @@ from itertools import accumulate
 import numpy as np
 from numba import njit
 
-from labeler.joints import joint_edges, joint_tallies
-from labeler.rigid import rigid_poses
+from labeler.joints import cached_poses, joint_edges, joint_tallies
 from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_OBSERVED
@@ -85,7 +84,7 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
                 if costs[order[1]] - costs[order[0]] > tables.settings.neighbour_margin:
                     pick = order[0]
         if pick is None and len(tables.joint_child):
-            pick = _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned)
+            pick = _pick_by_joints(tables, state, sol_start, sol_groups, sol_assign)
         if pick is None and not final:
             undecided.append(comp)
             continue
@@ -141,7 +140,7 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
     table, used, assigned = state.table, state.used, state.assigned
     joints = tables.joint_list
     while True:
-        edges, bad = _assigned_joint_edges(tables, table, assigned)
+        edges, bad = _assigned_joint_edges(tables, state)
         if not len(edges):
             return {}
         agree: dict = {}
@@ -160,7 +159,7 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
                 if q >= 0:
                     used[q] = False
 
-def _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned):
+def _pick_by_joints(tables, state, sol_start, sol_groups, sol_assign):
     """The answer of a component that agrees best with the learned joints, when it is clearly best.
 
     Each answer (the entries ``sol_start[n]:sol_start[n + 1]`` of
@@ -169,8 +168,9 @@ def _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned):
     breaks no joint and has more agreeing joints than every other answer
     (which then break one, or explain less) is taken. None otherwise.
     """
-    keys, rows = assigned.as_arrays(tables.slots)[:2]
-    agree, broken = joint_tallies(tables, table.x, keys, rows, sol_start, sol_groups, sol_assign)
+    keys, rows = state.assigned.as_arrays(tables.slots)[:2]
+    agree, broken = joint_tallies(tables, state.table.x, keys, rows, sol_start, sol_groups, sol_assign,
+                                  cache=state.poses(tables.n_groups, tables.slots))
     tallies = list(zip(agree.tolist(), broken.tolist()))
     if not any(n for n, _ in tallies):
         return None
@@ -182,12 +182,13 @@ def _pick_by_joints(tables, table, sol_start, sol_groups, sol_assign, assigned):
     return None
 
 
-def _assigned_joint_edges(tables, table, assigned):
-    """:func:`_joint_edges` of the assigned groups (``assigned``: group -> (assignment, n, penalty))."""
+def _assigned_joint_edges(tables, state):
+    """:func:`labeler.joints.joint_edges` of the assigned groups (poses from the frame's cache)."""
+    assigned = state.assigned
     if not assigned:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
     gs, aa = assigned.as_arrays(tables.slots)[:2]
-    return joint_edges(tables, table.x, gs, aa)
+    return joint_edges(tables, state.table.x, gs, aa, cache=state.poses(tables.n_groups, tables.slots))
 
 
 def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: float = 0.25) -> None:
@@ -434,9 +435,8 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
         return
     # the poses of the placed groups next to a missing one (each fit on its own: the same as all at once)
     groups = sorted({h for _, _, h, _ in wanted})
-    gi = np.array(groups, dtype=np.int64)
-    aa = np.array([assigned[g][0] for g in groups], dtype=np.int64)
-    r, t = rigid_poses(tb.model[gi], table.x[np.maximum(aa, 0)], (aa >= 0) & (tb.member_table[gi] >= 0))
+    r, t = cached_poses(np.array(groups, dtype=np.int64), np.array([assigned[g][0] for g in groups], dtype=np.int64),
+                        tb.model, tb.member_table, table.x, *state.poses(tb.n_groups, tb.slots))
     row = {g: i for i, g in enumerate(groups)}
     targets: dict = {}
     for k, g, h, side in wanted:

@@ -652,7 +652,11 @@ def _turn_onto(u, v):
     near opposite (no unique smallest rotation)."""
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
     v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    k = np.cross(u, v)
+    # np.cross's own products and differences, without its generic axis handling (the same bits)
+    k = np.empty_like(u)
+    k[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    k[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    k[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
     c = np.einsum("bi,bi->b", u, v)
     kx = np.zeros((len(u), 3, 3))
     kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]

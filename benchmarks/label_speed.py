@@ -25,7 +25,8 @@ with pig), fitted and corrupted as ``labeler evaluate --dropout 0.1 --ghosts 3
 its time shared out over the frames), as a list of ``{"trial", "frames",
 "median_ms_per_frame", "p99_ms_per_frame"}`` (with
 ``cpu_mean_ms_per_frame``, the thread CPU time of the whole ``label_trial``
-per frame, ``accuracy`` and ``wrong_label_rate``); empty, with a note, when ``/work/shared/data`` (or
+per frame, ``accuracy`` and ``wrong_label_rate``; timed on a second pass over the
+trial, the first loading the compiled kernels); empty, with a note, when ``/work/shared/data`` (or
 ``--data``) is absent.
 """
 from __future__ import annotations
@@ -240,7 +241,9 @@ def run_real(data_dir):
         if not path.exists():
             continue
         labeler, frames, truth = real_trial_case(path, groups)
-        labeler.label_trial(frames[:50])  # warm-up (imports, the compiled kernels' caches, trial pass included)
+        # warm-up: the whole trial once, so that every compiled kernel it needs is loaded from the cache
+        # (a rarely needed one, first met in the timed pass, would add its one-time load of ~40 ms to a frame)
+        labeler.label_trial(frames)
         c0 = time.thread_time()
         res = labeler.label_trial(frames)
         cpu_ms = (time.thread_time() - c0) * 1e3

@@ -88,17 +88,16 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
         if pick is None and not final:
             undecided.append(comp)
             continue
-        for sol in comp:
-            for _, a, _, _, _ in sol:
-                for p in a:
-                    if p >= 0:
-                        used[p] = False
+        freed = [p for sol in comp for x in sol for p in x[1] if p >= 0]
+        if freed:
+            used[freed] = False
+        taken = []
         if pick is not None:
             for g, a, n, pe, _ in comp[pick]:
                 assigned[g] = (a, n, pe)
-                for p in a:
-                    if p >= 0:
-                        used[p] = True
+                taken += [p for p in a if p >= 0]
+            if taken:
+                used[taken] = True
             continue
         for g in groups:
             opts, info = [], None
@@ -112,10 +111,9 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
                 assigned[g] = (opts[0], info[2], info[3])
             else:
                 ambiguous[g] = opts
-            for opt in opts:
-                for p in opt:
-                    if p >= 0:
-                        used[p] = True
+            taken += [p for opt in opts for p in opt if p >= 0]
+        if taken:
+            used[taken] = True
     return undecided
 
 def check_joints(tables: SearchTables, state: FrameState) -> dict:

@@ -307,9 +307,12 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     table, assigned, ambiguous, child_result = state.table, state.assigned, state.ambiguous, state.children
     tb = tables
     m = tb.n_markers
-    labels = np.full(k, -1, dtype=np.int64)
-    positions = np.full((m, 3), np.nan)
-    status = np.full(m, _MISSING, dtype=np.int8)
+    labels = np.empty(k, dtype=np.int64)  # filled in place: what np.full does, without its overhead
+    labels.fill(-1)
+    positions = np.empty((m, 3))
+    positions.fill(np.nan)
+    status = np.empty(m, dtype=np.int8)
+    status.fill(_MISSING)
     confidence = np.zeros(m)
     if assigned:
         ga, a_arr, n_c, pe_arr = assigned.as_arrays(tb.slots)

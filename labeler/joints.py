@@ -27,7 +27,9 @@ def pose_cache(n_groups: int, slots: int):
 
     ``key[g]`` is the assignment (point per slot) group g's pose was fitted to, -2 for none yet.
     """
-    return np.full((n_groups, slots), -2, dtype=np.int64), np.zeros((n_groups, 3, 3)), np.zeros((n_groups, 3))
+    key = np.empty((n_groups, slots), dtype=np.int64)
+    key.fill(-2)
+    return key, np.zeros((n_groups, 3, 3)), np.zeros((n_groups, 3))
 
 
 @njit(cache=True, nogil=True)

@@ -8,6 +8,13 @@ built by :func:`labeler.engine.label_points` for each frame and read and
 changed by the steps of :mod:`labeler.engine` and :mod:`labeler.neighbours`
 (plain functions of the frozen :class:`labeler.tables.SearchTables` and this
 state); nothing in it outlives the frame.
+
+What the steps derive from it is kept with it until the next change, so that
+consecutive steps share one conversion: the dicts remember their arrays
+(:meth:`Assignments.as_arrays`, :meth:`Children.as_arrays`,
+:meth:`Children.observed`), :meth:`FrameState.located` the located markers,
+:meth:`FrameState.poses` each group's pose per assignment (the skeleton
+checks, the joint placement and the answer's estimates fit a pose once).
 """
 from __future__ import annotations
 

@@ -436,22 +436,25 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     r, t = cached_poses(np.array(groups, dtype=np.int64), np.array([assigned[g][0] for g in groups], dtype=np.int64),
                         tb.model, tb.member_table, table.x, *state.poses(tb.n_groups, tb.slots))
     row = {g: i for i, g in enumerate(groups)}
-    targets: dict = {}
-    for k, g, h, side in wanted:
-        mine, theirs = ((tb.joint_in_group[k], tb.joint_in_parent[k]) if side == 0
-                        else (tb.joint_in_parent[k], tb.joint_in_group[k]))
-        centre = r[row[h]] @ theirs + t[row[h]]
-        targets.setdefault(g, []).append((centre, mine, 0.5 * tb.joint_gate[k]))
+    targets: dict = {}  # missing group -> its entries of wanted, in order
+    for e, (_, g, _, _) in enumerate(wanted):
+        targets.setdefault(g, []).append(e)
     tg = list(targets)
-    entries = [e for g in tg for e in targets[g]]
+    order = [e for g in tg for e in targets[g]]
     start = np.array(list(accumulate([len(targets[g]) for g in tg], initial=0)), dtype=np.int64)
+    ks = np.array([wanted[e][0] for e in order], dtype=np.int64)
+    sides = np.array([wanted[e][3] for e in order], dtype=np.int64)
+    ends = tb.joint_ends  # (J, 2, 3): the joint centre in the child's and in the parent's frame
+    mine, theirs = ends[ks, sides], ends[ks, 1 - sides]
+    centre = np.empty((len(order), 3))
+    for i, e in enumerate(order):
+        h = row[wanted[e][2]]
+        centre[i] = r[h] @ theirs[i] + t[h]
     placed_m = np.zeros(tb.n_markers, dtype=bool)
     if child_result:
         placed_m[list(child_result)] = True
-    out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start,
-                                    np.array([e[0] for e in entries]), np.array([e[1] for e in entries]),
-                                    np.array([e[2] for e in entries]), tb.member_table, tb.n_g, tb.model, tb.mean,
-                                    tb.tol)
+    out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start, centre,
+                                    mine, 0.5 * tb.joint_gate[ks], tb.member_table, tb.n_g, tb.model, tb.mean, tb.tol)
     for mk, q in zip(out_m.tolist(), out_p.tolist()):
         child_result[mk] = (q, STATUS_OBSERVED, confidence)
 

@@ -122,6 +122,8 @@ class SearchTables:
         The joint centre in the child's and in the parent's model frame.
     joint_gate : (J,) float64, mm
         ``joint_gate_mm + joint_gate_scale * joint_spread_mm``.
+    joint_ends : (J, 2, 3) float64, mm
+        ``joint_in_group`` and ``joint_in_parent`` side by side (index 0: the child's frame, 1: the parent's).
     joint_list : tuple of (int, int)
         ``(joint_child, joint_parent)`` of each joint as plain Python ints.
     joints_by_group : (parent (G,), centre in parent (G, 3), centre in group (G, 3))
@@ -175,6 +177,7 @@ class SearchTables:
     joint_in_group: np.ndarray
     joint_in_parent: np.ndarray
     joint_gate: np.ndarray
+    joint_ends: np.ndarray
     joint_list: tuple
     joints_by_group: tuple
     all_groups: np.ndarray
@@ -268,6 +271,7 @@ class SearchTables:
             n_markers=m, n_groups=g, marker_group=np.asarray(ms.marker_group, dtype=np.int64), parent=parent,
             parent_list=parent_list, near_groups=tuple(near_groups), rigid_list=tuple(rigid.tolist()),
             joint_list=tuple(zip(joint_child.tolist(), joint_parent.tolist())),
+            joint_ends=np.stack([joint_in_group, joint_in_parent], axis=1).reshape(-1, 2, 3),
             members=members, member_lists=tuple(tuple(x.tolist()) for x in members), n_g=n_g, slots=s, member_table=table, slot=slot, rigid=rigid,
             need=np.minimum(n_g, 4),
             # a large group seen by its triangle only is more likely a chance triple of other points than a

@@ -444,8 +444,8 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     start = np.array(list(accumulate([len(targets[g]) for g in tg], initial=0)), dtype=np.int64)
     ks = np.array([wanted[e][0] for e in order], dtype=np.int64)
     sides = np.array([wanted[e][3] for e in order], dtype=np.int64)
-    ends = tb.joint_ends  # (J, 2, 3): the joint centre in the child's and in the parent's frame
-    mine, theirs = ends[ks, sides], ends[ks, 1 - sides]
+    ends = tb.joint_ends.reshape(-1, 3)  # row 2 k: joint k's centre in the child's frame, 2 k + 1: the parent's
+    mine, theirs = ends[2 * ks + sides], ends[2 * ks + 1 - sides]
     centre = np.empty((len(order), 3))
     for i, e in enumerate(order):
         h = row[wanted[e][2]]

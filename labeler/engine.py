@@ -40,7 +40,7 @@ from labeler.frame_state import FrameState
 from labeler.joints import cached_pose
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
-from labeler.rigid import fit_rigid, pose_fit
+from labeler.rigid import fit_rigid
 from labeler.selection import component_packings, packing_plan
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables

@@ -135,7 +135,7 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
     """
     if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
         return {}
-    table, used, assigned = state.table, state.used, state.assigned
+    used, assigned = state.used, state.assigned
     joints = tables.joint_list
     while True:
         edges, bad = _assigned_joint_edges(tables, state)

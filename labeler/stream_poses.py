@@ -17,7 +17,7 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-from labeler.rigid import rigid_poses
+from labeler.rigid import pose_fit
 
 __all__ = ["PoseSteps"]
 
@@ -106,113 +106,57 @@ class PoseSteps:
         return refused
 
     def _poses(self, x, row, out, est, est_conf, contra):
+        """Fit each rigid group to its labeled points (outliers dropped), pose the groups showing 1-2 markers
+        from them and their joints, name the free points a pose puts at a hidden marker, estimate the hidden
+        markers and remember the poses (compiled kernels; the naming itself, rare, in Python)."""
+        g_n = len(self._n_g)
         self._pose_age[self._pose_age >= 0] += 1
         self._pose_seen += 1
-        stale = self._pose_age > self.pose_max_age
-        self._pose_age[stale] = -1
+        self._pose_age[self._pose_age > self.pose_max_age] = -1
         point_of = np.full(self._m, -1, dtype=np.int64)
         ok = np.flatnonzero(out >= 0)
         point_of[out[ok]] = ok
-        posed = np.zeros(len(self._n_g), dtype=bool)
+        posed = np.zeros(g_n, dtype=bool)
         cur_r = self._pose_r.copy()
         cur_t = self._pose_t.copy()
         # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
-        last = None
-        for _ in range(2):
-            assign = np.where(self._table >= 0, point_of[np.maximum(self._table, 0)], -1)
-            n_lab = (assign >= 0).sum(axis=1)
-            strong = self._rigid[n_lab[self._rigid] >= 3]
-            if not len(strong):
-                break
-            lab = assign[strong] >= 0
-            # a trajectory that carried this label in the last fit may drift from it (``drift_step_mm`` a frame)
-            tj = row[np.maximum(assign[strong], 0)]
-            mk = self._table[strong]
-            prev = np.where(lab & (self._tr_resid_mk[tj] == mk), self._tr_resid[tj], np.nan)
-            allow = np.where(np.isfinite(prev), np.maximum(self.pose_check_mm, prev + self.drift_step_mm),
-                             self.pose_check_mm)
-            w = lab.astype(np.float64)
-            obs = x[np.maximum(assign[strong], 0)]
-            r, t = rigid_poses(self._model[strong], obs, w)
-            fit = np.matmul(self._model[strong], r.transpose(0, 2, 1)) + t[:, None]
-            res = np.where(lab, np.linalg.norm(fit - obs, axis=2), 0.0)
-            drifted = lab & (res > self.pose_check_mm) & (res <= allow)
-            drifted &= ((lab & ~drifted).sum(axis=1) >= 3)[:, None]
-            over = np.where(lab, res - allow, -np.inf)  # (the drift is measured by the fit to all points)
-            if drifted.any():  # the drifted points do not move the pose: refit without them
-                r, t = rigid_poses(self._model[strong], obs, np.where(drifted, 0.0, w))
-            worst = np.argmax(over, axis=1)
-            bad = over[np.arange(len(strong)), worst] > 0
-            last = (strong, tj, mk, lab, res)
-            cur_r[strong], cur_t[strong] = r, t
-            posed[strong] = True
-            if not bad.any():
-                break
-            for gi, s in zip(strong[bad], worst[bad]):
-                p = assign[gi, s]
-                out[p] = -1
-                point_of[self._table[gi, s]] = -1
-                self._tr_score[row[p], self._table[gi, s]] *= 0.5
-                self._tr_resid[row[p]] = np.nan
-            posed[strong[bad]] = False  # refitted next round
-        if last is not None:  # each fitted trajectory's distance to its pose, for the drift allowance
-            strong, tj, mk, lab, res = last
-            keep = lab & posed[strong][:, None]
-            self._tr_resid[tj[keep]] = res[keep]
-            self._tr_resid_mk[tj[keep]] = mk[keep]
+        # (a trajectory that carried its label in the last fit may drift from it, ``drift_step_mm`` a frame)
+        _fit_groups_kernel(self._table, self._rigid, point_of, self._model, x, row, out, self._tr_score,
+                           self._tr_resid, self._tr_resid_mk, float(self.pose_check_mm), float(self.drift_step_mm),
+                           cur_r, cur_t, posed)
         strong_mask = posed.copy()
-        free = (out < 0) & ~contra
-        if not self.rename_labeled:
-            free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
-        for gi in self._rigid_order:  # parent first: a group held by a joint needs its neighbour posed
-            if posed[gi] or self._pose_age[gi] < 0:
-                continue
-            pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
-            if pose is not None:
-                cur_r[gi], cur_t[gi] = pose
-                posed[gi] = True
-        gp = np.flatnonzero(posed)
-        if len(gp):
-            where_all = np.matmul(self._model[gp], cur_r[gp].transpose(0, 2, 1)) + cur_t[gp][:, None]
-            slots = self._table[gp]
-            hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            cand = np.flatnonzero(free)
+        # groups showing fewer: posed from them, their prediction and their posed neighbours' joints
+        if (~posed[self._rigid_order] & (self._pose_age[self._rigid_order] >= 0)).any():
+            r0, t0 = self._predicted_all(0)
+            _anchored_groups_kernel(self._rigid_order, self._table, self._n_g, self._model, point_of, x,
+                                    self._jt_start, self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr,
+                                    self._pose_age, posed, cur_r, cur_t, r0, t0, 2.0 * self.pose_check_mm)
+        if posed.any():
+            free = (out < 0) & ~contra
+            if not self.rename_labeled:
+                free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
+            where_all = np.empty_like(self._model)
             # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
             # (unless it is young and the point sits close to where it puts the marker)
-            held = strong_mask[gp] | ((slots >= 0) & ~hidden_all).any(axis=1)
-            gate = np.where(held, self.pose_gate_mm,
-                            np.where(self._pose_age[gp] <= self.young_age, 0.5 * self.pose_gate_mm, -1.0))
-            may = hidden_all.any(axis=1) & (gate >= 0)
-            if len(cand) and may.any():
-                gr, sr = np.nonzero(hidden_all & may[:, None])
-                near = cdist(where_all[gr, sr], x[cand]).min(axis=1) <= gate[gr]
-                for a in np.unique(gr[near]):
-                    gi = gp[a]
-                    mem = self._members[gi]
-                    hidden = point_of[mem] < 0
-                    cand = np.flatnonzero(free)
-                    if not len(cand):
-                        break
-                    where = where_all[a, : len(mem)]
-                    d = cdist(where[hidden], x[cand])
-                    if d.min() <= gate[a]:
-                        self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[a])
-                hidden_all = (slots >= 0) & (point_of[np.maximum(slots, 0)] < 0)
-            n_seen = ((slots >= 0) & ~hidden_all).sum(axis=1)
-            conf_g = n_seen / self._n_g[gp] * np.where(strong_mask[gp], 0.5, 0.25)
-            r_, s_ = np.nonzero(hidden_all)
-            est[slots[r_, s_]] = where_all[r_, s_]
-            est_conf[slots[r_, s_]] = conf_g[r_]
+            gate = np.full(g_n, -1.0)
+            near = _pose_near_kernel(self._table, self._model, point_of, x, free, posed, strong_mask,
+                                     self._pose_age, float(self.pose_gate_mm), float(self.young_age), cur_r, cur_t,
+                                     where_all, gate)
+            for gi in np.flatnonzero(near):
+                mem = self._members[gi]
+                hidden = point_of[mem] < 0
+                cand = np.flatnonzero(free)
+                if not len(cand):
+                    break
+                where = where_all[gi, : len(mem)]
+                d = cdist(where[hidden], x[cand])
+                if d.min() <= gate[gi]:
+                    self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[gi])
+            _estimate_kernel(self._table, self._n_g, point_of, posed, strong_mask, where_all, est, est_conf)
         # remember the poses (velocity from fits to 3 or more markers)
-        measured = np.flatnonzero(strong_mask & (self._pose_age >= 0))
-        self._pose_velocities(measured, cur_r[measured], cur_t[measured], self._pose_seen[measured])
-        started = np.flatnonzero(strong_mask & (self._pose_age < 0))
-        self._pose_v[started] = 0.0
-        self._pose_w[started] = 0.0
-        self._pose_fresh[started] = False
-        self._pose_age[strong_mask] = 0
-        self._pose_r[posed], self._pose_t[posed] = cur_r[posed], cur_t[posed]
-        self._pose_seen[posed] = 0
+        _remember_kernel(strong_mask, posed, self._pose_age, self._pose_seen, self._pose_fresh, self._pose_r,
+                         self._pose_t, self._pose_v, self._pose_w, self._centroid_m, cur_r, cur_t,
+                         float(self.velocity_smoothing))
         return out
 
     def _anchored_pose(self, gi, x, point_of, posed, cur_r, cur_t):
@@ -342,3 +286,232 @@ def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r
     w[n_a:] = 0.05
     r, t = _kabsch_kernel(mm, xx, w)
     return r, t, True
+
+
+@njit(cache=True, nogil=True)
+def _fit_groups_kernel(table, rigid, point_of, model, x, row, out, tr_score, tr_resid, tr_resid_mk, check_mm,
+                       drift_mm, cur_r, cur_t, posed):
+    """:meth:`PoseSteps._poses`' fits, compiled: each rigid group with 3 or more labeled points (``point_of``
+    (M,), the point of each marker or -1) fitted (:func:`labeler.rigid.pose_fit`), its worst point beyond
+    ``check_mm`` (or its drift allowance) dropped and the group refitted, once; a point within its drift
+    allowance does not move the pose. Updates ``out``, ``point_of``, the trajectories' votes of a dropped
+    point and their residuals, ``cur_r``/``cur_t`` and ``posed`` (G,) in place."""
+    s_n = table.shape[1]
+    assign = np.empty(s_n, dtype=np.int64)
+    obs = np.empty((s_n, 3))
+    w = np.empty(s_n)
+    w2 = np.empty(s_n)
+    res = np.empty(s_n)
+    over = np.empty(s_n)
+    tj = np.empty(s_n, dtype=np.int64)
+    for gi in rigid:
+        for rnd in range(2):
+            n_lab = 0
+            for s in range(s_n):
+                mk = table[gi, s]
+                a = point_of[mk] if mk >= 0 else -1
+                assign[s] = a
+                if a >= 0:
+                    n_lab += 1
+            if n_lab < 3:
+                break
+            for s in range(s_n):
+                p = max(assign[s], 0)
+                obs[s] = x[p]
+                w[s] = 1.0 if assign[s] >= 0 else 0.0
+                tj[s] = row[p]
+            r, t = pose_fit(model[gi], obs, w)
+            any_drift = False
+            n_keep = 0
+            for s in range(s_n):
+                if assign[s] < 0:
+                    res[s] = 0.0
+                    over[s] = -np.inf
+                    w2[s] = 0.0
+                    continue
+                e = 0.0
+                for c in range(3):
+                    f = model[gi, s, 0] * r[c, 0] + model[gi, s, 1] * r[c, 1] + model[gi, s, 2] * r[c, 2] + t[c]
+                    e += (f - obs[s, c]) ** 2
+                res[s] = np.sqrt(e)
+                allow = check_mm
+                if tr_resid_mk[tj[s]] == table[gi, s]:
+                    prev = tr_resid[tj[s]]
+                    if np.isfinite(prev):
+                        allow = max(check_mm, prev + drift_mm)
+                over[s] = res[s] - allow
+                w2[s] = 1.0
+                if res[s] > check_mm and res[s] <= allow:
+                    w2[s] = 0.0
+                    any_drift = True
+                else:
+                    n_keep += 1
+            if any_drift and n_keep >= 3:  # the drifted points do not move the pose: refit without them
+                r, t = pose_fit(model[gi], obs, w2)
+            worst = 0
+            for s in range(1, s_n):
+                if over[s] > over[worst]:
+                    worst = s
+            cur_r[gi] = r
+            cur_t[gi] = t
+            posed[gi] = True
+            if not over[worst] > 0:
+                break
+            p = assign[worst]
+            mk = table[gi, worst]
+            out[p] = -1
+            point_of[mk] = -1
+            tr_score[row[p], mk] *= 0.5
+            tr_resid[row[p]] = np.nan
+            posed[gi] = False  # refitted next round
+        if posed[gi]:  # each fitted trajectory's distance to its pose, for the drift allowance
+            for s in range(s_n):
+                if assign[s] >= 0:
+                    tr_resid[tj[s]] = res[s]
+                    tr_resid_mk[tj[s]] = table[gi, s]
+
+
+@njit(cache=True, nogil=True)
+def _anchored_groups_kernel(order, table, n_g, model, point_of, x, jt_start, jt_nb, jt_here, jt_there, pose_age,
+                            posed, cur_r, cur_t, r0, t0, max_mm):
+    """Each rigid group not posed yet (in ``order``, parents first) posed by :func:`_anchored_kernel` from its
+    labeled points, its predicted pose (``r0``, ``t0``) and the joints of its posed neighbours (CSR tables
+    ``jt_start`` (G + 1,), ``jt_nb``, ``jt_here``, ``jt_there``); updates ``posed``, ``cur_r``, ``cur_t``."""
+    for gi in order:
+        if posed[gi] or pose_age[gi] < 0:
+            continue
+        n = n_g[gi]
+        a, b = jt_start[gi], jt_start[gi + 1]
+        r, t, ok = _anchored_kernel(model[gi, :n], point_of[table[gi, :n]], x, jt_nb[a:b], jt_here[a:b],
+                                    jt_there[a:b], posed, cur_r, cur_t, r0[gi], t0[gi], max_mm)
+        if ok:
+            cur_r[gi] = r
+            cur_t[gi] = t
+            posed[gi] = True
+
+
+@njit(cache=True, nogil=True)
+def _pose_near_kernel(table, model, point_of, x, free, posed, strong, pose_age, gate_mm, young_age, cur_r, cur_t,
+                      where_all, gate):
+    """Where each posed group puts its markers (``where_all`` (G, S, 3), filled) and the gate it names within
+    (``gate`` (G,), -1: none): ``gate_mm`` for a group fitted or showing a marker, half of it for one posed
+    by joints and prediction alone while young. Returns (G,) bool: a hidden marker of the group lies within
+    its gate of a free point."""
+    g_n, s_n = table.shape
+    near = np.zeros(g_n, dtype=np.bool_)
+    for gi in range(g_n):
+        if not posed[gi]:
+            continue
+        any_hidden = False
+        any_seen = False
+        for s in range(s_n):
+            for c in range(3):
+                where_all[gi, s, c] = (model[gi, s, 0] * cur_r[gi, c, 0] + model[gi, s, 1] * cur_r[gi, c, 1]
+                                       + model[gi, s, 2] * cur_r[gi, c, 2] + cur_t[gi, c])
+            mk = table[gi, s]
+            if mk >= 0:
+                if point_of[mk] < 0:
+                    any_hidden = True
+                else:
+                    any_seen = True
+        if strong[gi] or any_seen:
+            gate[gi] = gate_mm
+        elif pose_age[gi] <= young_age:
+            gate[gi] = 0.5 * gate_mm
+        if not any_hidden or gate[gi] < 0:
+            continue
+        for s in range(s_n):
+            mk = table[gi, s]
+            if mk < 0 or point_of[mk] >= 0:
+                continue
+            for p in range(x.shape[0]):
+                if not free[p]:
+                    continue
+                e = 0.0
+                for c in range(3):
+                    e += (where_all[gi, s, c] - x[p, c]) ** 2
+                if np.sqrt(e) <= gate[gi]:
+                    near[gi] = True
+                    break
+            if near[gi]:
+                break
+    return near
+
+
+@njit(cache=True, nogil=True)
+def _estimate_kernel(table, n_g, point_of, posed, strong, where_all, est, est_conf):
+    """Each hidden marker of a posed group where its pose puts it (``est`` (M, 3)), with the confidence
+    (``est_conf`` (M,)) of the group's share of markers seen (times 0.5 when fitted, 0.25 when posed by
+    joints)."""
+    g_n, s_n = table.shape
+    for gi in range(g_n):
+        if not posed[gi]:
+            continue
+        n_seen = 0
+        for s in range(s_n):
+            mk = table[gi, s]
+            if mk >= 0 and point_of[mk] >= 0:
+                n_seen += 1
+        conf = n_seen / n_g[gi] * (0.5 if strong[gi] else 0.25)
+        for s in range(s_n):
+            mk = table[gi, s]
+            if mk >= 0 and point_of[mk] < 0:
+                est[mk] = where_all[gi, s]
+                est_conf[mk] = conf
+
+
+@njit(cache=True, nogil=True)
+def _rotation_vector(r):
+    """The rotation vector (3,) rad of one rotation (3, 3), as :func:`labeler.stream_tracker.rotation_vectors`."""
+    cos = min(max((r[0, 0] + r[1, 1] + r[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    angle = np.arccos(cos)
+    out = np.empty(3)
+    out[0], out[1], out[2] = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
+    s = np.sin(angle)
+    small = s < 1e-6
+    scale = 0.5 if small else angle / (2.0 * s)
+    for c in range(3):
+        out[c] *= scale
+    if small and cos < 0:  # near pi the skew part vanishes: the axis from the symmetric part
+        k = 0
+        for c in range(1, 3):
+            if (r[c, c] + 1.0) / 2.0 > (r[k, k] + 1.0) / 2.0:
+                k = c
+        norm = np.sqrt(max((r[k, k] + 1.0) / 2.0, 1e-12))
+        for c in range(3):
+            out[c] = (r[c, k] + (1.0 if c == k else 0.0)) / 2.0 / norm * np.pi
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _remember_kernel(strong, posed, pose_age, pose_seen, pose_fresh, pose_r, pose_t, pose_v, pose_w, centroid,
+                     cur_r, cur_t, smoothing):
+    """Remember this frame's poses: a group fitted again measures its velocities (centroid mm and rotation
+    vector rad per frame, since its last pose ``pose_seen`` frames ago), one fitted for the first time starts
+    at rest; every posed group's pose is kept."""
+    for gi in range(strong.shape[0]):
+        if strong[gi]:
+            if pose_age[gi] >= 0:
+                n = max(float(pose_seen[gi]), 1.0)
+                a = smoothing if pose_fresh[gi] else 0.0
+                rel = cur_r[gi] @ pose_r[gi].T
+                dw = _rotation_vector(rel)
+                for c in range(3):
+                    new_c = 0.0
+                    old_c = 0.0
+                    for k in range(3):
+                        new_c += cur_r[gi, c, k] * centroid[gi, k]
+                        old_c += pose_r[gi, c, k] * centroid[gi, k]
+                    dc = (new_c + cur_t[gi, c]) - (old_c + pose_t[gi, c])
+                    pose_v[gi, c] = a * pose_v[gi, c] + (1 - a) * dc / n
+                    pose_w[gi, c] = a * pose_w[gi, c] + (1 - a) * dw[c] / n
+                pose_fresh[gi] = True
+            else:
+                pose_v[gi] = 0.0
+                pose_w[gi] = 0.0
+                pose_fresh[gi] = False
+            pose_age[gi] = 0
+        if posed[gi]:
+            pose_r[gi] = cur_r[gi]
+            pose_t[gi] = cur_t[gi]
+            pose_seen[gi] = 0

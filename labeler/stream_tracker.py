@@ -234,6 +234,12 @@ class TrackSteps:
         for k, (gi, _, c_here, _) in enumerate(jt):
             mem = self._members[gi]
             self._jt_reach[mem, k] = np.linalg.norm(self._model[gi, : len(mem)] - c_here, axis=1)
+        # each group's joints in CSR form (rows jt_start[g]:jt_start[g + 1]), for the compiled anchored poses
+        csr = [j for gi in range(len(self._n_g)) for j in self._joints[gi]]
+        self._jt_start = np.r_[0, np.cumsum([len(self._joints[gi]) for gi in range(len(self._n_g))])].astype(np.int64)
+        self._jt_nb_csr = np.array([j[0] for j in csr], dtype=np.int64)
+        self._jt_here_csr = np.array([j[1] for j in csr], dtype=np.float64).reshape(-1, 3)
+        self._jt_there_csr = np.array([j[2] for j in csr], dtype=np.float64).reshape(-1, 3)
         self._triple_slots = {int(gi): np.array(list(combinations(range(len(self._members[gi])), 3)),
                                                 dtype=np.int64) for gi in self._rigid}
 

@@ -99,6 +99,7 @@ def run(cases_path: Path, out: Path, options: dict, only: list | None, repeat: i
                 if rep == 0:
                     saved[f"{name}/{ti}/labels"], saved[f"{name}/{ti}/status"] = res[0], res[1]
                     saved[f"{name}/{ti}/confidence"] = res[2]
+                    saved[f"{name}/{ti}/positions"] = res[5]
                     seen = np.all(np.isfinite(pts), axis=2)
                     correct += int(np.sum((res[0] == truth) & seen))
                     n_points += int(seen.sum())
@@ -129,6 +130,7 @@ def _push_all(online, pts):
     labels = np.full(pts.shape[:2], -1, dtype=np.int64)
     status = np.zeros((t, m), dtype=np.int8)
     conf = np.zeros((t, m))
+    positions = np.full((t, m, 3), np.nan)
     wall, cpu = np.zeros(t), np.zeros(t)
     online.reset()
     answers = []
@@ -140,26 +142,36 @@ def _push_all(online, pts):
             answers.append(r)
     answers += online.flush()
     for i, r in enumerate(answers):
-        labels[i], status[i], conf[i] = r.labels, r.status, r.confidence
-    return labels, status, conf, wall, cpu
+        labels[i], status[i], conf[i], positions[i] = r.labels, r.status, r.confidence, r.positions
+    return labels, status, conf, wall, cpu, positions
 
 
 def diff(a_path: Path, b_path: Path) -> int:
-    """0 when the two runs' labels, statuses and confidences are identical, else 1 (the differences listed)."""
+    """0 when the two runs' labels, statuses and confidences are identical, else 1 (the differences listed);
+    positions (the estimated ones come from pose fits: compiled arithmetic may differ in the last bits) must
+    agree within 1e-6 mm, and their largest difference is printed."""
     a, b = np.load(a_path), np.load(b_path)
-    bad = 0
+    bad, worst_pos = 0, 0.0
     for key in sorted(set(a.files) | set(b.files)):
         if key not in a.files or key not in b.files:
             print(f"{key}: only in one run")
             bad += 1
             continue
         x, y = a[key], b[key]
+        if key.endswith("/positions"):
+            same_nan = x.shape == y.shape and np.array_equal(np.isnan(x), np.isnan(y))
+            gap = float(np.nanmax(np.abs(x - y), initial=0.0)) if same_nan else np.inf
+            worst_pos = max(worst_pos, gap)
+            if gap > 1e-6:
+                print(f"{key}: positions differ (largest {gap:.3g} mm)")
+                bad += 1
+            continue
         if x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
             where = np.argwhere(x != y) if x.shape == y.shape else []
             first = where[0].tolist() if len(where) else None
             print(f"{key}: differs ({len(where)} entries; first at {first})")
             bad += 1
-    print("identical" if not bad else f"{bad} arrays differ")
+    print(("identical" if not bad else f"{bad} arrays differ") + f" (positions: largest difference {worst_pos:.3g} mm)")
     return int(bad > 0)
 
 

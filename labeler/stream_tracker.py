@@ -25,7 +25,7 @@ from numba import njit
 from scipy.spatial.distance import cdist
 
 from labeler.stream_poses import _anchored_kernel, _kabsch
-from labeler.trajectories import clear_matches
+from labeler.trajectories import _clear_matches
 
 __all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices"]
 
@@ -139,26 +139,15 @@ class TrackSteps:
         where : (M, 3) float, mm
             The predicted position of each tracked marker (NaN elsewhere).
         """
-        kx = len(x)
-        labels = np.full(kx, -1, dtype=np.int64)
+        labels = np.full(len(x), -1, dtype=np.int64)
         where = np.full((self._m, 3), np.nan)
         g = self._tracked()
         if not len(g):
             return labels, where
-        n = self._pose_seen[g] + 1
         r_all, t_all = self._predicted_all(1)
-        r, t = r_all[g], t_all[g]
-        at = np.matmul(self._model[g], r.transpose(0, 2, 1)) + t[:, None]
-        slots = self._table[g]
-        ok = slots >= 0
-        marker = slots[ok]
-        where[marker] = at[ok]
-        if not kx:
-            return labels, where
-        gate = (self.track_gate_mm + self.track_gate_growth_mm * (n - 1))[np.nonzero(ok)[0]]
-        d = cdist(at[ok], x)
-        rr, cc, _ = clear_matches(d, gate, separation=self.track_separation, separation_mm=self.track_separation_mm)
-        labels[cc] = marker[rr]
+        _track_kernel(g, self._pose_seen, self._table, self._model, r_all, t_all, x, float(self.track_gate_mm),
+                      float(self.track_gate_growth_mm), float(self.track_separation), float(self.track_separation_mm),
+                      labels, where)
         return labels, where
 
     def _track_override(self, x, row, out, tk, where, flab, lab_conf):
@@ -170,48 +159,22 @@ class TrackSteps:
         """
         if not (tk >= 0).any():
             return out
-        mg = self._marker_group
-        tk = tk.copy()
-        conf_lab = (flab >= 0) & (lab_conf >= self.contradict_confidence)
-        for gi in np.unique(mg[tk[tk >= 0]]):
-            mine = (tk >= 0) & (mg[np.maximum(tk, 0)] == gi)
-            against = mine & conf_lab & (flab != tk)
-            agree = mine & conf_lab & (flab == tk)
-            if against.sum() >= self.track_contradict and against.sum() > agree.sum():
-                tk[mine] = -1
-                self._pose_age[gi] = -1
-                where[self._members[gi]] = np.nan
         out = out.copy()  # the tracker names only what the votes left unnamed
-        used = np.zeros(self._m, dtype=bool)
-        used[out[out >= 0]] = True
-        fill = np.flatnonzero((out < 0) & (tk >= 0))
-        fill = fill[~used[tk[fill]]]
-        out[fill] = tk[fill]
+        _override_kernel(tk.copy(), out, flab, lab_conf, self._marker_group, self._table, where, self._pose_age,
+                         float(self.contradict_confidence), int(self.track_contradict))
         return out
 
     def _check_joints(self, x, out):
         """A labeled point must sit at its marker's learned distance from every joint centre a tracked
         neighbour of its group puts (within ``joint_check_mm``); a point that does not loses its label."""
         g = self._tracked()
-        lab = np.flatnonzero(out >= 0)
-        if not len(g) or not len(lab) or not len(self._jt_group):
+        if not len(g) or not len(self._jt_group) or not (out >= 0).any():
             return out
         tracked = np.zeros(len(self._n_g), dtype=bool)
         tracked[g] = True
-        use = tracked[self._jt_nb]
-        if not use.any():
-            return out
         r, t = self._predicted_all(1)
-        nb = self._jt_nb[use]
-        centre = np.einsum("jik,jk->ji", r[nb], self._jt_there[use]) + t[nb]  # (J', 3)
-        mk = out[lab]
-        mine = self._marker_group[mk][:, None] == self._jt_group[use][None]  # (P, J')
-        dist = np.linalg.norm(x[lab][:, None] - centre[None], axis=2)
-        dev = np.abs(dist - self._jt_reach[mk][:, use])
-        off = (mine & (dev > self.joint_check_mm)).sum(axis=1)
-        # a point that sits right for most of its group's tracked neighbours keeps its label (one may have drifted)
-        need = np.where(self.joint_majority, mine.sum(axis=1) // 2 + 1, 1)
-        out[lab[off >= np.maximum(need, 1)]] = -1
+        _joints_kernel(x, out, tracked, self._jt_group, self._jt_nb, self._jt_there, self._jt_reach,
+                       self._marker_group, r, t, float(self.joint_check_mm), bool(self.joint_majority))
         return out
 
     def _rescue_tables(self) -> None:
@@ -539,3 +502,123 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
                     out_r[nf] = np.sqrt(ss / 2)
                     nf += 1
     return out_a, out_n, out_r, nf
+
+
+@njit(cache=True, nogil=True)
+def _track_kernel(groups, pose_seen, table, model, r_all, t_all, x, gate_mm, growth_mm, separation, separation_mm,
+                  labels, where):
+    """:meth:`TrackSteps._track` compiled: the markers of ``groups`` where their moved-on poses put them
+    (``where`` (M, 3), filled), linked one to one to the points ``x`` (clear links within each group's gate,
+    ``gate_mm`` plus ``growth_mm`` per frame unseen, as :func:`labeler.trajectories.clear_matches`); the
+    linked points' markers written to ``labels`` (Kx,)."""
+    s_n = table.shape[1]
+    n_rows = 0
+    for gi in groups:
+        for s in range(s_n):
+            if table[gi, s] >= 0:
+                n_rows += 1
+    at = np.empty((n_rows, 3))
+    marker = np.empty(n_rows, dtype=np.int64)
+    gate = np.empty(n_rows)
+    e = 0
+    for gi in groups:
+        g_gate = gate_mm + growth_mm * (pose_seen[gi] + 1 - 1)
+        for s in range(s_n):
+            mk = table[gi, s]
+            if mk < 0:
+                continue
+            for c in range(3):
+                at[e, c] = (model[gi, s, 0] * r_all[gi, c, 0] + model[gi, s, 1] * r_all[gi, c, 1]
+                            + model[gi, s, 2] * r_all[gi, c, 2] + t_all[gi, c])
+                where[mk, c] = at[e, c]
+            marker[e] = mk
+            gate[e] = g_gate
+            e += 1
+    kx = x.shape[0]
+    if kx == 0:
+        return
+    d = np.empty((n_rows, kx))
+    for i in range(n_rows):
+        for j in range(kx):
+            dx = at[i, 0] - x[j, 0]
+            dy = at[i, 1] - x[j, 1]
+            dz = at[i, 2] - x[j, 2]
+            d[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    rr, cc, _ = _clear_matches(d, gate, separation, separation_mm)
+    for e in range(len(rr)):
+        labels[cc[e]] = marker[rr[e]]
+
+
+@njit(cache=True, nogil=True)
+def _override_kernel(tk, out, flab, lab_conf, marker_group, table, where, pose_age, contradict_conf, contradict):
+    """:meth:`TrackSteps._track_override` compiled: a group's track (``tk`` (Kx,), the tracker's marker of
+    each point) dropped where the search confidently contradicts it on ``contradict`` or more points and
+    agrees on fewer; then the tracker's markers fill the points ``out`` left unnamed (markers not named)."""
+    g_n, s_n = table.shape
+    kx = tk.shape[0]
+    against = np.zeros(g_n, dtype=np.int64)
+    agree = np.zeros(g_n, dtype=np.int64)
+    hit = np.zeros(g_n, dtype=np.bool_)
+    for p in range(kx):
+        if tk[p] < 0:
+            continue
+        gi = marker_group[tk[p]]
+        hit[gi] = True
+        if flab[p] >= 0 and lab_conf[p] >= contradict_conf:
+            if flab[p] != tk[p]:
+                against[gi] += 1
+            else:
+                agree[gi] += 1
+    for gi in range(g_n):
+        if hit[gi] and against[gi] >= contradict and against[gi] > agree[gi]:
+            for p in range(kx):
+                if tk[p] >= 0 and marker_group[tk[p]] == gi:
+                    tk[p] = -1
+            pose_age[gi] = -1
+            for s in range(s_n):
+                if table[gi, s] >= 0:
+                    where[table[gi, s]] = np.nan
+    used = np.zeros(marker_group.shape[0], dtype=np.bool_)
+    for p in range(kx):
+        if out[p] >= 0:
+            used[out[p]] = True
+    for p in range(kx):
+        if out[p] < 0 and tk[p] >= 0 and not used[tk[p]]:
+            out[p] = tk[p]
+
+
+@njit(cache=True, nogil=True)
+def _joints_kernel(x, out, tracked, jt_group, jt_nb, jt_there, jt_reach, marker_group, r, t, check_mm, majority):
+    """:meth:`TrackSteps._check_joints` compiled: a labeled point farther than ``check_mm`` from its learned
+    distance to the joint centres its group's tracked neighbours put (all of them, or most with
+    ``majority``) loses its label (``out`` in place)."""
+    n_j = jt_group.shape[0]
+    centre = np.empty((n_j, 3))
+    for j in range(n_j):
+        if not tracked[jt_nb[j]]:
+            continue
+        nb = jt_nb[j]
+        for c in range(3):
+            centre[j, c] = r[nb, c, 0] * jt_there[j, 0] + r[nb, c, 1] * jt_there[j, 1] + r[nb, c, 2] * jt_there[j, 2] \
+                + t[nb, c]
+    drop = np.zeros(out.shape[0], dtype=np.bool_)
+    for p in range(out.shape[0]):
+        mk = out[p]
+        if mk < 0:
+            continue
+        g = marker_group[mk]
+        n_mine = 0
+        off = 0
+        for j in range(n_j):
+            if not tracked[jt_nb[j]] or jt_group[j] != g:
+                continue
+            n_mine += 1
+            dist = np.sqrt((x[p, 0] - centre[j, 0]) ** 2 + (x[p, 1] - centre[j, 1]) ** 2
+                           + (x[p, 2] - centre[j, 2]) ** 2)
+            if abs(dist - jt_reach[mk, j]) > check_mm:
+                off += 1
+        need = n_mine // 2 + 1 if majority else 1
+        drop[p] = off >= max(need, 1)
+    for p in range(out.shape[0]):
+        if drop[p]:
+            out[p] = -1

@@ -205,6 +205,12 @@ class TrackSteps:
         self._jt_there_csr = np.array([j[2] for j in csr], dtype=np.float64).reshape(-1, 3)
         self._triple_slots = {int(gi): np.array(list(combinations(range(len(self._members[gi])), 3)),
                                                 dtype=np.int64) for gi in self._rigid}
+        # the same in CSR form (rows tri_start[g]:tri_start[g + 1]) and the pair ranges contiguous, compiled use
+        tri = [self._triple_slots.get(gi, np.zeros((0, 3), dtype=np.int64)) for gi in range(len(self._n_g))]
+        self._tri_start = np.r_[0, np.cumsum([len(a) for a in tri])].astype(np.int64)
+        self._tri_csr = np.concatenate(tri).astype(np.int64).reshape(-1, 3)
+        self._pair_lo = np.ascontiguousarray(self._pair_lo, dtype=np.float64)
+        self._pair_hi = np.ascontiguousarray(self._pair_hi, dtype=np.float64)
 
     def _rescue(self, x, row, out):
         """Find each untracked rigid group among the frame's free points by its learned distances.
@@ -222,70 +228,17 @@ class TrackSteps:
         """
         tracked = np.zeros(len(self._n_g), dtype=bool)
         tracked[self._tracked()] = True
-        mg = self._marker_group
-        for gi in self._rigid_order:
-            if tracked[gi]:
-                continue
-            own = (out >= 0) & (mg[np.maximum(out, 0)] == gi)
-            if own.sum() >= 3:
-                continue
-            cand = np.flatnonzero((out < 0) | own)
-            if len(cand) < 2:
-                continue
-            best = self._search_group(int(gi), x[cand], tracked)
-            if best is None:
-                continue
-            pts, mks = cand[best[0]], best[1]
-            j = row[pts]
-            self._tr_score[j] *= self.decay
-            self._tr_score[j, mks] += self.rescue_vote
-            if (self._tr_score[j, mks] >= self.rescue_label_vote).all():  # named once it has repeated
-                out[own] = -1
-                out[pts] = mks
-        return out
-
-    def _search_group(self, gi, xc, tracked):
-        """The one clear assignment (point index (n,), marker (n,)) of group ``gi`` among points ``xc``, or None."""
-        mem = self._members[gi]
-        model = self._model[gi, : len(mem)]
-        lo, hi = self._pair_lo, self._pair_hi
-        # joint centres the tracked neighbours put (their moved-on poses)
-        anchors = []
+        if tracked[self._rigid_order].all():
+            return out
         r_all, t_all = self._predicted_all(1)
-        for nb, c_here, c_there in self._joints[gi]:
-            if tracked[nb]:
-                anchors.append((c_here, r_all[nb] @ c_there + t_all[nb]))
-        if anchors:  # a point must sit at a learned distance from each joint centre for some marker
-            reach = np.linalg.norm(model[:, None] - np.array([a[0] for a in anchors])[None], axis=2)  # (S, A)
-            dj = np.linalg.norm(xc[:, None] - np.array([a[1] for a in anchors])[None], axis=2)  # (K, A)
-            fits = np.abs(dj[:, None, :] - reach[None]) <= self.rescue_joint_mm  # (K, S, A)
-            allowed = fits.all(axis=2)  # (K, S)
-        else:
-            allowed = np.ones((len(xc), len(mem)), dtype=bool)
-        if anchors:
-            a_here = np.array([a[0] for a in anchors], dtype=np.float64)
-            a_world = np.array([a[1] for a in anchors], dtype=np.float64)
-        else:
-            a_here = a_world = np.zeros((0, 3))
-        lo_s, hi_s = lo[np.ix_(mem, mem)], hi[np.ix_(mem, mem)]
-        assign_f, n_f, rms_f, n_found = _group_candidates(
-            np.ascontiguousarray(xc), np.ascontiguousarray(model), lo_s, hi_s, np.ascontiguousarray(allowed),
-            self._triple_slots[gi], self.pose_check_mm, a_here, a_world, self.rescue_joint_mm,
-            int(self.rescue_max_seeds), self.rescue_pairs)
-        if n_found < 0:
-            return None  # too many: no clear answer in this frame
-        found = {tuple(assign_f[i]): (int(n_f[i]), float(rms_f[i])) for i in range(n_found)}
-        if not found:
-            return None
-        ranked = sorted(found.items(), key=lambda kv: (-kv[1][0], kv[1][1]))
-        (assign, (n, rms)), rest = ranked[0], ranked[1:]
-        if n < (2 if self.rescue_pairs and n == 2 and anchors else self.rescue_min):
-            return None
-        if rest and rest[0][1][0] >= n and rest[0][1][1] < self.rescue_ratio * rms + self.rescue_margin_mm:
-            return None
-        assign = np.array(assign)
-        ok = np.flatnonzero(assign >= 0)
-        return assign[ok], mem[ok]
+        _rescue_kernel(self._rigid_order, tracked, out, row, x, self._marker_group, self._table, self._n_g,
+                       self._model, self._pair_lo, self._pair_hi, self._tri_start, self._tri_csr, self._jt_start,
+                       self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr, r_all, t_all, self._tr_score,
+                       float(self.pose_check_mm), float(self.rescue_joint_mm), int(self.rescue_max_seeds),
+                       bool(self.rescue_pairs), int(self.rescue_min), float(self.rescue_ratio),
+                       float(self.rescue_margin_mm), float(self.decay), float(self.rescue_vote),
+                       float(self.rescue_label_vote))
+        return out
 
 
 _WARM = []
@@ -622,3 +575,118 @@ def _joints_kernel(x, out, tracked, jt_group, jt_nb, jt_there, jt_reach, marker_
     for p in range(out.shape[0]):
         if drop[p]:
             out[p] = -1
+
+
+@njit(cache=True, nogil=True)
+def _rescue_kernel(order, tracked, out, row, x, marker_group, table, n_g, model, lo, hi, tri_start, tri, jt_start,
+                   jt_nb, jt_here, jt_there, r_all, t_all, tr_score, gate_mm, joint_mm, max_seeds, pair_seeds,
+                   rescue_min, ratio, margin_mm, decay, vote, label_vote):
+    """:meth:`TrackSteps._rescue` compiled: each untracked
+    rigid group in ``order`` with fewer than 3 labeled points searched for among the free points
+    (:func:`_group_candidates`); its one clear assignment votes ``vote`` for its trajectories (``tr_score``
+    in place) and names its points (``out`` in place) once their votes reach ``label_vote``."""
+    kx = out.shape[0]
+    for gi in order:
+        if tracked[gi]:
+            continue
+        n_own = 0
+        n_cand = 0
+        for p in range(kx):
+            own = out[p] >= 0 and marker_group[out[p]] == gi
+            if own:
+                n_own += 1
+            if out[p] < 0 or own:
+                n_cand += 1
+        if n_own >= 3 or n_cand < 2:
+            continue
+        cand = np.empty(n_cand, dtype=np.int64)
+        e = 0
+        for p in range(kx):
+            if out[p] < 0 or marker_group[out[p]] == gi:
+                cand[e] = p
+                e += 1
+        s_n = n_g[gi]
+        mem = table[gi, :s_n]
+        mdl = np.ascontiguousarray(model[gi, :s_n])
+        xc = np.empty((n_cand, 3))
+        for i in range(n_cand):
+            xc[i] = x[cand[i]]
+        # joint centres the tracked neighbours put (their moved-on poses)
+        a0, a1 = jt_start[gi], jt_start[gi + 1]
+        n_a = 0
+        for j in range(a0, a1):
+            if tracked[jt_nb[j]]:
+                n_a += 1
+        a_here = np.zeros((n_a, 3))
+        a_world = np.zeros((n_a, 3))
+        e = 0
+        for j in range(a0, a1):
+            nb = jt_nb[j]
+            if not tracked[nb]:
+                continue
+            a_here[e] = jt_here[j]
+            for c in range(3):
+                a_world[e, c] = (r_all[nb, c, 0] * jt_there[j, 0] + r_all[nb, c, 1] * jt_there[j, 1]
+                                 + r_all[nb, c, 2] * jt_there[j, 2] + t_all[nb, c])
+            e += 1
+        # a point must sit at a learned distance from each joint centre for some marker
+        allowed = np.ones((n_cand, s_n), dtype=np.bool_)
+        for a in range(n_a):
+            for z in range(s_n):
+                reach = np.sqrt((mdl[z, 0] - a_here[a, 0]) ** 2 + (mdl[z, 1] - a_here[a, 1]) ** 2
+                                + (mdl[z, 2] - a_here[a, 2]) ** 2)
+                for i in range(n_cand):
+                    dj = np.sqrt((xc[i, 0] - a_world[a, 0]) ** 2 + (xc[i, 1] - a_world[a, 1]) ** 2
+                                 + (xc[i, 2] - a_world[a, 2]) ** 2)
+                    if not abs(dj - reach) <= joint_mm:
+                        allowed[i, z] = False
+        lo_s = np.empty((s_n, s_n))
+        hi_s = np.empty((s_n, s_n))
+        for i in range(s_n):
+            for j in range(s_n):
+                lo_s[i, j] = lo[mem[i], mem[j]]
+                hi_s[i, j] = hi[mem[i], mem[j]]
+        assign_f, n_f, rms_f, n_found = _group_candidates(xc, mdl, lo_s, hi_s, allowed,
+                                                          tri[tri_start[gi]:tri_start[gi + 1]], gate_mm, a_here,
+                                                          a_world, joint_mm, max_seeds, pair_seeds)
+        if n_found <= 0:
+            continue  # none, or too many: no clear answer in this frame
+        best = 0
+        for f in range(1, n_found):
+            if n_f[f] > n_f[best] or (n_f[f] == n_f[best] and rms_f[f] < rms_f[best]):
+                best = f
+        n, rms = n_f[best], rms_f[best]
+        if n < (2 if pair_seeds and n == 2 and n_a > 0 else rescue_min):
+            continue
+        second = -1
+        for f in range(n_found):
+            if f == best:
+                continue
+            if second < 0 or n_f[f] > n_f[second] or (n_f[f] == n_f[second] and rms_f[f] < rms_f[second]):
+                second = f
+        if second >= 0 and n_f[second] >= n and rms_f[second] < ratio * rms + margin_mm:
+            continue
+        named = True
+        for z in range(s_n):
+            i = assign_f[best, z]
+            if i < 0:
+                continue
+            j = row[cand[i]]
+            for c in range(tr_score.shape[1]):
+                tr_score[j, c] *= decay
+        for z in range(s_n):
+            i = assign_f[best, z]
+            if i < 0:
+                continue
+            j = row[cand[i]]
+            tr_score[j, mem[z]] += vote
+            if not tr_score[j, mem[z]] >= label_vote:
+                named = False
+        if named:  # named once it has repeated
+            for p in range(kx):
+                if out[p] >= 0 and marker_group[out[p]] == gi:
+                    out[p] = -1
+            for z in range(s_n):
+                i = assign_f[best, z]
+                if i >= 0:
+                    out[cand[i]] = mem[z]

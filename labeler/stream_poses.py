@@ -31,78 +31,22 @@ class PoseSteps:
         """A label new to its trajectory must keep the learned distances to the group's labeled points: a new
         label in most broken pairs (then the less supported) loses its label in this frame."""
         ok = np.flatnonzero(out >= 0)
-        if len(ok) < 2:
+        if len(ok) < 2 or not (out[ok] != before[ok]).any():
             return
-        lab = out[ok]
-        new = lab != before[ok]
-        if not new.any():
-            return
-        mg = self._marker_group[lab]
-        same = mg[:, None] == mg[None, :]
-        if not same.any():
-            return
-        d = np.linalg.norm(x[ok][:, None] - x[ok][None], axis=2)
-        either = new[:, None] | new[None, :]
-        tol = self.pair_scale * self._tol[np.ix_(lab, lab)]
-        bad = same & ((d < self._dmin[np.ix_(lab, lab)] - tol) | (d > self._dmax[np.ix_(lab, lab)] + tol))
-        bad &= either
-        if not bad.any():
-            return
-        vote = self._tr_score[row[ok], lab]
-        while bad.any():
-            n_bad = np.where(new, bad.sum(axis=1), -1)
-            worst = np.flatnonzero(n_bad == n_bad.max())
-            i = worst[np.argmin(vote[worst])]
-            p = ok[i]
-            out[p] = -1
-            bad[i, :] = False
-            bad[:, i] = False
+        _pairs_kernel(x, row, out, before, self._marker_group, self._dmin, self._dmax, self._tol,
+                      float(self.pair_scale), self._tr_score)
 
     def _check_new_labels(self, x, row, out, before):
         """A label new to its trajectory must sit where its group's pose (from the labels it had) puts it."""
         refused = np.zeros(len(out), dtype=bool)
-        new = np.flatnonzero((out >= 0) & (out != before))
-        if not len(new):
+        if not ((out >= 0) & (out != before)).any():
             return refused
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        old = np.flatnonzero((out >= 0) & (out == before))
-        point_of[out[old]] = old
-        mg = self.labeler.markerset.marker_group
-        new_lab = out[new].copy()
-        no_joints = np.zeros(len(self._n_g), dtype=bool)
-        for gi in np.unique(mg[new_lab]):
-            if self._n_g[gi] < 3:
-                continue
-            mem = self._members[gi]
-            have = point_of[mem] >= 0
-            model = self._model[gi, : len(mem)]
-            # markers nearly on a line do not fix the turn about it: their fit cannot place the others
-            spread = _width(model[have]) >= self.collinear_mm if have.sum() >= 3 else False
-            if spread:
-                r, t = _kabsch(model[have], x[point_of[mem[have]]], np.ones(int(have.sum())))
-            elif have.sum() >= 3:  # (nor the pose they held: the learned distances to them only)
-                r = None
-            elif self.check_anchored and 0 <= self._pose_age[gi] <= self.check_anchored:
-                pose = self._anchored_pose(gi, x, point_of, no_joints, self._pose_r, self._pose_t)
-                if pose is None:
-                    continue
-                r, t = pose
-            else:
-                continue
-            slot = {int(mk): s for s, mk in enumerate(mem)}
-            lab_m = mem[have]
-            for p, mk in zip(new[mg[new_lab] == gi], new_lab[mg[new_lab] == gi]):
-                mk = int(mk)
-                if r is None:
-                    err = np.abs(np.linalg.norm(x[point_of[lab_m]] - x[p], axis=1) - self._mean[mk, lab_m])
-                    off = bool(np.any(err > self._tol[mk, lab_m]))
-                else:
-                    off = np.linalg.norm(x[p] - (model[slot[mk]] @ r.T + t)) > self.new_label_gate_mm
-                if off:
-                    out[p] = -1
-                    refused[p] = True
-                    self._tr_score[row[p], mk] = 0.0
-                    self._tr_label[row[p]] = before[p]
+        _new_labels_kernel(x, row, out, before, refused, self._marker_group, self._table, self._n_g, self._model,
+                           self._slot_of, self._mean, self._tol, self._pose_age, self._pose_r, self._pose_t,
+                           self._pose_seen, self._centroid_m, self._pose_v, self._pose_w, self._jt_start,
+                           self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr, self._tr_score, self._tr_label,
+                           float(self.collinear_mm), int(self.check_anchored), float(self.new_label_gate_mm),
+                           2.0 * self.pose_check_mm)
         return refused
 
     def _poses(self, x, row, out, est, est_conf, contra):
@@ -159,24 +103,6 @@ class PoseSteps:
                          float(self.velocity_smoothing))
         return out
 
-    def _anchored_pose(self, gi, x, point_of, posed, cur_r, cur_t):
-        """The pose of a group with fewer than 3 labeled points from them, its prediction and its joints."""
-        if self._pose_age[gi] < 0:
-            return None
-        arrays = self._anchor_arrays.get(gi)
-        if arrays is None:
-            jt = self._joints[gi]
-            arrays = self._anchor_arrays[gi] = (
-                np.array([j[0] for j in jt], dtype=np.int64),
-                np.array([j[1] for j in jt], dtype=np.float64).reshape(-1, 3),
-                np.array([j[2] for j in jt], dtype=np.float64).reshape(-1, 3))
-        nb, here, there = arrays
-        mem = self._members[gi]
-        r_all, t_all = self._predicted_all(0)
-        r, t, ok = _anchored_kernel(self._model[gi, : len(mem)], point_of[mem], x, nb, here, there, posed, cur_r, cur_t,
-                                    r_all[gi], t_all[gi], 2.0 * self.pose_check_mm)
-        return (r, t) if ok else None
-
     def _name_by_pose(self, gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate_mm):
         hm = np.flatnonzero(hidden)
         cost = np.where(d <= gate_mm, d, _BIG)
@@ -211,20 +137,12 @@ class PoseSteps:
 
 def _width(points: np.ndarray) -> float:
     """The second singular value (mm) of the centred (N, 3) points: near 0 when they lie on a line."""
-    if len(points) < 3:
-        return 0.0
-    return float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[1])
-
-
-def _kabsch(model: np.ndarray, observed: np.ndarray, weight: np.ndarray):
-    """One weighted proper rigid fit (as :func:`labeler.rigid.rigid_poses` for a single fit, compiled)."""
-    return _kabsch_kernel(np.ascontiguousarray(model, dtype=np.float64),
-                          np.ascontiguousarray(observed, dtype=np.float64),
-                          np.ascontiguousarray(weight, dtype=np.float64))
+    return float(_width_kernel(np.ascontiguousarray(points, dtype=np.float64)))
 
 
 @njit(cache=True, nogil=True)
 def _kabsch_kernel(model, observed, weight):
+    """One weighted proper rigid fit (SVD): rotation (3, 3), translation (3,)."""
     n = model.shape[0]
     total = max(weight.sum(), 1e-12)
     cp = np.zeros(3)
@@ -248,8 +166,8 @@ def _kabsch_kernel(model, observed, weight):
 
 @njit(cache=True, nogil=True)
 def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r0, t0, max_mm):
-    """:meth:`PoseSteps._anchored_pose` compiled: the labeled points and the joint centres of the posed
-    neighbours (weight 1) and the predicted pose's markers (weight 0.05) fitted rigidly; ``ok`` False when
+    """The pose of a group with fewer than 3 labeled points (``point_of`` (S,), -1: hidden): the labeled
+    points and the joint centres of the posed neighbours (weight 1) and the predicted pose's markers (weight 0.05) fitted rigidly; ``ok`` False when
     there is no anchor or the prediction puts one farther than ``max_mm`` from where it is."""
     n = model.shape[0]
     n_a = 0
@@ -515,3 +433,189 @@ def _remember_kernel(strong, posed, pose_age, pose_seen, pose_fresh, pose_r, pos
             pose_r[gi] = cur_r[gi]
             pose_t[gi] = cur_t[gi]
             pose_seen[gi] = 0
+
+
+@njit(cache=True, nogil=True)
+def _pairs_kernel(x, row, out, before, marker_group, dmin, dmax, tol, scale, tr_score):
+    """:meth:`PoseSteps._check_pairs` compiled: while a pair of labeled points of one group, one of them
+    labeled anew, breaks its learned distance range, the new label in most broken pairs (then the one with
+    the smaller vote) loses its label (``out`` in place)."""
+    n_ok = 0
+    for p in range(out.shape[0]):
+        if out[p] >= 0:
+            n_ok += 1
+    ok = np.empty(n_ok, dtype=np.int64)
+    e = 0
+    for p in range(out.shape[0]):
+        if out[p] >= 0:
+            ok[e] = p
+            e += 1
+    lab = out[ok]
+    new = np.empty(n_ok, dtype=np.bool_)
+    for i in range(n_ok):
+        new[i] = lab[i] != before[ok[i]]
+    bad = np.zeros((n_ok, n_ok), dtype=np.bool_)
+    any_bad = False
+    for i in range(n_ok):
+        for j in range(n_ok):
+            if marker_group[lab[i]] != marker_group[lab[j]] or not (new[i] or new[j]):
+                continue
+            a, b = lab[i], lab[j]
+            d = np.sqrt((x[ok[i], 0] - x[ok[j], 0]) ** 2 + (x[ok[i], 1] - x[ok[j], 1]) ** 2
+                        + (x[ok[i], 2] - x[ok[j], 2]) ** 2)
+            t = scale * tol[a, b]
+            if d < dmin[a, b] - t or d > dmax[a, b] + t:
+                bad[i, j] = True
+                any_bad = True
+    if not any_bad:
+        return
+    vote = np.empty(n_ok)
+    for i in range(n_ok):
+        vote[i] = tr_score[row[ok[i]], lab[i]]
+    n_bad = np.empty(n_ok, dtype=np.int64)
+    for _ in range(n_ok + 1):  # (each round clears a row: a symmetric table empties within n_ok rounds)
+        if not any_bad:
+            break
+        top = -2
+        for i in range(n_ok):
+            n_bad[i] = -1
+            if new[i]:
+                n_bad[i] = 0
+                for j in range(n_ok):
+                    if bad[i, j]:
+                        n_bad[i] += 1
+            top = max(top, n_bad[i])
+        worst = -1
+        for i in range(n_ok):
+            if n_bad[i] == top and (worst < 0 or vote[i] < vote[worst]):
+                worst = i
+        out[ok[worst]] = -1
+        any_bad = False
+        for j in range(n_ok):
+            bad[worst, j] = False
+            bad[j, worst] = False
+        for i in range(n_ok):
+            for j in range(n_ok):
+                if bad[i, j]:
+                    any_bad = True
+
+
+@njit(cache=True, nogil=True)
+def _width_kernel(points):
+    """:func:`_width` compiled: the second singular value (mm) of the centred (N, 3) points."""
+    n = points.shape[0]
+    if n < 3:
+        return 0.0
+    c = np.empty((n, 3))
+    for k in range(3):
+        m = 0.0
+        for i in range(n):
+            m += points[i, k]
+        m /= n
+        for i in range(n):
+            c[i, k] = points[i, k] - m
+    return np.linalg.svd(c, full_matrices=False)[1][1]
+
+
+@njit(cache=True, nogil=True)
+def _new_labels_kernel(x, row, out, before, refused, marker_group, table, n_g, model, slot_of, mean, tol, pose_age,
+                       pose_r, pose_t, pose_seen, centroid, pose_v, pose_w, jt_start, jt_nb, jt_here, jt_there,
+                       tr_score, tr_label, collinear_mm, check_anchored, gate_mm, max_mm):
+    """:meth:`PoseSteps._check_new_labels` compiled: each label new to its trajectory (``out`` differs from
+    ``before``) checked against the pose of its group's markers that kept their labels (a Kabsch fit to 3 or
+    more spread ones, their learned distances when those lie nearly on a line, else the group's pose from
+    1-2 of them, its prediction and no joint); one off loses its label and its vote for it."""
+    m = marker_group.shape[0]
+    kx = out.shape[0]
+    point_of = np.full(m, -1, dtype=np.int64)
+    for p in range(kx):
+        if out[p] >= 0 and out[p] == before[p]:
+            point_of[out[p]] = p
+    g_n = table.shape[0]
+    has_new = np.zeros(g_n, dtype=np.bool_)
+    for p in range(kx):
+        if out[p] >= 0 and out[p] != before[p]:
+            has_new[marker_group[out[p]]] = True
+    no_joints = np.zeros(g_n, dtype=np.bool_)
+    for gi in range(g_n):
+        if not has_new[gi] or n_g[gi] < 3:
+            continue
+        s_n = n_g[gi]
+        mem = table[gi, :s_n]
+        n_have = 0
+        for z in range(s_n):
+            if point_of[mem[z]] >= 0:
+                n_have += 1
+        mh = np.empty((n_have, 3))
+        xh = np.empty((n_have, 3))
+        lab_m = np.empty(n_have, dtype=np.int64)
+        e = 0
+        for z in range(s_n):
+            if point_of[mem[z]] >= 0:
+                mh[e] = model[gi, z]
+                xh[e] = x[point_of[mem[z]]]
+                lab_m[e] = mem[z]
+                e += 1
+        # markers nearly on a line do not fix the turn about it: their fit cannot place the others
+        spread = _width_kernel(mh) >= collinear_mm if n_have >= 3 else False
+        use_pose = True
+        r = np.eye(3)
+        t = np.zeros(3)
+        if spread:
+            r, t = _kabsch_kernel(mh, xh, np.ones(n_have))
+        elif n_have >= 3:  # (nor the pose they held: the learned distances to them only)
+            use_pose = False
+        elif check_anchored and 0 <= pose_age[gi] <= check_anchored:
+            n_now = np.array([float(pose_seen[gi])])
+            r0, t0 = _predict_kernel(pose_r[gi:gi + 1], pose_t[gi:gi + 1], centroid[gi:gi + 1], pose_v[gi:gi + 1],
+                                     pose_w[gi:gi + 1], n_now)
+            a, b = jt_start[gi], jt_start[gi + 1]
+            r, t, ok = _anchored_kernel(model[gi, :s_n], point_of[mem], x, jt_nb[a:b], jt_here[a:b], jt_there[a:b],
+                                        no_joints, pose_r, pose_t, r0[0], t0[0], max_mm)
+            if not ok:
+                continue
+        else:
+            continue
+        for p in range(kx):
+            mk = out[p]
+            if mk < 0 or mk == before[p] or marker_group[mk] != gi:
+                continue
+            off = False
+            if not use_pose:
+                for e in range(n_have):
+                    q = point_of[lab_m[e]]
+                    dist = np.sqrt((x[q, 0] - x[p, 0]) ** 2 + (x[q, 1] - x[p, 1]) ** 2 + (x[q, 2] - x[p, 2]) ** 2)
+                    if abs(dist - mean[mk, lab_m[e]]) > tol[mk, lab_m[e]]:
+                        off = True
+            else:
+                s = slot_of[mk]
+                e2 = 0.0
+                for c in range(3):
+                    f = model[gi, s, 0] * r[c, 0] + model[gi, s, 1] * r[c, 1] + model[gi, s, 2] * r[c, 2] + t[c]
+                    e2 += (x[p, c] - f) ** 2
+                off = np.sqrt(e2) > gate_mm
+            if off:
+                out[p] = -1
+                refused[p] = True
+                tr_score[row[p], mk] = 0.0
+                tr_label[row[p]] = before[p]
+
+
+@njit(cache=True, nogil=True)
+def _predict_kernel(r0, t0, cm, v, w, n):
+    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame."""
+    g = r0.shape[0]
+    r = np.empty((g, 3, 3))
+    t = np.empty((g, 3))
+    for i in range(g):
+        a = w[i] * n[i]
+        angle = np.sqrt(np.sum(a * a))
+        rot = np.eye(3)
+        if angle > 1e-12:
+            k = a / angle
+            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            rot = rot + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
+        r[i] = rot @ r0[i]
+        c = r0[i] @ cm[i] + t0[i] + v[i] * n[i]
+        t[i] = c - r[i] @ cm[i]
+    return r, t

@@ -24,7 +24,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial.distance import cdist
 
-from labeler.stream_poses import _anchored_kernel, _kabsch
+from labeler.stream_poses import (_anchored_groups_kernel, _estimate_kernel, _fit_groups_kernel, _new_labels_kernel,
+                                  _pairs_kernel, _pose_near_kernel, _predict_kernel, _remember_kernel)
 from labeler.trajectories import _clear_matches
 
 __all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices"]
@@ -180,8 +181,6 @@ class TrackSteps:
     def _rescue_tables(self) -> None:
         """Marker triples of each rigid group (the group search's seeds) and the joints as arrays, computed once;
         the compiled kernels are loaded here (not in the first frame's push)."""
-
-        _warm_kernels()
         self._pair_lo, self._pair_hi = self._dmin - self._tol, self._dmax + self._tol
 
         self._slot_of = np.full(self._m, -1, dtype=np.int64)
@@ -211,6 +210,7 @@ class TrackSteps:
         self._tri_csr = np.concatenate(tri).astype(np.int64).reshape(-1, 3)
         self._pair_lo = np.ascontiguousarray(self._pair_lo, dtype=np.float64)
         self._pair_hi = np.ascontiguousarray(self._pair_hi, dtype=np.float64)
+        _warm_kernels(self)
 
     def _rescue(self, x, row, out):
         """Find each untracked rigid group among the frame's free points by its learned distances.
@@ -244,42 +244,46 @@ class TrackSteps:
 _WARM = []
 
 
-def _warm_kernels() -> None:
-    """Compile (or load from the cache) the kernels once per process, on a tiny problem."""
+def _warm_kernels(st) -> None:
+    """Compile (or load from the cache) the kernels once per process, with the stream ``st``'s own tables
+    and an empty frame (so that no push pays for it); no state of ``st`` is read or changed."""
     if _WARM:
         return
-
-    p = np.array([[0.0, 0, 0], [100, 0, 0], [0, 60, 0], [30, 20, 90]])
-    wide = np.full((4, 4), 1e9)
-    _group_candidates(p, p, -wide, wide, np.ones((4, 4), dtype=bool), np.array([[0, 1, 2]]), 1.0,
-                      p[:1], p[:1], 1.0, 8, True)
-    _kabsch(p, p, np.ones(4))
-    eye = np.tile(np.eye(3), (2, 1, 1))
-    _anchored_kernel(p, np.arange(4), p, np.array([1]), p[:1], p[:1], np.ones(2, dtype=bool), eye, np.zeros((2, 3)),
-                     eye[0], np.zeros(3), 1e9)
-    _predict_kernel(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.ones((1, 3)),
-                    np.ones(1))
+    g_n, m = len(st._n_g), st._m
+    x = np.zeros((0, 3))
+    none = np.zeros(0, dtype=np.int64)
+    score, resid = np.zeros((0, m)), np.zeros(0)
+    eye = np.tile(np.eye(3), (g_n, 1, 1))
+    zero3 = np.zeros((g_n, 3))
+    age = np.full(g_n, -1, dtype=np.int64)
+    seen = np.zeros(g_n, dtype=np.int64)
+    flags = np.zeros(g_n, dtype=bool)
+    point_of = np.full(m, -1, dtype=np.int64)
+    where = np.full((m, 3), np.nan)
+    r, t = _predict_kernel(eye, zero3, st._centroid_m, zero3, zero3, np.ones(g_n))
+    _fit_groups_kernel(st._table, st._rigid, point_of, st._model, x, none, none.copy(), score, resid, none.copy(),
+                       1.0, 1.0, eye.copy(), zero3.copy(), flags.copy())
+    _anchored_groups_kernel(st._rigid_order, st._table, st._n_g, st._model, point_of, x, st._jt_start, st._jt_nb_csr,
+                            st._jt_here_csr, st._jt_there_csr, age, flags.copy(), eye.copy(), zero3.copy(), r, t, 1.0)
+    _pose_near_kernel(st._table, st._model, point_of, x, np.zeros(0, dtype=bool), flags, flags, age, 1.0, 1.0, eye,
+                      zero3, np.empty_like(st._model), np.full(g_n, -1.0))
+    _estimate_kernel(st._table, st._n_g, point_of, flags, flags, np.empty_like(st._model), where.copy(), np.zeros(m))
+    _remember_kernel(flags, flags, age.copy(), seen.copy(), flags.copy(), eye.copy(), zero3.copy(), zero3.copy(),
+                     zero3.copy(), st._centroid_m, eye, zero3, 0.0)
+    _pairs_kernel(x, none, none.copy(), none, st._marker_group, st._dmin, st._dmax, st._tol, 1.0, score)
+    _new_labels_kernel(x, none, none.copy(), none, np.zeros(0, dtype=bool), st._marker_group, st._table, st._n_g,
+                       st._model, st._slot_of, st._mean, st._tol, age, eye, zero3, seen, st._centroid_m, zero3, zero3,
+                       st._jt_start, st._jt_nb_csr, st._jt_here_csr, st._jt_there_csr, score, none.copy(), 1.0, 1,
+                       1.0, 1.0)
+    _track_kernel(st._rigid, seen, st._table, st._model, r, t, x, 1.0, 1.0, 1.0, 1.0, none.copy(), where.copy())
+    _override_kernel(none.copy(), none.copy(), none, resid, st._marker_group, st._table, where.copy(), age.copy(),
+                     1.0, 1)
+    _joints_kernel(x, none.copy(), flags, st._jt_group, st._jt_nb, st._jt_there, st._jt_reach, st._marker_group, r, t,
+                   1.0, True)
+    _rescue_kernel(st._rigid_order, flags, none.copy(), none, x, st._marker_group, st._table, st._n_g, st._model,
+                   st._pair_lo, st._pair_hi, st._tri_start, st._tri_csr, st._jt_start, st._jt_nb_csr, st._jt_here_csr,
+                   st._jt_there_csr, r, t, score, 1.0, 1.0, 1, True, 1, 1.0, 1.0, 1.0, 1.0, 1.0)
     _WARM.append(True)
-
-
-@njit(cache=True, nogil=True)
-def _predict_kernel(r0, t0, cm, v, w, n):
-    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame."""
-    g = r0.shape[0]
-    r = np.empty((g, 3, 3))
-    t = np.empty((g, 3))
-    for i in range(g):
-        a = w[i] * n[i]
-        angle = np.sqrt(np.sum(a * a))
-        rot = np.eye(3)
-        if angle > 1e-12:
-            k = a / angle
-            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-            rot = rot + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
-        r[i] = rot @ r0[i]
-        c = r0[i] @ cm[i] + t0[i] + v[i] * n[i]
-        t[i] = c - r[i] @ cm[i]
-    return r, t
 
 
 @njit(cache=True, nogil=True)

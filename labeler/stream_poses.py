@@ -603,19 +603,33 @@ def _new_labels_kernel(x, row, out, before, refused, marker_group, table, n_g, m
 
 @njit(cache=True, nogil=True)
 def _predict_kernel(r0, t0, cm, v, w, n):
-    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame."""
+    """Poses (r0, t0) moved on n frames: centroid ``cm`` by ``v`` per frame, rotation by ``w`` per frame
+    (Rodrigues' formula, written out: no allocation per group)."""
     g = r0.shape[0]
     r = np.empty((g, 3, 3))
     t = np.empty((g, 3))
+    rot = np.empty((3, 3))
+    kx = np.empty((3, 3))
     for i in range(g):
-        a = w[i] * n[i]
-        angle = np.sqrt(np.sum(a * a))
-        rot = np.eye(3)
+        a0, a1, a2 = w[i, 0] * n[i], w[i, 1] * n[i], w[i, 2] * n[i]
+        angle = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        for p in range(3):
+            for q in range(3):
+                rot[p, q] = 1.0 if p == q else 0.0
         if angle > 1e-12:
-            k = a / angle
-            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-            rot = rot + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
-        r[i] = rot @ r0[i]
-        c = r0[i] @ cm[i] + t0[i] + v[i] * n[i]
-        t[i] = c - r[i] @ cm[i]
+            k0, k1, k2 = a0 / angle, a1 / angle, a2 / angle
+            kx[0, 0], kx[0, 1], kx[0, 2] = 0.0, -k2, k1
+            kx[1, 0], kx[1, 1], kx[1, 2] = k2, 0.0, -k0
+            kx[2, 0], kx[2, 1], kx[2, 2] = -k1, k0, 0.0
+            s, c = np.sin(angle), 1.0 - np.cos(angle)
+            for p in range(3):
+                for q in range(3):
+                    rot[p, q] = (rot[p, q] + s * kx[p, q]) + c * (kx[p, 0] * kx[0, q] + kx[p, 1] * kx[1, q]
+                                                                  + kx[p, 2] * kx[2, q])
+        for p in range(3):
+            for q in range(3):
+                r[i, p, q] = rot[p, 0] * r0[i, 0, q] + rot[p, 1] * r0[i, 1, q] + rot[p, 2] * r0[i, 2, q]
+        for p in range(3):
+            c_p = r0[i, p, 0] * cm[i, 0] + r0[i, p, 1] * cm[i, 1] + r0[i, p, 2] * cm[i, 2] + t0[i, p] + v[i, p] * n[i]
+            t[i, p] = c_p - (r[i, p, 0] * cm[i, 0] + r[i, p, 1] * cm[i, 1] + r[i, p, 2] * cm[i, 2])
     return r, t

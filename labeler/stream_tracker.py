@@ -5,16 +5,22 @@ that move each rigid group's pose on to the new frame and match it to the
 frame's points before any vote (it is a mixin: the state lives in the
 stream). A pose carries a linear velocity (of the group's model centroid,
 mm per frame) and an angular one (a rotation vector, rad per frame), both
-measured between successive fits: :meth:`TrackSteps._pose_predict` moves it
+measured between successive fits: :meth:`TrackSteps._predicted_all` moves it
 on by a constant velocity. :meth:`TrackSteps._track` predicts where every
 marker of each tracked group sits now and assigns those predictions to the
-frame's points one to one (``scipy.optimize.linear_sum_assignment`` within
-a gate, each link clear of every other candidate,
+frame's points one to one (``scipy.optimize.linear_sum_assignment``'s
+algorithm, compiled: :func:`labeler.assignment.solve_assignment`, within a
+gate, each link clear of every other candidate, as
 :func:`labeler.trajectories.clear_matches`); those labels override the
 trajectories' voted ones (:meth:`TrackSteps._track_override`), unless the
 per-frame search contradicts the group's track with a confident labeling of
 its own, in which case the track is dropped and the votes decide. All
 distances in mm.
+
+Each step's work on the frame's arrays is a compiled kernel (``*_kernel``,
+numba, cached beside the sources and loaded when a stream is built), so a
+push spends little time in Python: the per-frame latency target of the
+online labeler (issue 12).
 """
 from __future__ import annotations
 
@@ -94,12 +100,6 @@ def rotation_matrices(w: np.ndarray) -> np.ndarray:
 class TrackSteps:
     """The group-tracking steps of :class:`labeler.streaming.LabelStream` (a mixin over its state)."""
 
-    def _pose_predict(self, groups: np.ndarray, n: np.ndarray):
-        """The poses of ``groups`` moved on ``n`` frames by their velocities: (G', 3, 3), (G', 3)."""
-        n = np.ascontiguousarray(n, dtype=np.float64)
-        return _predict_kernel(self._pose_r[groups], self._pose_t[groups], self._centroid_m[groups],
-                               self._pose_v[groups], self._pose_w[groups], n)
-
     def _predicted_all(self, offset: int):
         """Every group's pose moved on ``pose_seen + offset`` frames: (G, 3, 3), (G, 3); computed once per
         frame and state of ``pose_seen`` (the poses themselves change only between frames)."""
@@ -108,8 +108,8 @@ class TrackSteps:
         if hit is None:
             if len(self._pred_cache) > 4:
                 self._pred_cache.clear()
-            g = np.arange(len(self._n_g))
-            hit = self._pred_cache[key] = self._pose_predict(g, self._pose_seen + offset)
+            hit = self._pred_cache[key] = _predict_kernel(self._pose_r, self._pose_t, self._centroid_m, self._pose_v,
+                                                          self._pose_w, (self._pose_seen + offset).astype(np.float64))
         return hit
 
     def _pose_velocities(self, groups: np.ndarray, r_new: np.ndarray, t_new: np.ndarray, n: np.ndarray) -> None:

@@ -34,7 +34,7 @@ from labeler.stream_poses import (_anchored_groups_kernel, _estimate_kernel, _fi
                                   _pairs_kernel, _pose_near_kernel, _predict_kernel, _remember_kernel)
 from labeler.trajectories import _clear_matches
 
-__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices"]
+__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices", "link_kernel"]
 
 
 def rotation_vectors(r: np.ndarray) -> np.ndarray:
@@ -283,6 +283,7 @@ def _warm_kernels(st) -> None:
     _rescue_kernel(st._rigid_order, flags, none.copy(), none, x, st._marker_group, st._table, st._n_g, st._model,
                    st._pair_lo, st._pair_hi, st._tri_start, st._tri_csr, st._jt_start, st._jt_nb_csr, st._jt_here_csr,
                    st._jt_there_csr, r, t, score, 1.0, 1.0, 1, True, 1, 1.0, 1.0, 1.0, 1.0, 1.0)
+    link_kernel(x, x, np.zeros(0, dtype=bool), none, x, 1.0, 1.0, 1.0, 1.0)
     _WARM.append(True)
 
 
@@ -694,3 +695,22 @@ def _rescue_kernel(order, tracked, out, row, x, marker_group, table, n_g, model,
                 i = assign_f[best, z]
                 if i >= 0:
                     out[cand[i]] = mem[z]
+
+
+@njit(cache=True, nogil=True)
+def link_kernel(pos, vel, moving, age, x, gate_mm, start_gate_mm, separation, separation_mm):
+    """The links of :meth:`labeler.streaming.LabelStream._link`, compiled: each trajectory's constant-velocity
+    prediction (``pos + vel * age``; ``age`` frames since seen) matched to the points ``x`` by
+    :func:`labeler.trajectories.clear_matches` within its gate (``gate_mm * age`` when moving, else
+    ``start_gate_mm + gate_mm * (age - 1)``). Returns the linked rows and columns (L,)."""
+    n, kx = pos.shape[0], x.shape[0]
+    d = np.empty((n, kx))
+    gate = np.empty(n)
+    for i in range(n):
+        p0, p1, p2 = pos[i, 0] + vel[i, 0] * age[i], pos[i, 1] + vel[i, 1] * age[i], pos[i, 2] + vel[i, 2] * age[i]
+        gate[i] = gate_mm * age[i] if moving[i] else start_gate_mm + gate_mm * (age[i] - 1)
+        for j in range(kx):
+            dx, dy, dz = p0 - x[j, 0], p1 - x[j, 1], p2 - x[j, 2]
+            d[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    r, c, _ = _clear_matches(d, gate, separation, separation_mm)
+    return r, c

@@ -80,15 +80,13 @@ import time
 from collections import deque
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
 from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet
 from labeler.status import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
-from labeler.stream_tracker import TrackSteps
-from labeler.trajectories import clear_matches
+from labeler.stream_tracker import TrackSteps, link_kernel
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
 
@@ -634,10 +632,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         row = np.full(kx, -1, dtype=np.int64)
         if n and kx:
             age = self._tr_age
-            pred = self._tr_pos + self._tr_vel * age[:, None]
-            d = cdist(pred, x)
-            gate = np.where(self._tr_moving, self.link_gate_mm * age, self.start_gate_mm + self.link_gate_mm * (age - 1))
-            r, c, _ = clear_matches(d, gate, separation=self.separation, separation_mm=self.separation_mm)
+            r, c = link_kernel(self._tr_pos, self._tr_vel, self._tr_moving, age, x, float(self.link_gate_mm),
+                               float(self.start_gate_mm), float(self.separation), float(self.separation_mm))
             if len(r):
                 row[c] = r
                 self._tr_vel[r] = (x[c] - self._tr_pos[r]) / age[r, None]

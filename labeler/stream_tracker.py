@@ -32,6 +32,7 @@ from scipy.spatial.distance import cdist
 
 from labeler.stream_poses import (_anchored_groups_kernel, _estimate_kernel, _fit_groups_kernel, _new_labels_kernel,
                                   _pairs_kernel, _pose_near_kernel, _predict_kernel, _remember_kernel)
+from labeler.rigid import pose_fit
 from labeler.trajectories import _clear_matches
 
 __all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices", "link_kernel"]
@@ -289,26 +290,8 @@ def _warm_kernels(st) -> None:
 
 @njit(cache=True, nogil=True)
 def _fit_rigid(model, observed):
-    """Kabsch fit of a few model points onto observed ones: rotation (3, 3), translation (3,)."""
-    n = model.shape[0]
-    cp = np.zeros(3)
-    cq = np.zeros(3)
-    for i in range(n):
-        cp += model[i]
-        cq += observed[i]
-    cp /= n
-    cq /= n
-    h = np.zeros((3, 3))
-    for i in range(n):
-        for a in range(3):
-            for b in range(3):
-                h[a, b] += (model[i, a] - cp[a]) * (observed[i, b] - cq[b])
-    u, _, vt = np.linalg.svd(h)
-    dd = np.eye(3)
-    if np.linalg.det(u @ vt) < 0:
-        dd[2, 2] = -1.0
-    r = vt.T @ dd @ u.T
-    return r, cq - r @ cp
+    """Least-squares fit of a few model points onto observed ones: rotation (3, 3), translation (3,)."""
+    return pose_fit(model, observed, np.ones(model.shape[0]))
 
 
 @njit(cache=True, nogil=True)

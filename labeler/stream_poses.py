@@ -53,39 +53,13 @@ class PoseSteps:
         """Fit each rigid group to its labeled points (outliers dropped), pose the groups showing 1-2 markers
         from them and their joints, name the free points a pose puts at a hidden marker, estimate the hidden
         markers and remember the poses (compiled kernels; the naming itself, rare, in Python)."""
-        g_n = len(self._n_g)
-        self._pose_age[self._pose_age >= 0] += 1
-        self._pose_seen += 1
-        self._pose_age[self._pose_age > self.pose_max_age] = -1
-        point_of = np.full(self._m, -1, dtype=np.int64)
-        ok = np.flatnonzero(out >= 0)
-        point_of[out[ok]] = ok
-        posed = np.zeros(g_n, dtype=bool)
-        cur_r = self._pose_r.copy()
-        cur_t = self._pose_t.copy()
-        # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
-        # (a trajectory that carried its label in the last fit may drift from it, ``drift_step_mm`` a frame)
-        _fit_groups_kernel(self._table, self._rigid, point_of, self._model, x, row, out, self._tr_score,
-                           self._tr_resid, self._tr_resid_mk, float(self.pose_check_mm), float(self.drift_step_mm),
-                           cur_r, cur_t, posed)
-        strong_mask = posed.copy()
-        # groups showing fewer: posed from them, their prediction and their posed neighbours' joints
-        if (~posed[self._rigid_order] & (self._pose_age[self._rigid_order] >= 0)).any():
-            r0, t0 = self._predicted_all(0)
-            _anchored_groups_kernel(self._rigid_order, self._table, self._n_g, self._model, point_of, x,
-                                    self._jt_start, self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr,
-                                    self._pose_age, posed, cur_r, cur_t, r0, t0, 2.0 * self.pose_check_mm)
+        point_of, posed, strong_mask, cur_r, cur_t, where_all, gate, near, free = _poses_kernel(
+            x, row, out, contra, self._tr_label, bool(self.rename_labeled), self._m, self._table, self._rigid, self._rigid_order, self._n_g, self._model, self._centroid_m,
+            self._jt_start, self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr, self._tr_score, self._tr_resid,
+            self._tr_resid_mk, self._pose_age, self._pose_seen, self._pose_r, self._pose_t, self._pose_v,
+            self._pose_w, int(self.pose_max_age), float(self.pose_check_mm), float(self.drift_step_mm),
+            float(self.pose_gate_mm), float(self.young_age))
         if posed.any():
-            free = (out < 0) & ~contra
-            if not self.rename_labeled:
-                free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
-            where_all = np.empty_like(self._model)
-            # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
-            # (unless it is young and the point sits close to where it puts the marker)
-            gate = np.full(g_n, -1.0)
-            near = _pose_near_kernel(self._table, self._model, point_of, x, free, posed, strong_mask,
-                                     self._pose_age, float(self.pose_gate_mm), float(self.young_age), cur_r, cur_t,
-                                     where_all, gate)
             for gi in np.flatnonzero(near):
                 mem = self._members[gi]
                 hidden = point_of[mem] < 0
@@ -97,7 +71,6 @@ class PoseSteps:
                 if d.min() <= gate[gi]:
                     self._name_by_pose(gi, mem, where, hidden, x, row, out, point_of, free, cand, d, gate[gi])
             _estimate_kernel(self._table, self._n_g, point_of, posed, strong_mask, where_all, est, est_conf)
-        # remember the poses (velocity from fits to 3 or more markers)
         _remember_kernel(strong_mask, posed, self._pose_age, self._pose_seen, self._pose_fresh, self._pose_r,
                          self._pose_t, self._pose_v, self._pose_w, self._centroid_m, cur_r, cur_t,
                          float(self.velocity_smoothing))
@@ -204,6 +177,69 @@ def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r
     w[n_a:] = 0.05
     r, t = _kabsch_kernel(mm, xx, w)
     return r, t, True
+
+
+@njit(cache=True, nogil=True)
+def _poses_kernel(x, row, out, contra, tr_label, rename_labeled, m, table, rigid, order, n_g, model, centroid, jt_start, jt_nb, jt_here, jt_there,
+                  tr_score, tr_resid, tr_resid_mk, pose_age, pose_seen, pose_r, pose_t, pose_v, pose_w, max_age,
+                  check_mm, drift_mm, gate_mm, young_age):
+    """The compiled part of :meth:`PoseSteps._poses` up to the naming: the poses age (forgotten after
+    ``max_age`` frames); each rigid group is fitted (:func:`_fit_groups_kernel`), those showing fewer markers
+    posed from their prediction and joints (:func:`_anchored_groups_kernel`), and where each posed group puts
+    its markers tested against the free points (:func:`_pose_near_kernel`): unlabeled after the drops, not
+    contradicted (``contra``), and without a trajectory label unless ``rename_labeled``.
+
+    Returns
+    -------
+    point_of : (M,) int64
+        The point of each marker (-1: hidden), as labeled after the outlier drops.
+    posed, strong : (G,) bool
+        Groups posed this frame; fitted to 3 or more markers.
+    cur_r, cur_t : (G, 3, 3), (G, 3)
+        This frame's poses (the previous ones where not posed).
+    where_all, gate, near : (G, S, 3) mm, (G,) mm, (G,) bool
+        As :func:`_pose_near_kernel`.
+    free : (Kx,) bool
+        The points a pose may name.
+    """
+    g_n = n_g.shape[0]
+    for gi in range(g_n):
+        if pose_age[gi] >= 0:
+            pose_age[gi] += 1
+        pose_seen[gi] += 1
+        if pose_age[gi] > max_age:
+            pose_age[gi] = -1
+    point_of = np.full(m, -1, dtype=np.int64)
+    for p in range(out.shape[0]):
+        if out[p] >= 0:
+            point_of[out[p]] = p
+    posed = np.zeros(g_n, dtype=np.bool_)
+    cur_r = pose_r.copy()
+    cur_t = pose_t.copy()
+    # rigid groups with 3 or more labeled points: fit, drop the outliers, refit
+    # (a trajectory that carried its label in the last fit may drift from it, ``drift_step_mm`` a frame)
+    _fit_groups_kernel(table, rigid, point_of, model, x, row, out, tr_score, tr_resid, tr_resid_mk, check_mm,
+                       drift_mm, cur_r, cur_t, posed)
+    strong = posed.copy()
+    # groups showing fewer: posed from them, their prediction and their posed neighbours' joints
+    need = False
+    for gi in order:
+        if not posed[gi] and pose_age[gi] >= 0:
+            need = True
+    if need:
+        r0, t0 = _predict_kernel(pose_r, pose_t, centroid, pose_v, pose_w, pose_seen.astype(np.float64))
+        _anchored_groups_kernel(order, table, n_g, model, point_of, x, jt_start, jt_nb, jt_here, jt_there,
+                                pose_age, posed, cur_r, cur_t, r0, t0, 2.0 * check_mm)
+    # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
+    # (unless it is young and the point sits close to where it puts the marker)
+    free = np.empty(out.shape[0], dtype=np.bool_)
+    for p in range(out.shape[0]):
+        free[p] = out[p] < 0 and not contra[p] and (rename_labeled or tr_label[row[p]] < 0)
+    where_all = np.empty_like(model)
+    gate = np.full(g_n, -1.0)
+    near = _pose_near_kernel(table, model, point_of, x, free, posed, strong, pose_age, gate_mm, young_age, cur_r,
+                             cur_t, where_all, gate)
+    return point_of, posed, strong, cur_r, cur_t, where_all, gate, near, free
 
 
 @njit(cache=True, nogil=True)

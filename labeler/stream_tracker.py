@@ -30,8 +30,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial.distance import cdist
 
-from labeler.stream_poses import (_anchored_groups_kernel, _estimate_kernel, _fit_groups_kernel, _new_labels_kernel,
-                                  _pairs_kernel, _pose_near_kernel, _predict_kernel, _remember_kernel)
+from labeler.stream_poses import (_estimate_kernel, _new_labels_kernel, _pairs_kernel, _poses_kernel, _predict_kernel,
+                                  _remember_kernel)
 from labeler.rigid import pose_fit
 from labeler.trajectories import _clear_matches
 
@@ -262,12 +262,10 @@ def _warm_kernels(st) -> None:
     point_of = np.full(m, -1, dtype=np.int64)
     where = np.full((m, 3), np.nan)
     r, t = _predict_kernel(eye, zero3, st._centroid_m, zero3, zero3, np.ones(g_n))
-    _fit_groups_kernel(st._table, st._rigid, point_of, st._model, x, none, none.copy(), score, resid, none.copy(),
-                       1.0, 1.0, eye.copy(), zero3.copy(), flags.copy())
-    _anchored_groups_kernel(st._rigid_order, st._table, st._n_g, st._model, point_of, x, st._jt_start, st._jt_nb_csr,
-                            st._jt_here_csr, st._jt_there_csr, age, flags.copy(), eye.copy(), zero3.copy(), r, t, 1.0)
-    _pose_near_kernel(st._table, st._model, point_of, x, np.zeros(0, dtype=bool), flags, flags, age, 1.0, 1.0, eye,
-                      zero3, np.empty_like(st._model), np.full(g_n, -1.0))
+    _poses_kernel(x, none, none.copy(), np.zeros(0, dtype=bool), none, True, m, st._table, st._rigid, st._rigid_order,
+                  st._n_g, st._model, st._centroid_m, st._jt_start, st._jt_nb_csr, st._jt_here_csr, st._jt_there_csr,
+                  score, resid, none.copy(), age.copy(), seen.copy(), eye.copy(), zero3.copy(), zero3.copy(),
+                  zero3.copy(), 1, 1.0, 1.0, 1.0, 1.0)
     _estimate_kernel(st._table, st._n_g, point_of, flags, flags, np.empty_like(st._model), where.copy(), np.zeros(m))
     _remember_kernel(flags, flags, age.copy(), seen.copy(), flags.copy(), eye.copy(), zero3.copy(), zero3.copy(),
                      zero3.copy(), st._centroid_m, eye, zero3, 0.0)

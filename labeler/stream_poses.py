@@ -114,30 +114,6 @@ def _width(points: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _kabsch_kernel(model, observed, weight):
-    """One weighted proper rigid fit (SVD): rotation (3, 3), translation (3,)."""
-    n = model.shape[0]
-    total = max(weight.sum(), 1e-12)
-    cp = np.zeros(3)
-    cq = np.zeros(3)
-    for i in range(n):
-        cp += weight[i] / total * model[i]
-        cq += weight[i] / total * observed[i]
-    h = np.zeros((3, 3))
-    for i in range(n):
-        w = weight[i] / total
-        for a in range(3):
-            for b in range(3):
-                h[a, b] += w * (model[i, a] - cp[a]) * (observed[i, b] - cq[b])
-    u, _, vt = np.linalg.svd(h)
-    d = np.eye(3)
-    if np.linalg.det(u @ vt) < 0:
-        d[2, 2] = -1.0
-    r = vt.T @ d @ u.T
-    return r, cq - r @ cp
-
-
-@njit(cache=True, nogil=True)
 def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r0, t0, max_mm):
     """The pose of a group with fewer than 3 labeled points (``point_of`` (S,), -1: hidden): the labeled
     points and the joint centres of the posed neighbours (weight 1) and the predicted pose's markers (weight 0.05) fitted rigidly; ``ok`` False when
@@ -175,7 +151,7 @@ def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r
         xx[n_a + i] = r0 @ model[i] + t0
     w[:n_a] = 1.0
     w[n_a:] = 0.05
-    r, t = _kabsch_kernel(mm, xx, w)
+    r, t = pose_fit(mm, xx, w)
     return r, t, True
 
 
@@ -598,7 +574,7 @@ def _new_labels_kernel(x, row, out, before, refused, marker_group, table, n_g, m
         r = np.eye(3)
         t = np.zeros(3)
         if spread:
-            r, t = _kabsch_kernel(mh, xh, np.ones(n_have))
+            r, t = pose_fit(mh, xh, np.ones(n_have))
         elif n_have >= 3:  # (nor the pose they held: the learned distances to them only)
             use_pose = False
         elif check_anchored and 0 <= pose_age[gi] <= check_anchored:

@@ -35,7 +35,7 @@ from labeler.stream_poses import (_estimate_kernel, _new_labels_kernel, _pairs_k
 from labeler.rigid import pose_fit
 from labeler.trajectories import _clear_matches
 
-__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices", "link_kernel"]
+__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices", "link_kernel", "predicted_markers"]
 
 
 def rotation_vectors(r: np.ndarray) -> np.ndarray:
@@ -283,6 +283,7 @@ def _warm_kernels(st) -> None:
                    st._pair_lo, st._pair_hi, st._tri_start, st._tri_csr, st._jt_start, st._jt_nb_csr, st._jt_here_csr,
                    st._jt_there_csr, r, t, score, 1.0, 1.0, 1, True, 1, 1.0, 1.0, 1.0, 1.0, 1.0)
     link_kernel(x, x, np.zeros(0, dtype=bool), none, x, 1.0, 1.0, 1.0, 1.0)
+    predicted_markers(st._rigid, age, 1, st._table, st._model, r, t, m)
     _WARM.append(True)
 
 
@@ -695,3 +696,23 @@ def link_kernel(pos, vel, moving, age, x, gate_mm, start_gate_mm, separation, se
             d[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
     r, c, _ = _clear_matches(d, gate, separation, separation_mm)
     return r, c
+
+
+@njit(cache=True, nogil=True)
+def predicted_markers(rigid, pose_age, prior_age, table, model, r, t, m):
+    """(M, 3) mm: where each rigid group's pose, fitted to 3 or more markers in the last ``prior_age`` frames
+    (``0 <= pose_age < prior_age``) and moved on (``r``, ``t``: the poses of
+    :meth:`TrackSteps._predicted_all`), puts its markers; NaN elsewhere (the prior of
+    :meth:`labeler.streaming.LabelStream._predicted_markers`, compiled)."""
+    pred = np.full((m, 3), np.nan)
+    for gi in rigid:
+        if pose_age[gi] < 0 or pose_age[gi] >= prior_age:
+            continue
+        for s in range(table.shape[1]):
+            mk = table[gi, s]
+            if mk < 0:
+                continue
+            for c in range(3):
+                pred[mk, c] = (model[gi, s, 0] * r[gi, c, 0] + model[gi, s, 1] * r[gi, c, 1]
+                               + model[gi, s, 2] * r[gi, c, 2] + t[gi, c])
+    return pred

@@ -86,7 +86,7 @@ from labeler.markerset import MarkerSet
 from labeler.status import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
-from labeler.stream_tracker import TrackSteps, link_kernel
+from labeler.stream_tracker import TrackSteps, link_kernel, predicted_markers
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
 
@@ -588,15 +588,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     def _predicted_markers(self) -> np.ndarray:
         """(M, 3) mm: where the pose of each group fitted to 3+ markers in the last ``prior_age`` frames,
         moved on by its velocity, puts its markers now (NaN elsewhere)."""
-        pred = np.full((self._m, 3), np.nan)
-        g = self._rigid[(self._pose_age[self._rigid] >= 0) & (self._pose_age[self._rigid] < self.prior_age)]
-        if len(g):
-            r, t = self._predicted_all(1)
-            where = np.matmul(self._model[g], r[g].transpose(0, 2, 1)) + t[g][:, None]
-            slots = self._table[g]
-            ok = slots >= 0
-            pred[slots[ok]] = where[ok]
-        return pred
+        r, t = self._predicted_all(1)
+        return predicted_markers(self._rigid, self._pose_age, int(self.prior_age), self._table, self._model, r, t, self._m)
 
     def _vote_confidence(self, row, out, labels, finite):
         conf = np.zeros(self._m)

@@ -293,6 +293,15 @@ def _fit_rigid(model, observed):
     return pose_fit(model, observed, np.ones(model.shape[0]))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _dist(a, i, b, j):
+    """Distance between rows ``a[i]`` and ``b[j]`` (3,) mm, summed in order (as ``np.sqrt(np.sum(d ** 2))``)."""
+    e = 0.0
+    for c in range(3):
+        e += (a[i, c] - b[j, c]) ** 2
+    return np.sqrt(e)
+
+
 @njit(cache=True, nogil=True)
 def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_world, joint_mm, max_found,
                       pair_seeds):
@@ -318,8 +327,10 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
     d = np.zeros((k, k))
     for i in range(k):
         for j in range(k):
-            d[i, j] = np.sqrt(np.sum((xc[i] - xc[j]) ** 2))
+            d[i, j] = _dist(xc, i, xc, j)
     seed_m = np.zeros((3, 3))
+    assign = np.empty(s, dtype=np.int64)  # (buffers reused by every seed)
+    taken = np.empty(k, dtype=np.bool_)
     seed_x = np.zeros((3, 3))
     for q in range(triples.shape[0]):
         sa, sb, sc = triples[q, 0], triples[q, 1], triples[q, 2]
@@ -344,13 +355,13 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
                         at[z] += t
                     bad = False
                     for z, p in ((sa, i), (sb, j), (sc, c)):
-                        if np.sqrt(np.sum((at[z] - xc[p]) ** 2)) > gate_mm:
+                        if _dist(at, z, xc, p) > gate_mm:
                             bad = True
                     if bad:
                         continue
-                    assign = np.full(s, -1, dtype=np.int64)
+                    assign[:] = -1
                     assign[sa], assign[sb], assign[sc] = i, j, c
-                    taken = np.zeros(k, dtype=np.bool_)
+                    taken[:] = False
                     taken[i] = taken[j] = taken[c] = True
                     for z in range(s):
                         if assign[z] >= 0:
@@ -359,7 +370,7 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
                         for p in range(k):
                             if taken[p] or not allowed[p, z]:
                                 continue
-                            e = np.sqrt(np.sum((at[z] - xc[p]) ** 2))
+                            e = _dist(at, z, xc, p)
                             if e < best_d:
                                 best, best_d = p, e
                         if best >= 0 and best_d <= gate_mm:
@@ -367,7 +378,12 @@ def _group_candidates(xc, model, lo, hi, allowed, triples, gate_mm, a_here, a_wo
                             taken[best] = True
                     dup = False
                     for f in range(nf):
-                        if np.all(out_a[f] == assign):
+                        same = True
+                        for z in range(s):
+                            if out_a[f, z] != assign[z]:
+                                same = False
+                                break
+                        if same:
                             dup = True
                             break
                     if dup:

@@ -28,14 +28,19 @@ from itertools import combinations
 
 import numpy as np
 from numba import njit
-from scipy.spatial.distance import cdist
 
-from labeler.stream_poses import (_estimate_kernel, _new_labels_kernel, _pairs_kernel, _poses_kernel, _predict_kernel,
-                                  _remember_kernel)
 from labeler.rigid import pose_fit
+from labeler.stream_poses import (
+    _estimate_kernel,
+    _new_labels_kernel,
+    _pairs_kernel,
+    _poses_kernel,
+    _predict_kernel,
+    _remember_kernel,
+)
 from labeler.trajectories import _clear_matches
 
-__all__ = ["TrackSteps", "rotation_vectors", "rotation_matrices", "link_kernel", "predicted_markers"]
+__all__ = ["TrackSteps", "link_kernel", "predicted_markers", "rotation_matrices", "rotation_vectors"]
 
 
 def rotation_vectors(r: np.ndarray) -> np.ndarray:

@@ -7,8 +7,18 @@ import pytest
 from scipy.spatial.distance import cdist
 from scipy.spatial.transform import Rotation
 
-from labeler.stream_poses import _predict_kernel, _rotation_vector, _width, _width_kernel
-from labeler.stream_tracker import link_kernel, predicted_markers, rotation_matrices, rotation_vectors
+from labeler.stream_poses import (
+    _predict_kernel,
+    _rotation_vector,
+    _width,
+    _width_kernel,
+)
+from labeler.stream_tracker import (
+    link_kernel,
+    predicted_markers,
+    rotation_matrices,
+    rotation_vectors,
+)
 from labeler.trajectories import clear_matches
 
 

@@ -38,7 +38,7 @@ from labeler.stream_poses import (
     _predict_kernel,
     _remember_kernel,
 )
-from labeler.trajectories import _clear_matches
+from labeler.trajectories import clear_matches_kernel
 
 __all__ = ["TrackSteps", "link_kernel", "predicted_markers", "rotation_matrices", "rotation_vectors"]
 
@@ -505,7 +505,7 @@ def _track_kernel(groups, pose_seen, table, model, r_all, t_all, x, gate_mm, gro
             dy = at[i, 1] - x[j, 1]
             dz = at[i, 2] - x[j, 2]
             d[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
-    rr, cc, _ = _clear_matches(d, gate, separation, separation_mm)
+    rr, cc, _ = clear_matches_kernel(d, gate, separation, separation_mm)
     for e in range(len(rr)):
         labels[cc[e]] = marker[rr[e]]
 
@@ -715,7 +715,7 @@ def link_kernel(pos, vel, moving, age, x, gate_mm, start_gate_mm, separation, se
         for j in range(kx):
             dx, dy, dz = p0 - x[j, 0], p1 - x[j, 1], p2 - x[j, 2]
             d[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
-    r, c, _ = _clear_matches(d, gate, separation, separation_mm)
+    r, c, _ = clear_matches_kernel(d, gate, separation, separation_mm)
     return r, c
 
 

@@ -46,8 +46,8 @@ from labeler.assignment import solve_assignment
 from labeler.errors import LabelerError
 from labeler.rigid import rigid_poses
 
-__all__ = ["TrajectoryError", "clear_matches", "link_points", "bridge_gaps", "consensus_labels", "label_by_group_distances",
-           "label_by_group_pose", "group_poses", "joint_mates"]
+__all__ = ["TrajectoryError", "clear_matches", "clear_matches_kernel", "link_points", "bridge_gaps",
+           "consensus_labels", "label_by_group_distances", "label_by_group_pose", "group_poses", "joint_mates"]
 
 _BIG = 1e12
 
@@ -178,8 +178,13 @@ def _distances(a, b):
 
 
 @njit(cache=True, nogil=True)
-def _clear_matches(d, gate, separation, separation_mm):
-    """:func:`clear_matches`, compiled (the same assignment: :func:`labeler.assignment.solve_assignment`)."""
+def clear_matches_kernel(d, gate, separation, separation_mm):
+    """:func:`clear_matches`, compiled (the same assignment: :func:`labeler.assignment.solve_assignment`).
+
+    For compiled callers (the causal labeler's links and tracks): ``d`` (n, k) distances in mm,
+    ``gate`` (n,) mm, ``separation`` a ratio, ``separation_mm`` mm; returns the kept rows, columns
+    and distances.
+    """
     n, k = d.shape
     cost = np.empty((n, k))
     for i in range(n):
@@ -244,7 +249,7 @@ def _link_loop(pts, gate_mm, start_gate_mm, separation, separation_mm):
                     for j in range(n_x):
                         d[i, j] = min(d[i, j], d_last[i, j])
                 gate[i] = gate_mm if (moving[i] and origin[i] < 0) else start_gate_mm
-            r, c, dd = _clear_matches(d, gate, separation, separation_mm)
+            r, c, dd = clear_matches_kernel(d, gate, separation, separation_mm)
             for e in range(len(r)):
                 ri, ci = r[e], c[e]
                 new_id[ci] = last_id[ri]

@@ -161,7 +161,7 @@ def main(argv=None) -> int:
         # judged by the margins and the spacing, as random layouts were before visibility rows existed: most
         # random places break a visibility row, which would make the draw with the least breach the "best"
         plain = dataclasses.replace(setup.problem, visibility=None)
-        x_random, _, _ = best_random_params(plain, n_evals, rng=args.seed)
+        x_random, _, _ = best_random_params(plain, n_evals, rng=args.seed, runner=runner)
         random_s = time.perf_counter() - t0
         layouts = {
             "optimized": optimized,
@@ -188,6 +188,7 @@ def main(argv=None) -> int:
               "shortlist": {k: v for k, v in optimized.settings.items()
                             if k.startswith(("shortlist", "selected"))},
               "unavailable_modes": {}, "layouts": {}}
+    t0 = time.perf_counter()
     for name in names:
         margins = check_layout(layouts[name], body=body, simulate=True)
         entry = {"margins": {k: margins.get(k) for k in MARGIN_KEYS}}
@@ -217,6 +218,7 @@ def main(argv=None) -> int:
                     "ambiguous_rate": (sum(amb) / len(amb)) if all(a is not None for a in amb) else None,
                     "per_seed": [{k: p[k] for k in ("seed", "accuracy", "wrong_label_rate")} for p in per_seed]}
         report["layouts"][name] = entry
+    report["check_s"] = round(time.perf_counter() - t0, 1)
     opt = report["layouts"]["optimized"]
     for cond in conditions:
         for mode in modes:

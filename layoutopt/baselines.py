@@ -81,8 +81,25 @@ def symmetric_layout(layout: Layout, body) -> Layout:
                         body_name=layout.body.name, created=None)
 
 
-def best_random_params(problem, n_evals: int, *, rng=None):
+#: Random layouts per evaluation task of :func:`best_random_params` on a runner.
+_RANDOM_CHUNK = 250
+
+
+def _evaluate_chunk(problem, xs) -> list:
+    """(score, violation_mm) of each parameter vector of ``xs`` (a task of :func:`best_random_params`)."""
+    out = []
+    for x in xs:
+        v = evaluate_problem(problem, x, with_jacobian=False)
+        out.append((float(v.score), float(v.violation_mm)))
+    return out
+
+
+def best_random_params(problem, n_evals: int, *, rng=None, runner=None):
     """The best of ``n_evals`` random layouts by the exact objective, feasible ones first.
+
+    The draws are made in this process, one after the other from ``rng`` (so the
+    layouts do not depend on the runner); their evaluations are independent
+    tasks of :data:`_RANDOM_CHUNK` layouts each on ``runner``.
 
     Parameters
     ----------
@@ -90,6 +107,8 @@ def best_random_params(problem, n_evals: int, *, rng=None):
     n_evals : int
         Objective evaluations allowed (the optimizer's count, for a fair comparison).
     rng : Generator, int or None
+    runner : layoutopt.tasks.TaskRunner, optional
+        Runs the evaluations (default: in this process). The result does not depend on it.
 
     Returns
     -------
@@ -99,13 +118,18 @@ def best_random_params(problem, n_evals: int, *, rng=None):
     """
     rng = np.random.default_rng(rng)
     param = problem.parameterization
+    xs = [param.random_params(rng) if hasattr(param, "random_params") else rng.uniform(*param.bounds)
+          for _ in range(int(n_evals))]
+    chunks = [xs[k : k + _RANDOM_CHUNK] for k in range(0, len(xs), _RANDOM_CHUNK)]
+    if runner is None:
+        values = [_evaluate_chunk(problem, c) for c in chunks]
+    else:
+        values = runner.map(_evaluate_chunk, chunks, shared=problem)
     best = (-np.inf, np.inf, None)
-    for _ in range(int(n_evals)):
-        x = param.random_params(rng) if hasattr(param, "random_params") else rng.uniform(*param.bounds)
-        v = evaluate_problem(problem, x, with_jacobian=False)
-        feasible = v.violation_mm <= 1e-2
-        key = (feasible, v.score if feasible else -v.violation_mm)
+    for x, (score, violation) in zip(xs, (v for chunk in values for v in chunk)):
+        feasible = violation <= 1e-2
+        key = (feasible, score if feasible else -violation)
         best_key = (best[1] <= 1e-2, best[0] if best[1] <= 1e-2 else -best[1])
         if best[2] is None or key > best_key:
-            best = (float(v.score), float(v.violation_mm), x)
+            best = (score, violation, x)
     return best[2], best[0], best[1]

@@ -811,13 +811,28 @@ class SurfaceParameterization:
         x = rng.uniform(lower, upper)
         if self.regions is None:
             return x
+        bad = self._not_allowed(x, np.ones(self.n_markers, dtype=bool))
         for _ in range(max_tries):
-            bad = ~self.allowed(x) | (self.region_margin(x)[0] < 0)
             if not bad.any():
                 return x
-            idx = np.concatenate([2 * np.flatnonzero(bad), 2 * np.flatnonzero(bad) + 1])
+            redrawn = np.flatnonzero(bad)
+            idx = np.concatenate([2 * redrawn, 2 * redrawn + 1])
             x[idx] = rng.uniform(lower[idx], upper[idx])
+            # only the redrawn markers can change their verdict: the tests are per marker
+            bad[redrawn] = self._not_allowed(x, bad)[redrawn]
         _fail("random_params", f"allowed places within {max_tries} draws", f"{int(bad.sum())} markers left")
+
+    def _not_allowed(self, x, which: np.ndarray) -> np.ndarray:
+        """(M,) bool: the markers of ``which`` that are outside :meth:`allowed` or at ``region_margin < 0``
+        (the others False); the per-marker tests of :meth:`random_params`, on those markers only."""
+        uv = self._split(x)
+        out = np.zeros(self.n_markers, dtype=bool)
+        for chart, idx in self._members:
+            sub = idx[which[idx]]
+            if len(sub):
+                u, v = uv[sub, 0], uv[sub, 1]
+                out[sub] = ~allowed_mask(self.regions, chart, u, v) | (region_margin(self.regions, chart, u, v)[0] < 0)
+        return out
 
     def _split(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)

@@ -147,6 +147,24 @@ def test_random_baseline_is_the_best_of_its_draws(body):
         assert violation <= violation1 or violation <= 1e-2
 
 
+def test_random_baseline_is_the_same_on_a_runner(body):
+    # the draws stay in this process, the evaluations go to the runner's tasks (here: its serial path,
+    # chunked as on workers): the same best layout either way
+    from layoutopt import baselines
+    from layoutopt.tasks import TaskRunner
+
+    setup = build_design_problem(body, PER_GROUP)
+    x, score, violation = best_random_params(setup.problem, 7, rng=3)
+    chunk = baselines._RANDOM_CHUNK
+    try:
+        baselines._RANDOM_CHUNK = 2
+        with TaskRunner(workers=0) as runner:
+            x2, score2, violation2 = best_random_params(setup.problem, 7, rng=3, runner=runner)
+    finally:
+        baselines._RANDOM_CHUNK = chunk
+    assert np.array_equal(x, x2) and (score, violation) == (score2, violation2)
+
+
 def test_score_command_prints_the_evaluate_keys(layout, tmp_path, capsys):
     path = tmp_path / "l.yaml"
     write_layout(path, layout)

@@ -380,6 +380,28 @@ def test_real_random_params_are_allowed_and_on_the_skin(real):
     assert distance.max() < 2.0
 
 
+def test_real_random_params_test_only_the_redrawn_markers(real):
+    # the reference: every marker tested after every redraw; random_params tests the redrawn ones only,
+    # and must give the same draws from the same generator
+    body, charts, regions = real
+    mg = np.repeat(np.arange(11), MARKERS_PER_GROUP)
+    param = SurfaceParameterization(body, mg, charts=charts, regions=regions)
+    lower, upper = param.bounds
+    for seed in (11, 12, 13):
+        rng = np.random.default_rng(seed)
+        x = rng.uniform(lower, upper)
+        redraws = 0
+        while True:
+            bad = ~param.allowed(x) | (param.region_margin(x)[0] < 0)
+            if not bad.any():
+                break
+            idx = np.concatenate([2 * np.flatnonzero(bad), 2 * np.flatnonzero(bad) + 1])
+            x[idx] = rng.uniform(lower[idx], upper[idx])
+            redraws += 1
+        assert redraws > 0
+        assert np.array_equal(param.random_params(seed), x)
+
+
 def test_offset_cache_never_returns_stale_or_shared_arrays(toy):
     body, charts = toy
     param = SurfaceParameterization(body, np.array(["thigh_l", "head", "thorax"]), charts=charts, offset_mm=7.0)

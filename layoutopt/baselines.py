@@ -99,7 +99,8 @@ def best_random_params(problem, n_evals: int, *, rng=None, runner=None):
 
     The draws are made in this process, one after the other from ``rng`` (so the
     layouts do not depend on the runner); their evaluations are independent
-    tasks of :data:`_RANDOM_CHUNK` layouts each on ``runner``.
+    tasks of :data:`_RANDOM_CHUNK` layouts each on ``runner``, each submitted as
+    soon as it is drawn.
 
     Parameters
     ----------
@@ -118,13 +119,20 @@ def best_random_params(problem, n_evals: int, *, rng=None, runner=None):
     """
     rng = np.random.default_rng(rng)
     param = problem.parameterization
-    xs = [param.random_params(rng) if hasattr(param, "random_params") else rng.uniform(*param.bounds)
-          for _ in range(int(n_evals))]
-    chunks = [xs[k : k + _RANDOM_CHUNK] for k in range(0, len(xs), _RANDOM_CHUNK)]
+    xs = []
+
+    def chunks():   # drawn in order; on a runner, each chunk is evaluated while the next is drawn
+        for _ in range(int(n_evals)):
+            xs.append(param.random_params(rng) if hasattr(param, "random_params") else rng.uniform(*param.bounds))
+            if len(xs) % _RANDOM_CHUNK == 0:
+                yield xs[-_RANDOM_CHUNK:]
+        if len(xs) % _RANDOM_CHUNK:
+            yield xs[-(len(xs) % _RANDOM_CHUNK):]
+
     if runner is None:
-        values = [_evaluate_chunk(problem, c) for c in chunks]
+        values = [_evaluate_chunk(problem, c) for c in chunks()]
     else:
-        values = runner.map(_evaluate_chunk, chunks, shared=problem)
+        values = runner.map(_evaluate_chunk, chunks(), shared=problem)
     best = (-np.inf, np.inf, None)
     for x, (score, violation) in zip(xs, (v for chunk in values for v in chunk)):
         feasible = violation <= 1e-2

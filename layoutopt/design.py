@@ -53,9 +53,11 @@ __all__ = [
     "design_layout_on_body",
     "group_show_probability",
     "measured_group_spreads",
+    "meets_margin_floors",
     "layout_from_params",
     "neighbour_group_pairs",
     "read_per_group_file",
+    "shortlist_runs",
     "split_marker_count",
 ]
 
@@ -106,11 +108,11 @@ DEFAULT_POSED_SPACING_MM = 25.0
 DEFAULT_MIN_VISIBILITY = 0.85
 
 #: Candidate layouts of the multi-start scored by simulated labeling.
-DEFAULT_SHORTLIST = 3
+DEFAULT_SHORTLIST = 6
 
 #: Seeds and frames of the shortlist's simulated labeling (at :data:`DEFAULT_SHORTLIST_CONDITION`): other
 #: seeds than a benchmark's (0, 1, ...), so that the pick is not made on the draws it is judged by.
-DEFAULT_SHORTLIST_SEEDS = (100, 101)
+DEFAULT_SHORTLIST_SEEDS = (100, 101, 102)
 DEFAULT_SHORTLIST_FRAMES = 300
 
 #: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
@@ -442,12 +444,12 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     refine_batch : int
         Refinement starts per wave (:func:`layoutopt.optimize.design_layout`).
     shortlist : int
-        The best distinct layouts of the multi-start (within
-        :data:`SHORTLIST_MARGIN_SLACK_MM` of the best margin) scored by simulated labeling
-        (the :data:`DEFAULT_SHORTLIST_CONDITION`, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
-        ``score_mode`` of :data:`layoutopt.scoring.MODES`); the best by accuracy minus
-        wrong-label rate is written, and the file's settings record every score.
-        0 or 1: the best margin is written.
+        Up to this many distinct feasible layouts of the multi-start, those meeting the margin targets
+        (:data:`SHORTLIST_FLOORS_MM`; all when none does), scored by simulated labeling (the
+        :data:`DEFAULT_SHORTLIST_CONDITION`, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
+        ``score_mode`` of :data:`layoutopt.scoring.MODES`, at most :data:`SHORTLIST_MAX_RUNS` runs);
+        the best by accuracy - :data:`SHORTLIST_WRONG_WEIGHT` x wrong-label rate is written, and the
+        file's settings record every score. 0 or 1: the best margin is written.
     on_task_done : callable, optional
         Called with no argument as each shortlist scoring run finishes.
     started : float, optional
@@ -513,28 +515,29 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))
 
 
-#: Shortlisted layouts are within this much of the best margin (mm at the reference spread): the
-#: simulation chooses among layouts that all keep the margins, it does not trade them away.
-SHORTLIST_MARGIN_SLACK_MM = 2.0
+#: The issue's margin targets, mm (``layout.margins`` keys): a shortlisted layout must meet them all. The
+#: simulation chooses among layouts that keep the targets; it does not trade them away. When no start meets
+#: them, the simulation chooses among all (the targets are short either way); when one does, it is written.
+SHORTLIST_FLOORS_MM = {"congruence_margin_mm": 12.0, "polyhedron_margin_mm": 12.0, "mirror_margin_mm": 10.0,
+                       "isosceles_margin_mm": 10.0, "min_spacing_mm": 40.0}
 
-#: Besides the best layout, only layouts with at least this margin (mm at the reference spread; the
-#: issue's congruence target) are shortlisted: at "hard" the causal labeler's accuracy differs by about
-#: 4 points from one layout to the next, margins alike, and the simulation picks among those, but not
-#: at the price of the margin target.
-SHORTLIST_MIN_MARGIN_MM = 12.0
+#: Weight of the wrong-label rate in the shortlist's choice: the candidate with the largest
+#: accuracy - SHORTLIST_WRONG_WEIGHT * wrong-label rate (means over the seeds) is written. A wrong label
+#: costs more than a missing one (a live system acts on it), and the targets ask wrong labels halved.
+SHORTLIST_WRONG_WEIGHT = 3.0
+
+#: Most scoring runs of a shortlist (candidates x seeds): the candidates beyond it (worst margin first)
+#: are left out, then the seeds cut to 2. At 300 hard frames a run takes about 12 s on the idle
+#: 2-core machine, so 12 runs on 2 workers fit the shortlist's share of a 5-minute design. Fixed, not
+#: per worker: the same seed gives the same layout on any number of workers.
+SHORTLIST_MAX_RUNS = 12
 
 
-def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_MARGIN_SLACK_MM,
-                      min_margin_mm: float = SHORTLIST_MIN_MARGIN_MM) -> list:
-    """The ``n`` best feasible distinct layouts met by the starts, best margin first, each within
-    ``slack_mm`` of the best margin and, but for the best, at least ``min_margin_mm``: [(start, x, score)]."""
+def _shortlist_params(result: DesignResult, n: int) -> list:
+    """The ``n`` best feasible distinct layouts met by the starts, best margin first: [(start, x, score)]."""
     feasible = [(k, s) for k, s in enumerate(result.starts)
                 if s.x is not None and s.violation_mm <= 1e-2 and np.all(np.isfinite(s.x))]
     feasible.sort(key=lambda ks: -ks[1].score)
-    if feasible:
-        top = feasible[0][1].score
-        feasible = feasible[:1] + [(k, s) for k, s in feasible[1:]
-                                   if s.score >= top - slack_mm and s.score >= min_margin_mm]
     out = []
     for k, s in feasible:
         if all(np.max(np.abs(s.x - x)) > 1e-6 for _, x, _ in out):
@@ -544,36 +547,59 @@ def _shortlist_params(result: DesignResult, n: int, slack_mm: float = SHORTLIST_
     return out
 
 
+def meets_margin_floors(margins: Mapping, floors: Mapping = SHORTLIST_FLOORS_MM) -> bool:
+    """Whether a layout's margins (``layout.margins``, mm) meet every floor of ``floors``."""
+    return all(margins.get(k) is not None and float(margins[k]) >= float(v) for k, v in floors.items())
+
+
+def shortlist_runs(n_candidates: int, seeds, max_runs: int = SHORTLIST_MAX_RUNS) -> tuple[int, tuple]:
+    """How many candidates (best margin first) and which seeds a shortlist scores within ``max_runs`` runs."""
+    seeds = tuple(int(s) for s in seeds)
+    n = int(n_candidates)
+    while len(seeds) > 2 and n * len(seeds) > max_runs:
+        seeds = seeds[:-1]
+    return max(min(n, max_runs // max(len(seeds), 1)), 1 if n else 0), seeds
+
+
 def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, body_name, body_scale,
-                         seeds, frames, mode, runner, on_task_done):
+                         seeds, frames, mode, runner, on_task_done, floors=SHORTLIST_FLOORS_MM):
     """Score the shortlist by simulated labeling; the best parameters and the settings to record."""
 
-    candidates = _shortlist_params(result, n)
-    if len(candidates) < 2:   # nothing to choose between: the best margin, and the file says so
-        return result.x, {"shortlist_size": len(candidates), "shortlist_mode": mode}
-    layouts = [layout_from_params(setup, x, body_name=body_name, body_scale=body_scale)
-               for _, x, _ in candidates]
+    pool = _shortlist_params(result, n)
+    layouts = [layout_from_params(setup, x, body_name=body_name, body_scale=body_scale) for _, x, _ in pool]
+    meets = [meets_margin_floors(lay.margins, floors) for lay in layouts]
+    recorded = {"shortlist_pool": len(pool), "shortlist_meeting_floors": int(sum(meets)),
+                "shortlist_floors": ", ".join(f"{k.replace('_margin_mm', '').replace('_mm', '')} >= {v:g} mm"
+                                              for k, v in floors.items())}
+    if any(meets):
+        keep = [c for c, ok in enumerate(meets) if ok]
+        pool, layouts = [pool[c] for c in keep], [layouts[c] for c in keep]
+    n_scored, seeds = shortlist_runs(len(pool), seeds)
+    pool, layouts = pool[:n_scored], layouts[:n_scored]
+    if len(pool) < 2:   # nothing to choose between: the best margin, and the file says so
+        recorded.update({"shortlist_size": len(pool), "shortlist_mode": mode})
+        return (pool[0][1] if pool else result.x), recorded
     tasks = [ScoringTask(layout=lay, seed=int(seed), frames=frames,
                          settings=tuple(CONDITIONS[DEFAULT_SHORTLIST_CONDITION].items()), tag=(c, int(seed)))
              for c, lay in enumerate(layouts) for seed in seeds]
     runs = score_tasks(tasks, setup.body, runner=runner,
                        on_done=None if on_task_done is None else (lambda k, r: on_task_done()))
-    recorded = {"shortlist_mode": mode, "shortlist_condition": DEFAULT_SHORTLIST_CONDITION,
-                "shortlist_seeds": ",".join(str(int(s)) for s in seeds), "shortlist_frames": frames,
-                "shortlist_size": len(candidates)}
+    recorded.update({"shortlist_mode": mode, "shortlist_condition": DEFAULT_SHORTLIST_CONDITION,
+                     "shortlist_seeds": ",".join(str(int(s)) for s in seeds), "shortlist_frames": frames,
+                     "shortlist_size": len(pool), "shortlist_wrong_weight": SHORTLIST_WRONG_WEIGHT})
     keys = []
-    for c, (start, _, margin) in enumerate(candidates):
+    for c, (start, _, margin) in enumerate(pool):
         blocks = [mode_scores(r, mode) for r, t in zip(runs, tasks) if t.tag[0] == c]
         acc = float(np.mean([b["accuracy"] for b in blocks]))
         wrong = float(np.mean([b["wrong_label_rate"] for b in blocks]))
-        keys.append(acc - wrong)
+        keys.append(acc - SHORTLIST_WRONG_WEIGHT * wrong)
         recorded.update({f"shortlist_{c + 1}_start": int(start), f"shortlist_{c + 1}_margin_mm": margin,
                          f"shortlist_{c + 1}_accuracy": acc, f"shortlist_{c + 1}_wrong_label_rate": wrong})
     best = int(np.argmax(keys))   # ties: the larger margin (earlier in the list)
     recorded["shortlist_selected"] = best + 1
-    recorded["selected_start"] = int(candidates[best][0])
+    recorded["selected_start"] = int(pool[best][0])
     log.info("shortlist: %s, selected %d", keys, best + 1)
-    return candidates[best][1], recorded
+    return pool[best][1], recorded
 
 
 def measured_group_spreads(body, per_group: Mapping[str, int] | None = None, *, sta_mm: float = 5.0,

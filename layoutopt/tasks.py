@@ -116,7 +116,9 @@ class TaskRunner:
         ----------
         func : callable
             A module-level function (it is pickled to the workers).
-        items : sequence
+        items : iterable
+            On a cluster each item is submitted as soon as it is produced, so a generator's later
+            items are made while the workers run the first ones.
         shared : object, optional
             Passed first to every call; sent to each worker once.
         on_done : callable, optional
@@ -127,7 +129,6 @@ class TaskRunner:
         list
             The results in the order of ``items``.
         """
-        items = list(items)
         if self.client is None and (self.scheduler is not None or self.requested != 0):
             self.start()
         if self.client is None:
@@ -138,9 +139,15 @@ class TaskRunner:
                     on_done(k, out[-1])
             return out
         shared_future = None if shared is None else self.client.scatter(shared, broadcast=True, hash=False)
-        futures = [self.client.submit(_call, func, shared_future, item, pure=False) for item in items]
+        futures = []
+        try:
+            for item in items:
+                futures.append(self.client.submit(_call, func, shared_future, item, pure=False))
+        except BaseException:
+            self.client.cancel(futures)
+            raise
         index = {f.key: k for k, f in enumerate(futures)}
-        out = [None] * len(items)
+        out = [None] * len(futures)
         try:
             for future in as_completed(futures):
                 k = index[future.key]

@@ -30,6 +30,7 @@ from layoutopt.design import (
     DEFAULT_SHORTLIST,
     DEFAULT_SHORTLIST_MODE,
     DEFAULT_SHORTLIST_SEEDS,
+    SHORTLIST_MAX_RUNS,
     DEFAULT_TOTAL_EVALS,
     build_design_problem,
     choose_marker_counts,
@@ -90,8 +91,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", type=Path, default=None, metavar="FILE",
                    help="where to keep the checkpoint (default: OUT with .checkpoint.npz)")
     p.add_argument("--shortlist", type=int, default=None, metavar="K",
-                   help="the K best layouts of the starts are scored by simulated labeling and the best "
-                        "is written (default 3; 1: the best margin, no simulation)")
+                   help="up to K distinct layouts of the starts that meet the margin targets are scored by "
+                        "simulated labeling and the best is written (default 6; 1: the best margin, no simulation)")
     p.add_argument("--shortlist-mode", choices=("frame_independent", "trial", "online"), default=None,
                    help="scoring mode of the shortlist (default: the causal labeler, online)")
     p.add_argument("--no-visibility", action="store_true",
@@ -249,7 +250,7 @@ def _run(args) -> int:
     shortlist = DEFAULT_SHORTLIST if args.shortlist is None else args.shortlist
     n_starts = DEFAULT_N_STARTS if args.starts is None else args.starts
     evals = DEFAULT_EVALS_PER_START if args.evals_per_start is None else args.evals_per_start
-    planned = max(n_starts, -(-(args.max_evals or DEFAULT_TOTAL_EVALS) // evals)) + (len(DEFAULT_SHORTLIST_SEEDS) * shortlist if shortlist > 1 else 0)
+    planned = max(n_starts, -(-(args.max_evals or DEFAULT_TOTAL_EVALS) // evals)) + (min(len(DEFAULT_SHORTLIST_SEEDS) * shortlist, SHORTLIST_MAX_RUNS) if shortlist > 1 else 0)
     bar = _ProgressBar(planned, args.quiet)
     scale = None
     if args.height_mm is not None and args.mesh is None:

@@ -189,10 +189,22 @@ def test_shortlist_keeps_the_best_distinct_feasible_starts():
 
     result = SimpleNamespace(starts=(start(5.0, [0, 0]), start(9.0, [1, 0]), start(9.0, [1, 0]),
                                      start(20.0, [2, 0], violation=3.0), start(7.0, [3, 0])))
-    picked = _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=0.0)
+    picked = _shortlist_params(result, 3)
     assert [(k, s) for k, _, s in picked] == [(1, 9.0), (4, 7.0), (0, 5.0)]   # the twin and the infeasible left out
     assert len(_shortlist_params(result, 1)) == 1
-    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=2.5, min_margin_mm=0.0)] == [1, 4]  # far below
-    # below the margin floor only the best stays
-    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=6.0)] == [1, 4]
-    assert [k for k, _, _ in _shortlist_params(result, 3, slack_mm=5.0, min_margin_mm=12.0)] == [1]
+
+
+def test_shortlist_floors_are_the_margin_targets_and_its_runs_are_capped():
+    from layoutopt.design import SHORTLIST_FLOORS_MM, meets_margin_floors, shortlist_runs
+
+    good = {"congruence_margin_mm": 12.1, "polyhedron_margin_mm": 12.0, "mirror_margin_mm": 10.0,
+            "isosceles_margin_mm": 10.5, "min_spacing_mm": 40.2}
+    assert set(SHORTLIST_FLOORS_MM) == set(good) and meets_margin_floors(good)
+    for key, short in (("congruence_margin_mm", 11.99), ("polyhedron_margin_mm", 11.5), ("mirror_margin_mm", 9.9),
+                       ("isosceles_margin_mm", 9.0), ("min_spacing_mm", 39.9)):
+        assert not meets_margin_floors(dict(good, **{key: short})), key
+    assert not meets_margin_floors({k: v for k, v in good.items() if k != "mirror_margin_mm"})
+    assert shortlist_runs(4, (100, 101, 102), max_runs=12) == (4, (100, 101, 102))
+    assert shortlist_runs(5, (100, 101, 102), max_runs=12) == (5, (100, 101))      # seeds cut first, to 2
+    assert shortlist_runs(7, (100, 101, 102), max_runs=12) == (6, (100, 101))      # then the worst margins
+    assert shortlist_runs(1, (100,), max_runs=12) == (1, (100,))

@@ -116,7 +116,7 @@ DEFAULT_SHORTLIST_SEEDS = (100, 101, 102)
 DEFAULT_SHORTLIST_FRAMES = 300
 
 #: Share of a design's time limit left to the shortlist's simulated labeling (the starts get the rest).
-SHORTLIST_TIME_SHARE = 0.2
+SHORTLIST_TIME_SHARE = 0.25   # 75 s of 300: SHORTLIST_MAX_RUNS runs of about 12 s on 2 idle workers
 
 #: Share of a design's time limit kept for the end: markers put on the skin, margins, the file
 #: written and checked; plus :data:`FINISH_S_PER_MARKER` (the command's check of a 120-marker

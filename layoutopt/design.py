@@ -405,7 +405,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
                           shortlist_frames: int = DEFAULT_SHORTLIST_FRAMES,
                           score_mode: str = DEFAULT_SHORTLIST_MODE,
                           on_task_done: Callable | None = None, counts_from: str | None = None,
-                          spread_from: str | None = None, started: float | None = None) -> DesignOutcome:
+                          spread_from: str | None = None, started: float | None = None,
+                          shortlist_floors: Mapping | None = None) -> DesignOutcome:
     """Design an asymmetric layout on ``body`` with nlopt, multi-start, within a time limit.
 
     Parameters
@@ -452,6 +453,9 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         file's settings record every score. 0 or 1: the best margin is written.
     on_task_done : callable, optional
         Called with no argument as each shortlist scoring run finishes.
+    shortlist_floors : mapping, optional
+        ``{margin key: least mm}`` a shortlisted layout must meet (default :data:`SHORTLIST_FLOORS_MM`,
+        the issue's targets; ``{}``: every distinct feasible start is scored).
     started : float, optional
         ``time.perf_counter()`` when the run's clock started (a command's start, before it built
         ``setup``); ``time_limit_s`` counts from there. Default: when this is called.
@@ -507,7 +511,8 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         x, recorded = _pick_from_shortlist(setup, result, int(shortlist), body_name=body_name,
                                            body_scale=body_scale, seeds=tuple(shortlist_seeds),
                                            frames=int(shortlist_frames), mode=score_mode, runner=runner,
-                                           on_task_done=on_task_done)
+                                           on_task_done=on_task_done,
+                                           floors=SHORTLIST_FLOORS_MM if shortlist_floors is None else shortlist_floors)
         settings.update(recorded)
     log.info("design: starts done at %.1f s", time.perf_counter() - started)
     layout = layout_from_params(setup, x, settings=settings, body_name=body_name, body_scale=body_scale)
@@ -570,7 +575,7 @@ def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, bo
     meets = [meets_margin_floors(lay.margins, floors) for lay in layouts]
     recorded = {"shortlist_pool": len(pool), "shortlist_meeting_floors": int(sum(meets)),
                 "shortlist_floors": ", ".join(f"{k.replace('_margin_mm', '').replace('_mm', '')} >= {v:g} mm"
-                                              for k, v in floors.items())}
+                                              for k, v in floors.items()) or "none"}
     if any(meets):
         keep = [c for c, ok in enumerate(meets) if ok]
         pool, layouts = [pool[c] for c in keep], [layouts[c] for c in keep]

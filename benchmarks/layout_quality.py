@@ -32,6 +32,15 @@ standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
                                         [--conditions std,hard] [--modes trial,online,frame_independent]
                                         [--workers N | --scheduler ADDRESS] [--layout FILE]
 
+Where the time goes (idle 2-core machine, 2 workers): the design (its 300 s limit,
+shortlist included); the random baseline, whose N draws are made in order in this process
+(about 5 ms each, rejection sampling of allowed places) while its evaluations (about 5 ms
+each) run on the workers; and the scoring runs, one task per (layout, condition, seed) that
+scores all three modes from one simulated session (about 25-30 s each at 1,000 frames: the
+occlusion ray casting about 8 s, the trial pass 7 s, the causal labeler 6 s, the calibration
+fit 3 s). The default run is 40 scoring tasks, about 10 minutes on 2 workers, and about
+16 minutes in all. ``random_s``, ``score_s`` and ``check_s`` report the parts.
+
 ``--layout FILE`` scores an existing layout instead of designing one: its design problem is rebuilt
 from the file (counts per group, tolerances), the random baseline gets the file's recorded
 ``n_evals``, and there is no ``start`` baseline (nor ``design_s``).

@@ -32,6 +32,15 @@ standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
                                         [--conditions std,hard] [--modes trial,online,frame_independent]
                                         [--workers N | --scheduler ADDRESS] [--layout FILE]
 
+Where the time goes (idle 2-core machine, 2 workers): the design (its 300 s limit,
+shortlist included); the random baseline, whose N draws are made in order in this process
+(about 5 ms each, rejection sampling of allowed places) while its evaluations (about 5 ms
+each) run on the workers; and the scoring runs, one task per (layout, condition, seed) that
+scores all three modes from one simulated session (about 25-30 s each at 1,000 frames: the
+occlusion ray casting about 8 s, the trial pass 7 s, the causal labeler 6 s, the calibration
+fit 3 s). The default run is 40 scoring tasks, about 10 minutes on 2 workers, and about
+16 minutes in all. ``random_s``, ``score_s`` and ``check_s`` report the parts.
+
 ``--layout FILE`` scores an existing layout instead of designing one: its design problem is rebuilt
 from the file (counts per group, tolerances), the random baseline gets the file's recorded
 ``n_evals``, and there is no ``start`` baseline (nor ``design_s``).
@@ -161,7 +170,7 @@ def main(argv=None) -> int:
         # judged by the margins and the spacing, as random layouts were before visibility rows existed: most
         # random places break a visibility row, which would make the draw with the least breach the "best"
         plain = dataclasses.replace(setup.problem, visibility=None)
-        x_random, _, _ = best_random_params(plain, n_evals, rng=args.seed)
+        x_random, _, _ = best_random_params(plain, n_evals, rng=args.seed, runner=runner)
         random_s = time.perf_counter() - t0
         layouts = {
             "optimized": optimized,
@@ -188,6 +197,7 @@ def main(argv=None) -> int:
               "shortlist": {k: v for k, v in optimized.settings.items()
                             if k.startswith(("shortlist", "selected"))},
               "unavailable_modes": {}, "layouts": {}}
+    t0 = time.perf_counter()
     for name in names:
         margins = check_layout(layouts[name], body=body, simulate=True)
         entry = {"margins": {k: margins.get(k) for k in MARGIN_KEYS}}
@@ -217,6 +227,7 @@ def main(argv=None) -> int:
                     "ambiguous_rate": (sum(amb) / len(amb)) if all(a is not None for a in amb) else None,
                     "per_seed": [{k: p[k] for k in ("seed", "accuracy", "wrong_label_rate")} for p in per_seed]}
         report["layouts"][name] = entry
+    report["check_s"] = round(time.perf_counter() - t0, 1)
     opt = report["layouts"]["optimized"]
     for cond in conditions:
         for mode in modes:

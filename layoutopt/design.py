@@ -445,7 +445,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     refine_batch : int
         Refinement starts per wave (:func:`layoutopt.optimize.design_layout`).
     shortlist : int
-        Up to this many distinct feasible layouts of the multi-start, those meeting the margin targets
+        Up to this many distinct feasible layouts of the multi-start, those meeting the margin floors
         (:data:`SHORTLIST_FLOORS_MM`; all when none does), scored by simulated labeling (the
         :data:`DEFAULT_SHORTLIST_CONDITION`, ``shortlist_seeds`` x ``shortlist_frames`` library frames,
         ``score_mode`` of :data:`layoutopt.scoring.MODES`, at most :data:`SHORTLIST_MAX_RUNS` runs);
@@ -455,7 +455,7 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
         Called with no argument as each shortlist scoring run finishes.
     shortlist_floors : mapping, optional
         ``{margin key: least mm}`` a shortlisted layout must meet (default :data:`SHORTLIST_FLOORS_MM`,
-        the issue's targets; ``{}``: every distinct feasible start is scored).
+        10 mm shape margins and 40 mm spacing; ``{}``: every distinct feasible start is scored).
     started : float, optional
         ``time.perf_counter()`` when the run's clock started (a command's start, before it built
         ``setup``); ``time_limit_s`` counts from there. Default: when this is called.
@@ -520,10 +520,14 @@ def design_layout_on_body(body, *, per_group: Mapping[str, int] | None = None,
     return DesignOutcome(layout=layout, result=result, interrupted=bool(result.interrupted))
 
 
-#: The issue's margin targets, mm (``layout.margins`` keys): a shortlisted layout must meet them all. The
-#: simulation chooses among layouts that keep the targets; it does not trade them away. When no start meets
-#: them, the simulation chooses among all (the targets are short either way); when one does, it is written.
-SHORTLIST_FLOORS_MM = {"congruence_margin_mm": 12.0, "polyhedron_margin_mm": 12.0, "mirror_margin_mm": 10.0,
+#: Margin floors, mm (``layout.margins`` keys): a shortlisted layout must meet them all. They are the
+#: design card's floors (every shape margin 10 mm, spacing 40 mm: what ``layoutopt check`` calls a sound
+#: layout), not the 12 mm congruence and polyhedron target of issue 15: on the default body the starts
+#: that reach 12 mm label worse at the hard condition than those at 11 mm (seed 0: the 12.77 mm start
+#: 0.931 / 0.0126 causal against 0.950 / 0.0071 for an 11.21 mm one, 3 seeds of 500 frames), so a 12 mm
+#: floor leaves a pool of one and the simulation nothing to choose. When no start meets the floors, the
+#: simulation chooses among all (the floors are short either way); when one does, it is written.
+SHORTLIST_FLOORS_MM = {"congruence_margin_mm": 10.0, "polyhedron_margin_mm": 10.0, "mirror_margin_mm": 10.0,
                        "isosceles_margin_mm": 10.0, "min_spacing_mm": 40.0}
 
 #: Weight of the wrong-label rate in the shortlist's choice: the candidate with the largest

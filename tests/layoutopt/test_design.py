@@ -194,13 +194,13 @@ def test_shortlist_keeps_the_best_distinct_feasible_starts():
     assert len(_shortlist_params(result, 1)) == 1
 
 
-def test_shortlist_floors_are_the_margin_targets_and_its_runs_are_capped():
+def test_shortlist_floors_are_the_design_cards_and_its_runs_are_capped():
     from layoutopt.design import SHORTLIST_FLOORS_MM, meets_margin_floors, shortlist_runs
 
-    good = {"congruence_margin_mm": 12.1, "polyhedron_margin_mm": 12.0, "mirror_margin_mm": 10.0,
+    good = {"congruence_margin_mm": 10.1, "polyhedron_margin_mm": 10.0, "mirror_margin_mm": 10.0,
             "isosceles_margin_mm": 10.5, "min_spacing_mm": 40.2}
     assert set(SHORTLIST_FLOORS_MM) == set(good) and meets_margin_floors(good)
-    for key, short in (("congruence_margin_mm", 11.99), ("polyhedron_margin_mm", 11.5), ("mirror_margin_mm", 9.9),
+    for key, short in (("congruence_margin_mm", 9.99), ("polyhedron_margin_mm", 9.5), ("mirror_margin_mm", 9.9),
                        ("isosceles_margin_mm", 9.0), ("min_spacing_mm", 39.9)):
         assert not meets_margin_floors(dict(good, **{key: short})), key
     assert not meets_margin_floors({k: v for k, v in good.items() if k != "mirror_margin_mm"})

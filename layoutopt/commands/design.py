@@ -92,7 +92,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="where to keep the checkpoint (default: OUT with .checkpoint.npz)")
     p.add_argument("--shortlist", type=int, default=None, metavar="K",
                    help="up to K distinct layouts of the starts that meet the margin floors (shape margins 10 mm, "
-                        "spacing 40 mm) are scored by simulated labeling and the best is written (default 6; 1: the best margin, no simulation)")
+                        "spacing 40 mm) are scored by simulated labeling and the best is written "
+                        "(default 6; 1: the best margin, no simulation)")
     p.add_argument("--shortlist-mode", choices=("frame_independent", "trial", "online"), default=None,
                    help="scoring mode of the shortlist (default: the causal labeler, online)")
     p.add_argument("--no-visibility", action="store_true",

@@ -102,7 +102,7 @@ ONLINE_DEFAULTS = {
     "separation_mm": 6.0,
     "vote_power": 4.0,
     "decay": 0.9,
-    "min_vote": 0.2,
+    "min_vote": 0.4,
     "min_vote_small": 0.05,
     "min_vote_unposed": 0.05,
     "contradict_confidence": 0.9,
@@ -147,6 +147,10 @@ ONLINE_DEFAULTS = {
     "rescue_label_vote": 0.4,
     "rescue_pairs": True,
     "rescue_margin_mm": 2.0,
+    "shape_rate": 0.5,
+    "shape_min": 3,
+    "shape_max_mm": 30.0,
+    "shape_fit_mm": 15.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -306,7 +310,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "skip_search", "skip_age"):
+                     "track_contradict", "skip_search", "skip_age", "shape_min"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -316,7 +320,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
-                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote", "shape_rate", "shape_max_mm",
+                     "shape_fit_mm"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -354,7 +359,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._n_g = np.array([len(x) for x in members])
         self._rigid = np.flatnonzero(self._n_g >= 3)
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
-        self._model = np.where(np.isfinite(pos), pos, 0.0)
+        self._model_learned = np.where(np.isfinite(pos), pos, 0.0)
+        self._model = self._model_learned.copy()  # the live shapes (the learned ones adapted, :meth:`_adapt_shapes`)
         self._centroid_m = self._model.sum(axis=1) / np.maximum(self._n_g, 1)[:, None]
         self._mean = ms.distance_mean
         self._marker_group = ms.marker_group
@@ -398,6 +404,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
         self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
         self._next_id = 0
+        self._model = self._model_learned.copy()
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
         self._pose_t = np.zeros((g, 3))
         self._pose_v = np.zeros((g, 3))  # velocity of the group's model centroid, mm per frame
@@ -558,6 +565,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
+        if self.shape_rate > 0:
+            self._adapt_shapes(x, out)
         self._skipped = 0 if self.last_searched else self._skipped + 1
         if self.skip_search:
             held = self._tr_label[row]
@@ -580,6 +589,37 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _adapt_shapes(self, x, out):
+        """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``
+        of its fit, moves its live shape toward where they sit in its frame (by ``shape_rate``, at most
+        ``shape_max_mm`` from the learned shape): the skin moves slowly, so a marker's recent place in its
+        group's frame puts it better than the learned mean does (a hidden marker keeps its last place)."""
+        point_of = np.full(self._m, -1, dtype=np.int64)
+        ok = np.flatnonzero(out >= 0)
+        point_of[out[ok]] = ok
+        g = self._rigid[self._pose_age[self._rigid] == 0]
+        if not len(g):
+            return
+        assign = np.where(self._table[g] >= 0, point_of[np.maximum(self._table[g], 0)], -1)
+        lab = assign >= 0
+        g_ok = lab.sum(axis=1) >= self.shape_min
+        if not g_ok.any():
+            return
+        g, assign, lab = g[g_ok], assign[g_ok], lab[g_ok]
+        r, t = self._pose_r[g], self._pose_t[g]
+        obs = x[np.maximum(assign, 0)]
+        local = np.einsum("gsj,gjk->gsk", obs - t[:, None], r)  # R^T (x - t), row vectors
+        res = np.where(lab, np.linalg.norm(local - self._model[g], axis=2), 0.0)
+        fine = (res <= self.shape_fit_mm).all(axis=1)
+        if not fine.any():
+            return
+        g, local, lab = g[fine], local[fine], lab[fine]
+        new = self._model[g] + self.shape_rate * (local - self._model[g])
+        dev = new - self._model_learned[g]
+        n = np.linalg.norm(dev, axis=2, keepdims=True)
+        new = self._model_learned[g] + dev * np.minimum(1.0, self.shape_max_mm / np.maximum(n, 1e-12))
+        self._model[g] = np.where(lab[..., None], new, self._model[g])
 
     def _near_prediction(self, pred, lab, x):
         """(Kx,) bool: the point sits within ``support_mm`` of where a fresh pose puts its label ``lab``."""

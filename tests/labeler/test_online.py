@@ -117,14 +117,15 @@ def _slid(truth, g, mk, start, mm_per_frame):
     return out
 
 
-@pytest.mark.parametrize("check", [True, False])
-def test_a_marker_sliding_slowly_off_its_group_keeps_its_label(check):
-    # 1.5 mm a frame for 40 frames: 60 mm off where the group's rigid fit puts it, far past pose_check_mm
+@pytest.mark.parametrize("check, shape_rate", [(True, 0.0), (False, 0.0), (False, 0.5)])
+def test_a_marker_sliding_slowly_off_its_group_keeps_its_label(check, shape_rate):
+    # 1.5 mm a frame for 40 frames: 60 mm off where the group's learned shape puts it, far past pose_check_mm;
+    # kept by the drift allowance, or by the live shape following the skin (without either it is lost)
     ms, truth, _, _ = _trial(5, 50)
     g = ms.group_members(0)
     assert len(g) >= 4
     slid = _slid(truth, g, g[0], 10, 1.5)
-    online = OnlineLabeler(ms, drift_step_mm=8.0 if check else 0.0)
+    online = OnlineLabeler(ms, drift_step_mm=8.0 if check else 0.0, shape_rate=shape_rate)
     for i in range(10):
         online.push(slid[i])
     kept = []
@@ -132,7 +133,7 @@ def test_a_marker_sliding_slowly_off_its_group_keeps_its_label(check):
         r = online.push(slid[i], search=_no_search(ms, ms.n_markers))
         kept.append(r.labels[g[0]] == g[0])
         assert not _wrong(r.labels, np.arange(ms.n_markers)).any()
-    assert all(kept) if check else not all(kept)
+    assert all(kept) if check or shape_rate else not all(kept)
 
 
 def test_a_new_label_is_checked_by_distances_where_the_group_shows_a_line():

@@ -165,7 +165,7 @@ class PoseSteps:
         if not self.rename_labeled:
             free &= self._tr_label[row] < 0  # only trajectories without a label are named by a pose
         for gi in self._rigid_order:  # parent first: a group held by a joint needs its neighbour posed
-            if posed[gi] or self._pose_age[gi] < 0:
+            if (posed[gi] and not self.anchor_fits) or self._pose_age[gi] < 0:  # (a fit too: joints fix its turn)
                 continue
             pose = self._anchored_pose(gi, x, point_of, posed, cur_r, cur_t)
             if pose is not None:

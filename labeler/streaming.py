@@ -151,6 +151,7 @@ ONLINE_DEFAULTS = {
     "shape_min": 3,
     "shape_max_mm": 30.0,
     "shape_fit_mm": 15.0,
+    "anchor_fits": True,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -292,6 +293,21 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     rescue_ratio, rescue_margin_mm : float
         The best assignment is clear when every other of as many markers has
         a residual above ``rescue_ratio`` times its own plus ``rescue_margin_mm``.
+    shape_rate, shape_min, shape_max_mm, shape_fit_mm : float, int, mm, mm
+        Live group shapes: each group fitted to ``shape_min`` or more labeled
+        points in a frame, all within ``shape_fit_mm`` of the fit, moves the
+        place of each of those markers in its frame by ``shape_rate`` of the
+        way to where it sits now (at most ``shape_max_mm`` from the learned
+        place; 0: off). The skin slides slowly, so a marker's recent place
+        in its group's frame puts it (and fits the group) better than the
+        learned mean does; a hidden marker keeps its last place.
+    anchor_fits : bool
+        A group fitted to 3 or more labeled points is fitted again with the
+        joint centres its posed neighbours put and its predicted pose (as a
+        group showing 1-2 markers is), where the prediction agrees: three
+        points near a line, or points sliding on the skin, leave the turn of
+        the group loose, which hides its other markers far from where they
+        are.
 
     """
 
@@ -337,6 +353,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.rescue = bool(opt["rescue"])
         self.rescue_pairs = bool(opt["rescue_pairs"])
         self.joint_majority = bool(opt["joint_majority"])
+        self.anchor_fits = bool(opt["anchor_fits"])
         if not 0 <= self.velocity_smoothing < 1:
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
@@ -403,6 +420,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_score = np.zeros((0, m))
         self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
         self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
+        self._tr_fit_label = np.zeros(0, dtype=np.int64)  # the label a fit of its group to 3+ points confirmed
         self._next_id = 0
         self._model = self._model_learned.copy()
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
@@ -565,6 +583,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
+        self._confirm_by_fits(row, out)
         if self.shape_rate > 0:
             self._adapt_shapes(x, out)
         self._skipped = 0 if self.last_searched else self._skipped + 1
@@ -589,6 +608,18 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _confirm_by_fits(self, row, out):
+        """The labels of the points of each group fitted to 3 or more of them in this frame are confirmed."""
+        ok = np.flatnonzero(out >= 0)
+        if not len(ok):
+            return
+        fitted = np.zeros(len(self._n_g), dtype=bool)
+        g = self._rigid[self._pose_age[self._rigid] == 0]
+        fitted[g] = True
+        lab = out[ok]
+        yes = fitted[self._marker_group[lab]] & (self._tr_label[row[ok]] == lab)
+        self._tr_fit_label[row[ok[yes]]] = lab[yes]
 
     def _adapt_shapes(self, x, out):
         """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``
@@ -668,7 +699,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
                 self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
             for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score",
-                         "_tr_resid", "_tr_resid_mk"):
+                         "_tr_resid", "_tr_resid_mk", "_tr_fit_label"):
                 setattr(self, name, getattr(self, name)[alive])
         n, kx = len(self._tr_id), len(x)
         row = np.full(kx, -1, dtype=np.int64)
@@ -698,6 +729,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
             self._tr_resid = np.concatenate([self._tr_resid, np.full(nf, np.nan)])
             self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
+            self._tr_fit_label = np.concatenate([self._tr_fit_label, np.full(nf, -1, np.int64)])
         return row
 
     def _relabel(self, row, x, pred):

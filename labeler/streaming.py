@@ -152,6 +152,7 @@ ONLINE_DEFAULTS = {
     "shape_max_mm": 30.0,
     "shape_fit_mm": 15.0,
     "anchor_fits": True,
+    "relink_mm": 30.0,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -179,6 +180,11 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     separation, separation_mm : float
         A link at distance d needs every other candidate at least
         ``max(separation * d, d + separation_mm)`` away.
+    relink_mm : float, mm
+        A labeled trajectory coming back from a gap is not linked to a point
+        farther than this from where its group's pose of the last frame,
+        moved on, puts its marker (across a gap the link gate is wide enough
+        to reach a neighbouring marker); 0: off.
     vote_power, decay, min_vote, min_vote_small : float
         A frame's label votes ``confidence ** vote_power``; earlier votes are
         multiplied by ``decay`` at each new vote; a trajectory takes the
@@ -337,7 +343,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
                      "rescue_ratio", "rescue_margin_mm", "rescue_label_vote", "shape_rate", "shape_max_mm",
-                     "shape_fit_mm"):
+                     "shape_fit_mm", "relink_mm"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -709,6 +715,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             d = cdist(pred, x)
             gate = np.where(self._tr_moving, self.link_gate_mm * age, self.start_gate_mm + self.link_gate_mm * (age - 1))
             r, c, _ = clear_matches(d, gate, separation=self.separation, separation_mm=self.separation_mm)
+            if len(r) and self.relink_mm > 0:
+                r, c = self._relinks_posed(x, r, c, age)
             if len(r):
                 row[c] = r
                 self._tr_vel[r] = (x[c] - self._tr_pos[r]) / age[r, None]
@@ -731,6 +739,25 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
             self._tr_fit_label = np.concatenate([self._tr_fit_label, np.full(nf, -1, np.int64)])
         return row
+
+    def _relinks_posed(self, x, r, c, age):
+        """Links (r, c) less the links of labeled trajectories back from a gap to a point farther than
+        ``relink_mm`` from where their group's pose of the last frame, moved on, puts their marker (a
+        neighbour's point reached across the gap)."""
+        gap = np.flatnonzero((age[r] > 1) & (self._tr_label[r] >= 0))
+        if not len(gap):
+            return r, c
+        lab = self._tr_label[r[gap]]
+        g = self._marker_group[lab]
+        posed = (self._n_g[g] >= 3) & (self._pose_age[g] >= 0) & (self._pose_seen[g] == 0)
+        if not posed.any():
+            return r, c
+        rr, tt = self._predicted_all(1)
+        at = np.einsum("gij,gj->gi", rr[g], self._model[g, self._slot_of[lab]]) + tt[g]
+        far = posed & (np.linalg.norm(at - x[c[gap]], axis=1) > self.relink_mm)
+        keep = np.ones(len(r), dtype=bool)
+        keep[gap[far]] = False
+        return r[keep], c[keep]
 
     def _relabel(self, row, x, pred):
         """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""

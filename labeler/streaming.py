@@ -561,6 +561,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             # labels would otherwise keep them against the search
             hit &= ~(has & (flab != tk) & (lab_conf >= self.track_veto_confidence))
             if hit.any():
+                self._tr_score[row[hit & ~has]] *= self.decay  # every vote decays the earlier ones
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None

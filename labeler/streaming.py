@@ -153,6 +153,8 @@ ONLINE_DEFAULTS = {
     "shape_fit_mm": 15.0,
     "anchor_fits": True,
     "relink_mm": 30.0,
+    "start_frames": 5,
+    "start_vote": 0.6,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -191,6 +193,12 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         label of its largest vote once that reaches ``min_vote``
         (``min_vote_small`` for a marker of a group of 1 or 2: the search
         finds those from their neighbours, with less confidence).
+    start_frames, start_vote : int, float
+        In the first ``start_frames`` frames after the start (or a
+        :meth:`reset`) every label needs a vote of ``start_vote`` at least:
+        no pose checks the search's answers yet, and a wrong one taken then
+        is held by the trajectory (a single answer of confidence 0.88, or
+        two of 0.75).
     min_vote_unposed : float
         The vote a label needs (if less than ``min_vote``) for a marker of a
         rigid group not posed yet whose tracked neighbour holds it by a
@@ -332,7 +340,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "skip_search", "skip_age", "shape_min"):
+                     "track_contradict", "skip_search", "skip_age", "shape_min", "start_frames"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -343,7 +351,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
                      "rescue_ratio", "rescue_margin_mm", "rescue_label_vote", "shape_rate", "shape_max_mm",
-                     "shape_fit_mm", "relink_mm"):
+                     "shape_fit_mm", "relink_mm", "start_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -769,6 +777,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
         need = self._min_vote_m[best]
+        if self._frame < self.start_frames:  # a cold start: no pose checks the search's answers yet
+            need = np.where(need >= self.min_vote, np.maximum(need, self.start_vote), need)
         if self.min_vote_unposed < self.min_vote and len(self._jt_group):
             # a group not posed yet, held by a tracked neighbour's joint (checked next): the search's word suffices
             held = np.zeros(len(self._n_g), dtype=bool)

@@ -110,7 +110,7 @@ ONLINE_DEFAULTS = {
     "pose_check_mm": 25.0,
     "drift_step_mm": 8.0,
     "collinear_mm": 15.0,
-    "pose_gate_mm": 35.0,
+    "pose_gate_mm": 55.0,
     "new_label_gate_mm": 40.0,
     "pose_vote": 0.6,
     "pose_max_age": 60,

@@ -9,7 +9,9 @@ carries from frame to frame, all of it causal:
    one-to-one assignment (``scipy.optimize.linear_sum_assignment``), only
    where the link is unmistakable (as :func:`labeler.trajectories.link_points`
    does for a whole trial); a trajectory survives a gap of up to ``max_gap``
-   frames (its prediction carried on). Every point starts or continues one.
+   frames (its prediction carried on), but a labeled one comes back from a
+   gap only to a point within ``relink_mm`` of where its group's pose puts
+   its marker. Every point starts or continues one.
 2. **A label per trajectory, with its evidence.** Each frame's own answer
    votes for the label of the trajectory of each point it labels, with its
    confidence to the power ``vote_power``; older votes decay by ``decay`` at
@@ -22,10 +24,16 @@ carries from frame to frame, all of it causal:
    last ``prior_age`` frames, a label that pose (moved on by its velocity)
    puts farther than ``support_mm`` from the point needs the stronger vote
    ``unsupported_vote``, and a contradiction it does not support does not
-   withhold a label the pose does support.
+   withhold a label the pose does support. In the first ``start_frames``
+   frames after a start a label needs the vote ``start_vote``: no pose
+   checks the search's answers yet.
 3. **A rigid pose per group, with its velocity.** Each rigid group (3 or
    more markers) is fitted (Kabsch, :func:`labeler.rigid.rigid_poses`) to
-   its labeled points; a labeled point far from where the fit puts it
+   its labeled points (and, ``anchor_fits``, to the joint centres its posed
+   neighbours put and its predicted pose: points near a line leave its turn
+   loose); its shape is live: each fit to ``shape_min`` or more points
+   moves the places of their markers in the group's frame toward where they
+   sit (``shape_rate``), since the skin slides slowly; a labeled point far from where the fit puts it
    (``pose_check_mm``) loses its label in that frame, unless its trajectory
    carried the label in the last fit and drifted off by less than
    ``drift_step_mm`` since (a marker sliding on the skin; it then does not

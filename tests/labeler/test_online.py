@@ -433,3 +433,24 @@ def test_cli_lag_needs_online(trial_files, capsys):
     code = main(["evaluate", str(c3d), "--groups", str(groups), "--lag", "2"])
     assert code == 2
     assert "--lag: expected together with --online" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("relink_mm", [30.0, 0.0])
+def test_a_trajectory_back_from_a_gap_does_not_take_a_neighbours_point(relink_mm):
+    # marker a hides for 3 frames; its neighbour b (40 mm away, hidden long enough for its own trajectory
+    # to end) comes back while a is away: the gate of a's waiting trajectory reaches b's point, but its
+    # group's pose (fitted to the three markers in view) puts a 40 mm from it
+    from labeler.markerset import markerset_from_positions
+
+    pos = np.array([[0.0, 0, 0], [40, 0, 0], [150, 20, 0], [10, 130, 10], [80, 60, 110]])
+    ms = markerset_from_positions(list("abcde"), {"g": list("abcde")}, pos)
+    frames = []
+    for i in range(20):
+        seen = [2, 3, 4] + ([] if 3 <= i < 13 else [1]) + ([] if 10 <= i < 16 else [0])
+        frames.append(pos[seen] + [0.5 * i, 0, 0])
+    online = OnlineLabeler(ms, relink_mm=relink_mm)
+    for i in range(13):
+        online.push(frames[i], search=None if i < 3 else _no_search(ms, len(frames[i])))
+    r = online.push(frames[13], search=_no_search(ms, len(frames[13])))
+    b = 3  # b's point in frame 13: the markers in view are c, d, e, b
+    assert (r.labels[b] != 0) if relink_mm else (r.labels[b] == 0)

@@ -442,7 +442,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_score = np.zeros((0, m))
         self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
         self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
-        self._tr_fit_label = np.zeros(0, dtype=np.int64)  # the label a fit of its group to 3+ points confirmed
         self._next_id = 0
         self._model = self._model_learned.copy()
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
@@ -606,7 +605,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
-        self._confirm_by_fits(row, out)
         if self.shape_rate > 0:
             self._adapt_shapes(x, out)
         self._skipped = 0 if self.last_searched else self._skipped + 1
@@ -631,18 +629,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
-
-    def _confirm_by_fits(self, row, out):
-        """The labels of the points of each group fitted to 3 or more of them in this frame are confirmed."""
-        ok = np.flatnonzero(out >= 0)
-        if not len(ok):
-            return
-        fitted = np.zeros(len(self._n_g), dtype=bool)
-        g = self._rigid[self._pose_age[self._rigid] == 0]
-        fitted[g] = True
-        lab = out[ok]
-        yes = fitted[self._marker_group[lab]] & (self._tr_label[row[ok]] == lab)
-        self._tr_fit_label[row[ok[yes]]] = lab[yes]
 
     def _adapt_shapes(self, x, out):
         """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``
@@ -722,7 +708,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
                 self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
             for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score",
-                         "_tr_resid", "_tr_resid_mk", "_tr_fit_label"):
+                         "_tr_resid", "_tr_resid_mk"):
                 setattr(self, name, getattr(self, name)[alive])
         n, kx = len(self._tr_id), len(x)
         row = np.full(kx, -1, dtype=np.int64)
@@ -754,7 +740,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
             self._tr_resid = np.concatenate([self._tr_resid, np.full(nf, np.nan)])
             self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
-            self._tr_fit_label = np.concatenate([self._tr_fit_label, np.full(nf, -1, np.int64)])
         return row
 
     def _relinks_posed(self, x, r, c, age):

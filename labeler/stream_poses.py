@@ -54,11 +54,12 @@ class PoseSteps:
         from them and their joints, name the free points a pose puts at a hidden marker, estimate the hidden
         markers and remember the poses (compiled kernels; the naming itself, rare, in Python)."""
         point_of, posed, strong_mask, cur_r, cur_t, where_all, gate, near, free = _poses_kernel(
-            x, row, out, contra, self._tr_label, bool(self.rename_labeled), self._m, self._table, self._rigid, self._rigid_order, self._n_g, self._model, self._centroid_m,
+            x, row, out, contra, self._tr_label, bool(self.rename_labeled), self._m, self._table, self._rigid,
+            self._rigid_order, self._n_g, self._model, self._centroid_m,
             self._jt_start, self._jt_nb_csr, self._jt_here_csr, self._jt_there_csr, self._tr_score, self._tr_resid,
             self._tr_resid_mk, self._pose_age, self._pose_seen, self._pose_r, self._pose_t, self._pose_v,
             self._pose_w, int(self.pose_max_age), float(self.pose_check_mm), float(self.drift_step_mm),
-            float(self.pose_gate_mm), float(self.young_age))
+            float(self.pose_gate_mm), float(self.young_age), bool(self.anchor_fits))
         if posed.any():
             for gi in np.flatnonzero(near):
                 mem = self._members[gi]
@@ -156,9 +157,9 @@ def _anchored_kernel(model, point_of, x, nb, here, there, posed, cur_r, cur_t, r
 
 
 @njit(cache=True, nogil=True)
-def _poses_kernel(x, row, out, contra, tr_label, rename_labeled, m, table, rigid, order, n_g, model, centroid, jt_start, jt_nb, jt_here, jt_there,
-                  tr_score, tr_resid, tr_resid_mk, pose_age, pose_seen, pose_r, pose_t, pose_v, pose_w, max_age,
-                  check_mm, drift_mm, gate_mm, young_age):
+def _poses_kernel(x, row, out, contra, tr_label, rename_labeled, m, table, rigid, order, n_g, model, centroid,
+                  jt_start, jt_nb, jt_here, jt_there, tr_score, tr_resid, tr_resid_mk, pose_age, pose_seen, pose_r, pose_t, pose_v, pose_w, max_age,
+                  check_mm, drift_mm, gate_mm, young_age, anchor_fits):
     """The compiled part of :meth:`PoseSteps._poses` up to the naming: the poses age (forgotten after
     ``max_age`` frames); each rigid group is fitted (:func:`_fit_groups_kernel`), those showing fewer markers
     posed from their prediction and joints (:func:`_anchored_groups_kernel`), and where each posed group puts
@@ -200,12 +201,12 @@ def _poses_kernel(x, row, out, contra, tr_label, rename_labeled, m, table, rigid
     # groups showing fewer: posed from them, their prediction and their posed neighbours' joints
     need = False
     for gi in order:
-        if not posed[gi] and pose_age[gi] >= 0:
+        if (anchor_fits or not posed[gi]) and pose_age[gi] >= 0:
             need = True
     if need:
         r0, t0 = _predict_kernel(pose_r, pose_t, centroid, pose_v, pose_w, pose_seen.astype(np.float64))
         _anchored_groups_kernel(order, table, n_g, model, point_of, x, jt_start, jt_nb, jt_here, jt_there,
-                                pose_age, posed, cur_r, cur_t, r0, t0, 2.0 * check_mm)
+                                pose_age, posed, cur_r, cur_t, r0, t0, 2.0 * check_mm, anchor_fits)
     # a pose carried on by joints and its prediction alone does not name (it turns freely about them)
     # (unless it is young and the point sits close to where it puts the marker)
     free = np.empty(out.shape[0], dtype=np.bool_)
@@ -303,12 +304,14 @@ def _fit_groups_kernel(table, rigid, point_of, model, x, row, out, tr_score, tr_
 
 @njit(cache=True, nogil=True)
 def _anchored_groups_kernel(order, table, n_g, model, point_of, x, jt_start, jt_nb, jt_here, jt_there, pose_age,
-                            posed, cur_r, cur_t, r0, t0, max_mm):
+                            posed, cur_r, cur_t, r0, t0, max_mm, anchor_fits):
     """Each rigid group not posed yet (in ``order``, parents first) posed by :func:`_anchored_kernel` from its
     labeled points, its predicted pose (``r0``, ``t0``) and the joints of its posed neighbours (CSR tables
-    ``jt_start`` (G + 1,), ``jt_nb``, ``jt_here``, ``jt_there``); updates ``posed``, ``cur_r``, ``cur_t``."""
+    ``jt_start`` (G + 1,), ``jt_nb``, ``jt_here``, ``jt_there``); updates ``posed``, ``cur_r``, ``cur_t``.
+    With ``anchor_fits`` a group already fitted to 3 or more points is posed so again (its joints fix
+    the turn a near-collinear fit leaves free); where that fails its fit stays."""
     for gi in order:
-        if posed[gi] or pose_age[gi] < 0:
+        if (posed[gi] and not anchor_fits) or pose_age[gi] < 0:
             continue
         n = n_g[gi]
         a, b = jt_start[gi], jt_start[gi + 1]

@@ -270,7 +270,7 @@ def _warm_kernels(st) -> None:
     _poses_kernel(x, none, none.copy(), np.zeros(0, dtype=bool), none, True, m, st._table, st._rigid, st._rigid_order,
                   st._n_g, st._model, st._centroid_m, st._jt_start, st._jt_nb_csr, st._jt_here_csr, st._jt_there_csr,
                   score, resid, none.copy(), age.copy(), seen.copy(), eye.copy(), zero3.copy(), zero3.copy(),
-                  zero3.copy(), 1, 1.0, 1.0, 1.0, 1.0)
+                  zero3.copy(), 1, 1.0, 1.0, 1.0, 1.0, True)
     _estimate_kernel(st._table, st._n_g, point_of, flags, flags, np.empty_like(st._model), where.copy(), np.zeros(m))
     _remember_kernel(flags, flags, age.copy(), seen.copy(), flags.copy(), eye.copy(), zero3.copy(), zero3.copy(),
                      zero3.copy(), st._centroid_m, eye, zero3, 0.0)

@@ -9,7 +9,9 @@ carries from frame to frame, all of it causal:
    one-to-one assignment (``scipy.optimize.linear_sum_assignment``), only
    where the link is unmistakable (as :func:`labeler.trajectories.link_points`
    does for a whole trial); a trajectory survives a gap of up to ``max_gap``
-   frames (its prediction carried on). Every point starts or continues one.
+   frames (its prediction carried on), but a labeled one comes back from a
+   gap only to a point within ``relink_mm`` of where its group's pose puts
+   its marker. Every point starts or continues one.
 2. **A label per trajectory, with its evidence.** Each frame's own answer
    votes for the label of the trajectory of each point it labels, with its
    confidence to the power ``vote_power``; older votes decay by ``decay`` at
@@ -22,10 +24,16 @@ carries from frame to frame, all of it causal:
    last ``prior_age`` frames, a label that pose (moved on by its velocity)
    puts farther than ``support_mm`` from the point needs the stronger vote
    ``unsupported_vote``, and a contradiction it does not support does not
-   withhold a label the pose does support.
+   withhold a label the pose does support. In the first ``start_frames``
+   frames after a start a label needs the vote ``start_vote``: no pose
+   checks the search's answers yet.
 3. **A rigid pose per group, with its velocity.** Each rigid group (3 or
    more markers) is fitted (Kabsch, :func:`labeler.rigid.rigid_poses`) to
-   its labeled points; a labeled point far from where the fit puts it
+   its labeled points (and, ``anchor_fits``, to the joint centres its posed
+   neighbours put and its predicted pose: points near a line leave its turn
+   loose); its shape is live: each fit to ``shape_min`` or more points
+   moves the places of their markers in the group's frame toward where they
+   sit (``shape_rate``), since the skin slides slowly; a labeled point far from where the fit puts it
    (``pose_check_mm``) loses its label in that frame, unless its trajectory
    carried the label in the last fit and drifted off by less than
    ``drift_step_mm`` since (a marker sliding on the skin; it then does not
@@ -100,7 +108,7 @@ ONLINE_DEFAULTS = {
     "separation_mm": 6.0,
     "vote_power": 4.0,
     "decay": 0.9,
-    "min_vote": 0.2,
+    "min_vote": 0.4,
     "min_vote_small": 0.05,
     "min_vote_unposed": 0.05,
     "contradict_confidence": 0.9,
@@ -108,7 +116,7 @@ ONLINE_DEFAULTS = {
     "pose_check_mm": 25.0,
     "drift_step_mm": 8.0,
     "collinear_mm": 15.0,
-    "pose_gate_mm": 35.0,
+    "pose_gate_mm": 55.0,
     "new_label_gate_mm": 40.0,
     "pose_vote": 0.6,
     "pose_max_age": 60,
@@ -145,6 +153,14 @@ ONLINE_DEFAULTS = {
     "rescue_label_vote": 0.4,
     "rescue_pairs": True,
     "rescue_margin_mm": 2.0,
+    "shape_rate": 0.5,
+    "shape_min": 3,
+    "shape_max_mm": 30.0,
+    "shape_fit_mm": 15.0,
+    "anchor_fits": True,
+    "relink_mm": 30.0,
+    "start_frames": 5,
+    "start_vote": 0.6,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -172,12 +188,23 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     separation, separation_mm : float
         A link at distance d needs every other candidate at least
         ``max(separation * d, d + separation_mm)`` away.
+    relink_mm : float, mm
+        A labeled trajectory coming back from a gap is not linked to a point
+        farther than this from where its group's pose of the last frame,
+        moved on, puts its marker (across a gap the link gate is wide enough
+        to reach a neighbouring marker); 0: off.
     vote_power, decay, min_vote, min_vote_small : float
         A frame's label votes ``confidence ** vote_power``; earlier votes are
         multiplied by ``decay`` at each new vote; a trajectory takes the
         label of its largest vote once that reaches ``min_vote``
         (``min_vote_small`` for a marker of a group of 1 or 2: the search
         finds those from their neighbours, with less confidence).
+    start_frames, start_vote : int, float
+        In the first ``start_frames`` frames after the start (or a
+        :meth:`reset`) every label needs a vote of ``start_vote`` at least:
+        no pose checks the search's answers yet, and a wrong one taken then
+        is held by the trajectory (a single answer of confidence 0.88, or
+        two of 0.75).
     min_vote_unposed : float
         The vote a label needs (if less than ``min_vote``) for a marker of a
         rigid group not posed yet whose tracked neighbour holds it by a
@@ -286,6 +313,21 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
     rescue_ratio, rescue_margin_mm : float
         The best assignment is clear when every other of as many markers has
         a residual above ``rescue_ratio`` times its own plus ``rescue_margin_mm``.
+    shape_rate, shape_min, shape_max_mm, shape_fit_mm : float, int, mm, mm
+        Live group shapes: each group fitted to ``shape_min`` or more labeled
+        points in a frame, all within ``shape_fit_mm`` of the fit, moves the
+        place of each of those markers in its frame by ``shape_rate`` of the
+        way to where it sits now (at most ``shape_max_mm`` from the learned
+        place; 0: off). The skin slides slowly, so a marker's recent place
+        in its group's frame puts it (and fits the group) better than the
+        learned mean does; a hidden marker keeps its last place.
+    anchor_fits : bool
+        A group fitted to 3 or more labeled points is fitted again with the
+        joint centres its posed neighbours put and its predicted pose (as a
+        group showing 1-2 markers is), where the prediction agrees: three
+        points near a line, or points sliding on the skin, leave the turn of
+        the group loose, which hides its other markers far from where they
+        are.
 
     """
 
@@ -304,7 +346,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "skip_search", "skip_age"):
+                     "track_contradict", "skip_search", "skip_age", "shape_min", "start_frames"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -314,7 +356,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "unsupported_vote", "support_mm", "track_gate_mm", "track_gate_growth_mm",
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
-                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote"):
+                     "rescue_ratio", "rescue_margin_mm", "rescue_label_vote", "shape_rate", "shape_max_mm",
+                     "shape_fit_mm", "relink_mm", "start_vote"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -330,6 +373,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.rescue = bool(opt["rescue"])
         self.rescue_pairs = bool(opt["rescue_pairs"])
         self.joint_majority = bool(opt["joint_majority"])
+        self.anchor_fits = bool(opt["anchor_fits"])
         if not 0 <= self.velocity_smoothing < 1:
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
@@ -352,7 +396,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._n_g = np.array([len(x) for x in members])
         self._rigid = np.flatnonzero(self._n_g >= 3)
         pos = np.where(table[..., None] >= 0, ms.positions[np.maximum(table, 0)], 0.0)
-        self._model = np.where(np.isfinite(pos), pos, 0.0)
+        self._model_learned = np.where(np.isfinite(pos), pos, 0.0)
+        self._model = self._model_learned.copy()  # the live shapes (the learned ones adapted, :meth:`_adapt_shapes`)
         self._centroid_m = self._model.sum(axis=1) / np.maximum(self._n_g, 1)[:, None]
         self._mean = ms.distance_mean
         self._marker_group = ms.marker_group
@@ -396,6 +441,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
         self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
         self._next_id = 0
+        self._model = self._model_learned.copy()
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
         self._pose_t = np.zeros((g, 3))
         self._pose_v = np.zeros((g, 3))  # velocity of the group's model centroid, mm per frame
@@ -528,6 +574,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             # labels would otherwise keep them against the search
             hit &= ~(has & (flab != tk) & (lab_conf >= self.track_veto_confidence))
             if hit.any():
+                self._tr_score[row[hit & ~has]] *= self.decay  # every vote decays the earlier ones
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None
@@ -556,6 +603,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         est_conf = np.zeros(self._m)
         self._check_new_labels(x, row, out, before)
         out = self._poses(x, row, out, est, est_conf, contra)
+        if self.shape_rate > 0:
+            self._adapt_shapes(x, out)
         self._skipped = 0 if self.last_searched else self._skipped + 1
         if self.skip_search:
             held = self._tr_label[row]
@@ -578,6 +627,37 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _adapt_shapes(self, x, out):
+        """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``
+        of its fit, moves its live shape toward where they sit in its frame (by ``shape_rate``, at most
+        ``shape_max_mm`` from the learned shape): the skin moves slowly, so a marker's recent place in its
+        group's frame puts it better than the learned mean does (a hidden marker keeps its last place)."""
+        point_of = np.full(self._m, -1, dtype=np.int64)
+        ok = np.flatnonzero(out >= 0)
+        point_of[out[ok]] = ok
+        g = self._rigid[self._pose_age[self._rigid] == 0]
+        if not len(g):
+            return
+        assign = np.where(self._table[g] >= 0, point_of[np.maximum(self._table[g], 0)], -1)
+        lab = assign >= 0
+        g_ok = lab.sum(axis=1) >= self.shape_min
+        if not g_ok.any():
+            return
+        g, assign, lab = g[g_ok], assign[g_ok], lab[g_ok]
+        r, t = self._pose_r[g], self._pose_t[g]
+        obs = x[np.maximum(assign, 0)]
+        local = np.einsum("gsj,gjk->gsk", obs - t[:, None], r)  # R^T (x - t), row vectors
+        res = np.where(lab, np.linalg.norm(local - self._model[g], axis=2), 0.0)
+        fine = (res <= self.shape_fit_mm).all(axis=1)
+        if not fine.any():
+            return
+        g, local, lab = g[fine], local[fine], lab[fine]
+        new = self._model[g] + self.shape_rate * (local - self._model[g])
+        dev = new - self._model_learned[g]
+        n = np.linalg.norm(dev, axis=2, keepdims=True)
+        new = self._model_learned[g] + dev * np.minimum(1.0, self.shape_max_mm / np.maximum(n, 1e-12))
+        self._model[g] = np.where(lab[..., None], new, self._model[g])
 
     def _near_prediction(self, pred, lab, x):
         """(Kx,) bool: the point sits within ``support_mm`` of where a fresh pose puts its label ``lab``."""
@@ -627,6 +707,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             age = self._tr_age
             r, c = link_kernel(self._tr_pos, self._tr_vel, self._tr_moving, age, x, float(self.link_gate_mm),
                                float(self.start_gate_mm), float(self.separation), float(self.separation_mm))
+            if len(r) and self.relink_mm > 0:
+                r, c = self._relinks_posed(x, r, c, age)
             if len(r):
                 row[c] = r
                 self._tr_vel[r] = (x[c] - self._tr_pos[r]) / age[r, None]
@@ -649,6 +731,25 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
         return row
 
+    def _relinks_posed(self, x, r, c, age):
+        """Links (r, c) less the links of labeled trajectories back from a gap to a point farther than
+        ``relink_mm`` from where their group's pose of the last frame, moved on, puts their marker (a
+        neighbour's point reached across the gap)."""
+        gap = np.flatnonzero((age[r] > 1) & (self._tr_label[r] >= 0))
+        if not len(gap):
+            return r, c
+        lab = self._tr_label[r[gap]]
+        g = self._marker_group[lab]
+        posed = (self._n_g[g] >= 3) & (self._pose_age[g] >= 0) & (self._pose_seen[g] == 0)
+        if not posed.any():
+            return r, c
+        rr, tt = self._predicted_all(1)
+        at = np.einsum("gij,gj->gi", rr[g], self._model[g, self._slot_of[lab]]) + tt[g]
+        far = posed & (np.linalg.norm(at - x[c[gap]], axis=1) > self.relink_mm)
+        keep = np.ones(len(r), dtype=bool)
+        keep[gap[far]] = False
+        return r[keep], c[keep]
+
     def _relabel(self, row, x, pred):
         """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""
         if not len(row):
@@ -658,6 +759,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         top = sc[np.arange(len(row)), best]
         cur = self._tr_label[row]
         need = self._min_vote_m[best]
+        if self._frame < self.start_frames:  # a cold start: no pose checks the search's answers yet
+            need = np.where(need >= self.min_vote, np.maximum(need, self.start_vote), need)
         if self.min_vote_unposed < self.min_vote and len(self._jt_group):
             # a group not posed yet, held by a tracked neighbour's joint (checked next): the search's word suffices
             held = np.zeros(len(self._n_g), dtype=bool)

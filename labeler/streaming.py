@@ -379,7 +379,6 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                                f"got {self.velocity_smoothing!r}")
         self._tables(self.labeler.markerset)
         self._rescue_tables()
-        self._anchor_arrays = {}  # each group's joints as arrays, for the compiled anchored pose
         self.reset()
 
     # ------------------------------------------------------------------ setup

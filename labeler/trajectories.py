@@ -1014,7 +1014,7 @@ def _pose_votes(pred, pts, open_pt, frames, gate_mm, separation, separation_mm):
     In each of ``frames``, each predicted marker's nearest finite point votes for it when it is
     within ``gate_mm``, open, and clear of every other point and every other prediction.
     """
-    n_t, m = pred.shape[0], pred.shape[1]
+    m = pred.shape[1]
     n_k = pts.shape[1]
     cap = 16
     vt = np.empty(cap, np.int64)

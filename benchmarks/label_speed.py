@@ -26,8 +26,8 @@ its time shared out over the frames), as a list of ``{"trial", "frames",
 "median_ms_per_frame", "p99_ms_per_frame"}`` (with
 ``cpu_mean_ms_per_frame``, the thread CPU time of the whole ``label_trial``
 per frame, ``accuracy`` and ``wrong_label_rate``; timed on a second pass over the
-trial, the first loading the compiled kernels); empty, with a note, when ``/work/shared/data`` (or
-``--data``) is absent.
+trial, the first loading the compiled kernels); empty, with a note, when ``../shared/data`` beside the
+repository (or ``--data``) is absent.
 """
 from __future__ import annotations
 
@@ -271,7 +271,8 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--frames", type=int, default=1000, help="frames for 1 actor (fewer for 2 and 4)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--data", default="/work/shared/data", help="folder of the shared real trials")
+    ap.add_argument("--data", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data"),
+                    help="folder of the shared real trials (default: ../shared/data beside the repository)")
     ap.add_argument("--no-real", action="store_true", help="skip the real trials")
     args = ap.parse_args(argv)
     res = run(1, args.frames, args.seed)

@@ -5,14 +5,14 @@ one label, status or confidence. This tool builds fixed cases once (the
 seed-0 design simulated at std and hard, and the shared real trials as
 ``labeler evaluate --dropout 0.1 --ghosts 3 --seed 0`` builds them), runs
 the online labeler on them with whichever ``labeler`` is on ``PYTHONPATH``
-(so a checkout and ``/work/main`` run the same inputs), and compares two
+(so two checkouts, a reference and a change, run the same inputs), and compares two
 runs' answers exactly. It also prints the push latency (median, p99, wall
 clock of each push including its per-frame search) and the accuracy.
 
 Usage::
 
-    python tools/online_compare.py build CASES.pkl [--layout seed0.yaml] [--frames 400]
-    PYTHONPATH=/work/main python tools/online_compare.py run CASES.pkl main.npz
+    python tools/online_compare.py build CASES.pkl --layout seed0.yaml [--frames 400]
+    PYTHONPATH=REFERENCE_CHECKOUT python tools/online_compare.py run CASES.pkl main.npz
     PYTHONPATH=$PWD python tools/online_compare.py run CASES.pkl mine.npz [--options '{"skip_search": 0}']
     python tools/online_compare.py diff main.npz mine.npz
 """
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
     sub = p.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build")
     b.add_argument("out", type=Path)
-    b.add_argument("--layout", type=Path, default=Path("/work/notes/seed0_idle.yaml"))
+    b.add_argument("--layout", type=Path, required=True, help="the seed-0 design (a layout YAML)")
     b.add_argument("--frames", type=int, default=400)
     b.add_argument("--seed", type=int, default=0)
     r = sub.add_parser("run")

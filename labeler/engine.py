@@ -40,7 +40,7 @@ from labeler.frame_state import FrameState
 from labeler.joints import cached_pose
 from labeler.neighbours import (check_joints, find_by_joints, find_children, find_leftovers, refine,
                                 resolve_pending, validate_weak)
-from labeler.rigid import fit_rigid
+from labeler.rigid import fit_rigid, posed_coordinate
 from labeler.selection import component_packings, packing_plan
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables
@@ -114,8 +114,7 @@ def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, 
             if mk < 0 or assign[r, s] >= 0:
                 continue
             for c in range(3):
-                positions[mk, c] = (model[g, s, 0] * rot_g[c, 0] + model[g, s, 1] * rot_g[c, 1]
-                                    + model[g, s, 2] * rot_g[c, 2]) + t[c]
+                positions[mk, c] = posed_coordinate(model[g, s], rot_g, t, c)
             status[mk] = _ESTIMATED
             confidence[mk] = 0.5 * base
 

@@ -10,7 +10,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["fit_rigid", "rigid_align", "rigid_poses", "pose_fit"]
+__all__ = ["fit_rigid", "rigid_align", "rigid_poses", "pose_fit", "posed_coordinate"]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def posed_coordinate(p, r, t, c):
+    """Coordinate ``c`` of the model point ``p`` (3,) moved by the pose ``r`` (3, 3), ``t`` (3,) mm
+    (``(r @ p + t)[c]``, summed in that order), for compiled callers placing a group's markers."""
+    return p[0] * r[c, 0] + p[1] * r[c, 1] + p[2] * r[c, 2] + t[c]
 
 
 def fit_rigid(model: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-from labeler.rigid import pose_fit
+from labeler.rigid import pose_fit, posed_coordinate
 
 __all__ = ["PoseSteps"]
 
@@ -262,7 +262,7 @@ def _fit_groups_kernel(table, rigid, point_of, model, x, row, out, tr_score, tr_
                     continue
                 e = 0.0
                 for c in range(3):
-                    f = model[gi, s, 0] * r[c, 0] + model[gi, s, 1] * r[c, 1] + model[gi, s, 2] * r[c, 2] + t[c]
+                    f = posed_coordinate(model[gi, s], r, t, c)
                     e += (f - obs[s, c]) ** 2
                 res[s] = np.sqrt(e)
                 allow = check_mm
@@ -339,8 +339,7 @@ def _pose_near_kernel(table, model, point_of, x, free, posed, strong, pose_age, 
         any_seen = False
         for s in range(s_n):
             for c in range(3):
-                where_all[gi, s, c] = (model[gi, s, 0] * cur_r[gi, c, 0] + model[gi, s, 1] * cur_r[gi, c, 1]
-                                       + model[gi, s, 2] * cur_r[gi, c, 2] + cur_t[gi, c])
+                where_all[gi, s, c] = posed_coordinate(model[gi, s], cur_r[gi], cur_t[gi], c)
             mk = table[gi, s]
             if mk >= 0:
                 if point_of[mk] < 0:
@@ -606,7 +605,7 @@ def _new_labels_kernel(x, row, out, before, refused, marker_group, table, n_g, m
                 s = slot_of[mk]
                 e2 = 0.0
                 for c in range(3):
-                    f = model[gi, s, 0] * r[c, 0] + model[gi, s, 1] * r[c, 1] + model[gi, s, 2] * r[c, 2] + t[c]
+                    f = posed_coordinate(model[gi, s], r, t, c)
                     e2 += (x[p, c] - f) ** 2
                 off = np.sqrt(e2) > gate_mm
             if off:

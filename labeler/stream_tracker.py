@@ -29,7 +29,7 @@ from itertools import combinations
 import numpy as np
 from numba import njit
 
-from labeler.rigid import pose_fit
+from labeler.rigid import pose_fit, posed_coordinate
 from labeler.stream_poses import (
     _estimate_kernel,
     _new_labels_kernel,
@@ -483,14 +483,13 @@ def _track_kernel(groups, pose_seen, table, model, r_all, t_all, x, gate_mm, gro
     gate = np.empty(n_rows)
     e = 0
     for gi in groups:
-        g_gate = gate_mm + growth_mm * (pose_seen[gi] + 1 - 1)
+        g_gate = gate_mm + growth_mm * pose_seen[gi]
         for s in range(s_n):
             mk = table[gi, s]
             if mk < 0:
                 continue
             for c in range(3):
-                at[e, c] = (model[gi, s, 0] * r_all[gi, c, 0] + model[gi, s, 1] * r_all[gi, c, 1]
-                            + model[gi, s, 2] * r_all[gi, c, 2] + t_all[gi, c])
+                at[e, c] = posed_coordinate(model[gi, s], r_all[gi], t_all[gi], c)
                 where[mk, c] = at[e, c]
             marker[e] = mk
             gate[e] = g_gate
@@ -734,6 +733,5 @@ def predicted_markers(rigid, pose_age, prior_age, table, model, r, t, m):
             if mk < 0:
                 continue
             for c in range(3):
-                pred[mk, c] = (model[gi, s, 0] * r[gi, c, 0] + model[gi, s, 1] * r[gi, c, 1]
-                               + model[gi, s, 2] * r[gi, c, 2] + t[gi, c])
+                pred[mk, c] = posed_coordinate(model[gi, s], r[gi], t[gi], c)
     return pred

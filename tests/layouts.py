@@ -1,7 +1,8 @@
 """Small layouts and design problems shared by the tests.
 
 :func:`small_layout`: a layout on the default body (the tests of the sheet, the views and
-the landmarks). :func:`cylinder_problem`: a design problem on analytic shapes (the tests
+the landmarks). :func:`full_layout`: random places on all 11 groups (the tests of the export
+and of the check's limit). :func:`cylinder_problem`: a design problem on analytic shapes (the tests
 of the optimizer and of its clock).
 
 Ten markers on three groups, placed by their chart coordinates: the thorax's
@@ -34,6 +35,24 @@ def small_layout(body, **options):
                                 placed.surface_point)
     return build_layout(body, GROUPS, MARKER_GROUP, placed.positions, surface=surface, created=None, **options)
 
+
+
+ALL_GROUPS = ("head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
+              "thigh_l", "thigh_r", "shank_l", "shank_r")
+"""The 11 groups of the default body."""
+
+
+def full_layout(body, per_group=4, seed=0):
+    """A quick ``11 * per_group``-marker layout on :data:`ALL_GROUPS` (random places on the skin, not optimized)."""
+    rng = np.random.default_rng(seed)
+    group = np.repeat(np.arange(len(ALL_GROUPS)), per_group)
+    uv = np.column_stack([rng.uniform(0.25, 0.75, len(group)), rng.uniform(-np.pi, np.pi, len(group))])
+    par = SurfaceParameterization(body, group, group_names=ALL_GROUPS, offset_mm=7.0)
+    placed = place_markers(body, par, uv.ravel())
+    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
+                                placed.surface_point)
+    return build_layout(body, ALL_GROUPS, group, placed.positions, surface=surface, created=None,
+                        settings={"seed": seed})
 
 CYLINDER_SHAPES = [GroupShape.limb(60.0, 400.0), GroupShape.limb(60.0, 400.0),
                    GroupShape("sphere", (95.0, 95.0), (-math.pi, math.pi), (-0.3, 1.2), (0.0, 0.0, 120.0))]

@@ -1,33 +1,19 @@
 """Issue 13 audit: layoutopt design prints its result as JSON; check refuses layouts it cannot measure in time."""
 import json
 
-import numpy as np
 import pytest
+from layouts import ALL_GROUPS, full_layout
 
 from body_models.mesh import load_default_body
 from layoutopt.cli import main
 from layoutopt.layout_check import MAX_CHECK_MARKERS, check_layout
-from layoutopt.layout_file import LayoutError, build_layout, write_layout
-from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
+from layoutopt.layout_file import LayoutError, write_layout
 
-GROUPS = ("head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
-          "thigh_l", "thigh_r", "shank_l", "shank_r")
-
-
-def _layout(per_group, seed=0):
-    body = load_default_body()
-    rng = np.random.default_rng(seed)
-    group = np.repeat(np.arange(len(GROUPS)), per_group)
-    uv = np.column_stack([rng.uniform(0.25, 0.75, len(group)), rng.uniform(-np.pi, np.pi, len(group))])
-    par = SurfaceParameterization(body, group, group_names=GROUPS, offset_mm=7.0)
-    placed = place_markers(body, par, uv.ravel())
-    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
-                                placed.surface_point)
-    return build_layout(body, GROUPS, group, placed.positions, surface=surface, created=None, settings={})
+GROUPS = ALL_GROUPS
 
 
 def test_check_refuses_more_markers_than_it_can_measure_naming_the_limit(tmp_path, capsys):
-    big = _layout(MAX_CHECK_MARKERS // len(GROUPS) + 1)
+    big = full_layout(load_default_body(), MAX_CHECK_MARKERS // len(GROUPS) + 1)
     assert big.n_markers > MAX_CHECK_MARKERS
     with pytest.raises(LayoutError, match=rf"expected at most {MAX_CHECK_MARKERS} markers to check .* got "
                                           rf"{big.n_markers}"):

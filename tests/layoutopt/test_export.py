@@ -5,30 +5,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from layouts import ALL_GROUPS, full_layout
 
 from body_models.mesh import load_default_body
 from layoutopt.cli import main
-from layoutopt.export import (LAYOUT_JOINTS, RAJAGOPAL_MAPPING, ExportError, opensim_markers, opensim_markerset_xml,
-                              read_export_layout, read_vsk, read_vsk_text, vsk_text)
-from layoutopt.layout_file import build_layout, write_layout
-from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
+from layoutopt.export import (
+    LAYOUT_JOINTS,
+    RAJAGOPAL_MAPPING,
+    ExportError,
+    opensim_markers,
+    opensim_markerset_xml,
+    read_export_layout,
+    read_vsk,
+    read_vsk_text,
+    vsk_text,
+)
+from layoutopt.layout_file import write_layout
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 NICK01 = Path(__file__).parent / "data" / "Nick01_excerpt.vsk"
-GROUPS = ("head", "thorax", "pelvis", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r",
-          "thigh_l", "thigh_r", "shank_l", "shank_r")
-
-
-def full_layout(body, per_group=4, seed=0):
-    """A quick 44-marker layout on all 11 groups (random places on the skin, not optimized)."""
-    rng = np.random.default_rng(seed)
-    group = np.repeat(np.arange(len(GROUPS)), per_group)
-    uv = np.column_stack([rng.uniform(0.25, 0.75, len(group)), rng.uniform(-np.pi, np.pi, len(group))])
-    par = SurfaceParameterization(body, group, group_names=GROUPS, offset_mm=7.0)
-    placed = place_markers(body, par, uv.ravel())
-    surface = SurfaceProjection(placed.surface_face, placed.surface_barycentric, placed.surface_normal,
-                                placed.surface_point)
-    return build_layout(body, GROUPS, group, placed.positions, surface=surface, created=None, settings={"seed": seed})
+GROUPS = ALL_GROUPS
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,7 @@ from itertools import accumulate
 import numpy as np
 from numba import njit
 
-from labeler.joints import cached_poses, joint_edges, joint_tallies
+from labeler.joints import cached_pose, joint_edges, joint_tallies
 from labeler.children import place_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_OBSERVED
@@ -412,79 +412,107 @@ def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float
     markers' distances from J (within the joint's gate) and from each
     other (within tolerance) are taken, when they are the only such pair
     (and fit every other located neighbour's joint as well); any doubt
-    leaves the group to the later steps.
+    leaves the group to the later steps. The whole step below the Python
+    call is compiled (:func:`_place_by_joints`).
     """
-    table, used, assigned, ambiguous, child_result = state.table, state.used, state.assigned, state.ambiguous, state.children
-    if not len(tables.joint_child):
+    assigned, ambiguous, child_result = state.assigned, state.ambiguous, state.children
+    if not len(tables.joint_child) or not assigned:
         return
-    tb = tables
-    if all((c in assigned or c in ambiguous) and (p in assigned or p in ambiguous) for c, p in tb.joint_list):
-        return  # no group of a joint missing
+    used = state.used
     if len(used) - np.count_nonzero(used) < 2:
         return
-    members = tb.member_lists
-    placed = {g for g, (a, _, _) in assigned.items() if len(members[g]) >= 3 and len(a) - a.count(-1) >= 3}
-    if not placed:
-        return
-    wanted = [(k, g, h, side) for k, (c, p) in enumerate(tb.joint_list)
-              for g, h, side in ((c, p, 0), (p, c, 1))
-              if h in placed and g not in assigned and g not in ambiguous]
-    if not wanted:  # no missing group next to a placed one: nothing to pose
-        return
-    # the poses of the placed groups next to a missing one (each fit on its own: the same as all at once)
-    groups = sorted({h for _, _, h, _ in wanted})
-    r, t = cached_poses(np.array(groups, dtype=np.int64), np.array([assigned[g][0] for g in groups], dtype=np.int64),
-                        tb.model, tb.member_table, table.x, *state.poses(tb.n_groups, tb.slots))
-    row = {g: i for i, g in enumerate(groups)}
-    targets: dict = {}  # missing group -> its entries of wanted, in order
-    for e, (_, g, _, _) in enumerate(wanted):
-        targets.setdefault(g, []).append(e)
-    tg = list(targets)
-    order = [e for g in tg for e in targets[g]]
-    start = np.array(list(accumulate([len(targets[g]) for g in tg], initial=0)), dtype=np.int64)
-    ks = np.array([wanted[e][0] for e in order], dtype=np.int64)
-    sides = np.array([wanted[e][3] for e in order], dtype=np.int64)
-    ends = tb.joint_ends.reshape(-1, 3)  # row 2 k: joint k's centre in the child's frame, 2 k + 1: the parent's
-    mine, theirs = ends[2 * ks + sides], ends[2 * ks + 1 - sides]
-    centre = np.empty((len(order), 3))
-    for i, e in enumerate(order):
-        h = row[wanted[e][2]]
-        centre[i] = r[h] @ theirs[i] + t[h]
+    tb = tables
+    keys, rows = assigned.as_arrays(tb.slots)[:2]
+    open_g = np.ones(tb.n_groups, dtype=bool)  # neither assigned nor ambiguous
+    open_g[keys] = False
+    if ambiguous:
+        open_g[list(ambiguous)] = False
     placed_m = np.zeros(tb.n_markers, dtype=bool)
     if child_result:
         placed_m[list(child_result)] = True
-    out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, np.array(tg, dtype=np.int64), start, centre,
-                                    mine, 0.5 * tb.joint_gate[ks], tb.member_table, tb.n_g, tb.model, tb.mean, tb.tol)
+    table = state.table
+    out_m, out_p = _place_by_joints(table.x, table.d, used, placed_m, keys, rows, open_g, tb.joint_child,
+                                    tb.joint_parent, tb.joint_ends, tb.joint_gate, tb.member_table, tb.n_g, tb.model,
+                                    tb.mean, tb.tol, *state.poses(tb.n_groups, tb.slots))
     for mk, q in zip(out_m.tolist(), out_p.tolist()):
         child_result[mk] = (q, STATUS_OBSERVED, confidence)
 
 
 @njit(cache=True, nogil=True)
-def _place_by_joints(x, d, used, placed_m, groups, start, centre, mine, tol_j, member_table, n_g, model, mean, tol):
-    """:func:`find_by_joints`'s search per missing group, in order (compiled; ``used``, ``placed_m`` updated).
+def _place_by_joints(x, d, used, placed_m, keys, rows, open_g, joint_child, joint_parent, joint_ends, joint_gate,
+                     member_table, n_g, model, mean, tol, key, rot, trans):
+    """:func:`find_by_joints` below the Python call (compiled; ``used``, ``placed_m``, the pose cache updated).
 
-    Group ``groups[r]`` has the joint centres ``centre[start[r]:start[r + 1]]`` (its model point
-    ``mine``, gate ``tol_j``). Returns the markers placed and their points, pairs in order.
+    ``keys``, ``rows``: the assigned groups and their points per slot; ``open_g`` (G,) the groups
+    neither assigned nor ambiguous. The wanted (joint, missing group, placed neighbour) entries in
+    joint order, each missing group in the order first wanted, its joint centres placed by the
+    neighbours' cached poses (:func:`labeler.joints.cached_pose`). Returns the markers placed and
+    their points, pairs in order.
     """
-    out_m = np.empty(2 * len(groups), np.int64)
-    out_p = np.empty(2 * len(groups), np.int64)
+    n_groups = len(n_g)
+    slots = member_table.shape[1]
+    row = np.full(n_groups, -1, np.int64)  # assigned row of a placed group (3 markers or more, 3 seen)
+    for r in range(len(keys)):
+        g = keys[r]
+        seen = 0
+        for s in range(slots):
+            if rows[r, s] >= 0:
+                seen += 1
+        if n_g[g] >= 3 and seen >= 3:
+            row[g] = r
+    n_j = len(joint_child)
+    w_k = np.empty(2 * n_j, np.int64)
+    w_g = np.empty(2 * n_j, np.int64)
+    w_h = np.empty(2 * n_j, np.int64)
+    w_s = np.empty(2 * n_j, np.int64)
+    n_w = 0
+    for k in range(n_j):
+        for side in range(2):
+            g = joint_child[k] if side == 0 else joint_parent[k]
+            h = joint_parent[k] if side == 0 else joint_child[k]
+            if row[h] >= 0 and open_g[g]:
+                w_k[n_w], w_g[n_w], w_h[n_w], w_s[n_w] = k, g, h, side
+                n_w += 1
+    out_m = np.empty(2 * n_w, np.int64)
+    out_p = np.empty(2 * n_w, np.int64)
     n_out = 0
-    for r in range(len(groups)):
-        g = groups[r]
+    if n_w == 0:
+        return out_m[:0], out_p[:0]
+    done = np.zeros(n_groups, np.bool_)
+    centre = np.empty((n_w, 3))
+    mine = np.empty((n_w, 3))
+    tol_j = np.empty(n_w)
+    for e0 in range(n_w):
+        g = w_g[e0]
+        if done[g]:
+            continue
+        done[g] = True
+        n_e = 0  # the joint centres of g, in the order wanted
+        for e in range(e0, n_w):
+            if w_g[e] != g:
+                continue
+            k, h, side = w_k[e], w_h[e], w_s[e]
+            cached_pose(h, rows[row[h]], model, member_table, x, key, rot, trans)
+            for c in range(3):
+                centre[n_e, c] = (rot[h, c, 0] * joint_ends[k, 1 - side, 0] + rot[h, c, 1] * joint_ends[k, 1 - side, 1]
+                                  + rot[h, c, 2] * joint_ends[k, 1 - side, 2]) + trans[h, c]
+                mine[n_e, c] = joint_ends[k, side, c]
+            tol_j[n_e] = 0.5 * joint_gate[k]
+            n_e += 1
         n = n_g[g]
         mem = member_table[g, :n]
         free = np.flatnonzero(~used)  # points taken by a group placed just before are not free
         if len(free) < 2:
             continue
-        seen = False
+        seen_m = False
         for i in range(n):
             if placed_m[mem[i]]:
-                seen = True
-        if seen:
+                seen_m = True
+        if seen_m:
             continue
         # (markers, free points) at the right distance from every joint centre
         fits = np.ones((n, len(free)), np.bool_)
-        for e in range(start[r], start[r + 1]):
+        for e in range(n_e):
             for i in range(n):
                 a0 = model[g, i, 0] - mine[e, 0]
                 a1 = model[g, i, 1] - mine[e, 1]

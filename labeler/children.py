@@ -20,7 +20,7 @@ from numba import njit
 from labeler.assignment import solve_assignment
 from labeler.status import Status
 
-__all__ = ["place_children", "range_fits"]
+__all__ = ["place_children", "range_fits", "place_group_children", "children_by_levels", "leftover_children"]
 
 _OBSERVED, _AMBIGUOUS = int(Status.OBSERVED), int(Status.AMBIGUOUS)  # plain ints for the compiled code
 
@@ -273,3 +273,145 @@ def place_children(range_known, range_lo, range_hi, mean, zden, tol, marker_grou
         for a in range(n_alt[r]):
             used[free[cols[alts[r, a]]]] = True
     return out_m, out_p, out_s, out_c
+
+
+@njit(cache=True, nogil=True)
+def place_group_children(groups, placed, member_table, n_g, range_known, range_lo, range_hi, mean, zden, tol,
+                         marker_group, d, lm, lp, used, margin, accept, min_pair):
+    """:func:`place_children` of the markers of ``groups`` not yet ``placed`` (M,) bool (compiled).
+
+    Nothing is placed with fewer than 2 located markers, no free point or no marker left to place.
+    Returns what :func:`place_children` returns (empty arrays then).
+    """
+    e_i = np.zeros(0, np.int64)
+    e_f = np.zeros(0)
+    if len(lm) < 2:
+        return e_i, e_i, e_i, e_f
+    n_free = 0
+    for p in range(len(used)):
+        if not used[p]:
+            n_free += 1
+    if n_free == 0:
+        return e_i, e_i, e_i, e_f
+    n_c = 0
+    for r in range(len(groups)):
+        for s in range(n_g[groups[r]]):
+            if not placed[member_table[groups[r], s]]:
+                n_c += 1
+    if n_c == 0:
+        return e_i, e_i, e_i, e_f
+    child = np.empty(n_c, np.int64)
+    n_c = 0
+    for r in range(len(groups)):
+        for s in range(n_g[groups[r]]):
+            mk = member_table[groups[r], s]
+            if not placed[mk]:
+                child[n_c] = mk
+                n_c += 1
+    return place_children(range_known, range_lo, range_hi, mean, zden, tol, marker_group, d, child, lm, lp, used,
+                          margin, accept, min_pair)
+
+
+@njit(cache=True, nogil=True)
+def children_by_levels(level_groups, level_start, parent, placed, member_table, n_g, range_known, range_lo, range_hi,
+                       mean, zden, tol, marker_group, d, lm, lp, used, margin, accept, min_pair):
+    """The child groups placed level by level down the parent tree (compiled; ``placed``, ``used`` updated).
+
+    Level ``v`` is ``level_groups[level_start[v]:level_start[v + 1]]``; its groups whose parent has
+    a located marker (with the grandparent, at least 2) are placed at once
+    (:func:`place_group_children`); what a level observes is located for the next (appended to
+    ``lm``, ``lp`` in order). Returns the results of every level in order, as :func:`place_children`.
+    """
+    n_groups = len(n_g)
+    counts = np.zeros(n_groups, np.int64)
+    for b in range(len(lm)):
+        counts[marker_group[lm[b]]] += 1
+    cap = 0
+    for e in range(len(level_groups)):
+        cap += n_g[level_groups[e]]
+    lm2 = np.empty(len(lm) + cap, np.int64)
+    lp2 = np.empty(len(lm) + cap, np.int64)
+    n_l = len(lm)
+    lm2[:n_l] = lm
+    lp2[:n_l] = lp
+    out_m = np.empty(cap, np.int64)
+    out_p = np.empty(cap, np.int64)
+    out_s = np.empty(cap, np.int64)
+    out_c = np.empty(cap)
+    n_out = 0
+    ready = np.empty(len(level_groups), np.int64)
+    for v in range(len(level_start) - 1):
+        n_r = 0
+        for e in range(level_start[v], level_start[v + 1]):
+            g = level_groups[e]
+            p = parent[g]
+            if p < 0:
+                continue
+            gp = parent[p]
+            near = counts[p] + (counts[gp] if gp >= 0 else 0)
+            if counts[p] >= 1 and near >= 2:
+                ready[n_r] = g
+                n_r += 1
+        if n_r == 0:
+            continue
+        om, op, os, oc = place_group_children(ready[:n_r], placed, member_table, n_g, range_known, range_lo, range_hi,
+                                              mean, zden, tol, marker_group, d, lm2[:n_l], lp2[:n_l], used, margin,
+                                              accept, min_pair)
+        for r in range(len(om)):
+            out_m[n_out], out_p[n_out], out_s[n_out], out_c[n_out] = om[r], op[r], os[r], oc[r]
+            n_out += 1
+            placed[om[r]] = True
+            if op[r] >= 0 and os[r] == _OBSERVED:
+                lm2[n_l], lp2[n_l] = om[r], op[r]
+                n_l += 1
+                counts[marker_group[om[r]]] += 1
+    return out_m[:n_out], out_p[:n_out], out_s[:n_out], out_c[:n_out]
+
+
+@njit(cache=True, nogil=True)
+def leftover_children(rigid, child_order, open_g, placed, near_flat, near_start, member_table, n_g, range_known,
+                      range_lo, range_hi, mean, zden, tol, marker_group, d, lm, lp, used, margin):
+    """:func:`labeler.neighbours.find_leftovers` below the Python call (compiled; ``used`` updated).
+
+    The rigid groups ``open_g`` (neither assigned nor ambiguous), then the groups of
+    ``child_order`` with a marker not yet ``placed``, take part; those whose near groups (group
+    ``g``'s: ``near_flat[near_start[g]:near_start[g + 1]]``) hold 2 located markers or more keep
+    their results, a rigid one only with 2 markers placed. Returns as :func:`place_children`.
+    """
+    e_i = np.zeros(0, np.int64)
+    e_f = np.zeros(0)
+    n_groups = len(n_g)
+    todo = np.empty(len(rigid) + len(child_order), np.int64)
+    n_t = 0
+    for r in range(len(rigid)):
+        if open_g[rigid[r]]:
+            todo[n_t] = rigid[r]
+            n_t += 1
+    for r in range(len(child_order)):
+        g = child_order[r]
+        for s in range(n_g[g]):
+            if not placed[member_table[g, s]]:
+                todo[n_t] = g
+                n_t += 1
+                break
+    if n_t == 0 or len(lm) < 2:
+        return e_i, e_i, e_i, e_f
+    counts = np.zeros(n_groups, np.int64)
+    for b in range(len(lm)):
+        counts[marker_group[lm[b]]] += 1
+    accept = np.zeros(n_groups, np.bool_)
+    min_pair = np.zeros(n_groups, np.bool_)
+    n_ready = 0
+    for r in range(n_t):
+        g = todo[r]
+        near = 0
+        for e in range(near_start[g], near_start[g + 1]):
+            near += counts[near_flat[e]]
+        if near >= 2:
+            accept[g] = True
+            min_pair[g] = n_g[g] >= 3
+            n_ready += 1
+    if n_ready == 0:
+        return e_i, e_i, e_i, e_f
+    return place_group_children(todo[:n_t], placed, member_table, n_g, range_known, range_lo, range_hi, mean, zden,
+                                tol, marker_group, d, lm, lp, used, margin, accept, min_pair)

@@ -24,13 +24,14 @@ in order.
 """
 from __future__ import annotations
 
+import weakref
 from itertools import accumulate
 
 import numpy as np
 from numba import njit
 
 from labeler.joints import cached_pose, joint_edges, joint_tallies
-from labeler.children import place_children
+from labeler.children import children_by_levels, leftover_children, place_group_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_OBSERVED
 from labeler.tables import SearchTables
@@ -379,29 +380,59 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     the assignment of least total cost (scipy's ``linear_sum_assignment``, compiled,
     each point used once) is taken. A marker whose next best free point
     costs within ``neighbour_margin`` (in total squared z) is ambiguous.
+    Every level in one compiled call (:func:`labeler.children.children_by_levels`).
     """
     if not tables.any_ranges or not tables.child_levels:
         return
-    parent, child_result = tables.parent_list, state.children
     lm, lp, _ = state.located(tables.member_lists)
-    for level in tables.child_levels:
-        located_groups = np.bincount(tables.marker_group[lm], minlength=tables.n_groups).tolist()
-        ready = []
-        for g in level:
-            p = parent[g]
-            gp = parent[p] if p >= 0 else -1
-            near = located_groups[p] + (located_groups[gp] if gp >= 0 else 0)
-            if p >= 0 and located_groups[p] >= 1 and near >= 2:
-                ready.append(g)
-        if ready:
-            n_before = len(child_result)
-            assign_children(tables, state, ready, lm, lp)
-            # placing children only adds markers (at the end of the children): located grows by them
-            extra = [(mk, p) for mk, (p, st, _) in list(child_result.items())[n_before:]
-                     if p >= 0 and st == _OBSERVED]
-            if extra:
-                e = np.array(extra, dtype=np.int64)
-                lm, lp = np.concatenate([lm, e[:, 0]]), np.concatenate([lp, e[:, 1]])
+    if len(lm) < 2:
+        return
+    tb = tables
+    level_groups, level_start = _derived(tb)[:2]
+    child_result = state.children
+    out = children_by_levels(level_groups, level_start, tb.parent, _placed_markers(tb, child_result), tb.member_table,
+                             tb.n_g, tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, tb.tol,
+                             tb.marker_group, state.table.d, lm, lp, state.used, float(tb.settings.neighbour_margin),
+                             tb.all_groups, tb.no_groups)
+    _add_children(child_result, out)
+
+
+def _placed_markers(tables, child_result):
+    """(M,) bool: the markers placed as children so far."""
+    placed = np.zeros(tables.n_markers, dtype=bool)
+    if child_result:
+        placed[list(child_result)] = True
+    return placed
+
+
+def _add_children(child_result, out):
+    """Record a compiled step's children (marker, point, status, confidence arrays), in order."""
+    out_m, out_p, out_s, out_c = out
+    if len(out_m):
+        for mk, p, st, c in zip(out_m.tolist(), out_p.tolist(), out_s.tolist(), out_c.tolist()):
+            child_result[mk] = (p, st, c)
+
+
+_DERIVED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _derived(tables):
+    """Flat arrays of the tables' tuples, built once per tables: ``(level_groups, level_start, child_order,
+    near_flat, near_start)`` int64 (the child levels, the child groups, each group's near groups)."""
+    got = _DERIVED.get(tables)
+    if got is None:
+        levels = tables.child_levels
+        level_groups = np.array([g for lv in levels for g in lv], dtype=np.int64)
+        level_start = np.array(list(accumulate([len(lv) for lv in levels], initial=0)), dtype=np.int64)
+        near = tables.near_groups
+        near_flat = np.array([x for n in near for x in n], dtype=np.int64)
+        near_start = np.array(list(accumulate([len(n) for n in near], initial=0)), dtype=np.int64)
+        got = (level_groups, level_start, np.array(tables.child_order, dtype=np.int64), near_flat, near_start)
+        for a in got:
+            a.setflags(write=False)
+        _DERIVED[tables] = got
+    return got
+
 
 def find_by_joints(tables: SearchTables, state: FrameState, *, confidence: float = 0.8) -> None:
     """Rigid groups seen by 2 markers, placed with the joint centre a located neighbour gives.
@@ -542,32 +573,31 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
     ranges to located markers, when the group's parent, grandparent and
     children hold at least 2 located markers between them; a group is kept
     only when at least 2 of its markers are found (at their learned
-    distance to each other, checked by :func:`_assign_children`).
+    distance to each other, checked by :func:`labeler.children.place_children`).
+    The groups not ready take part too, so that a point that fits one of their
+    markers as well is seen as ambiguous, but they are given no point. A rigid
+    group seen by a single marker is too weak a clue (the ranges to markers
+    across a joint are wide, a ghost or a group-mate fits them as well).
+    Compiled below the Python call (:func:`labeler.children.leftover_children`).
     """
-    assigned, ambiguous, child_result = state.assigned, state.ambiguous, state.children
     if not tables.any_ranges:
         return
+    assigned, ambiguous, child_result = state.assigned, state.ambiguous, state.children
     tb = tables
-    todo = [g for g in tb.rigid_list if g not in assigned and g not in ambiguous]
-    todo += [g for g in tb.child_order if any(m not in child_result for m in tb.member_lists[g])]
-    if not todo:
-        return
     lm, lp, _ = state.located(tb.member_lists)
     if len(lm) < 2:
         return
-    located_groups = np.bincount(tb.marker_group[lm], minlength=tb.n_groups).tolist()
-    ready = []
-    for g in todo:  # its parent, grandparent and children hold 2 located markers or more
-        if sum(located_groups[x] for x in tb.near_groups[g]) >= 2:
-            ready.append(g)
-    if ready:
-        # the groups not ready take part too, so that a point that fits one of their markers
-        # as well is seen as ambiguous, but they are given no point
-        # a rigid group seen by a single marker is too weak a clue (the ranges to markers across a
-        # joint are wide, a ghost or a group-mate fits them as well): at least 2 of its markers, at
-        # their learned distance to each other
-        weak = {g for g in ready if tables.n_g[g] >= 3}
-        assign_children(tables, state, todo, lm, lp, accept=set(ready), min_pair=weak)
+    open_g = np.ones(tb.n_groups, dtype=bool)
+    if assigned:
+        open_g[assigned.as_arrays(tb.slots)[0]] = False
+    if ambiguous:
+        open_g[list(ambiguous)] = False
+    d = _derived(tb)
+    out = leftover_children(tb.rigid, d[2], open_g, _placed_markers(tb, child_result), d[3], d[4], tb.member_table,
+                            tb.n_g, tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, tb.tol,
+                            tb.marker_group, state.table.d, lm, lp, state.used, float(tb.settings.neighbour_margin))
+    _add_children(child_result, out)
+
 
 def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, accept=None, min_pair=()) -> None:
     """Place the markers of ``groups`` on free points by their learned ranges to ``lm`` (at ``lp``).
@@ -575,18 +605,11 @@ def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, acc
     Results go to ``state.children`` (marker -> (point, status, confidence))
     for the groups in ``accept`` (all when None); a group in ``min_pair``
     keeps its results only when at least 2 of its markers are placed. The
-    step is compiled (:func:`labeler.children.place_children`): the least-cost
+    step is compiled (:func:`labeler.children.place_group_children`): the least-cost
     assignment of free points to markers, a marker ambiguous when another
     free point, another marker or a trade with a group-mate fits about as
     well (within ``neighbour_margin``), group-mates at their learned distance.
     """
-    used, child_result = state.used, state.children
-    if len(lm) < 2 or used.all():
-        return
-    members = tables.member_lists
-    child = [m for g in groups for m in members[g] if m not in child_result]
-    if not child:
-        return
     tb = tables
     acc = tb.all_groups  # read only below
     if accept is not None:
@@ -596,12 +619,13 @@ def assign_children(tables: SearchTables, state: FrameState, groups, lm, lp, acc
     if min_pair:
         pair = np.zeros(tb.n_groups, dtype=bool)
         pair[list(min_pair)] = True
-    out_m, out_p, out_s, out_c = place_children(
-        tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden, tb.tol, tb.marker_group, state.table.d,
-        np.array(child, dtype=np.int64), np.asarray(lm, dtype=np.int64), np.asarray(lp, dtype=np.int64), used,
-        float(tb.settings.neighbour_margin), acc, pair)
-    for mk, p, st, c in zip(out_m.tolist(), out_p.tolist(), out_s.tolist(), out_c.tolist()):
-        child_result[mk] = (p, st, c)
+    child_result = state.children
+    out = place_group_children(np.asarray(list(groups), dtype=np.int64), _placed_markers(tb, child_result),
+                               tb.member_table, tb.n_g, tb.range_known, tb.range_lo, tb.range_hi, tb.mean, tb.zden,
+                               tb.tol, tb.marker_group, state.table.d, np.asarray(lm, dtype=np.int64),
+                               np.asarray(lp, dtype=np.int64), state.used, float(tb.settings.neighbour_margin), acc,
+                               pair)
+    _add_children(child_result, out)
 
 
 @njit(cache=True, nogil=True)

@@ -79,19 +79,60 @@ class FrameLabels:
 _OBSERVED, _ESTIMATED, _MISSING = int(Status.OBSERVED), int(Status.ESTIMATED), int(Status.MISSING)  # plain ints
 
 
-@njit(cache=True, nogil=True)
-def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, index, labels, positions, status,
-                  confidence, key, rot, trans):
-    """Write the located rigid and small groups' markers into a frame's answer (in place).
+_NONE_I = np.zeros(0, dtype=np.int64)
+_NONE_F = np.zeros(0)
+_NO_AGREE: dict = {}  # n_groups -> zeros
 
-    Each observed marker takes its point (confidence ``n_conf / n_g * (1 - penalty / 2)``); a rigid
+
+class _EmptyBySlots(dict):
+    """slots -> the empty assignment arrays (never written)."""
+
+    def __missing__(self, slots):
+        out = (_NONE_I, np.zeros((0, slots), dtype=np.int64), _NONE_I, _NONE_F)
+        self[slots] = out
+        return out
+
+
+_NO_ASSIGNED = _EmptyBySlots()
+
+
+def _no_agree(n_groups):
+    z = _NO_AGREE.get(n_groups)
+    if z is None:
+        z = np.zeros(n_groups, dtype=np.int64)  # never written
+        _NO_AGREE[n_groups] = z
+    return z
+
+
+@njit(cache=True, nogil=True)
+def _place_children(ch_m, ch_p, ch_st, ch_c, x, index, labels, positions, status, confidence):
+    """Write the children (marker, point or -1, status code, confidence) into a frame's answer (in place)."""
+    for c in range(len(ch_m)):
+        mk = ch_m[c]
+        status[mk] = ch_st[c]
+        confidence[mk] = ch_c[c]
+        p = ch_p[c]
+        if p >= 0:
+            positions[mk] = x[p]
+            labels[index[p]] = mk
+
+
+@njit(cache=True, nogil=True)
+def _place_groups(groups, assign, n_conf, agree, penalty, member_table, n_g, model, x, index, labels, positions,
+                  status, confidence, key, rot, trans, ch_m, ch_p, ch_st, ch_c):
+    """Write the located rigid and small groups' markers, then the children, into a frame's answer (in place).
+
+    Each observed marker takes its point (confidence ``n / n_g * (1 - penalty / 2)``, ``n`` its group's
+    confirmed markers plus its agreeing joints ``agree[g]``, at most ``n_g``); a rigid
     group's unobserved markers are estimated at the pose fitted to its observed ones (half that
     confidence; the pose from the frame's cache ``key, rot, trans``, :func:`labeler.joints.cached_pose`).
+    The children ``ch_*`` (marker, point or -1, status, confidence) last (:func:`_place_children`).
     """
     slots = member_table.shape[1]
     for r in range(len(groups)):
         g = groups[r]
-        base = (n_conf[r] / n_g[g]) * (1.0 - 0.5 * penalty[r])
+        n = float(min(n_conf[r] + agree[g], n_g[g]))
+        base = (n / n_g[g]) * (1.0 - 0.5 * penalty[r])
         need = False
         for s in range(slots):
             mk = member_table[g, s]
@@ -117,6 +158,7 @@ def _place_groups(groups, assign, n_conf, penalty, member_table, n_g, model, x, 
                 positions[mk, c] = posed_coordinate(model[g, s], rot_g, t, c)
             status[mk] = _ESTIMATED
             confidence[mk] = 0.5 * base
+    _place_children(ch_m, ch_p, ch_st, ch_c, x, index, labels, positions, status, confidence)
 
 
 def search_candidates(tables: SearchTables, table: FrameTable, groups: np.ndarray):
@@ -300,7 +342,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     an ambiguous group's markers are observed where all its options agree,
     estimated where every option puts them at the same place, ambiguous
     otherwise; the children as placed. A learned joint that agrees with a
-    located neighbour (``joints_agree``, group -> count) counts like one
+    located neighbour (``joints_agree`` (G,) int64, per group, or None) counts like one
     more confirmed marker in the confidence.
     """
     table, assigned, ambiguous, child_result = state.table, state.assigned, state.ambiguous, state.children
@@ -313,13 +355,19 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     status = np.empty(m, dtype=np.int8)
     status.fill(_MISSING)
     confidence = np.zeros(m)
-    if assigned:
-        ga, a_arr, n_c, pe_arr = assigned.as_arrays(tb.slots)
-        if joints_agree:
-            n_c = n_c + np.array([joints_agree.get(g, 0) for g in ga.tolist()], dtype=np.int64)
-        n_arr = np.minimum(n_c, tb.n_g[ga]).astype(np.float64)
-        _place_groups(ga, a_arr, n_arr, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
-                      labels, positions, status, confidence, *state.poses(tb.n_groups, tb.slots))
+    children_now = bool(child_result) and not ambiguous  # else written after the ambiguous groups
+    if children_now:
+        ch_m, ch_p, ch_st, ch_c = child_result.as_arrays()
+    else:
+        ch_m = ch_p = ch_st = _NONE_I
+        ch_c = _NONE_F
+    if assigned or children_now:
+        ga, a_arr, n_c, pe_arr = assigned.as_arrays(tb.slots) if assigned else _NO_ASSIGNED[tb.slots]
+        if joints_agree is None:
+            joints_agree = _no_agree(tb.n_groups)
+        _place_groups(ga, a_arr, n_c, joints_agree, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
+                      labels, positions, status, confidence, *state.poses(tb.n_groups, tb.slots), ch_m, ch_p, ch_st,
+                      ch_c)
     rows = [(g, o) for g, options in ambiguous.items() for o in options]
     est = None
     if rows:  # batched weighted fits of the model onto each ambiguous option's points
@@ -349,11 +397,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
                 status[mk] = STATUS_AMBIGUOUS
                 confidence[mk] = 1.0 / n_opt
         row += n_opt
-    if child_result:
-        mk, p, st, c = child_result.as_arrays()
-        status[mk] = st
-        confidence[mk] = c
-        on = p >= 0
-        positions[mk[on]] = table.x[p[on]]
-        labels[table.index[p[on]]] = mk[on]
+    if child_result and not children_now:
+        ch_m, ch_p, ch_st, ch_c = child_result.as_arrays()
+        _place_children(ch_m, ch_p, ch_st, ch_c, table.x, table.index, labels, positions, status, confidence)
     return FrameLabels(labels, positions, status, confidence, names)

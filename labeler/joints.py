@@ -19,7 +19,7 @@ from numba import njit
 from labeler.rigid import pose_fit
 from labeler.tables import SearchTables
 
-__all__ = ["joint_edges", "joint_tallies", "pose_cache", "cached_pose", "cached_poses"]
+__all__ = ["joint_edges", "joint_tallies", "pose_cache", "cached_pose", "cached_poses", "settle_joints"]
 
 
 def pose_cache(n_groups: int, slots: int):
@@ -207,3 +207,71 @@ def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_g
             else:
                 agree[n] += 1
     return agree, broken
+
+
+@njit(cache=True, nogil=True)
+def settle_joints(keys, rows, n_conf, used, n_g, member_table, model, x, joint_child, joint_parent, joint_in_group,
+                  joint_in_parent, joint_gate, key, rot, trans):
+    """The skeleton check over the assigned groups (compiled; ``used`` and the pose cache updated in place).
+
+    Parameters
+    ----------
+    keys, rows, n_conf : (A,), (A, S), (A,) int64
+        The assigned groups in the order assigned, their points per slot, their confirmed markers.
+    used : (K,) bool
+        Points used; a dropped group's points are freed.
+
+    Returns
+    -------
+    dropped : (A,) bool
+        The groups dropped, one disagreeing joint after the other: of the two groups of the first
+        joint whose centres disagree (:func:`joint_edges`), the one with fewer agreeing joints
+        (then fewer confirmed markers), both when they tie.
+    agree : (G,) int64
+        Per group, its learned joints that agree with a located neighbour once every remaining
+        joint agrees (all 0 when no joint is between two located groups).
+    """
+    n_groups = len(n_g)
+    n_a, s_n = rows.shape
+    alive = np.ones(n_a, np.bool_)
+    row_of = np.full(n_groups, -1, np.int64)
+    for r in range(n_a):
+        row_of[keys[r]] = r
+    agree = np.zeros(n_groups, np.int64)
+    gs = np.empty(n_a, np.int64)
+    aa = np.empty((n_a, s_n), np.int64)
+    while True:
+        n_l = 0
+        for r in range(n_a):
+            if alive[r]:
+                gs[n_l] = keys[r]
+                aa[n_l] = rows[r]
+                n_l += 1
+        edges, bad = _joint_edges(n_g, member_table, model, x, gs[:n_l], aa[:n_l], joint_child, joint_parent,
+                                  joint_in_group, joint_in_parent, joint_gate, key, rot, trans)
+        agree[:] = 0
+        if len(edges) == 0:
+            return ~alive, agree
+        first = -1
+        for e in range(len(edges)):
+            k = edges[e]
+            if bad[e]:
+                if first < 0:
+                    first = k
+            else:
+                agree[joint_child[k]] += 1
+                agree[joint_parent[k]] += 1
+        if first < 0:
+            return ~alive, agree
+        c, p = joint_child[first], joint_parent[first]
+        rc, rp = row_of[c], row_of[p]
+        if agree[c] != agree[p]:
+            drop_c, drop_p = agree[c] < agree[p], agree[p] < agree[c]
+        else:
+            drop_c, drop_p = n_conf[rc] <= n_conf[rp], n_conf[rp] <= n_conf[rc]
+        for r, drop in ((rc, drop_c), (rp, drop_p)):
+            if drop:
+                alive[r] = False
+                for s in range(s_n):
+                    if rows[r, s] >= 0:
+                        used[rows[r, s]] = False

@@ -30,7 +30,7 @@ from itertools import accumulate
 import numpy as np
 from numba import njit
 
-from labeler.joints import cached_pose, joint_edges, joint_tallies
+from labeler.joints import cached_pose, joint_edges, joint_tallies, settle_joints
 from labeler.children import children_by_levels, leftover_children, place_group_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_OBSERVED
@@ -117,7 +117,7 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
             used[taken] = True
     return undecided
 
-def check_joints(tables: SearchTables, state: FrameState) -> dict:
+def check_joints(tables: SearchTables, state: FrameState):
     """Drop rigid groups whose pose disagrees with a neighbour's about their joint centre.
 
     For every learned joint between two located rigid groups, the centre
@@ -127,36 +127,28 @@ def check_joints(tables: SearchTables, state: FrameState) -> dict:
     wrong. The group with fewer agreeing joints (then fewer located
     markers) is dropped, both when they tie, until every remaining joint
     agrees. Dropped groups free their points for the later steps.
+    Compiled below the Python call (:func:`labeler.joints.settle_joints`).
 
     Returns
     -------
-    dict of int -> int
-        Per located group, the number of its learned joints that agree
-        with a located neighbour (evidence like a confirmed marker).
+    None or (G,) int64
+        Per group, the number of its learned joints that agree with a
+        located neighbour (evidence like a confirmed marker); None when
+        nothing was checked.
     """
-    if not len(tables.joint_child):  # a set without learned joints: nothing to check, every frame
-        return {}
-    used, assigned = state.used, state.assigned
-    joints = tables.joint_list
-    while True:
-        edges, bad = _assigned_joint_edges(tables, state)
-        if not len(edges):
-            return {}
-        agree: dict = {}
-        edges, bad = edges.tolist(), bad.tolist()
-        for k, b in zip(edges, bad):
-            for g in joints[k]:
-                agree[g] = agree.get(g, 0) + (0 if b else 1)
-        if not any(bad):
-            return agree
-        k = edges[bad.index(True)]
-        c, p = joints[k]
-        kc, kp = (agree[c], assigned[c][1]), (agree[p], assigned[p][1])
-        drop = [c] if kc < kp else [p] if kp < kc else [c, p]
-        for g in drop:
-            for q in assigned.pop(g)[0]:
-                if q >= 0:
-                    used[q] = False
+    assigned = state.assigned
+    if not len(tables.joint_child) or not assigned:  # a set without learned joints: nothing to check, every frame
+        return None
+    tb = tables
+    keys, rows, n_conf, _ = assigned.as_arrays(tb.slots)
+    dropped, agree = settle_joints(keys, rows, n_conf, state.used, tb.n_g, tb.member_table, tb.model, state.table.x,
+                                   tb.joint_child, tb.joint_parent, tb.joint_in_group, tb.joint_in_parent,
+                                   tb.joint_gate, *state.poses(tb.n_groups, tb.slots))
+    if dropped.any():
+        for g in keys[dropped].tolist():
+            del assigned[g]
+    return agree
+
 
 def _pick_by_joints(tables, state, sol_start, sol_groups, sol_assign):
     """The answer of a component that agrees best with the learned joints, when it is clearly best.
@@ -179,15 +171,6 @@ def _pick_by_joints(tables, state, sol_start, sol_groups, sol_assign):
     if tallies[best][1] == 0 and score[best] >= score[order[1]] + 1:
         return best
     return None
-
-
-def _assigned_joint_edges(tables, state):
-    """:func:`labeler.joints.joint_edges` of the assigned groups (poses from the frame's cache)."""
-    assigned = state.assigned
-    if not assigned:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
-    gs, aa = assigned.as_arrays(tables.slots)[:2]
-    return joint_edges(tables, state.table.x, gs, aa, cache=state.poses(tables.n_groups, tables.slots))
 
 
 def validate_weak(tables: SearchTables, state: FrameState, *, max_violation: float = 0.25) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from labeler.distances import FrameTable
 from labeler.joints import pose_cache
@@ -141,6 +142,33 @@ class Children(_Remembering):
         return cached[1], cached[2]
 
 
+_NONE = np.zeros(0, dtype=np.int64)  # never written
+
+
+@njit(cache=True, nogil=True)
+def _located(keys, rows, member_table, ch_m, ch_p):
+    """:meth:`FrameState.located` on arrays (compiled): the assigned groups' observed markers in
+    order (slot by slot), then the observed children; ``(marker (L,), point (L,), n_assigned)``."""
+    n_a, s_n = rows.shape
+    n = 0
+    for r in range(n_a):
+        for s in range(s_n):
+            if rows[r, s] >= 0 and member_table[keys[r], s] >= 0:
+                n += 1
+    lm = np.empty(n + len(ch_m), np.int64)
+    lp = np.empty(n + len(ch_m), np.int64)
+    e = 0
+    for r in range(n_a):
+        for s in range(s_n):
+            if rows[r, s] >= 0 and member_table[keys[r], s] >= 0:
+                lm[e] = member_table[keys[r], s]
+                lp[e] = rows[r, s]
+                e += 1
+    lm[n:] = ch_m
+    lp[n:] = ch_p
+    return lm, lp, n
+
+
 @dataclass(eq=False)
 class FrameState:
     """Mutable state of one frame's search (K' usable points, S = largest group).
@@ -178,7 +206,7 @@ class FrameState:
             self._poses = pose_cache(n_groups, slots)
         return self._poses
 
-    def located(self, member_lists: tuple):
+    def located(self, member_table: np.ndarray):
         """Everything located so far: ``(marker (L,), point (L,), n_assigned)`` int64.
 
         The assigned groups' observed markers in the order assigned (slot by slot), then
@@ -187,26 +215,20 @@ class FrameState:
 
         Parameters
         ----------
-        member_lists : tuple of tuple of int
-            Markers of each group (:class:`labeler.tables.SearchTables`).
+        member_table : (G, S) int64
+            Markers of each group per slot, -1 past its last (:class:`labeler.tables.SearchTables`).
         """
         assigned, children = self.assigned, self.children
         key = (assigned.version, children.version)
         cached = self._located
         if cached is not None and cached[0] == key:
             return cached[1]
-        lm_l, lp_l = [], []
-        for g, v in assigned.items():
-            for mk, p in zip(member_lists[g], v[0]):
-                if p >= 0:
-                    lm_l.append(mk)
-                    lp_l.append(p)
-        n_a = len(lm_l)
-        for mk, (p, st, _) in children.items():
-            if p >= 0 and st == _OBSERVED:
-                lm_l.append(mk)
-                lp_l.append(p)
-        out = (np.array(lm_l, dtype=np.int64), np.array(lp_l, dtype=np.int64), n_a)
+        if assigned:
+            keys, rows = assigned.as_arrays(member_table.shape[1])[:2]
+        else:
+            keys, rows = _NONE, np.zeros((0, member_table.shape[1]), dtype=np.int64)
+        ch_m, ch_p = children.observed() if children else (_NONE, _NONE)
+        out = _located(keys, rows, member_table, ch_m, ch_p)
         self._located = (key, out)
         return out
 

@@ -63,7 +63,7 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
         presence = [frozenset(g for g, *_ in sol) for sol in comp]
         lm, lp = [], []
         if tables.any_ranges:  # everything located but the component's own groups
-            lm, lp, n_a = state.located(tables.member_lists)
+            lm, lp, n_a = state.located(tables.member_table)
             if any(g in assigned for g in groups):
                 mine = np.zeros(tables.n_groups, dtype=bool)
                 mine[groups] = True
@@ -316,28 +316,28 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
     if not assigned and not ambiguous:
         return
     grp, assign, n_conf, pen, res, _ = cands
-    # only groups with 2 candidates or more
-    n_per = np.bincount(grp, minlength=tables.n_groups).tolist()
-    todo = [g for g in sorted(set(assigned) | set(ambiguous)) if n_per[g] >= 2]
-    if not todo:
-        return
     s_n = tables.slots
-    a_keys, a_rows = assigned.as_arrays(s_n)[:2]
+    a_keys, a_rows = assigned.as_arrays(s_n)[:2] if assigned else _NO_ROWS[s_n]
     if ambiguous:
         amb_keys = np.array(list(ambiguous), dtype=np.int64)
         amb_opts = np.array([o for v in ambiguous.values() for o in v], dtype=np.int64).reshape(-1, s_n)
         amb_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
     else:
-        amb_keys, amb_opts, amb_start = np.zeros(0, np.int64), np.zeros((0, s_n), np.int64), np.zeros(1, np.int64)
-    ch_m, ch_p = state.children.observed()
+        amb_keys, amb_opts = _NO_ROWS[s_n]
+        amb_start = _ZERO_START
+    no = _NO_ROWS[s_n][0]
+    ch_m, ch_p = state.children.observed() if state.children else (no, no)
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
-    kind, opts, n_opts, n_best, pe_best = settle_ties(
+    todo, kind, opts, n_opts, n_best, pe_best = settle_ties(
         tables.member_table, tables.marker_group, tables.range_known, tables.mean, tables.zden, state.table.d,
         grp, assign, n_conf, pen, res, a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p,
-        np.array(todo, dtype=np.int64), state.used, float(chi), float(tables.settings.neighbour_margin))
+        state.used, float(chi), float(tables.settings.neighbour_margin))
+    if not len(todo):
+        return
     kind = kind.tolist()
     if not any(kind):
         return
+    todo = todo.tolist()
     n_opts, n_best, pe_best = n_opts.tolist(), n_best.tolist(), pe_best.tolist()
     for t, k in enumerate(kind):
         if not k:
@@ -367,7 +367,7 @@ def find_children(tables: SearchTables, state: FrameState) -> None:
     """
     if not tables.any_ranges or not tables.child_levels:
         return
-    lm, lp, _ = state.located(tables.member_lists)
+    lm, lp, _ = state.located(tables.member_table)
     if len(lm) < 2:
         return
     tb = tables
@@ -396,6 +396,17 @@ def _add_children(child_result, out):
             child_result[mk] = (p, st, c)
 
 
+class _EmptyRows(dict):
+    """slots -> (no groups (0,), no rows (0, S)) int64 (never written)."""
+
+    def __missing__(self, slots):
+        out = (np.zeros(0, dtype=np.int64), np.zeros((0, slots), dtype=np.int64))
+        self[slots] = out
+        return out
+
+
+_NO_ROWS = _EmptyRows()
+_ZERO_START = np.zeros(1, dtype=np.int64)  # never written
 _DERIVED: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
@@ -567,7 +578,7 @@ def find_leftovers(tables: SearchTables, state: FrameState) -> None:
         return
     assigned, ambiguous, child_result = state.assigned, state.ambiguous, state.children
     tb = tables
-    lm, lp, _ = state.located(tb.member_lists)
+    lm, lp, _ = state.located(tb.member_table)
     if len(lm) < 2:
         return
     open_g = np.ones(tb.n_groups, dtype=bool)

@@ -64,7 +64,7 @@ def solution_costs(range_known, mean, zden, d, member_table, sol_start, sol_grou
 
 @njit(cache=True, nogil=True)
 def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, assign, n_conf, pen, res,
-                a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p, todo, used, chi, margin):
+                a_keys, a_rows, amb_keys, amb_start, amb_opts, ch_m, ch_p, used, chi, margin):
     """Decide, group by group in ``todo``, among its equally complete candidates (compiled).
 
     Parameters
@@ -81,14 +81,14 @@ def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, ass
         The ambiguous groups and their options.
     ch_m, ch_p : (H,) int64
         Observed children and their points, in the order placed.
-    todo : (T,) int64
-        Groups to look at, in order.
     used : (K,) bool
         Points used; updated in place.
     chi, margin : float
 
     Returns
     -------
+    todo : (T,) int64
+        The groups looked at, ascending: those assigned or ambiguous with 2 candidates or more.
     kind : (T,) int64
         0 nothing to settle, 1 assigned (the first option), 2 ambiguous (all options).
     opts : (T, C, S) int64
@@ -101,7 +101,6 @@ def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, ass
     """
     n_g, s_n = member_table.shape
     n_c = len(grp)
-    n_t = len(todo)
     # the assigned state: a row per group, its place in the assignment order (-1 absent)
     cur = np.full((n_g, s_n), -1, np.int64)
     place = np.full(n_g, -1, np.int64)
@@ -120,6 +119,16 @@ def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, ass
     start = np.zeros(n_g + 1, np.int64)
     for g in range(n_g):
         start[g + 1] = start[g] + n_per[g]
+    n_t = 0
+    todo = np.empty(n_g, np.int64)
+    for g in range(n_g):
+        if (place[g] >= 0 or amb_row[g] >= 0) and n_per[g] >= 2:
+            todo[n_t] = g
+            n_t += 1
+    todo = todo[:n_t]
+    if n_t == 0:
+        return todo, np.zeros(0, np.int64), np.full((0, 1, s_n), -1, np.int64), np.zeros(0, np.int64), \
+            np.zeros(0, np.int64), np.zeros(0)
     order = np.argsort(grp, kind="mergesort")
     n_pts = np.zeros(n_c, np.int64)
     for c in range(n_c):
@@ -266,4 +275,4 @@ def settle_ties(member_table, marker_group, range_known, mean, zden, d, grp, ass
         else:
             kind[t] = 2
             place[g] = -1
-    return kind, opts, n_opts, n_best, pe_best
+    return todo, kind, opts, n_opts, n_best, pe_best

@@ -31,6 +31,7 @@ and calls :func:`label_points`; the steps read nothing else.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import accumulate
 
 import numpy as np
 from numba import njit
@@ -46,7 +47,7 @@ from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, 
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
 
-__all__ = ["FrameLabels", "label_points", "empty_labels", "search_candidates", "select", "accept", "assemble"]
+__all__ = ["FrameLabels", "Tie", "label_points", "empty_labels", "search_candidates", "select", "accept", "assemble"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +162,44 @@ def _place_groups(groups, assign, n_conf, agree, penalty, member_table, n_g, mod
     _place_children(ch_m, ch_p, ch_st, ch_c, x, index, labels, positions, status, confidence)
 
 
+class Tie:
+    """A component of the selection left with several near-best answers (:func:`select`).
+
+    Attributes
+    ----------
+    solutions : list of list of tuple
+        Per answer, its entries ``(group, assignment (tuple of S ints), n_confirmed, penalty, residual)``.
+    groups : list of int
+        The component's groups, ascending.
+    same_presence : bool
+        Every answer holds the same groups.
+    sol_start : (N + 1,) int64
+        Answer n is the entries ``sol_start[n]:sol_start[n + 1]`` of the arrays below.
+    sol_groups, sol_assign, sol_res : (E,), (E, S) int64, (E,) float64
+        The entries' groups, points per slot and residuals.
+    points : (P,) int64
+        Every point of every answer (the component's reserved points), with repeats.
+    """
+
+    __slots__ = ("solutions", "groups", "same_presence", "sol_start", "sol_groups", "sol_assign", "sol_res", "points")
+
+    @classmethod
+    def of(cls, grp, assign, res, sols, grp_l, rows_l, n_l, pen_l, res_l) -> "Tie":
+        """The tie of the answers ``sols`` (each a list of rows of the selection's arrays ``grp``, ``assign``,
+        ``res``; ``*_l`` the same as lists)."""
+        tie = cls()
+        tie.solutions = [[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
+        ent = [i for sol in sols for i in sol]
+        presence = [frozenset(grp_l[i] for i in sol) for sol in sols]
+        tie.groups = sorted(presence[0].union(*presence[1:]))
+        tie.same_presence = all(x == presence[0] for x in presence)
+        tie.sol_start = np.array(list(accumulate([len(sol) for sol in sols], initial=0)), dtype=np.int64)
+        ent_a = np.array(ent, dtype=np.int64)
+        tie.sol_groups, tie.sol_assign, tie.sol_res = grp[ent_a], assign[ent_a], res[ent_a]
+        tie.points = tie.sol_assign[tie.sol_assign >= 0]
+        return tie
+
+
 def search_candidates(tables: SearchTables, table: FrameTable, groups: np.ndarray):
     """Candidate assignments (C, S) of point indices for the given rigid groups.
 
@@ -213,9 +252,8 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
 
     Returns
     -------
-    list
-        Per tied component, its solutions, each a list of
-        ``(group, assignment, n_confirmed, penalty, residual)``.
+    list of Tie
+        The tied components.
     """
     if cands is None:
         return []
@@ -260,7 +298,7 @@ def select(tables: SearchTables, state: FrameState, cands) -> list:
                 if fallback[q]:
                     taken_pts += rows_l[i]
         else:  # several equally good answers: decided later, with every located marker (children too)
-            pending.append([[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols])
+            pending.append(Tie.of(grp, assign, res, sols, grp_l, rows_l, n_l, pen_l, res_l))
     if taken_pts:
         pts = np.array(taken_pts, dtype=np.int64)
         used[pts[pts >= 0]] = True

@@ -52,16 +52,16 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
     ``neighbour_margin``. Otherwise, when ``final``, each group of the
     component whose assignment differs between answers is ambiguous;
     when not, the component is returned undecided (its points stay reserved).
+
+    ``pending`` and the result are lists of :class:`labeler.engine.Tie` (as :func:`labeler.engine.select` gives).
     """
-    table, used, assigned, ambiguous = state.table, state.used, state.assigned, state.ambiguous
+    used, assigned, ambiguous = state.used, state.assigned, state.ambiguous
     none = tuple([-1] * tables.slots)
     chi = max(tables.settings.tolerance_scale, 1.0) ** 2
-    s_n = tables.slots
     undecided = []
-    for comp in pending:
-        groups = sorted({g for sol in comp for g, *_ in sol})
-        presence = [frozenset(g for g, *_ in sol) for sol in comp]
-        lm, lp = [], []
+    for tie in pending:
+        groups = tie.groups
+        lm = lp = ()
         if tables.any_ranges:  # everything located but the component's own groups
             lm, lp, n_a = state.located(tables.member_table)
             if any(g in assigned for g in groups):
@@ -71,35 +71,29 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
                 keep[:n_a] = ~mine[tables.marker_group[lm[:n_a]]]
                 lm, lp = lm[keep], lp[keep]
         pick = None
-        entries = [x for sol in comp for x in sol]
-        sol_start = np.array(list(accumulate([len(sol) for sol in comp], initial=0)), dtype=np.int64)
-        sol_groups = np.array([x[0] for x in entries], dtype=np.int64)
-        sol_assign = np.array([x[1] for x in entries], dtype=np.int64).reshape(len(entries), s_n)
-        if tables.any_ranges and all(p == presence[0] for p in presence) and len(lm):
-            costs, ok = solution_costs(tables.range_known, tables.mean, tables.zden, table.d, tables.member_table,
-                                       sol_start, sol_groups, sol_assign,
-                                       np.array([x[4] for x in entries], dtype=np.float64), lm, lp, float(chi))
+        if tables.any_ranges and tie.same_presence and len(lm):
+            costs, ok = solution_costs(tables.range_known, tables.mean, tables.zden, state.table.d,
+                                       tables.member_table, tie.sol_start, tie.sol_groups, tie.sol_assign,
+                                       tie.sol_res, lm, lp, float(chi))
             if ok:
                 costs = costs.tolist()
-                order = sorted(range(len(comp)), key=lambda j: costs[j])
+                order = sorted(range(len(costs)), key=lambda j: costs[j])
                 if costs[order[1]] - costs[order[0]] > tables.settings.neighbour_margin:
                     pick = order[0]
         if pick is None and len(tables.joint_child):
-            pick = _pick_by_joints(tables, state, sol_start, sol_groups, sol_assign)
+            pick = _pick_by_joints(tables, state, tie.sol_start, tie.sol_groups, tie.sol_assign)
         if pick is None and not final:
-            undecided.append(comp)
+            undecided.append(tie)
             continue
-        freed = [p for sol in comp for x in sol for p in x[1] if p >= 0]
-        if freed:
-            used[freed] = False
-        taken = []
+        used[tie.points] = False
+        comp = tie.solutions
         if pick is not None:
             for g, a, n, pe, _ in comp[pick]:
                 assigned[g] = (a, n, pe)
-                taken += [p for p in a if p >= 0]
-            if taken:
-                used[taken] = True
+            mine_pts = tie.sol_assign[tie.sol_start[pick]:tie.sol_start[pick + 1]]
+            used[mine_pts[mine_pts >= 0]] = True
             continue
+        taken = []
         for g in groups:
             opts, info = [], None
             for sol in comp:
@@ -116,6 +110,7 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
         if taken:
             used[taken] = True
     return undecided
+
 
 def check_joints(tables: SearchTables, state: FrameState):
     """Drop rigid groups whose pose disagrees with a neighbour's about their joint centre.

@@ -340,7 +340,9 @@ def refine(tables: SearchTables, state: FrameState, cands) -> None:
         g = todo[t]
         if k == 1:
             ambiguous.pop(g, None)
-            assigned[g] = (tuple(opts[t, 0].tolist()), n_best[t], pe_best[t])
+            value = (tuple(opts[t, 0].tolist()), n_best[t], pe_best[t])
+            if assigned.get(g) != value:  # an unchanged answer keeps the arrays derived from the dict
+                assigned[g] = value
         else:
             assigned.pop(g, None)
             ambiguous[g] = [tuple(o) for o in opts[t, : n_opts[t]].tolist()]

@@ -11,6 +11,13 @@ points, two markers of a group off their learned distance, a group that needs
 2 markers found. Inputs are the frozen tables' arrays and the frame's
 distance table; nothing is allocated per call beyond the small tables of
 the markers asked for.
+
+Above it, whole steps of :mod:`labeler.neighbours` in one compiled call each:
+:func:`place_group_children` (the markers of some groups not yet placed),
+:func:`children_by_levels` (``find_children``: level by level down the
+parent tree, each level's placements located for the next) and
+:func:`leftover_children` (``find_leftovers``: the rigid groups the triangle
+search missed, and the small groups still unplaced).
 """
 from __future__ import annotations
 

@@ -17,13 +17,15 @@ groups assigned so far):
 4. :func:`select`: one consistent answer, the weighted set packing of
    :mod:`labeler.selection` in one compiled call
    (:func:`labeler.selection.packing_plan`); components with one best answer
-   are accepted, the others pending;
+   are accepted, the others pending (:class:`Tie`, each with its answers' arrays);
 5. :mod:`labeler.neighbours`: pending ties and self-symmetric groups settled
    by the learned ranges to located markers and by the learned joints, the
    skeleton check, child groups, weak answers dropped, groups seen by 2
-   markers placed with a joint centre, the leftovers;
+   markers placed with a joint centre, the leftovers; each step compiled
+   below its Python call (the state's dicts in as arrays, decisions out);
 6. :func:`assemble`: the answer (observed markers, the missing ones of each
-   rigid group at its fitted pose, ambiguous options), compiled where it loops.
+   rigid group at its fitted pose, the children, ambiguous options), compiled
+   where it loops.
 
 :class:`labeler.search.Labeler` holds the tables and the tracking memory
 and calls :func:`label_points`; the steps read nothing else.

@@ -9,7 +9,8 @@ place the centre within the joint's gate of each other. Compiled (numba):
 :mod:`labeler.neighbours` calls it several times per frame, so the poses are
 kept in a per-frame cache (:func:`pose_cache`, :func:`cached_pose`: a group's
 pose is fitted once per assignment) that the answer's estimates
-(:func:`labeler.engine.assemble`) read too.
+(:func:`labeler.engine.assemble`) read too. :func:`settle_joints` is the
+whole skeleton check (:func:`labeler.neighbours.check_joints`) in one call.
 """
 from __future__ import annotations
 

@@ -45,7 +45,7 @@ from labeler.neighbours import (check_joints, find_by_joints, find_children, fin
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, posed_coordinate
 from labeler.selection import component_packings, packing_plan
-from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, Status
+from labeler.status import Status
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
 
@@ -79,7 +79,8 @@ class FrameLabels:
 
 
 
-_OBSERVED, _ESTIMATED, _MISSING = int(Status.OBSERVED), int(Status.ESTIMATED), int(Status.MISSING)  # plain ints
+_OBSERVED, _ESTIMATED, _MISSING, _AMBIGUOUS = (int(Status.OBSERVED), int(Status.ESTIMATED), int(Status.MISSING),
+                                             int(Status.AMBIGUOUS))  # plain ints
 
 
 _NONE_I = np.zeros(0, dtype=np.int64)
@@ -118,6 +119,55 @@ def _place_children(ch_m, ch_p, ch_st, ch_c, x, index, labels, positions, status
         if p >= 0:
             positions[mk] = x[p]
             labels[index[p]] = mk
+
+
+@njit(cache=True, nogil=True)
+def _place_ambiguous(groups, opt_start, opts, est, member_table, n_g, gate_pos, x, index, labels, positions, status,
+                     confidence, ch_m, ch_p, ch_st, ch_c):
+    """Write the ambiguous groups' markers, then the children, into a frame's answer (in place, compiled).
+
+    Group ``groups[b]`` has the options ``opts[opt_start[b]:opt_start[b + 1]]`` (O, S) and their fitted
+    marker positions ``est`` (O, S, 3). A marker on one point in every option is observed there, one
+    unseen in every option and placed within ``gate_pos`` of the first option's place by every option is
+    estimated there, any other marker ambiguous (confidence ``1 / options``, half that when estimated).
+    """
+    for b in range(len(groups)):
+        g = groups[b]
+        o0, o1 = opt_start[b], opt_start[b + 1]
+        n_opt = o1 - o0
+        for s in range(n_g[g]):
+            mk = member_table[g, s]
+            c0 = opts[o0, s]
+            same = True
+            unseen = True
+            for o in range(o0, o1):
+                if opts[o, s] != c0:
+                    same = False
+                if opts[o, s] >= 0:
+                    unseen = False
+            if same and c0 >= 0:
+                positions[mk] = x[c0]
+                status[mk] = _OBSERVED
+                confidence[mk] = 1.0 / n_opt
+                labels[index[c0]] = mk
+                continue
+            near = unseen
+            if unseen:
+                for o in range(o0, o1):
+                    d0 = est[o, s, 0] - est[o0, s, 0]
+                    d1 = est[o, s, 1] - est[o0, s, 1]
+                    d2 = est[o, s, 2] - est[o0, s, 2]
+                    if not (np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) <= gate_pos[g]):
+                        near = False
+                        break
+            if near:
+                positions[mk] = est[o0, s]
+                status[mk] = _ESTIMATED
+                confidence[mk] = 0.5 / n_opt
+            else:
+                status[mk] = _AMBIGUOUS
+                confidence[mk] = 1.0 / n_opt
+    _place_children(ch_m, ch_p, ch_st, ch_c, x, index, labels, positions, status, confidence)
 
 
 @njit(cache=True, nogil=True)
@@ -395,7 +445,7 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
     status = np.empty(m, dtype=np.int8)
     status.fill(_MISSING)
     confidence = np.zeros(m)
-    children_now = bool(child_result) and not ambiguous  # else written after the ambiguous groups
+    children_now = bool(child_result) and not ambiguous  # else written after the ambiguous groups (_place_ambiguous)
     if children_now:
         ch_m, ch_p, ch_st, ch_c = child_result.as_arrays()
     else:
@@ -408,36 +458,15 @@ def assemble(tables: SearchTables, state: FrameState, k: int, names: tuple, join
         _place_groups(ga, a_arr, n_c, joints_agree, pe_arr, tb.member_table, tb.n_g, tb.model, table.x, table.index,
                       labels, positions, status, confidence, *state.poses(tb.n_groups, tb.slots), ch_m, ch_p, ch_st,
                       ch_c)
-    rows = [(g, o) for g, options in ambiguous.items() for o in options]
-    est = None
-    if rows:  # batched weighted fits of the model onto each ambiguous option's points
+    if ambiguous:  # batched weighted fits of the model onto each ambiguous option's points
+        rows = [(g, o) for g, options in ambiguous.items() for o in options]
         gi = np.array([r[0] for r in rows])
         a = np.array([r[1] for r in rows], dtype=np.int64)
         w = (a >= 0) & (tb.member_table[gi] >= 0)
         est = fit_rigid(tb.model[gi], table.x[np.maximum(a, 0)], w)
-    row = 0
-    for g, options in ambiguous.items():
-        n_g = tb.n_g[g]
-        n_opt = len(options)
-        block = est[row : row + n_opt]
-        arr = np.array(options)
-        for s in range(n_g):
-            mk = tb.member_table[g, s]
-            col = arr[:, s]
-            if np.all(col == col[0]) and col[0] >= 0:
-                positions[mk] = table.x[col[0]]
-                status[mk] = STATUS_OBSERVED
-                confidence[mk] = 1.0 / n_opt
-                labels[table.index[col[0]]] = mk
-            elif np.all(col < 0) and np.all(np.linalg.norm(block[:, s] - block[0, s], axis=1) <= tb.gate_pos[g]):
-                positions[mk] = block[0, s]
-                status[mk] = STATUS_ESTIMATED
-                confidence[mk] = 0.5 / n_opt
-            else:
-                status[mk] = STATUS_AMBIGUOUS
-                confidence[mk] = 1.0 / n_opt
-        row += n_opt
-    if child_result and not children_now:
-        ch_m, ch_p, ch_st, ch_c = child_result.as_arrays()
-        _place_children(ch_m, ch_p, ch_st, ch_c, table.x, table.index, labels, positions, status, confidence)
+        amb_g = np.fromiter(ambiguous, dtype=np.int64, count=len(ambiguous))
+        opt_start = np.array(list(accumulate([len(v) for v in ambiguous.values()], initial=0)), dtype=np.int64)
+        ch_m, ch_p, ch_st, ch_c = child_result.as_arrays() if child_result else (_NONE_I, _NONE_I, _NONE_I, _NONE_F)
+        _place_ambiguous(amb_g, opt_start, a, est, tb.member_table, tb.n_g, tb.gate_pos, table.x, table.index, labels,
+                         positions, status, confidence, ch_m, ch_p, ch_st, ch_c)
     return FrameLabels(labels, positions, status, confidence, names)

@@ -33,7 +33,7 @@ and calls :func:`label_points`; the steps read nothing else.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import accumulate
+from itertools import accumulate, chain
 
 import numpy as np
 from numba import njit
@@ -241,8 +241,9 @@ class Tie:
         ``res``; ``*_l`` the same as lists)."""
         tie = cls()
         tie.solutions = [[(grp_l[i], tuple(rows_l[i]), n_l[i], pen_l[i], res_l[i]) for i in sol] for sol in sols]
-        ent = [i for sol in sols for i in sol]
-        presence = [frozenset(grp_l[i] for i in sol) for sol in sols]
+        ent = list(chain.from_iterable(sols))
+        group_of = grp_l.__getitem__
+        presence = [frozenset(map(group_of, sol)) for sol in sols]
         tie.groups = sorted(presence[0].union(*presence[1:]))
         tie.same_presence = all(x == presence[0] for x in presence)
         tie.sol_start = np.array(list(accumulate([len(sol) for sol in sols], initial=0)), dtype=np.int64)

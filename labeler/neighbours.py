@@ -94,12 +94,13 @@ def resolve_pending(tables: SearchTables, state: FrameState, pending: list, *, f
             used[mine_pts[mine_pts >= 0]] = True
             continue
         taken = []
+        by_group = [{x[0]: x for x in reversed(sol)} for sol in comp]  # each answer's first entry per group
         for g in groups:
             opts, info = [], None
-            for sol in comp:
-                mine = [x for x in sol if x[0] == g]
-                opt = mine[0][1] if mine else none
-                info = mine[0] if mine else info
+            for entries in by_group:
+                mine = entries.get(g)
+                opt = mine[1] if mine is not None else none
+                info = mine if mine is not None else info
                 if opt not in opts:
                     opts.append(opt)
             if len(opts) == 1:

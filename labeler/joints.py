@@ -170,40 +170,90 @@ def joint_tallies(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assig
 @njit(cache=True, nogil=True)
 def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_groups, sol_assign, joint_child,
                    joint_parent, joint_in_group, joint_in_parent, joint_gate, key, rot, trans):
+    """(agree, broken) per answer: :func:`_joint_edges` of the located groups with the answer's entries.
+
+    The located groups' poses come from the frame's cache; each distinct entry (group, points) is
+    fitted once for all the answers that hold it (the same fit :func:`cached_pose` makes), so that
+    the answers of a tie do not refit each other's groups in turn.
+    """
     n_sol = len(sol_start) - 1
     agree = np.zeros(n_sol, np.int64)
     broken = np.zeros(n_sol, np.int64)
+    n_groups = len(n_g)
     s_n = member_table.shape[1]
+    n_e = len(sol_groups)
+    rep = np.empty(n_e, np.int64)  # first entry of the same group and points
+    for e in range(n_e):
+        rep[e] = e
+        for f in range(e):
+            if rep[f] == f and sol_groups[f] == sol_groups[e]:
+                same = True
+                for s in range(s_n):
+                    if sol_assign[f, s] != sol_assign[e, s]:
+                        same = False
+                        break
+                if same:
+                    rep[e] = f
+                    break
+    e_rot = np.empty((n_e, 3, 3))
+    e_trans = np.empty((n_e, 3))
+    fitted = np.zeros(n_e, np.bool_)
+    q = np.empty((s_n, 3))
+    w = np.zeros(s_n)
+    row_g = np.full(n_groups, -1, np.int64)  # located row of each group able to pose (3 markers, 3 seen)
+    for r in range(len(groups)):
+        g = groups[r]
+        seen = 0
+        for s in range(s_n):
+            if assign[r, s] >= 0:
+                seen += 1
+        if n_g[g] >= 3 and seen >= 3:
+            row_g[g] = r
+    src = np.empty(n_groups, np.int64)  # per group in an answer: -1 none, r >= 0 located row, -2 - e entry e
+    xc = np.empty(3)
+    xp = np.empty(3)
+    n_j = len(joint_child)
     for n in range(n_sol):
-        e0, e1 = sol_start[n], sol_start[n + 1]
-        n_keep = 0
-        for r in range(len(groups)):
-            over = False
-            for e in range(e0, e1):
-                if sol_groups[e] == groups[r]:
-                    over = True
-            if not over:
-                n_keep += 1
-        gs = np.empty(n_keep + e1 - e0, np.int64)
-        aa = np.empty((n_keep + e1 - e0, s_n), np.int64)
-        i = 0
-        for r in range(len(groups)):
-            over = False
-            for e in range(e0, e1):
-                if sol_groups[e] == groups[r]:
-                    over = True
-            if not over:
-                gs[i] = groups[r]
-                aa[i] = assign[r]
-                i += 1
-        for e in range(e0, e1):
-            gs[i] = sol_groups[e]
-            aa[i] = sol_assign[e]
-            i += 1
-        _, bad = _joint_edges(n_g, member_table, model, x, gs, aa, joint_child, joint_parent, joint_in_group,
-                              joint_in_parent, joint_gate, key, rot, trans)
-        for b in bad:
-            if b:
+        src[:] = -1
+        for g in range(n_groups):
+            if row_g[g] >= 0:
+                src[g] = row_g[g]
+        for e in range(sol_start[n], sol_start[n + 1]):
+            g = sol_groups[e]
+            seen = 0
+            for s in range(s_n):
+                if sol_assign[e, s] >= 0:
+                    seen += 1
+            src[g] = -2 - e if (n_g[g] >= 3 and seen >= 3) else -1
+        for k in range(n_j):
+            c_, p_ = joint_child[k], joint_parent[k]
+            if src[c_] == -1 or src[p_] == -1:
+                continue
+            dist2 = 0.0
+            for side in range(2):
+                g = c_ if side == 0 else p_
+                if src[g] >= 0:
+                    cached_pose(g, assign[src[g]], model, member_table, x, key, rot, trans)
+                    rg, tg = rot[g], trans[g]
+                else:
+                    e = rep[-2 - src[g]]
+                    if not fitted[e]:
+                        w[:] = 0.0
+                        for s in range(s_n):
+                            p = sol_assign[e, s]
+                            w[s] = 1.0 if (p >= 0 and member_table[g, s] >= 0) else 0.0
+                            for c in range(3):
+                                q[s, c] = x[max(p, 0), c]
+                        e_rot[e], e_trans[e] = pose_fit(model[g], q, w)
+                        fitted[e] = True
+                    rg, tg = e_rot[e], e_trans[e]
+                j = joint_in_group[k] if side == 0 else joint_in_parent[k]
+                out = xc if side == 0 else xp
+                for i in range(3):
+                    out[i] = (rg[i, 0] * j[0] + rg[i, 1] * j[1] + rg[i, 2] * j[2]) + tg[i]
+            for i in range(3):
+                dist2 += (xc[i] - xp[i]) * (xc[i] - xp[i])
+            if np.sqrt(dist2) > joint_gate[k]:
                 broken[n] += 1
             else:
                 agree[n] += 1

@@ -42,6 +42,7 @@ from labeler.neighbours import (check_joints, find_by_joints, find_children, fin
                                 resolve_pending, validate_weak)
 from labeler.rigid import fit_rigid, posed_coordinate
 from labeler.selection import component_packings, packing_plan
+from labeler.subset_search import accept_known
 from labeler.status import STATUS_AMBIGUOUS, STATUS_ESTIMATED, STATUS_OBSERVED, Status
 from labeler.tables import SearchTables
 from labeler.tracking import track_groups
@@ -234,7 +235,7 @@ def accept(state: FrameState, g: int, a: tuple, n: int, pe: float) -> None:
             used[p] = True
 
 
-def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, previous=None) -> FrameLabels:
+def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, previous=None, known=None) -> FrameLabels:
     """Label one frame of unordered points (the steps of this module, in order).
 
     Parameters
@@ -247,6 +248,13 @@ def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, prev
     previous : (M, 3) float64, mm, optional
         Tracking: the previous frame's observed marker positions (NaN
         otherwise); its groups verified first (:func:`labeler.tracking.track_groups`).
+    known : (groups (R,) int64, assign (R, S) int64), optional
+        Rigid groups already located (by a caller that tracks them,
+        :mod:`labeler.subset_search`): per group the index into ``points``
+        of each slot's point (-1: none). They are accepted first, as
+        ``previous``'s verified groups are, and only the other groups are
+        searched for (the known ones are the context of the neighbour and
+        joint steps).
 
     Returns
     -------
@@ -255,12 +263,14 @@ def label_points(tables: SearchTables, points: np.ndarray, names: tuple, *, prev
     table = frame_table(points, duplicate_mm=tables.settings.duplicate_mm)
     state = FrameState.start(table)
     search_groups = tables.rigid
+    if known is not None and len(table.x):
+        search_groups = accept_known(tables, state, table, *known)
     if previous is not None and len(table.x):
         tracked = track_groups(tables, tables.model[tables.marker_group, tables.slot],
                                tables.settings.tracking_gate_mm, table, previous)
         for g, (a, n, pe) in tracked.items():
             accept(state, g, a, n, pe)
-        search_groups = np.array([g for g in tables.rigid if g not in state.assigned], dtype=np.int64)
+        search_groups = np.array([g for g in search_groups if g not in state.assigned], dtype=np.int64)
     cands = search_candidates(tables, table, search_groups)
     pending = select(tables, state, cands)
     if pending:

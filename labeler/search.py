@@ -327,13 +327,19 @@ class Labeler:
         return self.markerset.names
 
     # ------------------------------------------------------------------ API
-    def label_frame(self, points) -> FrameLabels:
+    def label_frame(self, points, *, known=None) -> FrameLabels:
         """Label one frame of unordered points.
 
         Parameters
         ----------
         points : (K, 3) float, mm
             Observed points in any order; NaN rows are ignored.
+        known : (groups (R,) int64, assign (R, S) int64), optional
+            Rigid groups already located by the caller (the row of ``points``
+            of each group slot, -1: none; :func:`labeler.subset_search.known_assignment`):
+            accepted as they are, only the other groups searched for
+            (the subset search of :mod:`labeler.subset_search`; the answer
+            includes the known groups).
 
         Returns
         -------
@@ -342,7 +348,7 @@ class Labeler:
         pts = frame_points(points, "label_frame(points)")
         previous = self._previous if self.tracking else None
         try:
-            result = label_points(self.tables, pts, self.markerset.names, previous=previous)
+            result = label_points(self.tables, pts, self.markerset.names, previous=previous, known=known)
         except Exception:  # never raise because of a frame's content
             _log.exception("labeling failed for a frame of %d points; returning it unlabeled", len(pts))
             result = empty_labels(self.tables, len(pts), self.markerset.names)

@@ -95,6 +95,7 @@ from labeler.status import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
 from labeler.stream_tracker import TrackSteps, link_kernel, predicted_markers
+from labeler.subset_search import known_assignment, split_known, without_known
 
 __all__ = ["LabelStream", "StreamAnswer", "StreamError", "stream_trial", "ONLINE_DEFAULTS"]
 
@@ -140,6 +141,7 @@ ONLINE_DEFAULTS = {
     "track_veto_confidence": 0.5,
     "skip_search": 10,
     "skip_age": 4,
+    "skip_groups": 3,
     "track_contradict": 2,
     "velocity_smoothing": 0.0,
     "rescue": True,
@@ -298,6 +300,19 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         no trajectory's label was withheld, at most ``skip_search`` frames
         in a row (0: always search). A search answer given to :meth:`push`
         for a skipped frame is not used (:attr:`last_searched` tells).
+    skip_groups : int
+        On a frame that is not skipped, search only for the groups not
+        confirmed in the last ``skip_groups`` frames in a row (a rigid group
+        fitted to 3 or more markers within ``skip_age`` frames and posed,
+        none of its labels withheld or changed; 0: search every group):
+        the confirmed groups are given to the search as located
+        where their trajectories' labels put them (:mod:`labeler.subset_search`),
+        the context of its neighbour and joint steps, and their points get
+        no vote of the search in that frame (their tracks vote). Such a frame
+        counts as skipped for ``skip_search``: the full search runs at least
+        every ``skip_search + 1`` frames, so that a wrong label a track holds
+        meets the search's contradiction within that. A search answer given
+        to :meth:`push` is used whole.
     rescue, rescue_pairs : bool
         Search for untracked groups among the free points; also from two
         points and a joint centre.
@@ -346,7 +361,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "skip_search", "skip_age", "shape_min", "start_frames"):
+                     "track_contradict", "skip_search", "skip_age", "skip_groups", "shape_min", "start_frames"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -426,6 +441,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._rigid_order = self._rigid[np.argsort(depth[self._rigid], kind="stable")]
         self._m = m
         self._small_markers = np.flatnonzero(self._n_g[ms.marker_group] < 3)
+        self._parent = np.array([ms.parent_index(i) for i in range(g)], dtype=np.int64)
 
     def reset(self) -> None:
         """Forget every trajectory, pose and pending frame (call :meth:`flush` first to keep them)."""
@@ -457,6 +473,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._ended_frame = np.zeros(0, dtype=np.int64)
         self._frame = 0
         self._confirmed = False  # the last frame had every rigid group fitted and no label withheld
+        self._stable_groups = np.zeros(g, dtype=np.int64)  # per group: frames confirmed, its labels unchanged
+        self._known_now = np.zeros(g, dtype=bool)  # the groups given to this frame's search as located
+        self.last_search_full = True
         self._skipped = 0  # frames in a row without the per-frame search
         self.last_searched = True
         self.labeler.reset()
@@ -500,6 +519,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         if skip:  # every group tracked and confirmed: the per-frame search is not needed (nor its given answer)
             search = self._no_search(len(pts))
         self.last_searched = not skip
+        self.last_search_full = not skip  # (a search of some groups only: _search says so)
+        if skip:
+            self._known_now[:] = True
         try:
             self._pending.append(self._step(pts, search))
         except Exception:  # never raise because of a frame's content
@@ -551,13 +573,33 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 "est": np.full((self._m, 3), np.nan), "est_conf": np.zeros(self._m),
                 "status": np.full(self._m, STATUS_MISSING, np.int8), "conf": np.zeros(self._m)}
 
+    def _search(self, pts: np.ndarray, finite: np.ndarray, row: np.ndarray):
+        """The per-frame search's answer: of every group, or (``skip_groups``) of the groups not confirmed
+        by their tracks, the confirmed ones given as located (:mod:`labeler.subset_search`); a full
+        search at least every ``skip_search + 1`` frames."""
+        known = None
+        stable = self._stable_groups >= self.skip_groups
+        if self.skip_groups and self._skipped < self.skip_search and stable.any():
+            held = np.full(len(pts), -1, dtype=np.int64)
+            held[finite] = self._tr_label[row]
+            known = known_assignment(self._table, self._slot_of, self._marker_group, stable, held)
+        self.last_search_full = known is None
+        self._known_now[:] = False
+        if known is None:
+            return self.labeler.label_frame(pts)
+        self._known_now[known[0]] = True
+        context, pts = split_known(known, self._parent, pts)
+        if context is None:
+            return self.labeler.label_frame(pts)
+        return without_known(self.labeler.label_frame(pts, known=context), context[0], self._table, STATUS_MISSING)
+
     def _step(self, pts: np.ndarray, fl) -> dict:
-        if fl is None:
-            fl = self.labeler.label_frame(pts)
         k = len(pts)
         finite = np.flatnonzero(np.all(np.isfinite(pts), axis=1))[: self.max_points]
         x = pts[finite]
         row = self._link(x)  # track row of each finite point
+        if fl is None:
+            fl = self._search(pts, finite, row)
         # votes of the search's answer
         flab = fl.labels[finite]
         has = flab >= 0
@@ -604,7 +646,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         out = self._poses(x, row, out, est, est_conf, contra)
         if self.shape_rate > 0:
             self._adapt_shapes(x, out)
-        self._skipped = 0 if self.last_searched else self._skipped + 1
+        self._skipped = 0 if self.last_searched and self.last_search_full else self._skipped + 1
         if self.skip_search:
             held = self._tr_label[row]
             small_ok = True
@@ -612,10 +654,27 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 seen = np.zeros(self._m, dtype=bool)
                 seen[out[out >= 0]] = True
                 small_ok = bool(seen[self._small_markers].all())
-            self._confirmed = bool(len(self._rigid) and (self._pose_age[self._rigid] >= 0).all()
-                                   and (self._pose_age[self._rigid] <= self.skip_age).all()
-                                   and (self._pose_seen[self._rigid] == 0).all() and small_ok
-                                   and not np.any((held >= 0) & (out != held)))
+            # per rigid group: fitted within skip_age frames, posed in this one, none of its labels withheld
+            age, rigid = self._pose_age[self._rigid], self._rigid
+            conf_g = np.zeros(len(self._n_g), dtype=bool)
+            conf_g[rigid] = (age >= 0) & (age <= self.skip_age) & (self._pose_seen[rigid] == 0)
+            withheld = (held >= 0) & (out != held)
+            if withheld.any():
+                conf_g[self._marker_group[held[withheld]]] = False
+                other = out[withheld]
+                conf_g[self._marker_group[other[other >= 0]]] = False
+            self._confirmed = bool(len(rigid) and conf_g[rigid].all() and small_ok and not withheld.any())
+            if self.skip_groups:  # and, for the subset search, with no label of the group changed in a while
+                changed = held != before
+                conf_g[self._marker_group[held[changed & (held >= 0)]]] = False
+                conf_g[self._marker_group[before[changed & (before >= 0)]]] = False
+                disputed = has & (flab != held)  # nor disputed by the search in this frame
+                conf_g[self._marker_group[held[disputed & (held >= 0)]]] = False
+                conf_g[self._marker_group[flab[disputed]]] = False
+                # and found by the search, where it was searched for: 3 of its labels agreed
+                agreed = np.bincount(self._marker_group[held[has & (flab == held)]], minlength=len(conf_g)) >= 3
+                counts = conf_g & (agreed | self._known_now)
+                self._stable_groups = np.where(conf_g, self._stable_groups + counts, 0)
         labels = np.full(k, -1, dtype=np.int64)
         labels[finite] = out
         ids = np.full(k, -1, dtype=np.int64)

@@ -477,6 +477,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._known_now = np.zeros(g, dtype=bool)  # the groups given to this frame's search as located
         self.last_search_full = True
         self._skipped = 0  # frames in a row without the per-frame search
+        self._since_full = 0  # frames since the search last looked for every group
         self.last_searched = True
         self.labeler.reset()
 
@@ -579,7 +580,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         search at least every ``skip_search + 1`` frames."""
         known = None
         stable = self._stable_groups >= self.skip_groups
-        if self.skip_groups and self._skipped < self.skip_search and stable.any():
+        if self.skip_groups and self._since_full < self.skip_search and stable.any():
             held = np.full(len(pts), -1, dtype=np.int64)
             held[finite] = self._tr_label[row]
             known = known_assignment(self._table, self._slot_of, self._marker_group, stable, held)
@@ -646,7 +647,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         out = self._poses(x, row, out, est, est_conf, contra)
         if self.shape_rate > 0:
             self._adapt_shapes(x, out)
-        self._skipped = 0 if self.last_searched and self.last_search_full else self._skipped + 1
+        self._skipped = 0 if self.last_searched else self._skipped + 1
+        self._since_full = 0 if self.last_searched and self.last_search_full else self._since_full + 1
         if self.skip_search:
             held = self._tr_label[row]
             small_ok = True

@@ -24,6 +24,7 @@ subset search gives those groups to the engine as located (``known``):
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["known_assignment", "split_known", "accept_known", "without_known"]
 
@@ -148,24 +149,16 @@ def accept_known(tables, state, table, groups: np.ndarray, assign: np.ndarray) -
     """
     groups = np.asarray(groups, dtype=np.int64)
     assign = np.asarray(assign, dtype=np.int64)
-    k = int(max(table.index.max(initial=-1), assign.max(initial=-1))) + 1
-    to_row = np.full(k + 1, -1, dtype=np.int64)
-    to_row[table.index] = np.arange(len(table.index))
-    rows = np.where(assign >= 0, to_row[np.maximum(assign, 0)], -1)
-    n = (rows >= 0).sum(axis=1)
+    rows, n, pen = _known_rows(groups, assign, table.index, table.d, tables.member_table, tables.mean, tables.tol)
+    ok = np.flatnonzero(n >= 3)
     done = np.zeros(tables.n_groups, dtype=bool)
-    used, assigned, d = state.used, state.assigned, table.d
-    for r in np.flatnonzero(n >= 3).tolist():
-        g = int(groups[r])
-        a = rows[r]
-        have = np.flatnonzero(a >= 0)
-        mk, pk = tables.member_table[g, have], a[have]
-        iu = np.triu_indices(len(pk), 1)
-        err = (d[pk[:, None], pk] - tables.mean[mk[:, None], mk]) / tables.tol[mk[:, None], mk]
-        pen = float(min(1.0, np.mean(err[iu] ** 2)))
-        assigned[g] = (tuple(a.tolist()), int(len(pk)), pen)
-        used[pk] = True
-        done[g] = True
+    if len(ok):
+        assigned = state.assigned
+        for g, a, c, pe in zip(groups[ok].tolist(), rows[ok].tolist(), n[ok].tolist(), pen[ok].tolist()):
+            assigned[g] = (tuple(a), c, pe)
+        taken = rows[ok]
+        state.used[taken[taken >= 0]] = True
+        done[groups[ok]] = True
     return tables.rigid[~done[tables.rigid]]
 
 
@@ -199,3 +192,43 @@ def without_known(result, groups: np.ndarray, member_table: np.ndarray, status_m
     confidence = result.confidence.copy()
     confidence[mk] = 0.0
     return type(result)(labels, positions, status, confidence, result.names)
+
+
+@njit(cache=True, nogil=True)
+def _known_rows(groups, assign, index, d, member_table, mean, tol):
+    """Per known group: its points as frame-table rows (R, S), their number (R,) and the penalty (R,) of
+    :func:`accept_known` (compiled)."""
+    k = 0
+    for i in range(len(index)):
+        k = max(k, index[i] + 1)
+    for r in range(assign.shape[0]):
+        for s in range(assign.shape[1]):
+            k = max(k, assign[r, s] + 1)
+    to_row = np.full(k, -1, np.int64)
+    for i in range(len(index)):
+        to_row[index[i]] = i
+    rows = np.full(assign.shape, -1, np.int64)
+    n = np.zeros(len(groups), np.int64)
+    pen = np.zeros(len(groups))
+    for r in range(len(groups)):
+        g = groups[r]
+        for s in range(assign.shape[1]):
+            if assign[r, s] >= 0:
+                rows[r, s] = to_row[assign[r, s]]
+                if rows[r, s] >= 0:
+                    n[r] += 1
+        tot, cnt = 0.0, 0
+        for s in range(assign.shape[1]):
+            a = rows[r, s]
+            if a < 0:
+                continue
+            for u in range(s + 1, assign.shape[1]):
+                b = rows[r, u]
+                if b < 0:
+                    continue
+                m1, m2 = member_table[g, s], member_table[g, u]
+                e = (d[a, b] - mean[m1, m2]) / tol[m1, m2]
+                tot += e * e
+                cnt += 1
+        pen[r] = min(1.0, tot / cnt) if cnt else 0.0
+    return rows, n, pen

@@ -83,6 +83,7 @@ import :mod:`labeler.search` (which calls it for ``label_trial(online=True)``).
 """
 from __future__ import annotations
 
+import inspect
 import logging
 import time
 from collections import deque
@@ -393,6 +394,10 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
         self._tables(self.labeler.markerset)
+        try:  # a labeler whose label_frame takes no known groups gets the full search
+            self._subset = "known" in inspect.signature(self.labeler.label_frame).parameters
+        except (TypeError, ValueError):
+            self._subset = False
         self._rescue_tables()
         self.reset()
 
@@ -553,7 +558,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         """Whether this frame may go without the per-frame search: every rigid group was fitted to 3 or more
         of its markers in the previous frame with no label withheld, and the search ran in the last
         ``skip_search`` frames."""
-        return bool(self.skip_search and self._confirmed and self._skipped < self.skip_search)
+        return bool(self.skip_search and self._confirmed and self._skipped < self.skip_search
+                    and self._since_full < self.skip_search)
 
     def _no_search(self, k: int) -> StreamAnswer:
         m = self._m
@@ -580,7 +586,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         search at least every ``skip_search + 1`` frames."""
         known = None
         stable = self._stable_groups >= self.skip_groups
-        if self.skip_groups and self._since_full < self.skip_search and stable.any():
+        if self.skip_groups and self._subset and self._since_full < self.skip_search and stable.any():
             held = np.full(len(pts), -1, dtype=np.int64)
             held[finite] = self._tr_label[row]
             known = known_assignment(self._table, self._slot_of, self._marker_group, stable, held)

@@ -60,7 +60,7 @@ def _design(path: Path | None) -> Path:
     return out
 
 
-def simulated(layout_path: Path, seeds, frames: int) -> dict:
+def simulated(layout_path: Path, seeds, frames: int, lags=LAGS) -> dict:
     from body_models.mesh import load_default_body
     from layoutopt.layout_file import read_layout
     from layoutopt.scoring import score_layout
@@ -70,7 +70,7 @@ def simulated(layout_path: Path, seeds, frames: int) -> dict:
     out = {}
     for cond, kw in CONDITIONS.items():
         out[cond] = {}
-        for lag in LAGS:
+        for lag in lags:
             per_seed = []
             for seed in seeds:
                 s = score_layout(layout, body, frames=frames, seed=seed, online=True, lag=lag, **kw)
@@ -96,7 +96,7 @@ def _overhead(path, groups) -> tuple[float, float]:
     return float(np.median(extra)), float(np.percentile(extra, 99))
 
 
-def real_trials() -> list:
+def real_trials(lags=LAGS) -> list:
     from labeler.evaluate import evaluate_trial
     from labeler.marker_groups import load_groups
     from labeler.trials import read_trial
@@ -109,7 +109,7 @@ def real_trials() -> list:
             continue
         trial = read_trial(path)
         spec = load_groups(groups, labels=trial.labels)
-        for lag in LAGS:
+        for lag in lags:
             ev = evaluate_trial(trial, spec, dropout=0.1, ghosts=3, rng=0, online=True, lag=lag)
             d = ev.score.as_dict()
             row = {"trial": rel, "groups": groups, "lag": lag, **{k: float(d[k]) for k in KEYS}}
@@ -128,11 +128,13 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", default="0,1,2", help="simulation seeds (default 0,1,2)")
     p.add_argument("--frames", type=int, default=1000, help="simulated frames per seed (default 1000)")
     p.add_argument("--no-real", action="store_true", help="skip the real trials")
+    p.add_argument("--lags", default="0,10", help="lags (default 0,10: the issue's two; fewer while developing)")
     args = p.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    lags = tuple(int(s) for s in args.lags.split(",") if s.strip())
     t0 = time.perf_counter()
-    result = {"simulated": simulated(_design(args.layout), seeds, args.frames),
-              "real_trials": [] if args.no_real else real_trials(),
+    result = {"simulated": simulated(_design(args.layout), seeds, args.frames, lags),
+              "real_trials": [] if args.no_real else real_trials(lags),
               "seeds": seeds, "frames": args.frames, "cpu_count": os.cpu_count(),
               "elapsed_s": round(time.perf_counter() - t0, 1)}
     if args.json:

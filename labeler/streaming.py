@@ -884,7 +884,11 @@ def stream_trial(labeler, points, *, lag: int = 0, search=None, **options):
         Each frame's own search answer, already computed
         (``Labeler.label_trial(points, trajectories=False)`` with the same
         labeler, reset at the start): reused instead of searching again, and
-        its ``elapsed_ms`` added to the push times.
+        its ``elapsed_ms`` added to the push times. Each given answer is of
+        every group: where the stream alone would search only the groups
+        not confirmed (``skip_groups``), it takes the whole answer, so the
+        labels may differ a little from those of pushing without it
+        (``skip_groups=0``: the same).
     **options
         Further options of :class:`LabelStream`.
 

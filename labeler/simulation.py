@@ -320,6 +320,7 @@ def simulate_from_transforms(
     ghosts_inside_fraction: float = GHOSTS_INSIDE_FRACTION,
     shuffle: bool = True,
     deliver_from: int = 0,
+    occluded=None,
     rng=None,
 ) -> Observations:
     """Simulate camera output from segment transforms (see :func:`simulate_observations`).
@@ -390,7 +391,12 @@ def simulate_from_transforms(
     x, skinned, true_positions = x[start:], skinned[start:], true_positions[start:]
     n_frames = x.shape[0]
 
-    if ring is not None and m:
+    if occluded is not None:
+        occluded = np.asarray(occluded)
+        if occluded.dtype != bool or occluded.shape != (n_frames, m):
+            _fail("occluded", f"a bool array of shape {(n_frames, m)} (delivered frames, markers)",
+                  f"{occluded.dtype} shape {occluded.shape}")
+    elif ring is not None and m:
         tip = _skin(x, rest, rest_pos + np.asarray(placed.normals), skin_index, skin_weight)
         centre_xy = x[:, int(np.flatnonzero(parents < 0)[0]) if np.any(parents < 0) else 0, :2, 3].mean(axis=0)
         occluded = occlusion_mask(body, x, rest, skinned, tip - skinned, ring, centre_xy, min_cameras,
@@ -436,6 +442,7 @@ def simulate_observations(
     shuffle: bool = True,
     frames=None,
     deliver_from: int = 0,
+    occluded=None,
     rng=None,
 ) -> Observations:
     """Simulate what the cameras deliver from markers placed on a moving body.
@@ -484,6 +491,12 @@ def simulate_observations(
         soft-tissue artifact runs through them and is scaled over all frames,
         so a calibration simulated at the start of a session sees the same
         skin motion as the trial after it (same ``rng``).
+    occluded : (T, M) bool, optional
+        The camera occlusion of the delivered frames, reused instead of ray
+        casting (``Observations.occluded`` of a run of the same motion, frames,
+        placed markers, cameras, ``min_cameras``, ``occlusion_every`` and
+        ``occluder_cell_mm``: it depends on nothing else, so the answers are the
+        same as with the ray casting). ``cameras`` is then not used for occlusion.
     rng : numpy.random.Generator, int or None
 
     Returns
@@ -537,5 +550,6 @@ def simulate_observations(
         ghosts_inside_fraction=ghosts_inside_fraction,
         shuffle=shuffle,
         deliver_from=deliver_from,
+        occluded=occluded,
         rng=rng,
     )

@@ -52,9 +52,13 @@ __all__ = [
     "ScoringError",
     "SCORED_MODES",
     "ScoringTask",
+    "ConditionsTask",
     "causal_mode_available",
     "mode_scores",
+    "run_conditions_task",
     "run_scoring_task",
+    "score_condition_tasks",
+    "score_conditions",
     "score_tasks",
     "layout_markerset",
     "robustness_curves",
@@ -210,7 +214,8 @@ def _scene(layout: Layout, body, moving, *, noise_mm, sta_mm, seed, skinning="ri
 def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: int = 1000,
                  dropout: float = 0.2, ghosts: float = 5.0, noise_mm: float = 1.0, sta_mm: float = 5.0,
                  cameras: int = 8, seed: int = 0, tracking: bool = False, trajectories: bool = True,
-                 skinning: str = "rigid", scene=None, online: bool = False, lag: int = 0) -> dict:
+                 skinning: str = "rigid", scene=None, online: bool = False, lag: int = 0,
+                 occluded=None) -> dict:
     """Label simulated captures of ``layout`` and score them as ``labeler evaluate`` does.
 
     Parameters
@@ -249,6 +254,10 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         frames pushed one at a time) instead of the trial pass.
     lag : int
         With ``online``: the answer for frame t comes with frame t + lag.
+    occluded : (T, M) bool, optional
+        The camera occlusion of the scored frames, from a run of the same layout, body,
+        motion, frames, seed and cameras (:func:`score_conditions` shares it between
+        conditions): the ray casting is skipped, the answers are the same.
 
     Returns
     -------
@@ -264,7 +273,15 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
         without the help of the trial; and ``online``: the same keys of the
         causal labeler at lag 0 over the same run (what a live system gets).
     """
+    return _score_layout(layout, body, motion=motion, frames=frames, dropout=dropout, ghosts=ghosts,
+                         noise_mm=noise_mm, sta_mm=sta_mm, cameras=cameras, seed=seed, tracking=tracking,
+                         trajectories=trajectories, skinning=skinning, scene=scene, online=online, lag=lag,
+                         occluded=occluded)[0]
 
+
+def _score_layout(layout, body, *, motion, frames, dropout, ghosts, noise_mm, sta_mm, cameras, seed, tracking,
+                  trajectories, skinning, scene, online, lag, occluded, moving=None):
+    """:func:`score_layout`, and the camera occlusion of its scored frames ``(T, M)`` bool."""
     for name, value, lo, hi in (("dropout", dropout, 0.0, 0.95), ("ghosts", ghosts, 0.0, 10000.0),
                                 ("noise_mm", noise_mm, 0.0, 100.0), ("sta_mm", sta_mm, 0.0, 100.0)):
         if not (np.isfinite(value) and lo <= value <= hi):
@@ -276,12 +293,13 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
     if scene is None:
         if skinning not in ("rigid", "surface"):
             raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
-        moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+        if moving is None:
+            moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
         scene = _scene(layout, body, moving, noise_mm=noise_mm, sta_mm=sta_mm, seed=int(seed), skinning=skinning)
     # the session's skin motion runs through the calibration frames; the scored part is delivered
     obs = simulate_observations(body, scene.placed, scene.session, noise_mm=noise_mm, sta_mm=sta_mm,
                                 dropout=dropout, cameras=int(cameras) or None, ghosts=ghosts,
-                                deliver_from=scene.n_calibration, rng=int(seed))
+                                deliver_from=scene.n_calibration, occluded=occluded, rng=int(seed))
     labeler = Labeler(scene.model, tracking=tracking)
     # each motion of the library is labeled as the separate trial it is: linking across the jump from
     # one motion's last pose to the next one's first would join different markers' trajectories
@@ -317,6 +335,40 @@ def score_layout(layout: Layout, body=None, *, motion: str = LIBRARY, frames: in
                        "cameras": int(cameras), "seed": int(seed), "tracking": bool(tracking),
                        "trajectories": bool(trajectories), "online": bool(online), "lag": int(lag),
                        "skinning": skinning}
+    return out, obs.occluded
+
+
+def score_conditions(layout: Layout, body=None, conditions: Mapping[str, Mapping] | None = None, *,
+                     motion: str = LIBRARY, frames: int = 1000, seed: int = 0, cameras: int = 8,
+                     skinning: str = "rigid") -> dict:
+    """:func:`score_layout` of one layout and seed at several conditions, sharing what they have in common.
+
+    The conditions (``{name: {"dropout", "ghosts", "noise_mm", "sta_mm", ...}}``, default
+    :data:`CONDITIONS`) differ in what the cameras deliver, not in where the body goes: the
+    scored motion is drawn once and the camera occlusion ray cast once (the first
+    condition's), which is about a quarter of a run. Each score is the one
+    :func:`score_layout` gives for that condition alone.
+
+    Returns
+    -------
+    dict of str -> dict
+        Each condition's :func:`score_layout` result.
+    """
+    conditions = dict(CONDITIONS if conditions is None else conditions)
+    if body is None:
+        body = layout_body(layout)
+    if skinning not in ("rigid", "surface"):
+        raise ScoringError(f"skinning: expected 'rigid' or 'surface', got {skinning!r}")
+    if int(frames) != frames or frames < 1:
+        raise ScoringError(f"frames: expected a positive integer, got {frames}")
+    moving = scoring_motion(body, motion, frames=frames, rng=int(seed))
+    out, occluded = {}, None
+    for name, settings in conditions.items():
+        settings = {"dropout": 0.2, "ghosts": 5.0, "noise_mm": 1.0, "sta_mm": 5.0, "tracking": False,
+                    "trajectories": True, "online": False, "lag": 0, **dict(settings)}
+        out[name], occluded = _score_layout(layout, body, motion=motion, frames=frames, cameras=cameras,
+                                            seed=int(seed), skinning=skinning, scene=None, occluded=occluded,
+                                            moving=moving, **settings)
     return out
 
 
@@ -474,3 +526,30 @@ def score_tasks(tasks: Sequence[ScoringTask], body, *, runner=None, on_done=None
     if runner is None:
         runner = TaskRunner(workers=0)
     return runner.map(run_scoring_task, list(tasks), shared=body, on_done=on_done)
+
+
+@dataclass(frozen=True)
+class ConditionsTask:
+    """One independent scoring run of a layout and seed at several conditions (:func:`score_conditions`).
+
+    ``conditions`` is ``((name, ((key, value), ...)), ...)``, hashable and in order.
+    """
+
+    layout: Layout
+    seed: int
+    frames: int = 1000
+    conditions: tuple = ()
+    tag: tuple = ()
+
+
+def run_conditions_task(body, task: ConditionsTask) -> dict:
+    """:func:`score_conditions` of one :class:`ConditionsTask` on ``body``: ``{condition: score}``."""
+    return score_conditions(task.layout, body, {name: dict(s) for name, s in task.conditions},
+                            frames=task.frames, seed=task.seed)
+
+
+def score_condition_tasks(tasks: Sequence[ConditionsTask], body, *, runner=None, on_done=None) -> list:
+    """Run :class:`ConditionsTask` runs, serially or on a :class:`layoutopt.tasks.TaskRunner`; in task order."""
+    if runner is None:
+        runner = TaskRunner(workers=0)
+    return runner.map(run_conditions_task, list(tasks), shared=body, on_done=on_done)

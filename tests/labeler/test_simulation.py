@@ -371,6 +371,23 @@ def test_same_seed_same_result_and_no_global_rng(box_body, box_placed):
     np.testing.assert_array_equal(a.visible, d.visible)
 
 
+def test_a_reused_occlusion_mask_gives_the_same_answers(box_body, box_placed):
+    # occlusion depends on the motion, the markers and the cameras, not on noise, soft tissue or dropout
+    x = _box_motion(30)
+    kw = dict(rate_hz=100.0, noise_mm=1.0, sta_mm=4.0, dropout=0.2, cameras=4, ghosts=3, rng=7)
+    first = simulate_from_transforms(box_body, box_placed, x, **kw)
+    assert first.occluded.any()
+    again = simulate_from_transforms(box_body, box_placed, x, occluded=first.occluded, **kw)
+    for field in ("points", "true_labels", "true_positions", "visible", "occluded"):
+        np.testing.assert_array_equal(getattr(first, field), getattr(again, field))
+    harsher = {**kw, "sta_mm": 8.0, "dropout": 0.3}
+    np.testing.assert_array_equal(simulate_from_transforms(box_body, box_placed, x, **harsher).visible,
+                                  simulate_from_transforms(box_body, box_placed, x, occluded=first.occluded,
+                                                           **harsher).visible)
+    with pytest.raises(SimulationError, match=r"occluded: expected a bool array of shape \(30, 9\)"):
+        simulate_from_transforms(box_body, box_placed, x, occluded=first.occluded[:5], **kw)
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [

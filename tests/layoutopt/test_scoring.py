@@ -10,7 +10,8 @@ from layoutopt.layout_check import check_layout
 from layoutopt.cli import main
 from layoutopt.design import build_design_problem, design_layout_on_body
 from layoutopt.layout_file import write_layout
-from layoutopt.scoring import FRAME_INDEPENDENT_KEYS, ScoringError, robustness_curves, score_layout, scoring_motion
+from layoutopt.scoring import (FRAME_INDEPENDENT_KEYS, ConditionsTask, ScoringError, robustness_curves,
+                               score_condition_tasks, score_conditions, score_layout, scoring_motion)
 
 PER_GROUP = {"pelvis": 4, "thigh_l": 4, "thigh_r": 4, "shank_l": 3, "shank_r": 3}
 KEYS = ("accuracy", "precision", "recall", "f1", "frames_fully_correct", "wrong_label_rate",
@@ -224,3 +225,31 @@ def test_a_layout_designed_on_another_body_is_not_scored_on_the_default_one(layo
     assert main(["score", str(path), "--frames", "10", "--cameras", "0"]) == 2
     err = capsys.readouterr().err
     assert "--mesh: expected the body the layout was designed on ('scan.obj'), got no --mesh" in err
+
+
+_TIMING = ("median_ms_per_frame", "p99_ms_per_frame")
+
+
+def _answers(score):
+    """A score without its timings (which differ from run to run)."""
+    out = {k: v for k, v in score.items() if k not in _TIMING}
+    for mode in ("online", "frame_independent"):
+        if mode in out:
+            out[mode] = {k: v for k, v in out[mode].items() if k not in _TIMING}
+    return out
+
+
+def test_conditions_scored_together_give_each_condition_alone(layout, body):
+    # std and hard share the motion and the camera occlusion: the same answers as two separate runs
+    conditions = {"a": {"dropout": 0.2, "ghosts": 3.0, "noise_mm": 1.0, "sta_mm": 2.0},
+                  "b": {"dropout": 0.3, "ghosts": 6.0, "noise_mm": 1.0, "sta_mm": 6.0}}
+    both = score_conditions(layout, body, conditions, frames=120, seed=3)
+    assert list(both) == ["a", "b"]
+    for name, settings in conditions.items():
+        alone = score_layout(layout, body, frames=120, seed=3, **settings)
+        assert _answers(both[name]) == _answers(alone)
+    assert both["a"]["missing_rate"] < both["b"]["missing_rate"]
+    [run] = score_condition_tasks([ConditionsTask(layout=layout, seed=3, frames=120,
+                                                  conditions=tuple((n, tuple(c.items())) for n, c in conditions.items()))],
+                                  body)
+    assert {n: _answers(r) for n, r in run.items()} == {n: _answers(r) for n, r in both.items()}

@@ -35,11 +35,11 @@ standard error, under ``optimized`` only), ``layouts[NAME]["margins"]`` (the
 Where the time goes (idle 2-core machine, 2 workers): the design (its 300 s limit,
 shortlist included); the random baseline, whose N draws are made in order in this process
 (about 5 ms each, rejection sampling of allowed places) while its evaluations (about 5 ms
-each) run on the workers; and the scoring runs, one task per (layout, condition, seed) that
-scores all three modes from one simulated session (about 25-30 s each at 1,000 frames: the
-occlusion ray casting about 8 s, the trial pass 7 s, the causal labeler 6 s, the calibration
-fit 3 s). The default run is 40 scoring tasks, about 10 minutes on 2 workers, and about
-16 minutes in all. ``random_s``, ``score_s`` and ``check_s`` report the parts.
+each) run on the workers; and the scoring runs, one task per (layout, seed) that
+scores every condition, each in all three modes from one simulated session (about 25-30 s per
+condition at 1,000 frames: the occlusion ray casting about 8 s, the trial pass 7 s, the causal
+labeler 6 s, the calibration fit 3 s; the conditions of a task share the motion and the ray
+casting, :func:`layoutopt.scoring.score_conditions`). The default run is 20 scoring tasks. ``random_s``, ``score_s`` and ``check_s`` report the parts.
 
 ``--layout FILE`` scores an existing layout instead of designing one: its design problem is rebuilt
 from the file (counts per group, tolerances), the random baseline gets the file's recorded
@@ -141,7 +141,8 @@ def main(argv=None) -> int:
     from layoutopt.layout_check import check_layout
     from layoutopt.design import layout_from_params
     from layoutopt.layout_file import write_layout
-    from layoutopt.scoring import CONDITIONS, MODES, ScoringError, ScoringTask, mode_scores, score_tasks
+    from layoutopt.scoring import (CONDITIONS, MODES, ConditionsTask, ScoringError, ScoringTask, mode_scores,
+                                   score_condition_tasks)
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     unknown = sorted(set(modes) - set(MODES))
@@ -182,12 +183,21 @@ def main(argv=None) -> int:
             layouts["start"] = layout_from_params(setup, best_start.x0 if best_start else result.x,
                                                   settings={"baseline": "optimizer start"})
         seeds = [args.seed + i for i in range(args.seeds)]
-        tasks = [ScoringTask(layout=layouts[name], seed=s, frames=args.frames,
-                             settings=tuple(CONDITIONS[cond].items()), tag=(name, cond, s))
-                 for name in names for cond in conditions for s in seeds]
+        # one task per (layout, seed) scores every condition: they share the motion and the occlusion ray casting
+        joint = [ConditionsTask(layout=layouts[name], seed=s, frames=args.frames, tag=(name, s),
+                                conditions=tuple((cond, tuple(CONDITIONS[cond].items())) for cond in conditions))
+                 for name in names for s in seeds]
         t0 = time.perf_counter()
-        runs = score_tasks(tasks, body, runner=runner)
+        joint_runs = score_condition_tasks(joint, body, runner=runner)
         score_s = time.perf_counter() - t0
+        tasks, runs = [], []
+        for name in names:
+            for cond in conditions:
+                for task, run in zip(joint, joint_runs):
+                    if task.tag[0] == name:
+                        tasks.append(ScoringTask(layout=task.layout, seed=task.seed, frames=task.frames,
+                                                 settings=tuple(CONDITIONS[cond].items()), tag=(name, cond, task.seed)))
+                        runs.append(run[cond])
 
     report = {"design_s": None if design_s is None else round(design_s, 1), "n_evals": n_evals,
               "workers": workers, "layout": args.layout,

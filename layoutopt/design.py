@@ -36,7 +36,7 @@ from layoutopt.optimize import (
     design_layout,
 )
 from layoutopt.regions import load_regions
-from layoutopt.scoring import CONDITIONS, ScoringTask, mode_scores, score_tasks
+from layoutopt.scoring import CONDITIONS, ConditionsTask, mode_scores, score_condition_tasks
 from layoutopt.spreads import pair_distance_spreads
 from layoutopt.surface import SurfaceParameterization, SurfaceProjection, place_markers
 from layoutopt.visibility import VisibilityField, load_visibility
@@ -57,6 +57,7 @@ __all__ = [
     "layout_from_params",
     "neighbour_group_pairs",
     "read_per_group_file",
+    "shortlist_choice",
     "shortlist_runs",
     "split_marker_count",
 ]
@@ -135,6 +136,16 @@ DEFAULT_SHORTLIST_MODE = "online"
 #: The condition of the shortlist's simulated labeling (:data:`layoutopt.scoring.CONDITIONS`): "hard", where
 #: layouts differ (at "std" the causal labeler gets nearly every label of any layout right).
 DEFAULT_SHORTLIST_CONDITION = "hard"
+
+#: The condition that guards the choice: a candidate is written only if its simulated labeling there
+#: (accuracy - :data:`SHORTLIST_WRONG_WEIGHT` x wrong-label rate) is within :data:`SHORTLIST_GUARD_SLACK`
+#: of the best candidate's, so that the layout that labels best at hard is not one that labels worse at std
+#: (seed 0: the hard pick of an earlier rule passed the live hard check and missed the std one).
+SHORTLIST_GUARD_CONDITION = "std"
+SHORTLIST_GUARD_SLACK = 0.002
+
+#: Conditions each shortlist run scores (one task per candidate and seed: they share the ray casting).
+SHORTLIST_CONDITIONS = (DEFAULT_SHORTLIST_CONDITION, SHORTLIST_GUARD_CONDITION)
 
 
 class DesignError(LayoutoptError):
@@ -588,27 +599,69 @@ def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, bo
     if len(pool) < 2:   # nothing to choose between: the best margin, and the file says so
         recorded.update({"shortlist_size": len(pool), "shortlist_mode": mode})
         return (pool[0][1] if pool else result.x), recorded
-    tasks = [ScoringTask(layout=lay, seed=int(seed), frames=frames,
-                         settings=tuple(CONDITIONS[DEFAULT_SHORTLIST_CONDITION].items()), tag=(c, int(seed)))
+    conditions = tuple((name, tuple(CONDITIONS[name].items())) for name in SHORTLIST_CONDITIONS)
+    tasks = [ConditionsTask(layout=lay, seed=int(seed), frames=frames, conditions=conditions, tag=(c, int(seed)))
              for c, lay in enumerate(layouts) for seed in seeds]
-    runs = score_tasks(tasks, setup.body, runner=runner,
-                       on_done=None if on_task_done is None else (lambda k, r: on_task_done()))
+    runs = score_condition_tasks(tasks, setup.body, runner=runner,
+                                 on_done=None if on_task_done is None else (lambda k, r: on_task_done()))
     recorded.update({"shortlist_mode": mode, "shortlist_condition": DEFAULT_SHORTLIST_CONDITION,
+                     "shortlist_guard_condition": SHORTLIST_GUARD_CONDITION,
+                     "shortlist_guard_slack": SHORTLIST_GUARD_SLACK,
                      "shortlist_seeds": ",".join(str(int(s)) for s in seeds), "shortlist_frames": frames,
                      "shortlist_size": len(pool), "shortlist_wrong_weight": SHORTLIST_WRONG_WEIGHT})
-    keys = []
+    means = {}
     for c, (start, _, margin) in enumerate(pool):
-        blocks = [mode_scores(r, mode) for r, t in zip(runs, tasks) if t.tag[0] == c]
-        acc = float(np.mean([b["accuracy"] for b in blocks]))
-        wrong = float(np.mean([b["wrong_label_rate"] for b in blocks]))
-        keys.append(acc - SHORTLIST_WRONG_WEIGHT * wrong)
-        recorded.update({f"shortlist_{c + 1}_start": int(start), f"shortlist_{c + 1}_margin_mm": margin,
-                         f"shortlist_{c + 1}_accuracy": acc, f"shortlist_{c + 1}_wrong_label_rate": wrong})
-    best = int(np.argmax(keys))   # ties: the larger margin (earlier in the list)
+        recorded.update({f"shortlist_{c + 1}_start": int(start), f"shortlist_{c + 1}_margin_mm": margin})
+        for name, _ in conditions:
+            blocks = [mode_scores(r[name], mode) for r, t in zip(runs, tasks) if t.tag[0] == c]
+            acc = float(np.mean([b["accuracy"] for b in blocks]))
+            wrong = float(np.mean([b["wrong_label_rate"] for b in blocks]))
+            means[(c, name)] = (acc, wrong)
+            prefix = f"shortlist_{c + 1}" + ("" if name == DEFAULT_SHORTLIST_CONDITION else f"_{name}")
+            recorded.update({f"{prefix}_accuracy": acc, f"{prefix}_wrong_label_rate": wrong})
+    best = shortlist_choice([means[(c, DEFAULT_SHORTLIST_CONDITION)] for c in range(len(pool))],
+                            [means[(c, SHORTLIST_GUARD_CONDITION)] for c in range(len(pool))])
     recorded["shortlist_selected"] = best + 1
     recorded["selected_start"] = int(pool[best][0])
-    log.info("shortlist: %s, selected %d", keys, best + 1)
+    log.info("shortlist: %s, selected %d", means, best + 1)
     return pool[best][1], recorded
+
+
+def shortlist_choice(scores, guard, *, wrong_weight: float = None, slack: float = None) -> int:
+    """Index of the shortlisted layout to write, from its simulated labeling at two conditions.
+
+    Parameters
+    ----------
+    scores : sequence of (accuracy, wrong_label_rate)
+        Each candidate at :data:`DEFAULT_SHORTLIST_CONDITION` (hard: where layouts differ), means over seeds.
+    guard : sequence of (accuracy, wrong_label_rate)
+        The same candidates at :data:`SHORTLIST_GUARD_CONDITION` (std: what most captures are).
+    wrong_weight : float, optional
+        Default :data:`SHORTLIST_WRONG_WEIGHT`: each key is accuracy - wrong_weight x wrong-label rate.
+    slack : float, optional
+        Default :data:`SHORTLIST_GUARD_SLACK`.
+
+    Returns
+    -------
+    int
+        The candidate with the best key in ``scores`` among those whose key in ``guard`` is within
+        ``slack`` of the best guard key; ties go to the earlier (larger-margin) candidate.
+
+    Examples
+    --------
+    >>> shortlist_choice([(0.95, 0.01), (0.97, 0.002), (0.98, 0.001)],
+    ...                  [(0.998, 0.0), (0.997, 0.0001), (0.990, 0.001)])
+    1
+    """
+    w = SHORTLIST_WRONG_WEIGHT if wrong_weight is None else float(wrong_weight)
+    slack = SHORTLIST_GUARD_SLACK if slack is None else float(slack)
+    key = np.array([a - w * e for a, e in scores], dtype=float)
+    guard_key = np.array([a - w * e for a, e in guard], dtype=float)
+    if key.shape != guard_key.shape or not len(key):
+        raise DesignError(f"shortlist_choice: expected as many guard scores as scores (at least 1), "
+                          f"got {len(guard_key)} and {len(key)}")
+    ok = guard_key >= np.max(guard_key) - slack
+    return int(np.argmax(np.where(ok, key, -np.inf)))
 
 
 def measured_group_spreads(body, per_group: Mapping[str, int] | None = None, *, sta_mm: float = 5.0,

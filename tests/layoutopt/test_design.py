@@ -68,7 +68,11 @@ def test_tiny_design_improves_on_its_start_and_is_reproducible(body):
     result = runs[0].result
     assert result.stopped_by in ("budget", "converged")
     assert len(result.starts) == 3 and result.n_evals <= 180
-    assert runs[0].layout.settings["shortlist_size"] >= 2 and "shortlist_selected" in runs[0].layout.settings
+    settings = runs[0].layout.settings
+    assert settings["shortlist_size"] >= 2 and "shortlist_selected" in settings
+    # every candidate scored at both conditions (hard picks, std guards)
+    assert {"shortlist_1_accuracy", "shortlist_1_std_accuracy", "shortlist_2_std_wrong_label_rate"} <= set(settings)
+    assert settings["shortlist_guard_condition"] == "std" and settings["shortlist_condition"] == "hard"
     assert result.score > result.starts[0].start_score
     assert runs[0].layout == runs[1].layout
     layout = runs[0].layout
@@ -208,3 +212,20 @@ def test_shortlist_floors_are_the_design_cards_and_its_runs_are_capped():
     assert shortlist_runs(5, (100, 101, 102), max_runs=12) == (5, (100, 101))      # seeds cut first, to 2
     assert shortlist_runs(7, (100, 101, 102), max_runs=12) == (6, (100, 101))      # then the worst margins
     assert shortlist_runs(1, (100,), max_runs=12) == (1, (100,))
+
+
+def test_shortlist_choice_takes_the_best_hard_score_among_those_level_at_std():
+    from layoutopt.design import DesignError, shortlist_choice
+
+    hard = [(0.95, 0.010), (0.97, 0.002), (0.98, 0.001)]
+    # the best at hard is far behind at std: the next best, level at std, is written
+    assert shortlist_choice(hard, [(0.998, 0.0), (0.997, 0.0001), (0.990, 0.001)]) == 1
+    assert shortlist_choice(hard, [(0.998, 0.0), (0.997, 0.0001), (0.997, 0.0)]) == 2
+    assert shortlist_choice(hard, [(0.998, 0.0), (0.990, 0.0), (0.990, 0.0)]) == 0
+    # the wrong-label weight counts at both conditions; a slack of 1 is the hard score alone
+    assert shortlist_choice(hard, [(0.998, 0.0), (0.999, 0.0015), (0.990, 0.0)], wrong_weight=0.0) == 1
+    assert shortlist_choice(hard, [(0.998, 0.0), (0.999, 0.0015), (0.990, 0.0)]) == 0
+    assert shortlist_choice(hard, [(0.5, 0.5)] * 3, slack=1.0) == 2
+    assert shortlist_choice([(0.9, 0.0)] * 2, [(0.99, 0.0)] * 2) == 0    # ties: the larger margin
+    with pytest.raises(DesignError, match="as many guard scores as scores"):
+        shortlist_choice(hard, hard[:2])

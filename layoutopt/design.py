@@ -140,7 +140,10 @@ DEFAULT_SHORTLIST_CONDITION = "hard"
 #: The condition that guards the choice: a candidate is written only if its simulated labeling there
 #: (accuracy - :data:`SHORTLIST_WRONG_WEIGHT` x wrong-label rate) is within :data:`SHORTLIST_GUARD_SLACK`
 #: of the best candidate's, so that the layout that labels best at hard is not one that labels worse at std
-#: (seed 0: the hard pick of an earlier rule passed the live hard check and missed the std one).
+#: (seed 0: the hard pick of an earlier rule passed the live hard check and missed the std one). The slack is
+#: about one standard error of a candidate's std key over 2 seeds of 300 frames (the per-seed std accuracy of
+#: one layout ranges 0.989-0.996 there). On the default body, seed 0, the 5 candidates' std keys span 0.9893 to
+#: 0.9953 and the hard pick (0.9944) is within the slack, so the rule writes the same layout as the hard-only one.
 SHORTLIST_GUARD_CONDITION = "std"
 SHORTLIST_GUARD_SLACK = 0.002
 

@@ -549,11 +549,13 @@ SHORTLIST_FLOORS_MM = {"congruence_margin_mm": 10.0, "polyhedron_margin_mm": 10.
 #: costs more than a missing one (a live system acts on it), and the targets ask wrong labels halved.
 SHORTLIST_WRONG_WEIGHT = 3.0
 
-#: Most scoring runs of a shortlist (candidates x seeds): the candidates beyond it (worst margin first)
-#: are left out, then the seeds cut to 2. At 300 hard frames a run takes about 12 s on the idle
-#: 2-core machine, so 12 runs on 2 workers fit the shortlist's share of a 5-minute design. Fixed, not
-#: per worker: the same seed gives the same layout on any number of workers.
-SHORTLIST_MAX_RUNS = 12
+#: Most scoring runs of a shortlist (candidates x seeds, each run both conditions): the seeds are cut to 2
+#: first, then the candidates beyond it (worst margin first) are left out. A run of 300 frames at hard and
+#: std is about 1.6 times a hard-only run (7.5 s on the idle 2-core machine): 8 such runs cost what the
+#: 12 hard-only runs of the earlier shortlist did (about 45 s on 2 workers). With 12 a design on the loaded
+#: machine (load 7-14) took 383 s. Fixed, not per worker: the same seed gives the same layout on any number
+#: of workers.
+SHORTLIST_MAX_RUNS = 8
 
 
 def _shortlist_params(result: DesignResult, n: int) -> list:

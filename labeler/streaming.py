@@ -161,6 +161,11 @@ ONLINE_DEFAULTS = {
     "relink_mm": 30.0,
     "start_frames": 5,
     "start_vote": 0.6,
+    "duel_min": 3,
+    "duel_confidence": 0.5,
+    "duel_frames": 10,
+    "duel_hits": 1,
+    "unposed_search_only": True,
 }
 """Default options of :class:`LabelStream` (see its parameters)."""
 
@@ -346,7 +351,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "skip_search", "skip_age", "shape_min", "start_frames"):
+                     "track_contradict", "duel_min", "duel_frames", "duel_hits", "skip_search", "skip_age", "shape_min", "start_frames"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")
@@ -357,7 +362,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                      "track_separation", "track_separation_mm", "track_vote", "track_veto_confidence", "velocity_smoothing",
                      "rescue_vote", "rescue_joint_mm", "joint_check_mm",
                      "rescue_ratio", "rescue_margin_mm", "rescue_label_vote", "shape_rate", "shape_max_mm",
-                     "shape_fit_mm", "relink_mm", "start_vote"):
+                     "shape_fit_mm", "relink_mm", "start_vote", "duel_confidence"):
             try:
                 v = float(opt[name])
             except (TypeError, ValueError):
@@ -374,6 +379,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self.rescue_pairs = bool(opt["rescue_pairs"])
         self.joint_majority = bool(opt["joint_majority"])
         self.anchor_fits = bool(opt["anchor_fits"])
+        self.unposed_search_only = bool(opt["unposed_search_only"])
         if not 0 <= self.velocity_smoothing < 1:
             raise StreamError(f"OnlineLabeler(velocity_smoothing=...): expected a number in [0, 1), "
                                f"got {self.velocity_smoothing!r}")
@@ -439,6 +445,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         self._tr_score = np.zeros((0, m))
         self._tr_resid = np.zeros(0)  # distance to the last fitted pose of the trajectory's label (NaN: none)
         self._tr_resid_mk = np.zeros(0, dtype=np.int64)  # the label that distance was measured for
+        self._tr_hits = np.zeros(0, dtype=np.int64)  # frames whose search named the trajectory with its label
         self._next_id = 0
         self._model = self._model_learned.copy()
         self._pose_r = np.tile(np.eye(3), (g, 1, 1))
@@ -575,9 +582,11 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             if hit.any():
                 self._tr_score[row[hit & ~has]] *= self.decay  # every vote decays the earlier ones
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
+        if self.duel_min and self._frame < self.duel_frames:
+            self._duel_groups(row, flab, lab_conf)
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None
-        self._relabel(row, x, pred)
+        self._relabel(row, x, pred, flab)
         out = self._tr_label[row].copy()
         contra = has & (out >= 0) & (flab != out) & (lab_conf >= self.contradict_confidence)
         if self.contradict_ratio > 0:  # or by a label of the search whose votes come near the trajectory's
@@ -604,6 +613,9 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         out = self._poses(x, row, out, est, est_conf, contra)
         if self.shape_rate > 0:
             self._adapt_shapes(x, out)
+        # the evidence behind each label: how many frames' searches named it so (counted again when it changes)
+        now = self._tr_label[row]
+        self._tr_hits[row] = np.where(now == before, self._tr_hits[row], 0) + (has & (flab == now) & (now >= 0))
         self._skipped = 0 if self.last_searched else self._skipped + 1
         if self.skip_search:
             held = self._tr_label[row]
@@ -626,6 +638,35 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         return {"k": k, "ids": ids, "labels": labels, "track_label": track_label, "points": pts,
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
+
+    def _duel_groups(self, row, flab, lab_conf):
+        """A rigid group the search names on ``duel_min`` or more points (each with ``duel_confidence``), none of
+        them the points its trajectories' labels sit on, and on more points than those: the trajectories'
+        labels of the group are dropped (their votes for its markers cleared) and its pose forgotten. A wrong
+        start (two markers of another group and a ghost taken for the group) holds itself by its own track;
+        the search's fuller answer elsewhere is the strong per-frame evidence that contradicts it."""
+        has = (flab >= 0) & (lab_conf >= self.duel_confidence)
+        if has.sum() < self.duel_min:
+            return
+        g_s = np.bincount(self._marker_group[flab[has]], minlength=len(self._n_g))
+        cand = np.flatnonzero((g_s >= self.duel_min) & (self._n_g >= 3))
+        if not len(cand):
+            return
+        cur = self._tr_label[row]
+        g_cur = np.where(cur >= 0, self._marker_group[np.maximum(cur, 0)], -1)
+        g_flab = np.where(has, self._marker_group[np.maximum(flab, 0)], -1)
+        for gi in cand:
+            mine = g_cur == gi
+            n_mine = int(mine.sum())
+            if not n_mine or n_mine >= g_s[gi] or (mine & (g_flab == gi)).any():
+                continue
+            r = row[mine]
+            if self._tr_hits[r].max() > self.duel_hits:  # labels the search named so again: not a lone answer
+                continue
+            self._tr_label[r] = -1
+            self._tr_score[np.ix_(r, self._members[gi])] = 0.0
+            self._tr_resid[r] = np.nan
+            self._pose_age[gi] = -1
 
     def _adapt_shapes(self, x, out):
         """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``
@@ -698,7 +739,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 self._ended_vote = np.concatenate([self._ended_vote, self._tr_score[dead, np.maximum(lab, 0)]])
                 self._ended_frame = np.concatenate([self._ended_frame, np.full(len(dead), self._frame)])
             for name in ("_tr_id", "_tr_pos", "_tr_vel", "_tr_moving", "_tr_age", "_tr_label", "_tr_score",
-                         "_tr_resid", "_tr_resid_mk"):
+                         "_tr_resid", "_tr_resid_mk", "_tr_hits"):
                 setattr(self, name, getattr(self, name)[alive])
         n, kx = len(self._tr_id), len(x)
         row = np.full(kx, -1, dtype=np.int64)
@@ -728,6 +769,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             self._tr_score = np.concatenate([self._tr_score, np.zeros((nf, self._m))])
             self._tr_resid = np.concatenate([self._tr_resid, np.full(nf, np.nan)])
             self._tr_resid_mk = np.concatenate([self._tr_resid_mk, np.full(nf, -1, np.int64)])
+            self._tr_hits = np.concatenate([self._tr_hits, np.zeros(nf, np.int64)])
         return row
 
     def _relinks_posed(self, x, r, c, age):
@@ -749,7 +791,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         keep[gap[far]] = False
         return r[keep], c[keep]
 
-    def _relabel(self, row, x, pred):
+    def _relabel(self, row, x, pred, flab=None):
         """Each trajectory of the frame takes the label of its largest vote (once it reaches ``min_vote``)."""
         if not len(row):
             return
@@ -767,7 +809,10 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             tracked[self._tracked()] = True
             held[self._jt_group[tracked[self._jt_nb]]] = True
             held &= self._pose_age < 0
-            need = np.where(held[self._marker_group[best]], np.minimum(need, self.min_vote_unposed), need)
+            word = held[self._marker_group[best]]
+            if flab is not None and self.unposed_search_only:  # the search's word: not a vote of the group search
+                word &= flab == best
+            need = np.where(word, np.minimum(need, self.min_vote_unposed), need)
         if pred is not None:  # the prior: a label a fresh pose puts elsewhere needs more evidence
             known = np.all(np.isfinite(pred[best]), axis=1)
             need = np.where(self._near_prediction(pred, best, x) | ~known, need,

@@ -454,3 +454,52 @@ def test_a_trajectory_back_from_a_gap_does_not_take_a_neighbours_point(relink_mm
     r = online.push(frames[13], search=_no_search(ms, len(frames[13])))
     b = 3  # b's point in frame 13: the markers in view are c, d, e, b
     assert (r.labels[b] != 0) if relink_mm else (r.labels[b] == 0)
+
+
+def _given(ms, k, named, conf):
+    """A per-frame search answer naming the points ``named`` ({point: marker}) with confidence ``conf``."""
+    from labeler.search import FrameLabels
+
+    m = ms.n_markers
+    labels = np.full(k, -1, np.int64)
+    confidence = np.zeros(m)
+    for p, mk in named.items():
+        labels[p] = mk
+        confidence[mk] = conf
+    return FrameLabels(labels, np.full((m, 3), np.nan), np.full(m, 2, np.int8), confidence, ms.names)
+
+
+@pytest.mark.parametrize("duel_min", [3, 0])
+def test_a_wrong_group_gives_way_to_a_fuller_answer_of_the_search(duel_min):
+    # the state corrupted soon after a start (as a wrong cold-start answer leaves it): two trajectories of
+    # group h carry, with strong votes, two labels of group g, whose own trajectories lost theirs; then the
+    # search names g's own points (3 or more, less confidently) and says nothing of h's: g's fuller answer
+    # elsewhere drops the wrong labels at once (duel_min 0: they are given in that frame, and only the
+    # group's later checks drop them)
+    ms, truth, _, _ = _trial(12, 30)
+    sizes = np.array([len(ms.group_members(i)) for i in range(ms.n_groups)])
+    g = int(np.flatnonzero(sizes >= 3)[0])
+    h = int(np.flatnonzero((sizes >= 2) & (np.arange(ms.n_groups) != g))[0])
+    mg, mh = ms.group_members(g), ms.group_members(h)
+    online = OnlineLabeler(ms, duel_min=duel_min, skip_search=0)
+    every = np.arange(ms.n_markers)
+    for i in range(3):
+        online.push(truth[i])
+    state = online._stream
+    for mk in mg:
+        state._tr_score[state._tr_label == mk] = 0.0
+        state._tr_label[state._tr_label == mk] = -1
+    for a, b in zip(mh[:2], mg[:2]):
+        j = np.flatnonzero(state._tr_label == a)[0]
+        state._tr_label[j] = b
+        state._tr_score[j] = 0.0
+        state._tr_score[j, b] = 5.0
+    wrong_at = []
+    for i in range(3, 9):
+        r = online.push(truth[i], search=_given(ms, ms.n_markers, {int(p): int(p) for p in mg}, 0.75))
+        if np.any(_wrong(r.labels, every)):
+            wrong_at.append(i)
+    if duel_min:
+        assert not wrong_at and r.labels[mg].tolist() == mg.tolist()
+    else:
+        assert wrong_at[:1] == [3]

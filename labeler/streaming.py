@@ -91,6 +91,7 @@ import numpy as np
 
 from labeler.errors import LabelerError, frame_points
 from labeler.markerset import MarkerSet
+from labeler.rigid import rigid_poses
 from labeler.status import STATUS_MISSING
 from labeler.stream_answers import AnswerSteps, StreamAnswer
 from labeler.stream_poses import PoseSteps
@@ -215,6 +216,23 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         rigid group not posed yet whose tracked neighbour holds it by a
         learned joint (checked next, ``joint_check_mm``): the search's word,
         at the start of a trial, where no pose exists to check it.
+    unposed_search_only : bool
+        ``min_vote_unposed`` serves only where this frame's search names the
+        trajectory so: votes of the group search (``rescue``) alone, on a
+        group showing one or two markers, are not the search's word (a
+        marker of the group taken for another of it).
+    duel_min, duel_confidence, duel_frames, duel_hits : int, float, int, int
+        A wrong cold start: a tracked group whose labels sit on trajectories
+        that at most ``duel_hits`` frames' searches named so, while the search
+        of one of the first ``duel_frames`` frames after a start names the
+        group on ``duel_min`` or more other points (each with confidence
+        ``duel_confidence``, none labeled otherwise, more points than the
+        group's labels hold, and agreeing with the joint centres of its
+        tracked neighbours within ``rescue_joint_mm``): the group's labels
+        are dropped (their votes for its markers cleared) and its pose
+        forgotten. Two markers of another group and a ghost taken for a
+        group, at a start, are held by the group's own track otherwise
+        (``duel_min`` 0: off).
     contradict_confidence, contradict_ratio : float
         A trajectory's label is withheld in a frame whose search gives its
         point another label with at least ``contradict_confidence``, or one
@@ -583,7 +601,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 self._tr_score[row[hit & ~has]] *= self.decay  # every vote decays the earlier ones
                 self._tr_score[row[hit], tk[hit]] += self.track_vote
         if self.duel_min and self._frame < self.duel_frames:
-            self._duel_groups(row, flab, lab_conf)
+            self._duel_groups(x, row, flab, lab_conf)
         before = self._tr_label[row].copy()
         pred = self._predicted_markers() if self.unsupported_vote > 0 else None
         self._relabel(row, x, pred, flab)
@@ -639,7 +657,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
                 "search": fl.labels, "est": est, "est_conf": est_conf, "status": fl.status,
                 "conf": self._vote_confidence(row, out, labels, finite)}
 
-    def _duel_groups(self, row, flab, lab_conf):
+    def _duel_groups(self, x, row, flab, lab_conf):
         """A rigid group the search names on ``duel_min`` or more points (each with ``duel_confidence``), none of
         them the points its trajectories' labels sit on, and on more points than those: the trajectories'
         labels of the group are dropped (their votes for its markers cleared) and its pose forgotten. A wrong
@@ -653,20 +671,46 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         if not len(cand):
             return
         cur = self._tr_label[row]
+        tracked = set(self._tracked().tolist())  # a tracked pose holds its labels by its own votes
         g_cur = np.where(cur >= 0, self._marker_group[np.maximum(cur, 0)], -1)
         g_flab = np.where(has, self._marker_group[np.maximum(flab, 0)], -1)
         for gi in cand:
             mine = g_cur == gi
             n_mine = int(mine.sum())
-            if not n_mine or n_mine >= g_s[gi] or (mine & (g_flab == gi)).any():
+            theirs = g_flab == gi
+            if not n_mine or n_mine >= g_s[gi] or (mine & theirs).any():
+                continue
+            if ((cur >= 0) & theirs & (g_cur != gi)).any():  # the fuller answer takes points other labels hold
                 continue
             r = row[mine]
             if self._tr_hits[r].max() > self.duel_hits:  # labels the search named so again: not a lone answer
+                continue
+            if gi not in tracked or not self._duel_joints_agree(gi, x, flab, theirs):
                 continue
             self._tr_label[r] = -1
             self._tr_score[np.ix_(r, self._members[gi])] = 0.0
             self._tr_resid[r] = np.nan
             self._pose_age[gi] = -1
+
+    def _duel_joints_agree(self, gi, x, flab, theirs):
+        """Whether the search's answer for group ``gi`` (its points ``theirs``, labels ``flab``), fitted rigidly,
+        puts each learned joint centre within ``rescue_joint_mm`` of where its tracked neighbours' moved-on
+        poses put it (True without a tracked neighbour): a fuller answer may be a wrong one, confident."""
+        tracked = set(self._tracked().tolist())
+        nbs = [j for j in self._joints.get(gi, []) if j[0] in tracked]
+        if not nbs:
+            return True
+        pts = np.flatnonzero(theirs)
+        slots = self._slot_of[flab[pts]]
+        model = self._model[gi, slots]
+        r, t = rigid_poses(model, x[pts][None], np.ones((1, len(pts))))
+        rr, tt = self._predicted_all(1)
+        for nb, here, there in nbs:
+            mine = r[0] @ here + t[0]
+            other = rr[nb] @ there + tt[nb]
+            if np.linalg.norm(mine - other) > self.rescue_joint_mm:
+                return False
+        return True
 
     def _adapt_shapes(self, x, out):
         """Each group fitted to ``shape_min`` or more labeled points in this frame, all within ``shape_fit_mm``

@@ -494,6 +494,7 @@ def test_a_wrong_group_gives_way_to_a_fuller_answer_of_the_search(duel_min):
         state._tr_label[j] = b
         state._tr_score[j] = 0.0
         state._tr_score[j, b] = 5.0
+        state._tr_hits[j] = 0  # no search named it so
     wrong_at = []
     for i in range(3, 9):
         r = online.push(truth[i], search=_given(ms, ms.n_markers, {int(p): int(p) for p in mg}, 0.75))

@@ -369,7 +369,8 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         opt = {**ONLINE_DEFAULTS, **options}
         for name in ("max_gap", "pose_max_age", "young_age", "max_points", "prior_age", "track_age", "track_unseen",
                      "rescue_min", "rescue_max_seeds",
-                     "track_contradict", "duel_min", "duel_frames", "duel_hits", "skip_search", "skip_age", "shape_min", "start_frames"):
+                     "track_contradict", "duel_min", "duel_frames", "duel_hits", "skip_search", "skip_age",
+                     "shape_min", "start_frames"):
             v = opt[name]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (1 if name == "max_points" else 0):
                 raise StreamError(f"OnlineLabeler({name}=...): expected a non-negative integer, got {v!r}")

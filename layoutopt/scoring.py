@@ -307,10 +307,11 @@ def _score_layout(layout, body, *, motion, frames, dropout, ghosts, noise_mm, st
     for a, b in _trials(motion, obs.n_frames):
         labeler.reset()
         own.append(labeler.label_trial(obs.points[a:b], trajectories=False))
-        live.append(label_trial_online(labeler, obs.points[a:b], search=own[-1]))  # lag 0, the same search
+        # the causal labeler searches as a live system does (only for the groups its tracks have not
+        # confirmed, labeler.subset_search), so its answers and push times are those of a live run
+        live.append(label_trial_online(labeler, obs.points[a:b]))
         if online:
-            parts.append(live[-1] if lag == 0 else label_trial_online(labeler, obs.points[a:b], lag=lag,
-                                                                         search=own[-1]))
+            parts.append(live[-1] if lag == 0 else label_trial_online(labeler, obs.points[a:b], lag=lag))
         else:
             parts.append(labeler.agree_trajectories(obs.points[a:b], own[-1]) if trajectories else own[-1])
 

@@ -103,19 +103,38 @@ def joint_edges(tables: SearchTables, x: np.ndarray, groups: np.ndarray, assign:
 
 
 @njit(cache=True, nogil=True)
-def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint_parent, joint_in_group,
-                 joint_in_parent, joint_gate, key, rot, trans):
-    n_groups = len(n_g)
-    slots = member_table.shape[1]
+def posable_rows(n_g, groups, assign, n_groups):
+    """(n_groups,) int64: the row of ``groups``/``assign`` of each group able to pose (3 markers or more in
+    its group, 3 or more of them located), -1 for the others.
+
+    Parameters
+    ----------
+    n_g : (G,) int64
+        Markers of each group.
+    groups : (R,) int64
+        Group of each located row.
+    assign : (R, S) int64
+        Point of each slot of the row's group (-1: none).
+    n_groups : int
+        G.
+    """
     row = np.full(n_groups, -1, np.int64)
     for r in range(len(groups)):
         g = groups[r]
         seen = 0
-        for s in range(slots):
+        for s in range(assign.shape[1]):
             if assign[r, s] >= 0:
                 seen += 1
         if n_g[g] >= 3 and seen >= 3:
             row[g] = r
+    return row
+
+
+@njit(cache=True, nogil=True)
+def _joint_edges(n_g, member_table, model, x, groups, assign, joint_child, joint_parent, joint_in_group,
+                 joint_in_parent, joint_gate, key, rot, trans):
+    n_groups = len(n_g)
+    row = posable_rows(n_g, groups, assign, n_groups)
     n_j = len(joint_child)
     is_edge = np.zeros(n_j, np.bool_)
     for k in range(n_j):
@@ -200,15 +219,7 @@ def _joint_tallies(n_g, member_table, model, x, groups, assign, sol_start, sol_g
     fitted = np.zeros(n_e, np.bool_)
     q = np.empty((s_n, 3))
     w = np.zeros(s_n)
-    row_g = np.full(n_groups, -1, np.int64)  # located row of each group able to pose (3 markers, 3 seen)
-    for r in range(len(groups)):
-        g = groups[r]
-        seen = 0
-        for s in range(s_n):
-            if assign[r, s] >= 0:
-                seen += 1
-        if n_g[g] >= 3 and seen >= 3:
-            row_g[g] = r
+    row_g = posable_rows(n_g, groups, assign, n_groups)  # located row of each group able to pose
     src = np.empty(n_groups, np.int64)  # per group in an answer: -1 none, r >= 0 located row, -2 - e entry e
     xc = np.empty(3)
     xp = np.empty(3)

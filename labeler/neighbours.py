@@ -30,7 +30,7 @@ from itertools import accumulate
 import numpy as np
 from numba import njit
 
-from labeler.joints import cached_pose, joint_edges, joint_tallies, settle_joints
+from labeler.joints import cached_pose, joint_tallies, posable_rows, settle_joints
 from labeler.children import children_by_levels, leftover_children, place_group_children
 from labeler.frame_state import FrameState
 from labeler.status import STATUS_OBSERVED
@@ -473,16 +473,7 @@ def _place_by_joints(x, d, used, placed_m, keys, rows, open_g, joint_child, join
     their points, pairs in order.
     """
     n_groups = len(n_g)
-    slots = member_table.shape[1]
-    row = np.full(n_groups, -1, np.int64)  # assigned row of a placed group (3 markers or more, 3 seen)
-    for r in range(len(keys)):
-        g = keys[r]
-        seen = 0
-        for s in range(slots):
-            if rows[r, s] >= 0:
-                seen += 1
-        if n_g[g] >= 3 and seen >= 3:
-            row[g] = r
+    row = posable_rows(n_g, keys, rows, n_groups)  # assigned row of a placed group (3 markers or more, 3 seen)
     n_j = len(joint_child)
     w_k = np.empty(2 * n_j, np.int64)
     w_g = np.empty(2 * n_j, np.int64)

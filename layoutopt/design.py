@@ -632,7 +632,7 @@ def _pick_from_shortlist(setup: DesignSetup, result: DesignResult, n: int, *, bo
     return pool[best][1], recorded
 
 
-def shortlist_choice(scores, guard, *, wrong_weight: float = None, slack: float = None) -> int:
+def shortlist_choice(scores, guard, *, wrong_weight: float | None = None, slack: float | None = None) -> int:
     """Index of the shortlisted layout to write, from its simulated labeling at two conditions.
 
     Parameters

@@ -624,7 +624,7 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
         context, pts = split_known(known, self._parent, pts)
         if context is None:
             return self.labeler.label_frame(pts)
-        return without_known(self.labeler.label_frame(pts, known=context), context[0], self._table, STATUS_MISSING)
+        return without_known(self.labeler.label_frame(pts, known=context), context[0], self._table)
 
     def _step(self, pts: np.ndarray, fl) -> dict:
         k = len(pts)
@@ -753,18 +753,18 @@ class LabelStream(TrackSteps, PoseSteps, AnswerSteps):
             r = row[mine]
             if self._tr_hits[r].max() > self.duel_hits:  # labels the search named so again: not a lone answer
                 continue
-            if gi not in tracked or not self._duel_joints_agree(gi, x, flab, theirs):
+            if gi not in tracked or not self._duel_joints_agree(gi, x, flab, theirs, tracked):
                 continue
             self._tr_label[r] = -1
             self._tr_score[np.ix_(r, self._members[gi])] = 0.0
             self._tr_resid[r] = np.nan
             self._pose_age[gi] = -1
 
-    def _duel_joints_agree(self, gi, x, flab, theirs):
+    def _duel_joints_agree(self, gi, x, flab, theirs, tracked):
         """Whether the search's answer for group ``gi`` (its points ``theirs``, labels ``flab``), fitted rigidly,
-        puts each learned joint centre within ``rescue_joint_mm`` of where its tracked neighbours' moved-on
-        poses put it (True without a tracked neighbour): a fuller answer may be a wrong one, confident."""
-        tracked = set(self._tracked().tolist())
+        puts each learned joint centre within ``rescue_joint_mm`` of where its tracked neighbours (``tracked``,
+        a set of groups) put it by their moved-on poses (True without a tracked neighbour): a fuller answer
+        may be a wrong one, confident."""
         nbs = [j for j in self._joints.get(gi, []) if j[0] in tracked]
         if not nbs:
             return True

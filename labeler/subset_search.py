@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from labeler.status import STATUS_MISSING
+
 __all__ = ["known_assignment", "split_known", "accept_known", "without_known"]
 
 
@@ -162,7 +164,7 @@ def accept_known(tables, state, table, groups: np.ndarray, assign: np.ndarray) -
     return tables.rigid[~done[tables.rigid]]
 
 
-def without_known(result, groups: np.ndarray, member_table: np.ndarray, status_missing: int):
+def without_known(result, groups: np.ndarray, member_table: np.ndarray):
     """A frame's answer with the known groups' points unlabeled and their markers missing.
 
     Parameters
@@ -171,8 +173,6 @@ def without_known(result, groups: np.ndarray, member_table: np.ndarray, status_m
     groups : (R,) int64
         The known groups.
     member_table : (G, S) int64
-    status_missing : int
-        The status code of a missing marker.
 
     Returns
     -------
@@ -188,7 +188,7 @@ def without_known(result, groups: np.ndarray, member_table: np.ndarray, status_m
     positions = result.positions.copy()
     positions[mk] = np.nan
     status = result.status.copy()
-    status[mk] = status_missing
+    status[mk] = STATUS_MISSING
     confidence = result.confidence.copy()
     confidence[mk] = 0.0
     return type(result)(labels, positions, status, confidence, result.names)

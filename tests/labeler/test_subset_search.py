@@ -80,7 +80,7 @@ def test_without_known_leaves_the_known_groups_points_unlabeled_and_markers_miss
     tb = labeler.tables
     full = labeler.label_frame(pts[0])
     groups = tb.rigid[:1]
-    out = without_known(full, groups, tb.member_table, STATUS_MISSING)
+    out = without_known(full, groups, tb.member_table)
     mine = np.isin(lab[0], tb.members[int(groups[0])])
     assert (out.labels[mine] == -1).all()
     np.testing.assert_array_equal(out.labels[~mine], full.labels[~mine])
